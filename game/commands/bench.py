@@ -1,0 +1,60 @@
+"""`shatter bench`: the benchmarks (Table 1 by default)."""
+from __future__ import annotations
+
+from game.errors import UsageError
+
+HELP = "run benchmarks: Table 1 destruction rows (default), --fracture-only, or --scene bodies"
+DESCRIPTION = (
+    "Benchmarks, headless on EGL. Default: the thesis's Table 1 reproduced per shape x seed count x method. "
+    "--fracture-only times the fracture library alone; --scene bodies times the engine with N dynamic bodies."
+)
+
+
+def _int_list(text: str) -> list[int]:
+    try:
+        vals = [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise UsageError(f"expected a comma-separated list of integers, got {text!r}") from None
+    if not vals or min(vals) < 1:
+        raise UsageError(f"expected positive integers, got {text!r}")
+    return vals
+
+
+def add_arguments(p):
+    p.add_argument("--out", default=None, help="output folder (default out/bench/, out/bench-fracture/ or out/bench-bodies/)")
+    p.add_argument("--fracture-only", action="store_true", help="time the fracture library only (no GL, no physics)")
+    p.add_argument("--scene", choices=["table1", "bodies"], default="table1", help="which engine benchmark scene")
+    p.add_argument("--seeds", default="10,50,100", help="seed counts, comma separated (default 10,50,100)")
+    p.add_argument("--shapes", default="cylinder,cube", help="shapes, comma separated (default cylinder,cube)")
+    p.add_argument("--method", default="both", choices=["surface", "volume", "both"], help="fracture method rows (default both)")
+    p.add_argument("--bodies", default="100,1000", help="body counts for --scene bodies (default 100,1000)")
+    p.add_argument("--size", default="1280x720", help="framebuffer WxH (default 1280x720)")
+    p.add_argument("--repeat", type=int, default=20, help="repetitions per timing for --fracture-only (default 20)")
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise UsageError(f"--size must look like 1280x720, got {text!r}") from None
+    if w < 16 or h < 16 or w > 8192 or h > 8192:
+        raise UsageError(f"--size must be between 16x16 and 8192x8192, got {text!r}")
+    return w, h
+
+
+def run(args) -> int:
+    seeds = _int_list(args.seeds)
+    methods = ["surface", "volume"] if args.method == "both" else [args.method]
+    if args.fracture_only:
+        from game.bench.fracture_bench import main as bench_main
+
+        return bench_main(seeds=seeds, methods=methods, repeat=args.repeat, out=args.out or "out/bench-fracture")
+    size = _size(args.size)
+    if args.scene == "bodies":
+        from game.bench.bodies import main as bench_main
+
+        return bench_main(counts=_int_list(args.bodies), size=size, out=args.out or "out/bench-bodies")
+    from game.bench.table1 import main as bench_main
+
+    shapes = [s.strip() for s in args.shapes.split(",") if s.strip()]
+    return bench_main(shapes=shapes, seeds=seeds, methods=methods, size=size, out=args.out or "out/bench")

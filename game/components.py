@@ -1,0 +1,99 @@
+"""Components: plain dataclasses, data only, no logic.
+
+Frames: ``Transform`` is the pose of the body's centre of mass in world space
+(metres, Y up); ``Shape.mesh`` is expressed in that same body frame.
+Quaternions are (x, y, z, w), as pybullet uses them.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import trimesh
+
+
+def _zeros3():
+    return np.zeros(3)
+
+
+def _identity_quat():
+    return np.array([0.0, 0.0, 0.0, 1.0])
+
+
+@dataclass
+class Transform:
+    position: np.ndarray = field(default_factory=_zeros3)
+    orientation: np.ndarray = field(default_factory=_identity_quat)
+    #: Pose at the previous physics step, for render interpolation.
+    prev_position: np.ndarray = field(default_factory=_zeros3)
+    prev_orientation: np.ndarray = field(default_factory=_identity_quat)
+
+
+@dataclass
+class Velocity:
+    linear: np.ndarray = field(default_factory=_zeros3)
+    angular: np.ndarray = field(default_factory=_zeros3)
+
+
+@dataclass
+class Shape:
+    """Geometry of an entity in its body frame (centre of mass at the origin)."""
+
+    mesh: trimesh.Trimesh
+    interior: np.ndarray | None = None      # (F,) bool per face, None = all exterior
+    uv: np.ndarray | None = None            # (V, 2)
+    hull_vertices: np.ndarray | None = None  # (H, 3) collider hull in the body frame
+    kind: str = "mesh"                       # cube | cylinder | sphere | mesh | fragment
+    color: tuple = (0.75, 0.72, 0.68)
+
+
+@dataclass
+class RigidBody:
+    body_id: int = -1          # pybullet unique id
+    mass: float = 0.0          # kg, 0 = static
+    density: float = 500.0     # kg/m^3
+    friction: float = 0.6
+    restitution: float = 0.05
+
+
+@dataclass
+class RenderMesh:
+    handle: int = -1           # renderer's batch slot
+    triangles: int = 0
+    vertices: int = 0
+    casts_shadow: bool = True
+
+
+@dataclass
+class Destructible:
+    seeds: int = 50
+    method: str = "surface"    # surface | volume
+    threshold: float = 5.0     # contact impulse in N s that breaks it
+    density: float = 500.0
+    rebreak: bool = False      # fragments may break again
+    max_depth: int = 1         # how many generations of breaking are allowed
+    min_volume: float = 1e-4   # fragments smaller than this (m^3) never break again
+    radius: float | None = None  # volume method: localised breaking radius
+    depth: int = 0             # generation of this object (0 = original)
+
+
+@dataclass
+class FragmentOf:
+    """Marks an entity as a fragment produced by a break."""
+
+    parent: int
+    break_id: int
+    born_time: float           # simulated seconds
+    rest_time: float = 0.0     # seconds spent (nearly) at rest
+
+
+@dataclass
+class Projectile:
+    radius: float = 0.1
+    mass: float = 2.0
+    born_time: float = 0.0
+
+
+@dataclass
+class Name:
+    value: str = ""
