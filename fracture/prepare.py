@@ -1,0 +1,382 @@
+"""Input preparation shared by every fracture method.
+
+:func:`prepare_mesh` turns whatever triangle mesh the caller passes into a
+clean, closed, outward-wound indexed triangle set:
+
+1. validation: no faces, NaN/inf coordinates, bad indices -> FractureError;
+2. welding: vertices sharing a position (within ``WELD_RELATIVE`` of the
+   bounding-box diagonal) become one vertex; real meshes split vertices at UV
+   seams and normal creases, which would otherwise leave every piece open;
+3. degenerate triangles (repeated vertex after welding, or area below
+   ``DEGENERATE_AREA_RELATIVE * diag**2``) are dropped, unused vertices removed;
+4. closure: every undirected edge must be shared by exactly two faces with
+   opposite directions. Open or inconsistently wound meshes are repaired with
+   trimesh (merge_vertices, fill_holes, fix_normals) and a FractureWarning;
+   meshes that stay open raise FractureError;
+5. orientation: bodies with negative signed volume (inverted winding) are
+   flipped, with a FractureWarning; zero volume raises FractureError.
+
+Only numpy, scipy and trimesh are used.
+"""
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+import trimesh
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from . import tolerances as tol
+from .errors import FractureError, FractureWarning
+
+__all__ = ["PreparedMesh", "prepare_mesh", "weld", "edge_topology", "signed_volumes"]
+
+
+@dataclass(eq=False)
+class PreparedMesh:
+    """A validated, welded, closed, outward-wound triangle mesh.
+
+    Attributes
+    ----------
+    vertices : (V, 3) float64
+        Welded vertex positions, same frame as the input.
+    faces : (F, 3) int64
+        Triangles into ``vertices``, counter-clockwise seen from outside.
+    uv : (V, 2) float64 or None
+        Per welded vertex texture coordinate (from the input's
+        ``mesh.visual.uv``). Where welding merged vertices carrying different
+        UVs (a seam) the UV of the first merged input vertex is kept; use
+        ``corner_uv`` for seam-exact UVs. None when the input has no UVs.
+    corner_uv : (F, 3, 2) float64 or None
+        Texture coordinate of every face corner as in the input (seam exact).
+        Rows of faces added by hole filling are NaN. None when no UVs.
+    face_index : (F,) int64
+        For every face, the index of the input face it comes from, or -1 for a
+        face added by repair (hole filling).
+    volume : float
+        Enclosed volume in m^3 (> 0).
+    diagonal : float
+        Bounding-box diagonal length (scale for relative tolerances).
+    edges_sorted : (F * 3,) int64
+        Undirected edge key ``min(a, b) * V + max(a, b)`` of face edge
+        ``(faces[f, k], faces[f, (k + 1) % 3])`` at position ``3 * f + k``.
+    edge_neighbour : (F * 3,) int64
+        For the same position, the index ``3 * g + j`` of the opposite
+        half-edge (the other face sharing that edge). The mesh is closed and
+        manifold, so every half-edge has exactly one partner.
+    repairs : list of str
+        Human-readable descriptions of what was repaired (empty when nothing).
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    uv: np.ndarray | None
+    corner_uv: np.ndarray | None
+    face_index: np.ndarray
+    volume: float
+    diagonal: float
+    edges_sorted: np.ndarray
+    edge_neighbour: np.ndarray
+    repairs: list = field(default_factory=list)
+
+    @property
+    def face_neighbours(self) -> np.ndarray:
+        """(F, 3) int64: the face across edge k of face f."""
+        return (self.edge_neighbour // 3).reshape(-1, 3)
+
+
+_P1, _P2, _P3 = np.int64(73856093), np.int64(19349663), np.int64(83492791)
+
+
+def weld(vertices: np.ndarray, eps: float) -> tuple[np.ndarray, np.ndarray]:
+    """Merge vertices whose positions quantise to the same ``eps`` grid cell.
+
+    Parameters
+    ----------
+    vertices : (N, 3) float
+    eps : float
+        Quantisation step in metres (> 0).
+
+    Returns
+    -------
+    keep : (V,) int64
+        Index into ``vertices`` of the representative of each welded vertex
+        (the lowest input index of its group), in increasing order.
+    inverse : (N,) int64
+        Welded index of every input vertex; ``vertices[keep][inverse]``
+        reproduces ``vertices`` to within ``eps``.
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    n = len(v)
+    if n == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    q = np.floor((v - v.min(axis=0)) / eps + 0.5).astype(np.int64)
+    with np.errstate(over="ignore"):
+        h = q[:, 0] * _P1 + q[:, 1] * _P2 + q[:, 2] * _P3
+    order = np.argsort(h, kind="stable")
+    hs = h[order]
+    new = np.empty(n, dtype=bool)
+    new[0] = True
+    np.not_equal(hs[1:], hs[:-1], out=new[1:])
+    if new.all():  # already welded: identity
+        return np.arange(n, dtype=np.int64), np.arange(n, dtype=np.int64)
+    gid = np.cumsum(new) - 1
+    first = order[new]
+    qs = q[order]
+    if not (qs == q[first][gid]).all():  # hash collision: exact (slower) path
+        _, first, inv = np.unique(q, axis=0, return_index=True, return_inverse=True)
+        inv = inv.reshape(-1)
+        # renumber by first occurrence so the result is order-stable
+        rank = np.empty(len(first), np.int64)
+        rank[np.argsort(first, kind="stable")] = np.arange(len(first))
+        return np.sort(first).astype(np.int64), rank[inv]
+    # groups numbered in increasing order of their lowest input index
+    rank = np.empty(len(first), np.int64)
+    srt = np.argsort(first, kind="stable")
+    rank[srt] = np.arange(len(first))
+    inverse = np.empty(n, np.int64)
+    inverse[order] = rank[gid]
+    return first[srt].astype(np.int64), inverse
+
+
+def edge_topology(faces: np.ndarray, n_vertices: int):
+    """Half-edge pairing of a triangle mesh.
+
+    Parameters
+    ----------
+    faces : (F, 3) int
+    n_vertices : int
+
+    Returns
+    -------
+    edges_sorted : (3F,) int64
+        Undirected key of half-edge ``3f + k`` (edge ``faces[f,k] -> faces[f,(k+1)%3]``).
+    neighbour : (3F,) int64
+        Partner half-edge index, or -1 where the undirected edge is not shared
+        by exactly two half-edges.
+    closed : bool
+        Every undirected edge is shared by exactly two faces.
+    consistent : bool
+        ``closed`` and the two half-edges of every edge run in opposite
+        directions (consistent winding).
+    """
+    f = np.asarray(faces, dtype=np.int64)
+    a = f.reshape(-1)
+    b = f[:, [1, 2, 0]].reshape(-1)
+    lo = np.minimum(a, b)
+    hi = np.maximum(a, b)
+    key = lo * np.int64(n_vertices) + hi
+    m = len(key)
+    neighbour = np.full(m, -1, dtype=np.int64)
+    if m == 0:
+        return key, neighbour, False, False
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    start = np.empty(m, dtype=bool)
+    start[0] = True
+    np.not_equal(ks[1:], ks[:-1], out=start[1:])
+    idx = np.flatnonzero(start)
+    counts = np.diff(np.append(idx, m))
+    closed = bool((counts == 2).all())
+    two = idx[counts == 2]
+    e0, e1 = order[two], order[two + 1]
+    neighbour[e0] = e1
+    neighbour[e1] = e0
+    consistent = False
+    if closed:
+        consistent = bool((a[e0] == b[e1]).all())
+    return key, neighbour, closed, consistent
+
+
+def signed_volumes(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray | None = None, n_labels: int = 1):
+    """Signed enclosed volume, optionally per face label.
+
+    Parameters
+    ----------
+    vertices : (V, 3) float
+    faces : (F, 3) int
+    labels : (F,) int, optional
+        Body label per face; None means one body.
+    n_labels : int
+
+    Returns
+    -------
+    (n_labels,) float64
+        Sum of ``det[a, b, c] / 6`` per label (divergence theorem).
+    """
+    t = vertices[faces]
+    ref = vertices.mean(axis=0) if len(vertices) else np.zeros(3)
+    t = t - ref
+    det = np.einsum("ij,ij->i", t[:, 0], np.cross(t[:, 1], t[:, 2])) / 6.0
+    if labels is None:
+        return np.array([det.sum()])
+    return np.bincount(labels, weights=det, minlength=n_labels)
+
+
+def _components(neighbour: np.ndarray, n_faces: int) -> tuple[int, np.ndarray]:
+    src = np.repeat(np.arange(n_faces, dtype=np.int64), 3)
+    ok = neighbour >= 0
+    dst = neighbour[ok] // 3
+    g = coo_matrix((np.ones(len(dst), dtype=np.int8), (src[ok], dst)), shape=(n_faces, n_faces))
+    return connected_components(g, directed=False)
+
+
+def _input_uv(mesh: trimesh.Trimesh):
+    vis = getattr(mesh, "visual", None)
+    uv = getattr(vis, "uv", None) if vis is not None and getattr(vis, "kind", None) == "texture" else None
+    if uv is None:
+        return None
+    uv = np.asarray(uv, dtype=np.float64)
+    if uv.ndim != 2 or uv.shape[0] != len(mesh.vertices) or uv.shape[1] < 2 or not np.isfinite(uv).all():
+        return None
+    return uv[:, :2]
+
+
+def prepare_mesh(mesh: trimesh.Trimesh) -> PreparedMesh:
+    """Validate, weld, clean and orient a mesh for fracturing.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+        Any triangle mesh; it is not modified.
+
+    Returns
+    -------
+    PreparedMesh
+        Closed, consistently wound, outward-facing mesh; see its attributes.
+
+    Raises
+    ------
+    FractureError
+        No faces, non-finite coordinates, face indices out of range, a mesh
+        that stays open after repair, or (near) zero volume.
+
+    Warns
+    -----
+    FractureWarning
+        When the input was open / inconsistently wound and repaired, or had
+        inverted winding and was flipped. ``PreparedMesh.repairs`` lists the same.
+    """
+    if not isinstance(mesh, trimesh.Trimesh):
+        raise FractureError(f"mesh must be a trimesh.Trimesh, got {type(mesh).__name__}")
+    verts = np.asarray(mesh.vertices, dtype=np.float64)
+    faces = np.asarray(mesh.faces)
+    if faces.size == 0 or faces.ndim != 2 or faces.shape[1] != 3:
+        raise FractureError(f"mesh has no triangles (faces shape {faces.shape}); a closed triangle mesh is needed")
+    if len(faces) > tol.MAX_TRIANGLES:
+        raise FractureError(f"mesh has {len(faces)} triangles; at most {tol.MAX_TRIANGLES} are accepted")
+    if verts.ndim != 2 or verts.shape[1] != 3 or len(verts) < 4:
+        raise FractureError(f"mesh has {len(verts)} vertices; a closed solid needs at least 4")
+    if not np.isfinite(verts).all():
+        bad = int((~np.isfinite(verts).all(axis=1)).sum())
+        raise FractureError(f"mesh has {bad} vertices with NaN or infinite coordinates")
+    faces = faces.astype(np.int64, copy=False)
+    if faces.min() < 0 or faces.max() >= len(verts):
+        raise FractureError(f"mesh face indices out of range 0..{len(verts) - 1}")
+    repairs: list[str] = []
+    uv_in = _input_uv(mesh)
+    corner_uv = uv_in[faces] if uv_in is not None else None
+
+    used = np.unique(faces)
+    lo, hi = verts[used].min(axis=0), verts[used].max(axis=0)
+    diag = float(np.linalg.norm(hi - lo))
+    if not diag > 0:
+        raise FractureError("mesh has zero extent (all vertices at one point)")
+
+    # 2. weld
+    keep, inverse = weld(verts, tol.WELD_RELATIVE * diag)
+    v = verts[keep]
+    f = inverse[faces]
+    uv = uv_in[keep] if uv_in is not None else None
+    face_index = np.arange(len(f), dtype=np.int64)
+
+    # 3. degenerate triangles, unused vertices
+    t = v[f]
+    area2 = np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1)
+    good = (f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 2] != f[:, 0])
+    good &= area2 > 2.0 * tol.DEGENERATE_AREA_RELATIVE * diag * diag
+    if not good.all():
+        n_bad = int((~good).sum())
+        if n_bad == len(f):
+            raise FractureError("every triangle of the mesh is degenerate (zero area)")
+        f = f[good]
+        face_index = face_index[good]
+        if corner_uv is not None:
+            corner_uv = corner_uv[good]
+        repairs.append(f"dropped {n_bad} degenerate triangles")
+    used = np.zeros(len(v), dtype=bool)
+    used[f.reshape(-1)] = True
+    if not used.all():
+        remap = np.cumsum(used) - 1
+        v = v[used]
+        f = remap[f]
+        if uv is not None:
+            uv = uv[used]
+
+    # 4. closure and winding
+    key, nb, closed, consistent = edge_topology(f, len(v))
+    if not consistent:
+        n_open = int((nb < 0).sum())
+        what = f"open or non-manifold ({n_open} unpaired half-edges)" if not closed else "inconsistently wound"
+        m = trimesh.Trimesh(v, f, process=False, validate=False)
+        n0 = len(f)
+        m.merge_vertices()
+        trimesh.repair.fill_holes(m)
+        trimesh.repair.fix_normals(m, multibody=True)
+        v2 = np.asarray(m.vertices, dtype=np.float64)
+        f2 = np.asarray(m.faces, dtype=np.int64)
+        key, nb, closed, consistent = edge_topology(f2, len(v2))
+        if not consistent:
+            raise FractureError(
+                f"mesh is {what} and trimesh could not repair it "
+                f"({int((nb < 0).sum())} unpaired half-edges remain); a closed (watertight) mesh is needed"
+            )
+        added = len(f2) - n0
+        if added < 0 or len(v2) != len(v):
+            # repair changed the vertex set or removed faces: per-vertex data is no longer aligned
+            uv = None
+            corner_uv = None
+            face_index = np.full(len(f2), -1, np.int64) if added < 0 else np.concatenate([face_index, np.full(added, -1, np.int64)])
+        else:
+            face_index = np.concatenate([face_index, np.full(added, -1, np.int64)])
+            if corner_uv is not None and added:
+                corner_uv = np.concatenate([corner_uv, np.full((added, 3, 2), np.nan)])
+        v, f = v2, f2
+        msg = f"mesh was {what}; repaired with trimesh (fill_holes added {max(added, 0)} faces, fix_normals)"
+        repairs.append(msg)
+        warnings.warn(msg, FractureWarning, stacklevel=2)
+
+    # 5. orientation per body
+    n_comp, labels = _components(nb, len(f))
+    vols = signed_volumes(v, f, labels, n_comp)
+    eps_vol = tol.MIN_FRAGMENT_VOLUME_RELATIVE * diag**3
+    inv_bodies = vols < -eps_vol
+    if inv_bodies.any():
+        flip = inv_bodies[labels]
+        f = f.copy()
+        f[flip] = f[flip][:, [0, 2, 1]]
+        if corner_uv is not None:
+            corner_uv = corner_uv.copy()
+            corner_uv[flip] = corner_uv[flip][:, [0, 2, 1]]
+        key, nb, closed, consistent = edge_topology(f, len(v))
+        vols = np.abs(vols)
+        msg = f"{int(inv_bodies.sum())} of {n_comp} bodies had inverted winding (inward normals); flipped"
+        repairs.append(msg)
+        warnings.warn(msg, FractureWarning, stacklevel=2)
+    volume = float(vols.sum())
+    if not volume > eps_vol:
+        raise FractureError(f"mesh encloses zero volume ({volume:.3g} m^3); a solid with positive volume is needed")
+    return PreparedMesh(
+        vertices=v,
+        faces=f,
+        uv=uv,
+        corner_uv=corner_uv,
+        face_index=face_index,
+        volume=volume,
+        diagonal=diag,
+        edges_sorted=key,
+        edge_neighbour=nb,
+        repairs=repairs,
+    )
