@@ -1,0 +1,91 @@
+"""One owner for GPU objects: everything the renderer creates goes through it.
+
+Modelled on arcade's ``ContextStats``: each object is created through
+:class:`GpuResources`, counted by kind while alive, and released by
+:meth:`GpuResources.release` (one object) or :meth:`GpuResources.release_all`.
+``counts()`` lets tests prove that adding and removing meshes, or creating and
+releasing a renderer, leaks nothing.
+"""
+from __future__ import annotations
+
+from collections import Counter
+from typing import Any
+
+KINDS = ("buffer", "vertex_array", "texture", "renderbuffer", "framebuffer", "program", "query", "sampler")
+
+
+class GpuResources:
+    def __init__(self, ctx) -> None:
+        self.ctx = ctx
+        self._live: dict[int, tuple[str, Any]] = {}
+        self.created: Counter = Counter()
+        self.released: Counter = Counter()
+
+    # -- bookkeeping ----------------------------------------------------------
+    def track(self, kind: str, obj):
+        """Adopt an object created elsewhere (e.g. by :func:`game.render.shaders.load_program`)."""
+        if kind not in KINDS:
+            raise ValueError(f"unknown GPU object kind {kind!r}; expected one of {', '.join(KINDS)}")
+        self._live[id(obj)] = (kind, obj)
+        self.created[kind] += 1
+        return obj
+
+    def release(self, obj) -> None:
+        """Release one object we own (no-op for ``None`` or an object already released)."""
+        if obj is None:
+            return
+        entry = self._live.pop(id(obj), None)
+        if entry is None:
+            return
+        kind, o = entry
+        o.release()
+        self.released[kind] += 1
+
+    def release_all(self) -> None:
+        """Release everything still alive; vertex arrays and framebuffers first (they reference the rest)."""
+        order = {k: i for i, k in enumerate(("query", "vertex_array", "framebuffer", "program", "sampler",
+                                              "texture", "renderbuffer", "buffer"))}
+        for key, (kind, obj) in sorted(self._live.items(), key=lambda kv: order[kv[1][0]]):
+            obj.release()
+            self.released[kind] += 1
+        self._live.clear()
+
+    def counts(self) -> dict[str, int]:
+        """Live objects by kind (every kind listed, zeros included)."""
+        c = Counter(kind for kind, _ in self._live.values())
+        return {k: c.get(k, 0) for k in KINDS}
+
+    @property
+    def live(self) -> int:
+        return len(self._live)
+
+    # -- factories ------------------------------------------------------------
+    def buffer(self, data=None, *, reserve: int = 0, dynamic: bool = False):
+        return self.track("buffer", self.ctx.buffer(data, reserve=reserve, dynamic=dynamic))
+
+    def vertex_array(self, program, content, index_buffer=None):
+        return self.track("vertex_array", self.ctx.vertex_array(program, content, index_buffer))
+
+    def texture(self, size, components, data=None, *, dtype="f1"):
+        return self.track("texture", self.ctx.texture(size, components, data, dtype=dtype))
+
+    def depth_texture(self, size, data=None):
+        return self.track("texture", self.ctx.depth_texture(size, data))
+
+    def renderbuffer(self, size, components=4, *, samples=0, dtype="f1"):
+        return self.track("renderbuffer", self.ctx.renderbuffer(size, components, samples=samples, dtype=dtype))
+
+    def depth_renderbuffer(self, size, *, samples=0):
+        return self.track("renderbuffer", self.ctx.depth_renderbuffer(size, samples=samples))
+
+    def framebuffer(self, color_attachments=(), depth_attachment=None):
+        return self.track("framebuffer", self.ctx.framebuffer(color_attachments, depth_attachment))
+
+    def program(self, name: str, defines: dict | None = None):
+        """Compile and link ``shaders/NAME.vert`` + ``NAME.frag`` (see :mod:`game.render.shaders`)."""
+        from .shaders import load_program
+
+        return self.track("program", load_program(self.ctx, name, defines))
+
+    def query(self, **kw):
+        return self.track("query", self.ctx.query(**kw))

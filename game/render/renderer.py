@@ -1,0 +1,594 @@
+"""The batched forward renderer.
+
+Design
+------
+* Every dynamic mesh lives in ONE vertex buffer. Faces are un-welded (3 vertices
+  per triangle) so each vertex carries its face's material flag (exterior /
+  interior) and a flat-or-smooth normal; each vertex also carries its body slot.
+  Layout, 10 float32 per vertex: position(3) normal(3) uv(2) interior(1) body(1).
+* Per-body data (position, quaternion, colour, flags) lives in an RGBA32F texture,
+  4 texels per body, 256 bodies per row. ``set_transforms`` writes a numpy
+  mirror; ``render`` uploads the used rows once per frame.
+* Each pass draws all bodies with ONE call (``vao.render`` over the used vertex
+  range): the shadow pass (depth only), the main pass, then the ground quad.
+  Draw calls per frame are 3 whatever the number of bodies.
+* Vertex ranges: appended into a capacity-doubling buffer; removed ranges are
+  zeroed (degenerate triangles) and kept in a free list for reuse (first fit);
+  when more than half of the used range is garbage the buffer is compacted.
+  ``add_meshes`` packs a whole break into one contiguous range and one write.
+* Handles are body slots; freed slots are reused.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from PIL import Image
+
+from .camera import Camera, gl_bytes, look_at, orthographic
+from .gpu import GpuResources
+
+FLOATS_PER_VERTEX = 10
+VERTEX_BYTES = FLOATS_PER_VERTEX * 4
+BODY_TEXELS = 4
+BODIES_PER_ROW = 256                 # must match shaders/common.glsl
+BODY_TEX_WIDTH = BODY_TEXELS * BODIES_PER_ROW
+_SMOOTH_COS = math.cos(math.radians(35.0))   # crease angle for smooth exterior normals
+
+
+@dataclass
+class RenderStats:
+    """One frame's numbers, as Unity's Stats window shows them."""
+
+    batches: int = 0          # draw calls issued, all passes
+    triangles: int = 0        # triangles those calls drew (degenerate garbage included)
+    vertices: int = 0
+    shadow_casters: int = 0   # bodies drawn into the shadow map
+    render_ms: float = 0.0    # CPU time to submit the frame
+    gpu_ms: float | None = None  # GPU time (timer query, a few frames old); None if unsupported
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def _srgb_to_linear(c):
+    return tuple(float(v) ** 2.2 for v in c)
+
+
+def pack_mesh(vertices, faces, interior=None, uv=None) -> np.ndarray:
+    """Un-weld a mesh into the renderer's vertex layout; returns (3F, 10) float32 (body column 0).
+
+    Winding is made outward (positive signed volume) so back-face culling works;
+    exterior faces get smooth normals across edges sharper than 35 degrees only;
+    without ``uv`` each face gets a planar UV on its dominant axis (metres).
+    """
+    V = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
+    F = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    nf = len(F)
+    if nf == 0:
+        return np.zeros((0, FLOATS_PER_VERTEX), np.float32)
+    tri = V[F]
+    fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    if np.einsum("ij,ij->", tri[:, 0], fn) < 0.0:   # inward winding: flip every face
+        F = F[:, ::-1]
+        tri = tri[:, ::-1]
+        fn = -fn
+    length = np.linalg.norm(fn, axis=1, keepdims=True)
+    fn_unit = fn / np.maximum(length, 1e-20)
+    inter = np.zeros(nf, bool) if interior is None else np.asarray(interior, bool).reshape(nf)
+    ext = ~inter
+
+    normals = np.repeat(fn_unit[:, None, :], 3, axis=1)
+    if ext.any():
+        idx = F[ext].ravel()
+        w = np.repeat(fn[ext], 3, axis=0)                  # area-weighted
+        vn = np.stack([np.bincount(idx, w[:, k], minlength=len(V)) for k in range(3)], axis=1)
+        vn /= np.maximum(np.linalg.norm(vn, axis=1, keepdims=True), 1e-20)
+        corner = vn[F]
+        use = (np.einsum("fcj,fj->fc", corner, fn_unit) > _SMOOTH_COS) & ext[:, None]
+        normals = np.where(use[..., None], corner, normals)
+
+    if uv is not None:
+        tuv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)[F]
+    else:
+        axis = np.argmax(np.abs(fn_unit), axis=1)
+        keep = np.array([[1, 2], [0, 2], [0, 1]])[axis]     # drop the dominant axis
+        tuv = np.take_along_axis(tri, np.repeat(keep[:, None, :], 3, axis=1), axis=2)
+
+    out = np.empty((nf, 3, FLOATS_PER_VERTEX), np.float32)
+    out[..., 0:3] = tri
+    out[..., 3:6] = normals
+    out[..., 6:8] = tuv
+    out[..., 8] = inter[:, None]
+    out[..., 9] = 0.0
+    return out.reshape(nf * 3, FLOATS_PER_VERTEX)
+
+
+class Renderer:
+    def __init__(self, ctx, size=(1280, 720), fbo=None, *, shadow_size: int = 2048,
+                 sky=(0.62, 0.74, 0.86), ground: bool = True, ground_y: float = 0.0,
+                 ground_color=(0.55, 0.55, 0.52), light_dir=(-0.65, -1.0, 0.15),
+                 max_shadow_radius: float = 40.0, initial_vertices: int = 1 << 15,
+                 initial_bodies: int = BODIES_PER_ROW, timer: bool = True):
+        self.ctx = ctx
+        self.gpu = GpuResources(ctx)
+        self.size = (int(size[0]), int(size[1]))
+        self.sky = tuple(float(c) for c in sky)
+        self.ground = ground
+        self.ground_y = float(ground_y)
+        self.ground_color = tuple(ground_color)
+        self.ground_tile = 1.0
+        self.ground_half_size = 150.0
+        d = -np.asarray(light_dir, dtype=np.float64)
+        self.light_dir = d / np.linalg.norm(d)          # towards the light
+        self.light_color = _srgb_to_linear((1.0, 0.96, 0.90))
+        self.light_intensity = 2.3
+        self.ambient_sky = _srgb_to_linear((0.60, 0.68, 0.80))
+        self.ambient_ground = _srgb_to_linear((0.46, 0.41, 0.36))
+        self.fog_density = 0.006
+        self.shadow_size = int(shadow_size)
+        self.max_shadow_radius = float(max_shadow_radius)
+        self.stats = RenderStats()
+        self._frame = 0
+
+        # programs
+        self.prog_mesh = self.gpu.program("mesh")
+        self.prog_shadow = self.gpu.program("shadow")
+        self.prog_ground = self.gpu.program("ground")
+
+        # ground quad
+        corners = np.array([-1, -1, 1, -1, -1, 1, 1, 1], np.float32)
+        self._ground_vbo = self.gpu.buffer(corners.tobytes())
+        self._ground_vao = self.gpu.vertex_array(self.prog_ground, [(self._ground_vbo, "2f", "in_corner")])
+
+        # shadow map
+        self._shadow_tex = self.gpu.depth_texture((self.shadow_size, self.shadow_size))
+        self._shadow_tex.compare_func = "<="
+        self._shadow_tex.repeat_x = self._shadow_tex.repeat_y = False
+        self._shadow_fbo = self.gpu.framebuffer(depth_attachment=self._shadow_tex)
+        self._light_vp = np.eye(4, dtype=np.float32)
+        self._normal_bias = 0.0
+
+        # per-body data
+        rows = max(1, math.ceil(initial_bodies / BODIES_PER_ROW))
+        self._body = np.zeros((rows * BODIES_PER_ROW, BODY_TEXELS, 4), np.float32)
+        self._radius = np.zeros(rows * BODIES_PER_ROW, np.float32)
+        self._body_tex = self._make_body_texture(rows)
+        self._free_slots: list[int] = []
+        self._slot_hw = 0               # slots [0, _slot_hw) have been handed out at some time
+        self._body_dirty = True
+
+        # vertex storage
+        self._vcap = int(initial_vertices)
+        self._cpu = np.zeros((self._vcap, FLOATS_PER_VERTEX), np.float32)
+        self._vbo = self.gpu.buffer(reserve=self._vcap * VERTEX_BYTES, dynamic=True)
+        self._vao_mesh = self._vao_shadow = None
+        self._build_vaos()
+        self._hw = 0                    # vertices [0, _hw) are drawn
+        self._free: list[list[int]] = []   # sorted [start, count] garbage ranges below _hw
+        self._garbage = 0
+        self._ranges: dict[int, tuple[int, int]] = {}  # handle -> (first vertex, count)
+        self.compactions = 0
+        self.grows = 0
+
+        # render target
+        self._own_fbo = fbo is None
+        self.fbo = fbo if fbo is not None else self._make_fbo(self.size)
+
+        # GPU timer queries (ring: read a result a few frames after issuing it)
+        self._queries = []
+        if timer:
+            try:
+                self._queries = [self.gpu.query(time=True) for _ in range(3)]
+            except Exception:
+                self._queries = []
+        self._query_used = [False] * len(self._queries)
+
+    # -- construction helpers -------------------------------------------------------
+    def _make_fbo(self, size):
+        color = self.gpu.renderbuffer(size, 4)
+        depth = self.gpu.depth_renderbuffer(size)
+        return self.gpu.framebuffer([color], depth)
+
+    def _release_fbo(self, fbo):
+        attachments = list(fbo.color_attachments) + [fbo.depth_attachment]
+        self.gpu.release(fbo)
+        for a in attachments:
+            self.gpu.release(a)
+
+    def _make_body_texture(self, rows):
+        tex = self.gpu.texture((BODY_TEX_WIDTH, rows), 4, dtype="f4")
+        tex.filter = (self.ctx.NEAREST, self.ctx.NEAREST)
+        tex.repeat_x = tex.repeat_y = False
+        return tex
+
+    def _build_vaos(self):
+        self.gpu.release(self._vao_mesh)
+        self.gpu.release(self._vao_shadow)
+        self._vao_mesh = self.gpu.vertex_array(self.prog_mesh, [
+            (self._vbo, "3f 3f 2f 1f 1f", "in_position", "in_normal", "in_uv", "in_interior", "in_body")])
+        self._vao_shadow = self.gpu.vertex_array(self.prog_shadow, [
+            (self._vbo, "3f 24x 1f", "in_position", "in_body")])
+
+    # -- body slots -------------------------------------------------------------------
+    def _alloc_slot(self) -> int:
+        if self._free_slots:
+            return self._free_slots.pop()
+        slot = self._slot_hw
+        if slot >= len(self._body):
+            rows = 2 * (len(self._body) // BODIES_PER_ROW)
+            body = np.zeros((rows * BODIES_PER_ROW, BODY_TEXELS, 4), np.float32)
+            body[:len(self._body)] = self._body
+            radius = np.zeros(rows * BODIES_PER_ROW, np.float32)
+            radius[:len(self._radius)] = self._radius
+            self._body, self._radius = body, radius
+            self.gpu.release(self._body_tex)
+            self._body_tex = self._make_body_texture(rows)
+        self._slot_hw += 1
+        return slot
+
+    # -- vertex ranges -------------------------------------------------------------------
+    def _alloc_vertices(self, n: int) -> int:
+        for i, (start, count) in enumerate(self._free):
+            if count >= n:                       # first fit
+                if count == n:
+                    self._free.pop(i)
+                else:
+                    self._free[i] = [start + n, count - n]
+                self._garbage -= n
+                return start
+        if self._hw + n > self._vcap:
+            self._grow(self._hw + n)
+        start = self._hw
+        self._hw += n
+        return start
+
+    def _grow(self, needed: int):
+        cap = self._vcap
+        while cap < needed:
+            cap *= 2
+        cpu = np.zeros((cap, FLOATS_PER_VERTEX), np.float32)
+        cpu[:self._hw] = self._cpu[:self._hw]
+        self._cpu = cpu
+        old = self._vbo
+        self._vbo = self.gpu.buffer(reserve=cap * VERTEX_BYTES, dynamic=True)
+        if self._hw:
+            self.ctx.copy_buffer(self._vbo, old, size=self._hw * VERTEX_BYTES)
+        self._build_vaos()
+        self.gpu.release(old)
+        self._vcap = cap
+        self.grows += 1
+
+    def _free_vertices(self, start: int, count: int):
+        if count == 0:
+            return
+        self._cpu[start:start + count] = 0.0
+        self._vbo.clear(size=count * VERTEX_BYTES, offset=start * VERTEX_BYTES)
+        # insert sorted and merge neighbours
+        free = self._free
+        lo, hi = 0, len(free)
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if free[mid][0] < start:
+                lo = mid + 1
+            else:
+                hi = mid
+        free.insert(lo, [start, count])
+        self._garbage += count
+        if lo + 1 < len(free) and free[lo][0] + free[lo][1] == free[lo + 1][0]:
+            free[lo][1] += free[lo + 1][1]
+            free.pop(lo + 1)
+        if lo > 0 and free[lo - 1][0] + free[lo - 1][1] == free[lo][0]:
+            free[lo - 1][1] += free[lo][1]
+            free.pop(lo)
+        # a free tail just lowers the high-water mark
+        if free and free[-1][0] + free[-1][1] == self._hw:
+            s, c = free.pop()
+            self._hw = s
+            self._garbage -= c
+        if self._garbage > self._hw // 2 and self._hw > 3 * 1024:
+            self._compact()
+
+    def _compact(self):
+        """Pack live ranges to the front (stable order) with one buffer write."""
+        live = sorted(self._ranges.items(), key=lambda kv: kv[1][0])
+        if live:
+            parts = [self._cpu[s:s + c] for _, (s, c) in live]
+            packed = np.concatenate(parts)
+        else:
+            packed = np.zeros((0, FLOATS_PER_VERTEX), np.float32)
+        n = len(packed)
+        pos = 0
+        for h, (s, c) in live:
+            self._ranges[h] = (pos, c)
+            pos += c
+        self._cpu[:n] = packed
+        self._cpu[n:self._hw] = 0.0
+        if n:
+            self._vbo.write(packed.tobytes(), offset=0)
+        self._hw = n
+        self._free = []
+        self._garbage = 0
+        self.compactions += 1
+
+    # -- public mesh API (used by the scene code) -------------------------------------------
+    def add_mesh(self, vertices, faces, interior=None, uv=None, color=(0.75, 0.72, 0.68),
+                 casts_shadow: bool = True) -> int:
+        """Upload one mesh (body frame); returns its handle. Hidden at the origin until a transform arrives."""
+        return self.add_meshes([dict(vertices=vertices, faces=faces, interior=interior, uv=uv,
+                                     color=color, casts_shadow=casts_shadow)])[0]
+
+    def add_meshes(self, meshes) -> list[int]:
+        """Upload many meshes with a single buffer write (one contiguous range); returns their handles."""
+        packed, handles = [], []
+        for m in meshes:
+            data = pack_mesh(m["vertices"], m["faces"], m.get("interior"), m.get("uv"))
+            slot = self._alloc_slot()
+            data[:, 9] = slot
+            packed.append(data)
+            handles.append(slot)
+            b = self._body[slot]
+            b[:] = 0.0
+            b[0, 3] = 1.0                     # visible
+            b[1] = (0.0, 0.0, 0.0, 1.0)
+            color = m.get("color")
+            b[2, :3] = color if color is not None else (0.75, 0.72, 0.68)
+            b[2, 3] = 1.0 if m.get("casts_shadow", True) else 0.0
+            v = np.asarray(m["vertices"], dtype=np.float64).reshape(-1, 3)
+            self._radius[slot] = float(np.sqrt((v * v).sum(axis=1).max())) if len(v) else 0.0
+        self._body_dirty = True
+        total = sum(len(p) for p in packed)
+        start = self._alloc_vertices(total) if total else 0
+        pos = start
+        for h, p in zip(handles, packed):
+            self._ranges[h] = (pos, len(p))
+            pos += len(p)
+        if total:
+            block = np.concatenate(packed) if len(packed) > 1 else packed[0]
+            self._cpu[start:start + total] = block
+            self._vbo.write(block.tobytes(), offset=start * VERTEX_BYTES)
+        return handles
+
+    def remove_mesh(self, handle: int) -> None:
+        rng = self._ranges.pop(int(handle), None)
+        if rng is None:
+            raise KeyError(f"no mesh with handle {handle}")
+        self._body[handle] = 0.0              # invisible, casts nothing
+        self._radius[handle] = 0.0
+        self._free_slots.append(int(handle))
+        self._body_dirty = True
+        self._free_vertices(*rng)
+
+    def remove_meshes(self, handles) -> None:
+        for h in handles:
+            self.remove_mesh(h)
+
+    def set_transforms(self, handles, positions, quats_xyzw) -> None:
+        """Body poses (world): positions (K, 3), quaternions (K, 4) as x, y, z, w."""
+        h = np.asarray(handles, dtype=np.intp)
+        if h.size == 0:
+            return
+        self._body[h, 0, :3] = positions
+        self._body[h, 1, :] = quats_xyzw
+        self._body_dirty = True
+
+    def set_color(self, handle: int, color) -> None:
+        self._body[handle, 2, :3] = color
+        self._body_dirty = True
+
+    def set_casts_shadow(self, handle: int, flag: bool) -> None:
+        self._body[handle, 2, 3] = 1.0 if flag else 0.0
+        self._body_dirty = True
+
+    @property
+    def mesh_count(self) -> int:
+        return len(self._ranges)
+
+    def has_mesh(self, handle: int) -> bool:
+        return int(handle) in self._ranges
+
+    @property
+    def buffer_info(self) -> dict:
+        return {"capacity": self._vcap, "used": self._hw, "garbage": self._garbage,
+                "live": self._hw - self._garbage, "free_ranges": len(self._free),
+                "compactions": self.compactions, "grows": self.grows}
+
+    # -- frame ------------------------------------------------------------------------------
+    def resize(self, width: int, height: int) -> None:
+        width, height = max(int(width), 1), max(int(height), 1)
+        if (width, height) == self.size:
+            return
+        self.size = (width, height)
+        if self._own_fbo:
+            self._release_fbo(self.fbo)
+            self.fbo = self._make_fbo(self.size)
+
+    def set_target(self, fbo, size=None) -> None:
+        """Render into another framebuffer (e.g. a window's ``ctx.screen``)."""
+        if self._own_fbo:
+            self._release_fbo(self.fbo)
+        self._own_fbo = False
+        self.fbo = fbo
+        if size is not None:
+            self.size = (int(size[0]), int(size[1]))
+
+    def _update_light(self, camera: Camera):
+        n = self._slot_hw
+        body = self._body[:n]
+        mask = (body[:, 0, 3] > 0.5) & (body[:, 2, 3] > 0.5)
+        casters = int(mask.sum())
+        if casters == 0:
+            return 0
+        pos = body[mask, 0, :3].astype(np.float64)
+        r = self._radius[:n][mask, None].astype(np.float64)
+        lo = (pos - r).min(axis=0)
+        hi = (pos + r).max(axis=0)
+        # keep the shadow map near the camera's focus when bodies are spread far
+        m = self.max_shadow_radius
+        t = np.asarray(camera.target, dtype=np.float64)
+        lo = np.clip(lo, t - m, t + m)
+        hi = np.clip(hi, t - m, t + m)
+        hi = np.maximum(hi, lo + 1e-3)
+        center = (lo + hi) / 2.0
+        radius = max(float(np.linalg.norm(hi - lo)) / 2.0, 0.5)
+        radius = 2.0 ** (math.ceil(math.log2(radius) * 4.0) / 4.0)   # quantised: less shimmer
+        L = self.light_dir
+        up = (0.0, 1.0, 0.0) if abs(L[1]) < 0.99 else (0.0, 0.0, 1.0)
+        view = look_at(center, center - L, up).astype(np.float64)   # view at the centre
+        texel = 2.0 * radius / self.shadow_size
+        # snap the centre to whole texels in light space (stable shadow edges)
+        cx, cy = view[0, :3] @ center, view[1, :3] @ center
+        dx = math.floor(cx / texel) * texel - cx
+        dy = math.floor(cy / texel) * texel - cy
+        height = max(float(center[1] - self.ground_y), 0.0)
+        depth_to_ground = height / max(L[1], 0.1) + radius + 1.0
+        proj = orthographic(-radius + dx, radius + dx, -radius + dy, radius + dy,
+                            -(radius + 1.0), depth_to_ground).astype(np.float64)
+        # the view has its eye at the centre; ortho near/far are distances from it
+        self._light_vp = (proj @ view).astype(np.float32)
+        self._normal_bias = 1.5 * texel
+        return casters
+
+    def _draw(self, vao, mode, vertices: int, triangles: int):
+        vao.render(mode, vertices=vertices)
+        s = self.stats
+        s.batches += 1
+        s.vertices += vertices
+        s.triangles += triangles
+
+    def render(self, camera: Camera, fbo=None) -> RenderStats:
+        """Draw the frame into ``fbo`` (default: the renderer's target) and return its stats."""
+        t0 = time.perf_counter()
+        ctx = self.ctx
+        target = fbo if fbo is not None else self.fbo
+        stats = self.stats = RenderStats(gpu_ms=None)
+        width, height = self.size
+
+        # GPU time of the frame issued len(ring) frames ago
+        q = None
+        if self._queries:
+            k = self._frame % len(self._queries)
+            q = self._queries[k]
+            if self._query_used[k]:
+                self._last_gpu_ms = q.elapsed / 1e6
+            stats.gpu_ms = getattr(self, "_last_gpu_ms", None)
+            self._query_used[k] = True
+
+        if self._body_dirty and self._slot_hw:
+            rows = math.ceil(self._slot_hw / BODIES_PER_ROW)
+            self._body_tex.write(self._body[:rows * BODIES_PER_ROW].tobytes(),
+                                 viewport=(0, 0, BODY_TEX_WIDTH, rows))
+            self._body_dirty = False
+
+        casters = self._update_light(camera) if self._hw else 0
+        stats.shadow_casters = casters
+        light_vp = gl_bytes(self._light_vp)
+        view_proj = gl_bytes(camera.view_projection)
+
+        if q is not None:
+            q.__enter__()
+        try:
+            ctx.enable(ctx.DEPTH_TEST | ctx.CULL_FACE)
+            # 1. shadow pass: back faces only (front faces culled) -> no acne on lit faces
+            self._shadow_fbo.use()
+            self._shadow_fbo.clear(depth=1.0)
+            if casters:
+                ctx.cull_face = "front"
+                ctx.polygon_offset = (1.1, 2.0)
+                self._body_tex.use(0)
+                p = self.prog_shadow
+                p["u_bodies"].value = 0
+                p["u_light_vp"].write(light_vp)
+                self._draw(self._vao_shadow, ctx.TRIANGLES, self._hw, self._hw // 3)
+                ctx.polygon_offset = (0.0, 0.0)
+
+            # 2. main pass
+            target.use()
+            target.viewport = (0, 0, width, height)
+            target.clear(*self.sky, 1.0, depth=1.0)
+            ctx.cull_face = "back"
+            self._body_tex.use(0)
+            self._shadow_tex.use(1)
+            common = self._common_uniforms(camera, casters)
+            if self._hw:
+                p = self.prog_mesh
+                self._set_uniforms(p, common)
+                p["u_bodies"].value = 0
+                p["u_view_proj"].write(view_proj)
+                p["u_light_vp"].write(light_vp)
+                self._draw(self._vao_mesh, ctx.TRIANGLES, self._hw, self._hw // 3)
+            if self.ground:
+                p = self.prog_ground
+                self._set_uniforms(p, common)
+                p["u_view_proj"].write(view_proj)
+                p["u_light_vp"].write(light_vp)
+                self._set_uniforms(p, {
+                    "u_ground_y": self.ground_y, "u_half_size": self.ground_half_size,
+                    "u_center": (float(camera.target[0]), float(camera.target[2])),
+                    "u_ground_color": self.ground_color, "u_tile": self.ground_tile})
+                ctx.disable(ctx.CULL_FACE)
+                self._draw(self._ground_vao, ctx.TRIANGLE_STRIP, 4, 2)
+            ctx.disable(ctx.DEPTH_TEST | ctx.CULL_FACE)
+        finally:
+            if q is not None:
+                q.__exit__(None, None, None)
+        self._frame += 1
+        stats.render_ms = (time.perf_counter() - t0) * 1000.0
+        return stats
+
+    def _common_uniforms(self, camera, casters) -> dict:
+        li = tuple(c * self.light_intensity for c in self.light_color)
+        return {
+            "u_light_dir": tuple(float(v) for v in self.light_dir),
+            "u_light_color": li,
+            "u_ambient_sky": self.ambient_sky,
+            "u_ambient_ground": self.ambient_ground,
+            "u_eye": tuple(float(v) for v in camera.eye),
+            "u_sky_linear": _srgb_to_linear(self.sky),
+            "u_fog_density": self.fog_density,
+            "u_shadow": 1,
+            "u_shadow_texel": (1.0 / self.shadow_size, 1.0 / self.shadow_size),
+            "u_shadow_on": 1.0 if casters else 0.0,
+            "u_normal_bias": self._normal_bias,
+        }
+
+    @staticmethod
+    def _set_uniforms(prog, values: dict):
+        for k, v in values.items():
+            if k in prog:
+                prog[k].value = v
+
+    # -- output -------------------------------------------------------------------------
+    def read_pixels(self, fbo=None) -> np.ndarray:
+        """The target's colour as (H, W, 3) uint8, top row first."""
+        target = fbo if fbo is not None else self.fbo
+        w, h = self.size
+        data = target.read(viewport=(0, 0, w, h), components=3, alignment=1)
+        return np.frombuffer(data, np.uint8).reshape(h, w, 3)[::-1].copy()
+
+    def screenshot(self, path, fbo=None) -> str:
+        from pathlib import Path
+
+        p = Path(path)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        Image.fromarray(self.read_pixels(fbo)).save(p)
+        return str(p)
+
+    # -- lifetime -------------------------------------------------------------------------
+    def resource_counts(self) -> dict:
+        return self.gpu.counts()
+
+    def release(self) -> None:
+        """Free every GPU object this renderer created (a framebuffer passed in is not ours)."""
+        self.gpu.release_all()
+        self._ranges.clear()
+        self._queries = []
+        self._query_used = []
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.release()

@@ -1,0 +1,26 @@
+#version 330
+#include "lighting.glsl"
+
+uniform vec3 u_ground_color;     // sRGB
+uniform float u_tile;            // checker tile size in metres
+
+in vec3 v_world;
+in vec4 v_light;
+
+out vec4 f_color;
+
+void main() {
+    vec2 xz = v_world.xz / u_tile;
+    vec2 w = fwidth(xz);
+    // Checker, faded out where a tile gets smaller than a few pixels (no moire).
+    vec2 cell = floor(xz);
+    float checker = mod(cell.x + cell.y, 2.0);
+    float fade = 1.0 - smoothstep(0.15, 0.6, max(w.x, w.y));
+    // Thin anti-aliased grid lines on tile borders.
+    vec2 g = abs(fract(xz - 0.5) - 0.5) / max(w, vec2(1e-4));
+    float line = 1.0 - min(min(g.x, g.y), 1.0);
+    vec3 albedo = to_linear(u_ground_color) * (1.0 + (checker - 0.5) * 0.10 * fade) * (1.0 - 0.22 * line * fade);
+    float shadow = shadow_factor(v_light);
+    vec3 rgb = blinn_phong(albedo, vec3(0.0, 1.0, 0.0), v_world, 0.05, 16.0, shadow);
+    f_color = vec4(finish(rgb, v_world), 1.0);
+}

@@ -1,0 +1,46 @@
+// Blinn-Phong, one directional light with a PCF shadow map, hemisphere ambient, fog, gamma.
+uniform vec3 u_light_dir;        // unit vector towards the light (world)
+uniform vec3 u_light_color;      // linear
+uniform vec3 u_ambient_sky;      // linear
+uniform vec3 u_ambient_ground;   // linear
+uniform vec3 u_eye;
+uniform vec3 u_sky_linear;       // the clear colour, linear (fog blends into it)
+uniform float u_fog_density;
+uniform sampler2DShadow u_shadow;
+uniform vec2 u_shadow_texel;     // 1 / shadow map size
+uniform float u_shadow_on;       // 0: no shadow map this frame
+
+vec3 to_linear(vec3 c) { return pow(c, vec3(2.2)); }
+
+float shadow_factor(vec4 light_clip) {
+    if (u_shadow_on < 0.5) return 1.0;
+    vec3 p = light_clip.xyz / light_clip.w * 0.5 + 0.5;
+    if (p.x <= 0.0 || p.x >= 1.0 || p.y <= 0.0 || p.y >= 1.0) return 1.0;
+    p.z = clamp(p.z, 0.0, 1.0);
+    // Each lookup is a hardware 2x2 bilinear comparison; 4 rotated taps plus the
+    // centre give a soft ~4-texel penumbra for 5 fetches.
+    vec2 t = u_shadow_texel;
+    float s = 2.0 * texture(u_shadow, p);
+    s += texture(u_shadow, vec3(p.xy + vec2(-1.5, -0.5) * t, p.z));
+    s += texture(u_shadow, vec3(p.xy + vec2( 0.5, -1.5) * t, p.z));
+    s += texture(u_shadow, vec3(p.xy + vec2( 1.5,  0.5) * t, p.z));
+    s += texture(u_shadow, vec3(p.xy + vec2(-0.5,  1.5) * t, p.z));
+    return s / 6.0;
+}
+
+vec3 blinn_phong(vec3 albedo, vec3 n, vec3 world, float spec_strength, float shininess, float shadow) {
+    vec3 l = u_light_dir;
+    vec3 v = normalize(u_eye - world);
+    vec3 h = normalize(l + v);
+    float ndl = max(dot(n, l), 0.0);
+    float spec = ndl > 0.0 ? pow(max(dot(n, h), 0.0), shininess) * spec_strength * (shininess + 8.0) / 25.0 : 0.0;
+    vec3 ambient = mix(u_ambient_ground, u_ambient_sky, clamp(n.y * 0.5 + 0.5, 0.0, 1.0));
+    return albedo * (ambient + u_light_color * ndl * shadow) + u_light_color * spec * shadow;
+}
+
+vec3 finish(vec3 linear_rgb, vec3 world) {
+    float d = length(u_eye - world);
+    float fog = 1.0 - exp(-d * u_fog_density);
+    vec3 c = mix(linear_rgb, u_sky_linear, clamp(fog, 0.0, 1.0));
+    return pow(max(c, vec3(0.0)), vec3(1.0 / 2.2));
+}
