@@ -1,0 +1,534 @@
+"""The thesis's surface method (sections 3.2, 3.3, 5.1-5.3).
+
+Pipeline
+--------
+1. **Preparation** (:func:`fracture.prepare.prepare_mesh`): weld, drop
+   degenerate triangles, repair / orient. Mesh-only data (the prepared mesh,
+   face normals, centroids, which faces see the centre) is cached on the
+   trimesh object (its own ``_cache``, cleared by trimesh when the mesh
+   changes), so fracturing the same mesh again skips this step.
+2. **Seeds** (5.1): ``n`` points uniform over the bounding box projected on
+   XZ, drawn from the caller's generator; or explicit points.
+3. **Grouping** (5.2): every triangle goes to the seed nearest its centroid in
+   XZ (``scipy.spatial.cKDTree``). Empty groups give no fragment.
+4. **Patches**: a group whose triangles form several edge-disconnected patches
+   (e.g. top-cap and bottom-cap triangles of a cylinder) gives one fragment
+   per patch (``scipy.sparse.csgraph.connected_components`` on the face
+   adjacency restricted to same-group neighbours).
+5. **Closure** (3.3 / 5.3): each patch is closed by fanning each of its
+   boundary *edges* to an apex. This is the retopology of the thesis's
+   per-triangle pyramids: the union of the pyramids ``{v1, v2, v3, C}`` of a
+   patch's triangles is exactly this fan solid; the pyramid side faces on
+   edges shared by two triangles of the patch are coincident, opposite and
+   internal, so they are dropped, and only the sides on boundary edges remain.
+   The original triangles are kept unchanged and one vertex (the apex) is
+   added per fragment, so a fragment of k triangles with b boundary edges has
+   k + b faces instead of the 4k of separate pyramids, and is one closed
+   manifold instead of k solids touching along edges.
+
+When the shared centre is used
+------------------------------
+The thesis uses one apex, ``C = mean of the mesh vertices`` (after welding),
+for every fragment. That is valid only where C sees each triangle of the patch
+from the inside, i.e. the tetrahedron ``(C, v1, v2, v3)`` has positive signed
+volume (C lies behind the triangle's plane by more than
+``APEX_VISIBILITY_RELATIVE * diagonal``). It is used for every patch where it is
+valid, which on star-shaped inputs (cube, cylinder, sphere...) is every patch,
+and then the fragment volumes sum exactly to the input volume.
+
+Where C does not see a patch (real meshes are rarely star-shaped about their
+vertex mean), that patch gets **its own apex**: on the line through the
+patch's area-weighted centroid along its mean inward normal, inside the mesh
+(found by casting that line against the mesh, vectorised Moller-Trumbore, and
+keeping the parts of it inside the solid), at the middle of the interval from
+which every triangle of the patch is seen from the inside. A patch that no
+such apex serves, or whose boundary passes twice through one vertex (a pinch,
+which would make edge ``(v, apex)`` non-manifold), is split in two (at the
+median of its triangles along their principal axis of position and normal)
+and each edge-connected part is retried (C first, then its own apex),
+recursively down to single triangles, whose apex lies just behind the face
+centroid (``APEX_DEPTH_FRACTION`` of the way to the opposite wall). Every
+fragment is therefore closed, consistently wound, of positive volume and
+star-shaped from its apex, on any closed input. For non-star-shaped inputs the
+fragments may overlap each other (the volume is not conserved there) -- the
+thesis's construction does not partition such solids either.
+
+Known limitation: star-shapedness is checked per triangle (each triangle faces
+the apex). A patch that wraps more than once around its apex (a spiral) would
+pass that test and overlap itself; grouping by XZ cells makes this practically
+impossible, but it is not checked.
+"""
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from . import tolerances as tol
+from .errors import FractureError, FractureWarning
+from .finish import make_fragment
+from .fragment import Fragment
+from .prepare import PreparedMesh, prepare_mesh
+
+__all__ = ["fracture_surface", "surface_data", "SurfaceData"]
+
+_CACHE_KEY = "shatter_surface_data"
+
+
+class SurfaceData:
+    """Mesh-only data of the surface method (computed once per mesh).
+
+    Attributes
+    ----------
+    prep : PreparedMesh
+    vertices : (V, 3) float64
+    faces : (F, 3) int64
+    normals : (F, 3) float64
+        Unit face normals (outward).
+    areas : (F,) float64
+    centroids : (F, 3) float64
+    center : (3,) float64
+        C, the mean of the (welded) vertices.
+    sees_center : (F,) bool
+        Triangle seen from the inside by C (positive tetra volume with margin).
+    nbf : (3F,) int64
+        Face across each half-edge.
+    lo, hi : (2,) float64
+        XZ bounding box.
+    margin : float
+        Visibility margin in metres.
+    """
+
+    def __init__(self, prep: PreparedMesh):
+        self.prep = prep
+        v = self.vertices = prep.vertices
+        f = self.faces = prep.faces
+        t = v[f]
+        cr = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
+        a2 = np.linalg.norm(cr, axis=1)
+        self.areas = 0.5 * a2
+        self.normals = cr / a2[:, None]
+        self.centroids = t.mean(axis=1)
+        self.center = v.mean(axis=0)
+        self.margin = tol.APEX_VISIBILITY_RELATIVE * prep.diagonal
+        self.sees_center = np.einsum("ij,ij->i", self.normals, t[:, 0] - self.center) > self.margin
+        self.all_see_center = bool(self.sees_center.all())
+        self.nbf = prep.edge_neighbour // 3
+        self.F = len(f)
+        self.V = len(v)
+        xz = v[:, [0, 2]]
+        self.lo, self.hi = xz.min(axis=0), xz.max(axis=0)
+        self.cxz = np.ascontiguousarray(self.centroids[:, [0, 2]])
+        self.clo, self.chi = self.cxz.min(axis=0), self.cxz.max(axis=0)
+        self.indptr = np.arange(0, 3 * self.F + 1, 3, dtype=np.int32)
+        self.self3 = np.repeat(np.arange(self.F, dtype=np.int32), 3)
+        self.nbf32 = self.nbf.astype(np.int32)
+        self.start_vertex = f.reshape(-1)
+        self.end_vertex = f[:, [1, 2, 0]].reshape(-1)
+        self.face_index = prep.face_index
+        self.added = prep.face_index < 0
+        self.any_added = bool(self.added.any())
+        self.next_he = (3 * (np.arange(3 * self.F) // 3) + (np.arange(3 * self.F) + 1) % 3).astype(np.int64)
+        # per-face data relative to C for fragment mass properties
+        r = t - self.center
+        self.cross = np.cross(r[:, 1] - r[:, 0], r[:, 2] - r[:, 0])  # (F, 3) = 2 * area * normal
+        self.det0 = np.einsum("ij,ij->i", r[:, 0], np.cross(r[:, 1], r[:, 2]))  # (F,) 6 * tetra(C, tri)
+        self.csum = r.sum(axis=1)  # (F, 3) a + b + c - 3C
+
+
+def surface_data(mesh) -> SurfaceData:
+    """Prepared mesh plus per-face data for the surface method, cached on ``mesh``.
+
+    Repairs are warned about (FractureWarning) on every call, cached or not.
+    """
+    cache = getattr(mesh, "_cache", None)
+    sd = None
+    if cache is not None:
+        try:
+            cache.verify()
+            sd = cache.cache.get(_CACHE_KEY)
+        except Exception:  # pragma: no cover - trimesh internals changed
+            cache = None
+    if sd is None:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            prep = prepare_mesh(mesh)
+        sd = SurfaceData(prep)
+        sd.warnings = [w for w in caught if issubclass(w.category, FractureWarning)]
+        other = [w for w in caught if not issubclass(w.category, FractureWarning)]
+        for w in other:  # pragma: no cover
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+        if cache is not None:
+            try:
+                cache.cache[_CACHE_KEY] = sd
+            except Exception:  # pragma: no cover
+                pass
+    for msg in sd.prep.repairs:
+        warnings.warn(msg, FractureWarning, stacklevel=3)
+    return sd
+
+
+def _seeds_xz(sd: SurfaceData, n: int, rng: np.random.Generator, points) -> np.ndarray:
+    if points is not None:
+        p = np.asarray(points, dtype=np.float64)
+        return np.ascontiguousarray(p[:, [0, 2]] if p.shape[1] == 3 else p[:, :2])
+    return rng.uniform(sd.lo, sd.hi, size=(n, 2))
+
+
+def _group(sd: SurfaceData, seeds: np.ndarray) -> np.ndarray:
+    """(F,) index of the seed nearest each triangle centroid in XZ (``cKDTree``)."""
+    if len(seeds) == 1:
+        return np.zeros(sd.F, dtype=np.int64)
+    return cKDTree(seeds).query(sd.cxz, k=1)[1]
+
+
+def _patch_labels(sd: SurfaceData, group: np.ndarray) -> tuple[int, np.ndarray]:
+    """Edge-connected components of same-group faces: (n_patches, (F,) labels)."""
+    same = group[sd.self3] == group[sd.nbf]
+    indices = np.where(same, sd.nbf32, sd.self3)
+    g = csr_matrix((np.ones(3 * sd.F, dtype=np.int8), indices, sd.indptr), shape=(sd.F, sd.F))
+    return connected_components(g, directed=True, connection="weak")
+
+
+def _pinched(sd: SurfaceData, label: np.ndarray, n_lab: int) -> np.ndarray:
+    """(n_lab,) bool: the patch boundary passes through some vertex more than once."""
+    lf = label[sd.self3]
+    bnd = lf != label[sd.nbf]
+    key = lf[bnd].astype(np.int64) * sd.V + sd.start_vertex[bnd]
+    if len(key) < 2:
+        return np.zeros(n_lab, dtype=bool)
+    key.sort()
+    dup = key[1:] == key[:-1]
+    out = np.zeros(n_lab, dtype=bool)
+    out[(key[1:][dup] // sd.V)] = True
+    return out
+
+
+# ----------------------------------------------------------------- ray casting
+
+
+def _line_hits(sd: SurfaceData, origin: np.ndarray, direction: np.ndarray) -> np.ndarray:
+    """Sorted parameters t of every crossing of the line ``origin + t * direction`` with the mesh."""
+    t = sd.vertices[sd.faces]
+    e1 = t[:, 1] - t[:, 0]
+    e2 = t[:, 2] - t[:, 0]
+    p = np.cross(direction, e2)
+    det = np.einsum("ij,ij->i", e1, p)
+    ok = np.abs(det) > 1e-300
+    inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+    s = origin - t[:, 0]
+    u = np.einsum("ij,ij->i", s, p) * inv
+    q = np.cross(s, e1)
+    w = (q @ direction) * inv
+    tt = np.einsum("ij,ij->i", e2, q) * inv
+    hit = ok & (u >= 0) & (w >= 0) & (u + w <= 1)
+    return np.sort(tt[hit])
+
+
+def _inside_intervals(hits: np.ndarray) -> list[tuple[float, float]]:
+    """Intervals of the line inside the closed mesh (between crossings, odd count beyond)."""
+    out = []
+    n = len(hits)
+    for k in range(n - 1):
+        if (n - 1 - k) % 2 == 1:  # crossings beyond a point in (hits[k], hits[k+1])
+            out.append((float(hits[k]), float(hits[k + 1])))
+    return out
+
+
+def _own_apex(sd: SurfaceData, S: np.ndarray):
+    """An apex inside the mesh that sees every triangle of S from the inside, or None."""
+    n = sd.normals[S]
+    a = sd.areas[S]
+    N = -(a[:, None] * n).sum(axis=0)
+    ln = np.linalg.norm(N)
+    if not ln > 1e-6 * a.sum():
+        return None
+    d = N / ln
+    c = (a[:, None] * sd.centroids[S]).sum(axis=0) / a.sum()
+    p0 = sd.vertices[sd.faces[S, 0]]
+    at = np.einsum("ij,ij->i", n, c - p0)
+    bt = n @ d
+    m = sd.margin
+    lo, hi = -np.inf, np.inf
+    neg, pos, zer = bt < 0, bt > 0, bt == 0
+    if zer.any() and not (at[zer] < -m).all():
+        return None
+    if neg.any():
+        lo = float(((at[neg] + m) / -bt[neg]).max())
+    if pos.any():
+        hi = float(((-m - at[pos]) / bt[pos]).min())
+    if not lo < hi:
+        return None
+    for t0, t1 in _inside_intervals(_line_hits(sd, c, d)):
+        L, U = max(lo, t0), min(hi, t1)
+        if U > L:
+            # keep clear of the walls: stay within the middle part of the inside interval
+            s = L + tol.APEX_DEPTH_FRACTION * (U - L)
+            return c + s * d
+    return None
+
+
+def _single_apex(sd: SurfaceData, f: int) -> np.ndarray:
+    """Apex just behind triangle f's centroid, inside the mesh."""
+    c = sd.centroids[f]
+    d = -sd.normals[f]
+    hits = _line_hits(sd, c, d)
+    ahead = hits[hits > sd.margin]
+    depth = float(ahead[0]) if len(ahead) else 1e-3 * sd.prep.diagonal
+    return c + d * (tol.APEX_DEPTH_FRACTION * depth)
+
+
+def _split(sd: SurfaceData, S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two halves of S at the median along the principal axis of (position, normal)."""
+    c = sd.centroids[S]
+    c = c - c.mean(axis=0)
+    ext = np.abs(c).max()
+    feat = np.hstack([c / ext if ext > 0 else c, sd.normals[S]])
+    feat = feat - feat.mean(axis=0)
+    try:
+        _, _, vt = np.linalg.svd(feat, full_matrices=False)
+        proj = feat @ vt[0]
+    except np.linalg.LinAlgError:  # pragma: no cover
+        proj = np.arange(len(S), dtype=np.float64)
+    order = np.argsort(proj, kind="stable")
+    k = len(S) // 2
+    return np.sort(S[order[:k]]), np.sort(S[order[k:]])
+
+
+def _subset_components(sd: SurfaceData, S: np.ndarray, owner: np.ndarray, tag: int) -> list[np.ndarray]:
+    owner[S] = tag
+    nb = sd.nbf.reshape(-1, 3)[S]
+    local = np.full(sd.F, -1, dtype=np.int64)
+    local[S] = np.arange(len(S))
+    inside = owner[nb] == tag
+    rows = np.repeat(np.arange(len(S)), 3)[inside.reshape(-1)]
+    cols = local[nb[inside]]
+    g = csr_matrix((np.ones(len(rows), np.int8), (rows, cols)), shape=(len(S), len(S)))
+    k, lab = connected_components(g, directed=False)
+    if k == 1:
+        return [S]
+    order = np.argsort(lab, kind="stable")
+    cuts = np.cumsum(np.bincount(lab, minlength=k))[:-1]
+    return [np.sort(x) for x in np.split(S[order], cuts)]
+
+
+def _subset_pinched(sd: SurfaceData, S: np.ndarray, owner: np.ndarray, tag: int) -> bool:
+    owner[S] = tag
+    he = (3 * S[:, None] + np.arange(3)).reshape(-1)
+    bnd = owner[sd.nbf[he]] != tag
+    starts = sd.start_vertex[he[bnd]]
+    return len(np.unique(starts)) != len(starts)
+
+
+def _resolve(sd: SurfaceData, S: np.ndarray, owner: np.ndarray, counter: list) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Cover the faces S by star-shaped, pinch-free patches with apexes."""
+    out = []
+    stack = [S]
+    while stack:
+        S = stack.pop()
+        counter[0] += 1
+        comps = _subset_components(sd, S, owner, counter[0])
+        if len(comps) > 1:
+            stack.extend(comps)
+            continue
+        if len(S) == 1:
+            out.append((S, _single_apex(sd, int(S[0]))))
+            continue
+        if not _subset_pinched(sd, S, owner, counter[0]):
+            if sd.sees_center[S].all():
+                out.append((S, sd.center))
+                continue
+            apex = _own_apex(sd, S)
+            if apex is not None:
+                out.append((S, apex))
+                continue
+        a, b = _split(sd, S)
+        stack.append(b)
+        stack.append(a)
+    return out
+
+
+# -------------------------------------------------------------------- assembly
+
+
+def _assemble(sd: SurfaceData, label: np.ndarray, apex: np.ndarray) -> list[Fragment]:
+    """Build one fragment per patch label: original faces + fan of boundary edges to its apex.
+
+    Parameters
+    ----------
+    label : (F,) int64
+        Patch of every prepared face, 0 .. P-1, every value used.
+    apex : (P, 3) float64
+    """
+    P = len(apex)
+    V, F = sd.V, sd.F
+    small = P < 32767
+    lab_k = label.astype(np.int16) if small else label  # int16: numpy's stable sort is a radix sort
+    order = np.argsort(lab_k, kind="stable")
+    lab_s = label[order]
+    fcount = np.bincount(label, minlength=P)
+    fstart = np.concatenate([[0], np.cumsum(fcount)])
+
+    # boundary half-edges, grouped by patch
+    lf = label[sd.self3]
+    bmask = lf != label[sd.nbf]
+    bnd = np.flatnonzero(bmask)
+    blab = lf[bnd]
+    border = np.argsort(blab.astype(np.int16) if small else blab, kind="stable")
+    bnd = bnd[border]
+    blab = blab[border]
+    bcount = np.bincount(blab, minlength=P)
+    bstart = np.concatenate([[0], np.cumsum(bcount)])
+
+    # local vertex numbering per patch: unique (patch, vertex) keys
+    kdt = np.int32 if P * V < 2**31 - 1 else np.int64
+    ckey = (lf.astype(kdt) * kdt(V)) + sd.start_vertex.astype(kdt)  # (3F,) corner keys, original order
+    corder = np.argsort(ckey)
+    sk = ckey[corder]
+    first = np.empty(len(sk), dtype=bool)
+    first[0] = True
+    np.not_equal(sk[1:], sk[:-1], out=first[1:])
+    ukey = sk[first]
+    uid = np.empty(len(sk), dtype=np.int64)
+    uid[corder] = np.cumsum(first) - 1  # unique index of every corner
+    U = len(ukey)
+    ulab = (ukey // V).astype(np.int64)
+    uvert = ukey - ulab * V
+    ustart = np.searchsorted(ulab, np.arange(P + 1))  # first unique index of each patch
+    nloc = np.diff(ustart)  # vertices per patch without apex
+    corner_local = uid - ustart[lf]  # (3F,)
+    # global layout: patch p's vertices at [ustart[p] + p, ustart[p+1] + p), apex right after
+    VV = np.empty((U + P, 3))
+    upos = np.arange(U) + ulab
+    VV[upos] = sd.vertices[uvert]
+    apex_pos = ustart[1:] + np.arange(P)
+    VV[apex_pos] = apex
+    vstart = ustart[:-1] + np.arange(P)
+
+    # faces: patch p occupies [fstart[p] + bstart[p], fstart[p+1] + bstart[p+1])
+    nb = len(bnd)
+    FF = np.empty((F + nb, 3), dtype=np.int64)
+    interior = np.zeros(F + nb, dtype=bool)
+    dest_o = np.empty(F, dtype=np.int64)
+    dest_o[order] = np.arange(F) + bstart[lab_s]
+    FF[dest_o] = corner_local.reshape(-1, 3)
+    if sd.any_added:
+        interior[dest_o] = sd.added
+    # fan face (b, a, apex) for boundary half-edge a -> b
+    dest_b = np.arange(nb) + fstart[blab + 1]
+    FF[dest_b, 0] = corner_local[sd.next_he[bnd]]
+    FF[dest_b, 1] = corner_local[bnd]
+    FF[dest_b, 2] = nloc[blab]
+    interior[dest_b] = True
+    fo = fstart + bstart  # face offset of each patch (P+1,)
+
+    # mass properties about each apex (fan faces contribute zero); per-face data is relative to C
+    A = apex - sd.center
+    det = sd.det0 - np.einsum("ij,ij->i", sd.cross, A[label])
+    vol6 = np.bincount(label, weights=det, minlength=P)
+    mom = np.stack([np.bincount(label, weights=det * sd.csum[:, k], minlength=P) for k in range(3)], axis=1)
+    com = apex + (mom - 3.0 * A * vol6[:, None]) / (4.0 * vol6[:, None])
+    vol = vol6 / 6.0
+
+    # UVs: input UVs at original vertices, planar (dominant axis of the patch normal) elsewhere
+    nsum = np.stack([np.bincount(label, weights=sd.cross[:, k], minlength=P) for k in range(3)], axis=1)
+    pa = _PLANAR_AXES[np.argmax(np.abs(nsum), axis=1)]  # (P, 2) coordinates kept
+    vlab = np.repeat(np.arange(P), nloc + 1)
+    UV = np.take_along_axis(VV, pa[vlab], axis=1)
+    if sd.prep.uv is not None:
+        UV[upos] = sd.prep.uv[uvert]
+
+    src = sd.face_index[order]
+    frags = []
+    for p in range(P):
+        vs, ve = vstart[p], apex_pos[p] + (1 if bcount[p] else 0)  # no boundary: whole body, no apex vertex
+        fs, fe = fo[p], fo[p + 1]
+        sf = src[fstart[p] : fstart[p + 1]]
+        if sd.any_added:
+            sf = sf[sf >= 0]
+        frags.append(
+            make_fragment(
+                VV[vs:ve],
+                FF[fs:fe],
+                interior[fs:fe],
+                uv=UV[vs:ve],
+                apex=apex[p],
+                source_faces=sf,
+                volume=vol[p],
+                center_mass=com[p],
+            )
+        )
+    return frags
+
+
+#: planar UV projection per dominant normal axis: x -> (z, y), y -> (x, z), z -> (x, y)
+_PLANAR_AXES = np.array([[2, 1], [0, 2], [0, 1]])
+
+
+def fracture_surface(mesh, n: int, rng: np.random.Generator, points=None) -> list[Fragment]:
+    """Fracture ``mesh`` with the thesis's surface method.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+        Closed solid (repaired with a FractureWarning if open / inverted).
+    n : int
+        Number of seeds (ignored when ``points`` is given).
+    rng : numpy.random.Generator
+        Source of the seed positions.
+    points : (S, 2) or (S, 3) float, optional
+        Explicit seeds; (S, 2) are (x, z), (S, 3) points are projected on XZ.
+
+    Returns
+    -------
+    list of Fragment
+        One per non-empty edge-connected patch of each seed's group (more
+        where a patch had to be split, see the module docstring). Every input
+        triangle is in exactly one fragment (``source_faces``); ``mesh`` of
+        each fragment is closed, consistently wound, outward, positive volume,
+        star-shaped from ``apex``; ``interior`` marks the fan faces.
+
+    Raises
+    ------
+    FractureError
+        Input that cannot be prepared (see :func:`fracture.prepare.prepare_mesh`).
+    """
+    sd = surface_data(mesh)
+    seeds = _seeds_xz(sd, n, rng, points)
+    group = _group(sd, seeds)
+    n_lab, label = _patch_labels(sd, group)
+    label = label.astype(np.int64)
+    bad = _pinched(sd, label, n_lab)
+    if not sd.all_see_center:
+        # a patch without boundary is a whole closed body of the input: kept as is
+        has_boundary = np.bincount(label[sd.self3], weights=label[sd.self3] != label[sd.nbf], minlength=n_lab) > 0
+        bad |= has_boundary & (np.bincount(label, weights=~sd.sees_center, minlength=n_lab) > 0)
+    apexes = np.broadcast_to(sd.center, (n_lab, 3))
+    if bad.any():
+        good_ids = np.flatnonzero(~bad)
+        newlab = np.full(n_lab, -1, dtype=np.int64)
+        newlab[good_ids] = np.arange(len(good_ids))
+        lab2 = newlab[label]
+        apex_list = [apexes[good_ids]]
+        next_id = len(good_ids)
+        owner = np.zeros(sd.F, dtype=np.int64)
+        counter = [0]
+        order = np.argsort(label, kind="stable")
+        cuts = np.cumsum(np.bincount(label, minlength=n_lab))
+        starts = np.concatenate([[0], cuts[:-1]])
+        for b in np.flatnonzero(bad):
+            S = np.sort(order[starts[b] : cuts[b]])
+            for T, A in _resolve(sd, S, owner, counter):
+                lab2[T] = next_id
+                apex_list.append(np.asarray(A, dtype=np.float64)[None, :])
+                next_id += 1
+        label = lab2
+        apexes = np.concatenate(apex_list, axis=0)
+    else:
+        apexes = np.ascontiguousarray(apexes)
+    if (label < 0).any():  # pragma: no cover - every face is assigned above
+        raise FractureError("internal error: a triangle was not assigned to a fragment")
+    return _assemble(sd, label, apexes)
