@@ -8,8 +8,21 @@ releasing a renderer, leaks nothing.
 """
 from __future__ import annotations
 
+import weakref
 from collections import Counter
 from typing import Any
+
+# moderngl (5.13) Query objects have no release(); the GL names live as long as the
+# context. Released queries go back to a per-context pool and are reused, so
+# creating and releasing renderers does not grow the number of GL query objects.
+_QUERY_POOL: "weakref.WeakKeyDictionary[Any, dict[tuple, list]]" = weakref.WeakKeyDictionary()
+
+
+def _free_object(kind: str, obj, ctx, key=None) -> None:
+    if kind == "query":
+        _QUERY_POOL.setdefault(ctx, {}).setdefault(key, []).append(obj)
+    else:
+        obj.release()
 
 KINDS = ("buffer", "vertex_array", "texture", "renderbuffer", "framebuffer", "program", "query", "sampler")
 
@@ -18,6 +31,7 @@ class GpuResources:
     def __init__(self, ctx) -> None:
         self.ctx = ctx
         self._live: dict[int, tuple[str, Any]] = {}
+        self._query_keys: dict[int, tuple] = {}
         self.created: Counter = Counter()
         self.released: Counter = Counter()
 
@@ -38,7 +52,7 @@ class GpuResources:
         if entry is None:
             return
         kind, o = entry
-        o.release()
+        _free_object(kind, o, self.ctx, self._query_keys.pop(id(o), None))
         self.released[kind] += 1
 
     def release_all(self) -> None:
@@ -46,7 +60,7 @@ class GpuResources:
         order = {k: i for i, k in enumerate(("query", "vertex_array", "framebuffer", "program", "sampler",
                                               "texture", "renderbuffer", "buffer"))}
         for key, (kind, obj) in sorted(self._live.items(), key=lambda kv: order[kv[1][0]]):
-            obj.release()
+            _free_object(kind, obj, self.ctx, self._query_keys.pop(key, None))
             self.released[kind] += 1
         self._live.clear()
 
@@ -88,4 +102,8 @@ class GpuResources:
         return self.track("program", load_program(self.ctx, name, defines))
 
     def query(self, **kw):
-        return self.track("query", self.ctx.query(**kw))
+        key = tuple(sorted(kw.items()))
+        pool = _QUERY_POOL.get(self.ctx, {}).get(key)
+        q = pool.pop() if pool else self.ctx.query(**kw)
+        self._query_keys[id(q)] = key
+        return self.track("query", q)

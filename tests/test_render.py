@@ -1,0 +1,271 @@
+"""Renderer: pixels of a known scene, batching, resource ownership, interior material, buffer management."""
+import numpy as np
+import pytest
+
+from fracture.shapes import cube
+from game.components import RenderMesh, Transform
+from game.render import Camera, Renderer, pack_mesh
+from game.world import World
+
+pytestmark = pytest.mark.gl
+
+W, H = 320, 180
+SKY = np.array([0.62, 0.74, 0.86]) * 255
+
+
+@pytest.fixture
+def renderer(gl_ctx):
+    r = Renderer(gl_ctx, (W, H), shadow_size=1024)
+    yield r
+    r.release()
+
+
+def lum(px):
+    return float(np.asarray(px, float) @ [0.2126, 0.7152, 0.0722])
+
+
+def add_cube(r, pos, size=1.0, color=(0.8, 0.3, 0.25), interior=None, quat=(0, 0, 0, 1)):
+    m = cube(size)
+    h = r.add_mesh(m.vertices, m.faces, interior, None, color)
+    r.set_transforms([h], [pos], [quat])
+    return h
+
+
+def grid_cubes(r, n, size=0.2):
+    m = cube(size)
+    handles = r.add_meshes([dict(vertices=m.vertices, faces=m.faces, interior=None, uv=None,
+                                 color=(0.7, 0.7, 0.7)) for _ in range(n)])
+    side = int(np.ceil(np.sqrt(n)))
+    idx = np.arange(n)
+    pos = np.stack([(idx % side - side / 2) * 0.3, np.full(n, 0.5), (idx // side - side / 2) * 0.3], axis=1)
+    r.set_transforms(handles, pos, np.tile([0, 0, 0, 1.0], (n, 1)))
+    return handles
+
+
+def pixel(img, x, y):
+    return img[int(round(y)), int(round(x))].astype(float)
+
+
+def test_known_scene_object_shadow_and_sky(renderer):
+    r = renderer
+    cam = Camera(eye=(0.0, 3.5, 9.0), target=(0.0, 0.8, 0.0), aspect=W / H)
+    centre = np.array([0.0, 1.5, 0.0])
+    add_cube(r, centre, 1.0)
+    stats = r.render(cam)
+    img = r.read_pixels()
+    assert img.shape == (H, W, 3) and img.dtype == np.uint8
+
+    # the cube is where the camera matrices put it; a top corner is sky
+    x, y, _ = cam.project(centre, W, H)
+    assert 0 <= x < W and 0 <= y < H
+    assert np.abs(pixel(img, x, y) - SKY).max() > 30, "cube centre shows sky"
+    assert np.abs(pixel(img, 0, 0) - SKY).max() <= 3, "top-left corner is not sky"
+
+    # its shadow: follow the light from the cube centre down to the ground
+    travel = -r.light_dir
+    shadow_pt = centre + travel * (centre[1] / -travel[1])
+    lit_pt = np.array([-shadow_pt[0], 0.0, -shadow_pt[2]])          # mirrored: open ground
+    sx, sy, _ = cam.project(shadow_pt, W, H)
+    lx, ly, _ = cam.project(lit_pt, W, H)
+    shadow_px, lit_px = pixel(img, sx, sy), pixel(img, lx, ly)
+    assert lum(shadow_px) < 0.75 * lum(lit_px), (shadow_px, lit_px)
+    assert stats.shadow_casters == 1
+    assert stats.batches == 3       # shadow pass + bodies + ground
+    assert stats.triangles == 12 * 2 + 2 and stats.vertices == 36 * 2 + 4
+
+
+def test_batches_do_not_grow_with_bodies(gl_ctx):
+    cam = Camera(eye=(0, 12, 14), target=(0, 0, 0), aspect=W / H)
+    seen = {}
+    for n in (10, 100, 1000):
+        r = Renderer(gl_ctx, (W, H), shadow_size=512)
+        try:
+            grid_cubes(r, n)
+            s = r.render(cam)
+            seen[n] = s
+        finally:
+            r.release()
+    assert seen[10].batches == seen[100].batches == seen[1000].batches == 3
+    assert seen[1000].triangles == 1000 * 12 * 2 + 2
+    assert [seen[n].shadow_casters for n in (10, 100, 1000)] == [10, 100, 1000]
+
+
+def test_resources_return_to_start(gl_ctx):
+    r = Renderer(gl_ctx, (W, H), shadow_size=256, initial_vertices=1024)
+    try:
+        start = r.resource_counts()
+        assert sum(start.values()) > 0
+        m = cube(0.3)
+        handles = [r.add_mesh(m.vertices, m.faces, None, None, (0.5, 0.5, 0.5)) for _ in range(100)]
+        r.set_transforms(handles, np.zeros((100, 3)), np.tile([0, 0, 0, 1.0], (100, 1)))
+        r.render(Camera(aspect=W / H))
+        assert r.grows > 0                     # the vertex buffer was replaced (old one released)
+        for h in handles:
+            r.remove_mesh(h)
+        assert r.mesh_count == 0
+        assert r.resource_counts() == start
+        assert r.buffer_info["used"] == 0
+    finally:
+        r.release()
+    assert sum(r.resource_counts().values()) == 0
+
+
+def test_interior_material_differs(renderer):
+    r = renderer
+    cam = Camera(eye=(0.0, 2.5, 6.0), target=(0.0, 0.5, 0.0), aspect=W / H)
+    m = cube(1.0)
+    color = (0.7, 0.7, 0.7)
+    ext = r.add_mesh(m.vertices, m.faces, np.zeros(len(m.faces), bool), None, color)
+    inn = r.add_mesh(m.vertices, m.faces, np.ones(len(m.faces), bool), None, color)
+    r.set_transforms([ext, inn], [(-1.0, 0.5, 0.0), (1.0, 0.5, 0.0)], [(0, 0, 0, 1)] * 2)
+    r.render(cam)
+    img = r.read_pixels()
+    # same face (+Z, toward the camera), same lighting: sample a small patch on each
+    pe = [cam.project((-1.0 + dx, 0.5 + dy, 0.5), W, H) for dx in (-0.2, 0, 0.2) for dy in (-0.2, 0, 0.2)]
+    pi = [cam.project((1.0 + dx, 0.5 + dy, 0.5), W, H) for dx in (-0.2, 0, 0.2) for dy in (-0.2, 0, 0.2)]
+    ce = np.mean([pixel(img, x, y) for x, y, _ in pe], axis=0)
+    ci = np.mean([pixel(img, x, y) for x, y, _ in pi], axis=0)
+    assert np.abs(ce - ci).max() > 20, (ce, ci)
+    assert lum(ci) < lum(ce)                                  # darker stone
+    assert ci[0] - ci[2] > ce[0] - ce[2]                      # warmer
+    vi = np.std([lum(pixel(img, x, y)) for x, y, _ in pi])
+    assert vi > 0.5                                           # procedural noise
+
+
+def test_removed_mesh_leaves_no_ghost(renderer):
+    r = renderer
+    cam = Camera(eye=(0.0, 3.0, 6.0), target=(0.0, 0.5, 0.0), aspect=W / H)
+    r.render(cam)
+    empty = r.read_pixels()
+    h = add_cube(r, (0.0, 0.5, 0.0))
+    r.render(cam)
+    assert np.abs(r.read_pixels().astype(int) - empty).max() > 30
+    r.remove_mesh(h)
+    r.render(cam)
+    assert np.array_equal(r.read_pixels(), empty)
+    with pytest.raises(KeyError):
+        r.remove_mesh(h)
+
+
+def test_free_list_and_compaction_preserve_image(gl_ctx):
+    cam = Camera(eye=(0, 10, 12), target=(0, 0, 0), aspect=W / H)
+    rng = np.random.default_rng(3)
+    r = Renderer(gl_ctx, (W, H), shadow_size=512, initial_vertices=2048)
+    try:
+        handles = grid_cubes(r, 400)
+        kill = rng.permutation(handles)[:300]
+        for h in kill:
+            r.remove_mesh(h)
+        assert r.compactions >= 1
+        info = r.buffer_info
+        assert info["used"] - info["garbage"] == 100 * 36
+        # reuse: new meshes land in freed ranges / slots
+        extra = grid_cubes(r, 20, size=0.1)
+        keep = [h for h in handles if h not in set(kill)] + list(extra)
+        pos = r._body[keep, 0, :3].copy()
+        q = r._body[keep, 1, :].copy()
+        r.render(cam)
+        img = r.read_pixels()
+    finally:
+        r.release()
+    # the same bodies in a fresh renderer draw the same picture
+    r2 = Renderer(gl_ctx, (W, H), shadow_size=512)
+    try:
+        m, s = cube(0.2), cube(0.1)
+        hs = r2.add_meshes([dict(vertices=(m if i < 100 else s).vertices, faces=m.faces, color=(0.7, 0.7, 0.7))
+                            for i in range(len(keep))])
+        r2.set_transforms(hs, pos, q)
+        r2.render(cam)
+        img2 = r2.read_pixels()
+    finally:
+        r2.release()
+    assert np.abs(img.astype(int) - img2).max() <= 2
+
+
+class _CountingBuffer:
+    def __init__(self, buf):
+        self._buf, self.writes = buf, 0
+
+    def write(self, *a, **kw):
+        self.writes += 1
+        return self._buf.write(*a, **kw)
+
+    def __getattr__(self, name):
+        return getattr(self._buf, name)
+
+
+def test_add_meshes_is_one_write(renderer):
+    r = renderer
+    counting = _CountingBuffer(r._vbo)
+    r._vbo = counting
+    try:
+        m = cube(0.2)
+        handles = r.add_meshes([dict(vertices=m.vertices, faces=m.faces, color=(1, 1, 1)) for _ in range(50)])
+        assert counting.writes == 1 and len(set(handles)) == 50
+        starts = sorted(r._ranges[h][0] for h in handles)
+        assert starts == list(range(starts[0], starts[0] + 50 * 36, 36))     # one contiguous block
+    finally:
+        r._vbo = counting._buf
+
+
+def test_pack_mesh_layout_and_winding():
+    m = cube(1.0)
+    out = pack_mesh(m.vertices, m.faces, np.arange(12) % 2 == 0)
+    assert out.shape == (36, 10) and out.dtype == np.float32
+    assert np.array_equal(out[::3, 8], (np.arange(12) % 2 == 0).astype(np.float32))
+    flipped = pack_mesh(m.vertices, m.faces[:, ::-1])
+    tri = flipped[:, :3].reshape(-1, 3, 3)
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    assert np.all(np.einsum("ij,ij->i", n, tri.mean(axis=1)) > 0)          # made outward again
+    assert np.allclose(np.linalg.norm(flipped[:, 3:6], axis=1), 1.0)
+
+
+def test_screenshot_png(renderer, tmp_path):
+    from PIL import Image
+
+    add_cube(renderer, (0, 0.5, 0))
+    renderer.render(Camera(aspect=W / H))
+    path = renderer.screenshot(tmp_path / "shot.png")
+    img = np.asarray(Image.open(path))
+    assert img.shape == (H, W, 3)
+    assert np.array_equal(img, renderer.read_pixels())
+
+
+def test_render_system_interpolates_and_records_stats(renderer):
+    from game.systems import render as render_system
+
+    world = World()
+    world.resources["renderer"] = renderer
+    world.resources["camera"] = Camera(aspect=W / H)
+    m = cube(0.5)
+    h = renderer.add_mesh(m.vertices, m.faces, None, None, (0.6, 0.6, 0.6))
+    half = np.sqrt(0.5)
+    world.spawn(Transform(position=np.array([2.0, 1.0, 0.0]), orientation=np.array([0.0, half, 0.0, half]),
+                          prev_position=np.array([0.0, 1.0, 0.0]), prev_orientation=np.array([0.0, 0.0, 0.0, 1.0])),
+                RenderMesh(handle=h, triangles=12, vertices=36))
+
+    class Frame:
+        alpha, index, delta = 0.5, 0, 1 / 60
+
+    render_system.run(world, Frame())
+    assert np.allclose(renderer._body[h, 0, :3], [1.0, 1.0, 0.0])
+    q = renderer._body[h, 1]
+    assert np.allclose(q, [0, np.sin(np.pi / 8), 0, np.cos(np.pi / 8)], atol=1e-6)   # half of 90 degrees
+    st = world.resources["render_stats"]
+    assert st["batches"] == 3 and st["shadow_casters"] == 1 and st["render_ms"] > 0
+
+    class Record:
+        pass
+
+    world.resources["frame_stats"] = rec = Record()
+    render_system.run(world, Frame())
+    assert rec.batches == 3 and rec.triangles == 12 * 2 + 2 and hasattr(rec, "gpu_ms")
+
+
+def test_interpolate_takes_shortest_arc():
+    from game.systems.render import interpolate
+
+    q0 = np.array([[0.0, 0.0, 0.0, 1.0]])
+    q1 = -np.array([[0.0, np.sin(0.1), 0.0, np.cos(0.1)]])      # same rotation, other hemisphere
+    _, r = interpolate(np.zeros((1, 3)), np.zeros((1, 3)), q0, q1, 0.5)
+    assert r[0, 3] > 0.99
