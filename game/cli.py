@@ -9,6 +9,8 @@ import argparse
 import importlib
 import sys
 
+from fracture.errors import FractureError
+
 from .errors import UsageError
 
 #: Sub-commands in --help order; each module defines ``HELP``, ``add_arguments(parser)`` and ``run(args) -> int``.
@@ -39,7 +41,7 @@ def main(argv=None) -> int:
         return 2
     try:
         return int(args._run(args) or 0)
-    except UsageError as exc:
+    except (UsageError, FractureError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
