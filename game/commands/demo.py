@@ -1,12 +1,33 @@
-"""`shatter demo` (being written)."""
-from game.errors import UsageError
+"""`shatter demo` (what `make demo` runs): the playable window where a display exists, else a headless scenario."""
+from __future__ import annotations
 
-HELP = "demo (not yet available)"
+from pathlib import Path
+
+HELP = "the playable window when a display exists; headless: run the demo scenario and write its report"
+DESCRIPTION = (
+    "With a display: `shatter play` on the default scene. Without one: runs scenarios/stack.toml headless "
+    "and writes out/demo/metrics.json and screenshots before, during and after the impacts."
+)
+DEMO_SCENARIO = Path(__file__).resolve().parents[2] / "scenarios" / "stack.toml"
 
 
-def add_arguments(parser):
-    pass
+def add_arguments(p):
+    p.add_argument("--headless", action="store_true", help="run the headless scenario even when a display exists")
+    p.add_argument("--out", default="out/demo", help="output folder for the headless run (default out/demo)")
 
 
-def run(args):
-    raise UsageError("'shatter demo' is not implemented yet")
+def run(args) -> int:
+    from game.backends import _display_available
+
+    if not args.headless and _display_available():
+        from game.commands import play
+
+        return play.run(play.default_args())
+    import argparse
+
+    from game.commands import run as run_cmd
+
+    print("no display: running the demo scenario headless (open the screenshots in out/demo/)")
+    ns = argparse.Namespace(scenario=str(DEMO_SCENARIO), out=args.out, shots="0.5,1.0,1.7,2.6,5.0",
+                            duration=None, size="1280x720", no_render=False, progress=True)
+    return run_cmd.run(ns)

@@ -1,0 +1,76 @@
+"""Turn scenario specs into entities: shared by `shatter run`, `shatter play` and the benchmarks."""
+from __future__ import annotations
+
+import numpy as np
+import trimesh
+from scipy.spatial.transform import Rotation
+
+from fracture import shapes
+
+from .components import Destructible
+from .events import BreakRequest
+from .scenario import ObjectSpec, ProjectileSpec, Scenario
+from .scene import find_entity, spawn_body, spawn_projectile
+
+
+def object_mesh(spec: ObjectSpec) -> trimesh.Trimesh:
+    """The spec's mesh, scaled, in its own frame (primitives are centred on the origin)."""
+    if spec.shape == "mesh":
+        from .assets import load_mesh
+
+        mesh = load_mesh(spec.mesh)
+    else:
+        mesh = shapes.by_name(spec.shape)
+    mesh = mesh.copy()
+    scale = np.asarray(spec.scale, dtype=np.float64)
+    if not np.allclose(scale, 1.0):
+        mesh.apply_transform(np.diag([*scale, 1.0]))
+    return mesh
+
+
+def destructible_from(spec: ObjectSpec) -> Destructible | None:
+    d = spec.destructible
+    if d is None:
+        return None
+    return Destructible(seeds=d.seeds, method=d.method, threshold=d.threshold, density=spec.density,
+                        rebreak=d.rebreak, max_depth=d.max_depth, min_volume=d.min_volume, radius=d.radius)
+
+
+def spawn_object(world, spec: ObjectSpec) -> int:
+    """Spawn one scenario object; ``spec.position`` places the mesh's own origin."""
+    mesh = object_mesh(spec)
+    q = Rotation.from_euler("xyz", spec.rotation, degrees=True)
+    # spawn_body places the centre of mass, so move the origin-relative COM into world space.
+    com_local = mesh.center_mass if mesh.is_volume else mesh.centroid
+    com_world = np.asarray(spec.position) + q.apply(com_local)
+    return spawn_body(world, mesh, com_world, orientation=q.as_quat(), density=spec.density,
+                      destructible=destructible_from(spec), name=spec.name, kind=spec.shape,
+                      color=spec.color, static=spec.static)
+
+
+def schedule_scenario(world, sc: Scenario) -> None:
+    """Queue the scenario's projectiles and scripted breaks on the world's schedule."""
+    sched = world.resources["schedule"]
+
+    def shoot(p: ProjectileSpec):
+        return lambda w: spawn_projectile(w, p.position, p.velocity, p.radius, p.mass)
+
+    def request(name: str):
+        def fire(w):
+            eid = find_entity(w, name)
+            if eid is not None:
+                w.events.post(BreakRequest(eid, reason="scenario"))
+        return fire
+
+    for p in sc.projectiles:
+        sched.append((p.time, shoot(p)))
+    for b in sc.breaks:
+        sched.append((b.time, request(b.object)))
+    sched.sort(key=lambda item: item[0])
+
+
+def populate(world, sc: Scenario) -> dict[str, int]:
+    """Spawn every object and schedule every event of ``sc``; returns name -> entity."""
+    ids = {spec.name: spawn_object(world, spec) for spec in sc.objects}
+    schedule_scenario(world, sc)
+    return ids

@@ -1,0 +1,137 @@
+"""Run a scenario headless, deterministically: ``run_scenario(scenario, out)`` -> metrics dict.
+
+Frames advance by a fixed 1/60 s of wall-clock delta, so simulated time, break
+events and body positions depend only on the scenario and its seed; the
+measured milliseconds are the only thing that differs between runs.
+"""
+from __future__ import annotations
+
+import json
+import logging
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+from .components import FragmentOf, Name, Projectile, RigidBody, Shape, Transform
+from .loop import Game
+from .populate import populate
+from .scenario import Scenario
+from .scene import make_world, release
+
+log = logging.getLogger("game.runner")
+FRAME_DELTA = 1.0 / 60.0
+
+
+class HeadlessView:
+    """An EGL context, a renderer drawing into its own offscreen framebuffer, and a camera."""
+
+    def __init__(self, size=(1280, 720), camera=None):
+        from .backends import HeadlessBackend
+        from .render.camera import Camera
+        from .render.renderer import Renderer
+
+        self.backend = HeadlessBackend(size=size)
+        self.renderer = Renderer(self.backend.ctx, size, fbo=self.backend.fbo)
+        self.camera = camera or Camera(aspect=size[0] / size[1])
+
+    def release(self):
+        self.renderer.release()
+        self.backend.close()
+
+
+def bodies_snapshot(world) -> list[dict]:
+    """Every live rigid body: entity, name, kind, position, orientation (for determinism checks)."""
+    out = []
+    for eid, tr, rb in world.query(Transform, RigidBody):
+        name = world.get(eid, Name)
+        shape = world.get(eid, Shape)
+        out.append({
+            "entity": eid,
+            "name": name.value if name else "",
+            "kind": "projectile" if world.has(eid, Projectile) else (
+                "fragment" if world.has(eid, FragmentOf) else (shape.kind if shape else "body")),
+            "position": [float(x) for x in tr.position],
+            "orientation": [float(x) for x in tr.orientation],
+        })
+    return out
+
+
+def run_scenario(sc: Scenario, out: str | Path | None = None, shots=(), render: bool = True,
+                 size=(1280, 720), duration: float | None = None, progress: bool = False) -> dict:
+    """Run ``sc`` for ``duration`` (default ``sc.duration``) simulated seconds.
+
+    Writes ``out/metrics.json`` and ``out/shot_<t>.png`` for each time in ``shots``
+    (needs ``render``). Returns the metrics dict: ``frames`` (per-frame ms),
+    ``events`` (one per break), ``bodies_final`` and a ``summary``.
+    """
+    from .render.camera import Camera
+
+    duration = float(sc.duration if duration is None else duration)
+    view = None
+    if render:
+        cam = Camera(eye=sc.camera.eye, target=sc.camera.target, fov_deg=sc.camera.fov, aspect=size[0] / size[1])
+        view = HeadlessView(size, cam)
+    world = make_world(renderer=view.renderer if view else None, gravity=sc.gravity, seed=sc.seed)
+    if view:
+        world.resources["camera"] = view.camera
+    out_dir = Path(out) if out is not None else None
+    if out_dir:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    pending_shots = sorted(float(t) for t in shots)
+    shot_files = []
+    try:
+        populate(world, sc)
+        game = Game(world)
+        clock = world.resources["clock"]
+        n_frames = int(np.ceil(duration / FRAME_DELTA - 1e-9))
+        frames_iter = range(n_frames)
+        if progress:
+            from tqdm import tqdm
+
+            frames_iter = tqdm(frames_iter, desc=sc.name, unit="frame", leave=False)
+        frame_ms = []
+        for _ in frames_iter:
+            fs = game.frame(FRAME_DELTA)
+            frame_ms.append(fs.frame_ms)
+            while pending_shots and clock.time + 1e-9 >= pending_shots[0]:
+                t = pending_shots.pop(0)
+                if view and out_dir:
+                    path = out_dir / f"shot_{t:.2f}s.png"
+                    view.renderer.screenshot(str(path))
+                    shot_files.append(str(path))
+        breaks = world.resources["breaks"]
+        events = [
+            {"time": round(b.time, 6), "object": b.object, "fragments": b.fragments, "fracture_ms": b.fracture_ms,
+             "spawn_ms": b.spawn_ms, "upload_ms": b.upload_ms, "method": b.method, "seeds": b.seeds}
+            for b in breaks
+        ]
+        bodies = bodies_snapshot(world)
+        ms = np.asarray(frame_ms) if frame_ms else np.zeros(1)
+        metrics = {
+            "scenario": sc.name,
+            "seed": sc.seed,
+            "duration": duration,
+            "frames": [float(x) for x in frame_ms],
+            "events": events,
+            "bodies_final": bodies,
+            "summary": {
+                "frames": len(frame_ms),
+                "breaks": len(events),
+                "fragments": int(sum(e["fragments"] for e in events)),
+                "bodies_final": len(bodies),
+                "frame_ms_median": float(np.median(ms)),
+                "frame_ms_p99": float(np.percentile(ms, 99)),
+                "frame_ms_max": float(ms.max()),
+                "system_errors": int(game.error_count),
+                "rendered": bool(view),
+                "screenshots": shot_files,
+            },
+        }
+        if out_dir:
+            (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=1))
+        return metrics
+    finally:
+        release(world)
+        if view:
+            view.release()
