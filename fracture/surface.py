@@ -498,7 +498,20 @@ def fracture_surface(mesh, n: int, rng: np.random.Generator, points=None) -> lis
     """
     sd = surface_data(mesh)
     seeds = _seeds_xz(sd, n, rng, points)
-    group = _group(sd, seeds)
+    return fracture_groups(sd, _group(sd, seeds))
+
+
+def fracture_groups(sd: SurfaceData, group: np.ndarray) -> list[Fragment]:
+    """Fragments from an explicit grouping (steps 4-5 of the module docstring).
+
+    Parameters
+    ----------
+    sd : SurfaceData
+        From :func:`surface_data`.
+    group : (F,) int
+        Group of every prepared face (``sd.faces``), any non-negative ints.
+    """
+    group = np.asarray(group)
     n_lab, label = _patch_labels(sd, group)
     label = label.astype(np.int64)
     bad = _pinched(sd, label, n_lab)
