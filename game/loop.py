@@ -1,0 +1,155 @@
+"""The frame loop: advance the fixed-step clock, run the systems in one explicit order, time them.
+
+Frame order (``ORDER``), one ``run(world, frame)`` per module in game/systems/:
+
+1. ``script``      - scheduled actions due by this frame's simulated time
+                     (scenario projectiles, break requests); they *post* events.
+2. ``physics``     - ``frame.steps`` fixed pybullet steps; after the steps the
+                     transforms/velocities are read in one pass (prev pose kept
+                     for interpolation) and contacts touching destructible bodies
+                     are *posted* as :class:`game.events.Contact`.
+3. ``destruction`` - **the delivery point**: the loop calls
+                     ``world.events.deliver()`` right before it, so contacts and
+                     break requests posted so far this frame become readable here
+                     and nowhere earlier; fractures and fragment spawns happen here.
+4. ``cleanup``     - despawn resting/fallen/far fragments, then ``world.flush()``
+                     (the only point where entities disappear).
+5. ``render``      - game/systems/render.py (a colleague's), imported lazily and
+                     run only when ``world.resources["renderer"]`` is not None.
+
+An exception inside a system never takes the loop down: it is caught, logged
+as one warning (repeats of the same failure are counted, not re-logged) and
+the frame goes on with the next system.
+"""
+from __future__ import annotations
+
+import importlib
+import logging
+import time
+from dataclasses import dataclass, field
+
+from .stats import FrameStats, StatsLog
+
+log = logging.getLogger("game.loop")
+
+ORDER = ("script", "physics", "destruction", "cleanup", "render")
+#: The system before which queued events are delivered.
+DELIVERY_POINT = "destruction"
+_TIMING_BUCKET = {"physics": "physics_ms", "render": "render_ms"}
+
+
+@dataclass
+class Frame:
+    delta: float          # wall-clock seconds fed to the clock (before clamping)
+    steps: int            # fixed physics steps to run this frame
+    alpha: float          # interpolation fraction in [0, 1) after the steps
+    index: int            # frame number, from 0
+    time: float           # simulated seconds at the end of this frame's steps
+    step: float = 1.0 / 240.0
+    stats: FrameStats = field(default_factory=FrameStats)
+
+
+_modules: dict[str, object] = {}
+_render_failed = False
+
+
+def _system(name: str):
+    """The system module, imported on first use (render only when asked for)."""
+    global _render_failed
+    mod = _modules.get(name)
+    if mod is None:
+        if name == "render" and _render_failed:
+            return None
+        try:
+            mod = importlib.import_module(f"game.systems.{name}")
+        except Exception as exc:
+            if name == "render":
+                _render_failed = True
+                log.warning("render system unavailable, frames run without drawing: %s", exc)
+                return None
+            raise
+        _modules[name] = mod
+    return mod
+
+
+class Game:
+    """Runs frames on one world. ``game.frame(delta)`` -> :class:`FrameStats`."""
+
+    def __init__(self, world, order=ORDER):
+        self.world = world
+        self.order = tuple(order)
+        self.index = 0
+        self._logged: set = set()
+        self.error_count = 0
+        if "stats" not in world.resources:
+            world.resources["stats"] = StatsLog()
+
+    def frame(self, delta: float) -> FrameStats:
+        world = self.world
+        clock = world.resources["clock"]
+        t_start = time.perf_counter()
+        steps = clock.advance(delta)
+        fs = FrameStats(index=self.index, time=clock.time, delta=delta, steps=steps)
+        frame = Frame(delta=delta, steps=steps, alpha=clock.alpha, index=self.index, time=clock.time,
+                      step=clock.step, stats=fs)
+        world.resources["frame"] = frame
+        renderer = world.resources.get("renderer")
+        for name in self.order:
+            if name == DELIVERY_POINT:
+                world.events.deliver()
+            if name == "render" and renderer is None:
+                continue
+            t0 = time.perf_counter()
+            try:
+                mod = _system(name)
+                if mod is not None:
+                    mod.run(world, frame)
+            except Exception as exc:  # a failing system never stops the loop
+                fs.errors += 1
+                self.error_count += 1
+                key = (name, type(exc).__name__, str(exc)[:200])
+                if key not in self._logged:
+                    self._logged.add(key)
+                    log.warning("system %r failed in frame %d: %s: %s", name, self.index, type(exc).__name__, exc,
+                                exc_info=log.isEnabledFor(logging.DEBUG))
+            ms = (time.perf_counter() - t0) * 1000.0
+            fs.system_ms[name] = ms
+            bucket = _TIMING_BUCKET.get(name, "systems_ms")
+            setattr(fs, bucket, getattr(fs, bucket) + ms)
+        physics = world.resources.get("physics")
+        if physics is not None and physics.client is not None:
+            fs.bodies = physics.dynamic_count()
+        from .components import FragmentOf
+
+        fs.fragments = len(world.store(FragmentOf))
+        fs.frame_ms = (time.perf_counter() - t_start) * 1000.0
+        world.resources["stats"].append(fs)
+        self.index += 1
+        return fs
+
+    def run(self, frames: int, delta: float = 1.0 / 60.0) -> list[FrameStats]:
+        """Run ``frames`` frames of a fixed wall-clock ``delta`` (headless scenarios, tests)."""
+        return [self.frame(delta) for _ in range(int(frames))]
+
+    def run_for(self, seconds: float, delta: float = 1.0 / 60.0) -> list[FrameStats]:
+        """Run frames until the clock has advanced ``seconds`` of simulated time."""
+        clock = self.world.resources["clock"]
+        end = clock.time + seconds - 1e-9
+        out = []
+        while clock.time < end:
+            out.append(self.frame(delta))
+        return out
+
+
+def game_for(world) -> Game:
+    """The world's :class:`Game` (created on first use, kept in ``world.resources["game"]``)."""
+    g = world.resources.get("game")
+    if g is None:
+        g = Game(world)
+        world.resources["game"] = g
+    return g
+
+
+def run_frame(world, delta: float) -> FrameStats:
+    """Advance ``world`` by one frame of wall-clock ``delta`` seconds."""
+    return game_for(world).frame(delta)

@@ -1,0 +1,378 @@
+"""The physics world: one pybullet client in DIRECT mode, owned by :class:`Physics`.
+
+There is no global pybullet client: every call goes through ``self.client``
+(a :class:`pybullet_utils.bullet_client.BulletClient`, which passes its
+``physicsClientId`` on every call).
+
+Conventions
+-----------
+* Y up, gravity (0, -9.81, 0), a static plane at y = 0 with normal +Y.
+* Poses are those of the body's centre of mass; quaternions are (x, y, z, w).
+* Dynamic bodies are convex hulls given in the *body frame* (centre of mass at
+  the origin). Their inertia tensor is that of the actual mesh: pybullet only
+  takes a diagonal inertia, so the hull is handed to pybullet rotated into the
+  principal axes of the tensor and the rotation ``q_p`` is remembered per body;
+  :meth:`Physics.read_states` turns pybullet's orientation back into the body
+  frame (``q_body = q_bullet * conj(q_p)``). Callers never see principal frames.
+* pybullet's ``fixedTimeStep`` is the clock step; sleeping is enabled per body.
+
+Collision filter bits: pybullet gives dynamic bodies group 1 / mask all and
+static ones group 2. Bits 2..29 are free for "ghost" groups (see
+game/systems/destruction.py): bodies sharing a ghost bit ignore each other.
+"""
+from __future__ import annotations
+
+import itertools
+import os
+import tempfile
+
+import numpy as np
+import pybullet as p
+from pybullet_utils import bullet_client
+
+GRAVITY = (0.0, -9.81, 0.0)
+DEFAULT_STEP = 1.0 / 240.0
+DEFAULT_GROUP = 1
+ALL_MASK = -1
+GHOST_BITS = tuple(range(2, 30))
+
+
+# -- small vectorised quaternion / inertia helpers (x, y, z, w) -------------
+def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product of (..., 4) xyzw quaternions."""
+    ax, ay, az, aw = np.moveaxis(np.asarray(a, dtype=np.float64), -1, 0)
+    bx, by, bz, bw = np.moveaxis(np.asarray(b, dtype=np.float64), -1, 0)
+    return np.stack(
+        [
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz,
+        ],
+        axis=-1,
+    )
+
+
+def quat_conj(q: np.ndarray) -> np.ndarray:
+    q = np.array(q, dtype=np.float64)
+    q[..., :3] *= -1.0
+    return q
+
+
+def quat_to_matrix(q: np.ndarray) -> np.ndarray:
+    """(..., 4) xyzw -> (..., 3, 3) rotation matrices."""
+    q = np.asarray(q, dtype=np.float64)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    x, y, z, w = np.moveaxis(q, -1, 0)
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
+            np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
+            np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        -2,
+    )
+
+
+def matrix_to_quat(m: np.ndarray) -> np.ndarray:
+    """One proper rotation matrix (3, 3) -> xyzw quaternion."""
+    m = np.asarray(m, dtype=np.float64)
+    t = np.trace(m)
+    if t > 0:
+        s = np.sqrt(t + 1.0) * 2
+        q = [(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s]
+    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
+        s = np.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2]) * 2
+        q = [0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s, (m[2, 1] - m[1, 2]) / s]
+    elif m[1, 1] > m[2, 2]:
+        s = np.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2]) * 2
+        q = [(m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s, (m[0, 2] - m[2, 0]) / s]
+    else:
+        s = np.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1]) * 2
+        q = [(m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s, (m[1, 0] - m[0, 1]) / s]
+    q = np.array(q)
+    return q / np.linalg.norm(q)
+
+
+def mass_properties_batch(vertices: list, faces: list, refs=None):
+    """Volume, centre of mass and unit-density inertia tensor of many closed meshes at once.
+
+    One numpy pass over all triangles (tetrahedra against a reference point per
+    mesh), reduced per mesh with ``np.add.reduceat``; no per-triangle Python.
+
+    Returns
+    -------
+    volumes : (M,)   centres : (M, 3)   inertias : (M, 3, 3) about each centre, density 1
+    """
+    counts = np.array([len(f) for f in faces], dtype=np.int64)
+    if refs is None:
+        refs = np.array([np.asarray(v, dtype=np.float64).mean(axis=0) for v in vertices])
+    refs = np.asarray(refs, dtype=np.float64).reshape(-1, 3)
+    tris = np.concatenate([np.asarray(v, dtype=np.float64)[np.asarray(f)] for v, f in zip(vertices, faces)])
+    owner = np.repeat(np.arange(len(faces)), counts)
+    t = tris - refs[owner][:, None, :]
+    a, b, c = t[:, 0], t[:, 1], t[:, 2]
+    vol = np.einsum("ij,ij->i", a, np.cross(b, c)) / 6.0
+    s = a + b + c
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    V = np.add.reduceat(vol, starts)
+    first = np.add.reduceat(vol[:, None] * s / 4.0, starts)  # integral of x dV
+    # integral of x x^T dV over tetra (0, a, b, c) = V/20 (a a^T + b b^T + c c^T + s s^T)
+    outer = (
+        np.einsum("ni,nj->nij", a, a) + np.einsum("ni,nj->nij", b, b) + np.einsum("ni,nj->nij", c, c) + np.einsum("ni,nj->nij", s, s)
+    )
+    second = np.add.reduceat(vol[:, None, None] * outer / 20.0, starts)
+    safeV = np.where(np.abs(V) > 0, V, 1.0)
+    d = first / safeV[:, None]
+    centres = refs + d
+    cov = second - V[:, None, None] * np.einsum("ni,nj->nij", d, d)
+    inertia = np.trace(cov, axis1=1, axis2=2)[:, None, None] * np.eye(3) - cov
+    return V, centres, inertia
+
+
+def principal_frame(inertia: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Diagonal inertia and the rotation (xyzw) from the principal frame to the body frame."""
+    inertia = 0.5 * (inertia + inertia.T)
+    diag = np.diag(inertia).copy()
+    off = np.abs(inertia - np.diag(diag)).max()
+    if off <= 1e-9 * max(np.abs(diag).max(), 1e-300):
+        return np.maximum(diag, 1e-12), np.array([0.0, 0.0, 0.0, 1.0])
+    vals, vecs = np.linalg.eigh(inertia)
+    if np.linalg.det(vecs) < 0:
+        vecs[:, 2] *= -1.0
+    return np.maximum(vals, 1e-12), matrix_to_quat(vecs)
+
+
+class Physics:
+    """pybullet world in DIRECT mode: ground plane, hull and sphere bodies, one-pass state reads.
+
+    Parameters
+    ----------
+    step : float
+        Fixed time step (s); must equal the :class:`game.clock.FixedClock` step.
+    gravity : bool
+        Y-up gravity on (default) or off.
+    solver_iterations : int
+        pybullet ``numSolverIterations``.
+    ground : bool
+        Create the static ground plane at y = 0.
+    """
+
+    def __init__(self, step: float = DEFAULT_STEP, gravity: bool = True, solver_iterations: int = 20, ground: bool = True,
+                 linear_damping: float = 0.0, angular_damping: float = 0.05, ground_friction: float = 0.8):
+        self.step_size = float(step)
+        self.client = bullet_client.BulletClient(connection_mode=p.DIRECT)
+        self.client.setPhysicsEngineParameter(
+            fixedTimeStep=self.step_size, numSolverIterations=int(solver_iterations), numSubSteps=0,
+            deterministicOverlappingPairs=1, enableFileCaching=0,
+        )
+        self._tmpdir = None
+        self._names = itertools.count()
+        self.gravity = GRAVITY if gravity else (0.0, 0.0, 0.0)
+        self.client.setGravity(*self.gravity)
+        self.linear_damping = linear_damping
+        self.angular_damping = angular_damping
+        self.steps = 0
+        #: body id -> (principal rotation xyzw, collision shape id)
+        self._bodies: dict[int, tuple[np.ndarray | None, int]] = {}
+        self.ground_id = -1
+        if ground:
+            shape = self.client.createCollisionShape(p.GEOM_PLANE, planeNormal=[0.0, 1.0, 0.0])
+            self.ground_id = self.client.createMultiBody(0.0, shape, basePosition=[0.0, 0.0, 0.0])
+            self.client.changeDynamics(self.ground_id, -1, lateralFriction=ground_friction, restitution=0.0)
+
+    # -- bodies ---------------------------------------------------------------
+    def _finish(self, body, mass, friction, restitution, inertia_diag=None, group=None, mask=None, sleep=True):
+        kw = dict(lateralFriction=friction, restitution=restitution, linearDamping=self.linear_damping,
+                  angularDamping=self.angular_damping)
+        if inertia_diag is not None:
+            kw["localInertiaDiagonal"] = [float(x) for x in inertia_diag]
+        if sleep:
+            kw["activationState"] = p.ACTIVATION_STATE_ENABLE_SLEEPING
+        self.client.changeDynamics(body, -1, **kw)
+        if group is not None:
+            self.client.setCollisionFilterGroupMask(body, -1, int(group), int(ALL_MASK if mask is None else mask))
+
+    def add_hull(self, hull_vertices, mass: float, inertia=None, position=(0, 0, 0), orientation=(0, 0, 0, 1),
+                 linear_velocity=(0, 0, 0), angular_velocity=(0, 0, 0), friction: float = 0.6,
+                 restitution: float = 0.05, group: int | None = None, mask: int | None = None) -> int:
+        """A convex-hull body; ``hull_vertices`` (H, 3) in the body frame (COM at origin).
+
+        ``hull_vertices`` may also be a list of (H_i, 3) arrays: the collider is
+        then the compound of their convex hulls (for non-convex fragments).
+        ``inertia`` is the (3, 3) tensor about the COM in the body frame (kg m^2);
+        ``mass`` 0 makes a static body. ``group``/``mask`` are set before any step,
+        so the broadphase never pairs the body under another filter.
+        """
+        if isinstance(hull_vertices, (list, tuple)):
+            pieces = [np.asarray(h, dtype=np.float64).reshape(-1, 3) for h in hull_vertices]
+        else:
+            pieces = [np.asarray(hull_vertices, dtype=np.float64).reshape(-1, 3)]
+        q_p = None
+        diag = None
+        if mass > 0 and inertia is not None:
+            diag, q = principal_frame(np.asarray(inertia, dtype=np.float64))
+            if abs(q[3]) < 1.0 - 1e-15:
+                q_p = q
+                Rp = quat_to_matrix(q_p)
+                pieces = [h @ Rp for h in pieces]  # body -> principal: R^T v, as rows v R
+        path = None
+        if len(pieces) == 1:
+            shape = self.client.createCollisionShape(p.GEOM_MESH, vertices=pieces[0].tolist())
+        else:
+            shape, path = self._compound_shape(pieces)
+        orn = np.asarray(orientation, dtype=np.float64)
+        if q_p is not None:
+            orn = quat_mul(orn, q_p)
+        try:
+            body = self.client.createMultiBody(float(mass), shape, basePosition=[float(x) for x in position],
+                                               baseOrientation=[float(x) for x in orn])
+        finally:
+            if path is not None:  # pybullet reads the file again for its internal visual shape
+                os.remove(path)
+        self._bodies[body] = (q_p, shape)
+        self._finish(body, mass, friction, restitution, diag, group, mask)
+        if mass > 0:
+            self.client.resetBaseVelocity(body, [float(x) for x in linear_velocity], [float(x) for x in angular_velocity])
+        return body
+
+    def _compound_shape(self, pieces) -> int:
+        """Compound of convex hulls. pybullet builds one from a Wavefront file with one object
+        per hull (createCollisionShapeArray takes no vertex lists); the file lives in a
+        private temp folder (RAM-backed where /dev/shm exists) and is deleted once the body exists.
+        File caching is off (enableFileCaching=0), so names never alias."""
+        if self._tmpdir is None:
+            base = "/dev/shm" if os.path.isdir("/dev/shm") and os.access("/dev/shm", os.W_OK) else None
+            self._tmpdir = tempfile.mkdtemp(prefix="shatter-hulls-", dir=base)
+        chunks = []
+        base_index = 1
+        for k, h in enumerate(pieces):
+            n = len(h)
+            idx = np.arange(base_index, base_index + n - 2)
+            chunks.append(f"o p{k}\n")
+            chunks.append("".join("v %.9g %.9g %.9g\n" % (x, y, z) for x, y, z in h))
+            chunks.append("".join("f %d %d %d\n" % (i, i + 1, i + 2) for i in idx))
+            base_index += n
+        path = os.path.join(self._tmpdir, f"c{next(self._names)}.obj")
+        with open(path, "w") as fh:
+            fh.write("".join(chunks))
+        try:
+            return self.client.createCollisionShape(p.GEOM_MESH, fileName=path), path
+        except Exception:
+            os.remove(path)
+            raise
+
+    def add_sphere(self, radius: float, mass: float, position=(0, 0, 0), velocity=(0, 0, 0), friction: float = 0.6,
+                   restitution: float = 0.1, angular_velocity=(0, 0, 0)) -> int:
+        shape = self.client.createCollisionShape(p.GEOM_SPHERE, radius=float(radius))
+        body = self.client.createMultiBody(float(mass), shape, basePosition=[float(x) for x in position])
+        self._bodies[body] = (None, shape)
+        inertia = 0.4 * mass * radius * radius
+        self._finish(body, mass, friction, restitution, (inertia,) * 3 if mass > 0 else None)
+        self.client.changeDynamics(body, -1, rollingFriction=0.001)
+        if mass > 0:
+            self.client.resetBaseVelocity(body, [float(x) for x in velocity], [float(x) for x in angular_velocity])
+        return body
+
+    def remove(self, body: int) -> None:
+        """Remove a body (unknown ids are ignored)."""
+        rec = self._bodies.pop(int(body), None)
+        if rec is None:
+            return
+        # pybullet frees the body's collision shape with it (removeCollisionShape
+        # afterwards only warns "it is used"; bullet3 issue #4326).
+        self.client.removeBody(int(body))
+
+    def set_filter(self, body: int, group: int, mask: int) -> None:
+        self.client.setCollisionFilterGroupMask(int(body), -1, int(group), int(mask))
+
+    def body_count(self) -> int:
+        """All pybullet bodies, the ground plane included."""
+        return self.client.getNumBodies()
+
+    def dynamic_count(self) -> int:
+        return len(self._bodies)
+
+    # -- stepping and reading ----------------------------------------------------
+    def step(self) -> None:
+        self.client.stepSimulation()
+        self.steps += 1
+
+    def read_states(self, body_ids) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Positions (K,3), orientations xyzw (K,4), linear (K,3) and angular (K,3) velocities in one pass.
+
+        Orientations are those of the body frame (principal-axes rotations undone).
+        """
+        ids = list(body_ids)
+        k = len(ids)
+        pos = np.empty((k, 3))
+        orn = np.empty((k, 4))
+        lin = np.empty((k, 3))
+        ang = np.empty((k, 3))
+        getpo = self.client.getBasePositionAndOrientation
+        getv = self.client.getBaseVelocity
+        fix_rows, fix_q = [], []
+        bodies = self._bodies
+        for i, b in enumerate(ids):
+            pos[i], orn[i] = getpo(b)
+            lin[i], ang[i] = getv(b)
+            rec = bodies.get(b)
+            if rec is not None and rec[0] is not None:
+                fix_rows.append(i)
+                fix_q.append(rec[0])
+        if fix_rows:
+            rows = np.array(fix_rows)
+            orn[rows] = quat_mul(orn[rows], quat_conj(np.array(fix_q)))
+        return pos, orn, lin, ang
+
+    def contacts(self, min_impulse: float = 0.0, bodies=None) -> list[tuple]:
+        """Contacts of the last step: ``(bodyA, bodyB, position, normal, impulse)``.
+
+        ``position`` is the midpoint of the two witness points, ``normal`` points
+        from B to A, ``impulse`` is the normal impulse over the step (N s).
+        ``bodies``: keep only contacts touching one of these ids.
+        """
+        dt = self.step_size
+        out = []
+        for c in self.client.getContactPoints():
+            imp = c[9] * dt
+            if imp <= min_impulse:
+                continue
+            a, b = c[1], c[2]
+            if bodies is not None and a not in bodies and b not in bodies:
+                continue
+            pa, pb = c[5], c[6]
+            out.append((a, b, np.array([(pa[0] + pb[0]) * 0.5, (pa[1] + pb[1]) * 0.5, (pa[2] + pb[2]) * 0.5]),
+                        np.array(c[7]), imp))
+        return out
+
+    def closest_distance(self, a: int, b: int, within: float = 0.0) -> float | None:
+        """Smallest signed distance between two bodies if below ``within`` (negative = overlap), else None."""
+        pts = self.client.getClosestPoints(int(a), int(b), float(within))
+        if not pts:
+            return None
+        return min(q[8] for q in pts)
+
+    def aabbs(self, body_ids) -> tuple[np.ndarray, np.ndarray]:
+        ids = list(body_ids)
+        lo = np.empty((len(ids), 3))
+        hi = np.empty((len(ids), 3))
+        for i, b in enumerate(ids):
+            lo[i], hi[i] = self.client.getAABB(int(b))
+        return lo, hi
+
+    def release(self) -> None:
+        """Disconnect the client (idempotent)."""
+        if getattr(self, "client", None) is not None:
+            try:
+                self.client.disconnect()
+            except Exception:
+                pass
+            self.client = None
+            self._bodies.clear()
+        if getattr(self, "_tmpdir", None):
+            try:
+                os.rmdir(self._tmpdir)
+            except OSError:
+                pass
+            self._tmpdir = None

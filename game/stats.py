@@ -1,0 +1,65 @@
+"""Per-frame statistics and break records.
+
+The loop fills a :class:`FrameStats` every frame (``frame.stats``), appends it
+to ``world.resources["stats"]`` (a :class:`StatsLog`) and the destruction
+system appends one :class:`BreakRecord` per break to both
+``world.resources["breaks"]`` and the frame's ``breaks`` list. The render
+system fills ``render_ms``'s GPU side: ``gpu_ms``, ``batches``, ``triangles``,
+``vertices`` and ``shadow_casters``.
+"""
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+
+
+@dataclass
+class BreakRecord:
+    time: float            # simulated seconds when the object broke
+    object: str            # name (or "entity <id>") of the broken object
+    fragments: int         # fragments created
+    fracture_ms: float     # fracture.fracture_mesh
+    spawn_ms: float        # physics bodies + entities
+    upload_ms: float       # renderer.add_meshes (0 without a renderer)
+    entity: int = -1
+    method: str = ""
+    seeds: int = 0
+
+
+@dataclass
+class FrameStats:
+    index: int = 0
+    time: float = 0.0            # simulated seconds at the end of the frame
+    delta: float = 0.0           # wall-clock frame delta fed to the clock
+    steps: int = 0
+    frame_ms: float = 0.0        # all systems
+    physics_ms: float = 0.0      # the physics system
+    systems_ms: float = 0.0      # script + destruction + cleanup
+    render_ms: float = 0.0       # the render system (CPU side)
+    gpu_ms: float = 0.0
+    batches: int = 0
+    triangles: int = 0
+    vertices: int = 0
+    shadow_casters: int = 0
+    bodies: int = 0              # pybullet dynamic bodies after the frame
+    fragments: int = 0           # live fragment entities after the frame
+    errors: int = 0              # systems that failed this frame
+    breaks: list = field(default_factory=list)
+    system_ms: dict = field(default_factory=dict)
+
+
+class StatsLog:
+    """Ring buffer of frame stats plus the running break list."""
+
+    def __init__(self, maxlen: int = 100_000):
+        self.frames: deque[FrameStats] = deque(maxlen=maxlen)
+
+    @property
+    def last(self) -> FrameStats | None:
+        return self.frames[-1] if self.frames else None
+
+    def append(self, fs: FrameStats) -> None:
+        self.frames.append(fs)
+
+    def clear(self) -> None:
+        self.frames.clear()

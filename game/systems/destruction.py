@@ -1,0 +1,433 @@
+"""Destruction system: turn contacts and break requests into fractures, inside the frame.
+
+Runs right after the loop's event delivery point, so it reads every
+:class:`Contact` and :class:`BreakRequest` posted earlier this frame (script,
+physics) and nothing is applied while another system iterates.
+
+Breaking rule
+    For each destructible entity and each physics step, the normal impulses of
+    that step's contact points on it are summed; when the sum, less the
+    body's own weight support ``m |g| dt`` (so an object resting on the ground
+    never breaks itself; setting ``subtract_weight``), exceeds
+    ``Destructible.threshold`` (N s) the entity breaks. A BreakRequest breaks
+    it unconditionally. Each entity breaks at most once per frame.
+
+Breaking (:func:`break_entity`, thesis 5.4)
+    ``fracture.fracture_mesh`` on the body-frame mesh (method, seeds, a seed
+    drawn from ``world.resources["rng"]``; impact point in the body frame and
+    radius for the volume method). The intact body is removed and one entity
+    per fragment is spawned at the parent's transform: fragment COM in world =
+    ``p + R c``; velocity ``v + w x (R c)``, angular ``w`` (linear momentum is
+    conserved); mass = density x fragment volume, inertia of the fragment mesh.
+    Fragments get :class:`FragmentOf` and, when ``rebreak`` is set, the child
+    generation ``depth + 1 < max_depth`` and the volume >= ``min_volume``, a
+    :class:`Destructible` of depth ``depth + 1``.
+
+No explosion at release (thesis 6.3/6.4)
+    Fragments fanned to a shared centre have convex hulls that overlap where a
+    fragment is not convex; a physics engine then pushes them apart. Two
+    measures, at the cause:
+
+    1. colliders that do not overlap: a convex fragment is its hull; a
+       non-convex one (a pyramid fan over a bent surface patch, whose single
+       hull would reach into its neighbours) is a compound of the convex
+       pyramids ``(apex, surface triangle)`` (:func:`collider_pieces`); every
+       piece is inset by ``hull_shrink_m`` (:func:`shrink_piece`), so pieces
+       that shared a face are a few mm apart, margins included;
+    2. the fragments of one break share a *ghost* collision-filter bit (group =
+       bit, mask = all but bit; set before the first step): siblings ignore each
+       other while they still collide with everything else. Every
+       ``ghost_check_s`` the siblings are re-tested (AABB prefilter, then
+       ``getClosestPoints``) and a fragment that overlaps no sibling gets its
+       normal filter back. A fragment that still interpenetrates a sibling stays
+       a ghost until they have moved apart - it is never pushed out.
+
+    :func:`game.scene.release_max_speed` measures the result.
+
+Failure
+    Any exception from the fracture, an empty or degenerate result leaves the
+    object intact (it also loses nothing), logs one warning and the frame goes on.
+
+Records
+    Each break appends a :class:`game.stats.BreakRecord` (fracture, spawn and
+    GPU upload ms) to ``world.resources["breaks"]`` and ``frame.stats.breaks``.
+"""
+from __future__ import annotations
+
+import logging
+import time
+from collections import defaultdict
+
+import numpy as np
+import trimesh
+
+import fracture
+
+from ..components import (Destructible, FragmentOf, Name, RenderMesh, RigidBody, Shape, Transform, Velocity)
+from ..events import BreakRequest, Contact
+from ..physics import ALL_MASK, DEFAULT_GROUP, GHOST_BITS, mass_properties_batch, quat_to_matrix
+from ..stats import BreakRecord
+
+log = logging.getLogger("game.systems.destruction")
+
+#: Fragments below this fraction of the parent volume, or with a flat hull, are dropped as dust.
+DUST_RELATIVE = 1e-7
+#: A fracture whose fragment volumes do not sum to the parent's within this fraction is degenerate.
+VOLUME_SUM_TOLERANCE = 0.25
+
+
+def run(world, frame) -> None:
+    _update_ghosts(world, frame)
+    todo: dict[int, tuple[np.ndarray | None, float, str]] = {}
+    for req in world.events.read(BreakRequest):
+        if world.alive(req.entity) and req.entity not in todo:
+            todo[req.entity] = (None if req.impact is None else np.asarray(req.impact, dtype=np.float64),
+                                float(req.impulse), req.reason)
+    contacts = world.events.read(Contact)
+    if contacts:
+        dstore = world.store(Destructible)
+        sums: dict = defaultdict(float)
+        wpos: dict = defaultdict(lambda: np.zeros(3))
+        for c in contacts:
+            for e in (c.entity_a, c.entity_b):
+                if e is not None and e in dstore:
+                    key = (e, c.step)
+                    sums[key] += c.impulse
+                    wpos[key] = wpos[key] + c.impulse * c.position
+        ph = world.resources["physics"]
+        g = float(np.linalg.norm(ph.gravity))
+        subtract = world.resources.get("settings", {}).get("subtract_weight", True)
+        best: dict[int, tuple[float, np.ndarray]] = {}
+        for (e, step), imp in sums.items():
+            rb = world.get(e, RigidBody)
+            support = rb.mass * g * ph.step_size if (subtract and rb is not None) else 0.0
+            excess = imp - support
+            if excess > dstore[e].threshold and (e not in best or excess > best[e][0]):
+                best[e] = (excess, wpos[(e, step)] / imp)
+        for e in sorted(best):
+            if e not in todo and world.alive(e):
+                todo[e] = (best[e][1], best[e][0], "contact")
+    for eid in todo:  # insertion order: requests first, then contacts by entity id
+        impact, impulse, reason = todo[eid]
+        break_entity(world, eid, impact=impact, reason=reason, frame=frame)
+
+
+def _body_frame(tr: Transform, point):
+    if point is None:
+        return None
+    R = quat_to_matrix(tr.orientation)
+    return R.T @ (np.asarray(point, dtype=np.float64) - tr.position)
+
+
+def shrink_piece(points: np.ndarray, inset: float, min_scale: float = 0.25) -> np.ndarray:
+    """Scale a convex piece about its vertex centroid so every face moves inward by at least ``inset``.
+
+    With pybullet's 1 mm convex margin added outside every hull, an inset of
+    3 mm leaves a gap of about 4 mm between two pieces that shared a face. A
+    piece thinner than that is scaled by ``min_scale`` at most (never collapsed).
+    """
+    from scipy.spatial import ConvexHull
+
+    pts = np.asarray(points, dtype=np.float64)
+    if inset <= 0:
+        return pts
+    try:
+        h = ConvexHull(pts)
+    except Exception:
+        return pts
+    hv = pts[h.vertices]
+    c = hv.mean(axis=0)
+    dist = -(h.equations[:, :3] @ c + h.equations[:, 3])
+    dmin = float(dist.min())
+    if not np.isfinite(dmin) or dmin <= 0:
+        return hv
+    s = max(1.0 - inset / dmin, min_scale)
+    return c + (hv - c) * s
+
+
+def break_entity(world, eid: int, impact=None, reason: str = "script", frame=None) -> list[int] | None:
+    """Fracture entity ``eid`` now; returns the fragment entities, or None if it did not break.
+
+    ``impact`` is a world-space point (used by the volume method). The entity
+    needs Transform, Velocity, Shape and RigidBody; without a Destructible the
+    defaults of :class:`Destructible` are used.
+    """
+    if not world.alive(eid):
+        return None
+    tr = world.get(eid, Transform)
+    vel = world.get(eid, Velocity)
+    shape = world.get(eid, Shape)
+    rb = world.get(eid, RigidBody)
+    if tr is None or shape is None or rb is None:
+        return None
+    d = world.get(eid, Destructible) or Destructible(density=rb.density)
+    name_c = world.get(eid, Name)
+    name = name_c.value if name_c and name_c.value else f"entity {eid}"
+    settings = world.resources.get("settings", {})
+    rng = world.resources.setdefault("rng", np.random.default_rng(0))
+    ph = world.resources["physics"]
+    clock = world.resources.get("clock")
+    now = clock.time if clock is not None else 0.0
+
+    # -- fracture --------------------------------------------------------------
+    t0 = time.perf_counter()
+    try:
+        kw = {}
+        if d.method == "volume":
+            kw = {"impact": _body_frame(tr, impact), "radius": d.radius}
+        frags = fracture.fracture_mesh(shape.mesh, d.seeds, method=d.method, seed=rng, **kw)
+        geo = _prepare(frags, shape.mesh)
+    except Exception as exc:
+        log.warning("fracture of %s failed (%s: %s); it stays intact", name, type(exc).__name__, exc)
+        return None
+    t1 = time.perf_counter()
+
+    frags, verts, faces, vols, coms, inertia = geo
+    n = len(frags)
+    R = quat_to_matrix(tr.orientation)
+    r_world = coms @ R.T                      # COM offsets in world (parent COM is the body origin)
+    pos = tr.position + r_world
+    v0 = vel.linear if vel is not None else np.zeros(3)
+    w0 = vel.angular if vel is not None else np.zeros(3)
+    lin = v0 + np.cross(w0, r_world)
+    density = d.density if d.density > 0 else rb.density
+    masses = density * vols
+    shrink_m = float(settings.get("hull_shrink_m", 0.003))
+    min_scale = float(settings.get("hull_shrink_min_scale", 0.25))
+
+    # -- remove the intact object (its body and GPU mesh go now; the entity at flush)
+    world.remove_component(eid, Destructible)
+    world.remove_component(eid, RigidBody)
+    world.remove_component(eid, RenderMesh)
+    world.despawn(eid)
+
+    ghosts = world.resources.setdefault("ghosts", {})
+    use_ghosts = bool(settings.get("ghost_siblings", True))
+    bit = _ghost_bit(ghosts)
+    group_bits = (1 << bit) if use_ghosts else None
+    mask = (ALL_MASK ^ group_bits) if use_ghosts else None
+    break_id = world.resources.get("break_count", 0) + 1
+    world.resources["break_count"] = break_id
+    child_depth = d.depth + 1
+    can_rebreak = d.rebreak and child_depth < d.max_depth
+
+    max_pieces = int(settings.get("collider_pieces", 32))
+    bodies = []
+    hulls = []
+    for i, f in enumerate(frags):
+        hull = np.asarray(f.hull_vertices, dtype=np.float64) - coms[i]
+        hulls.append(hull)
+        pieces = collider_pieces(f, verts[i], faces[i], vols[i], coms[i], max_pieces)
+        pieces = [shrink_piece(pc, shrink_m, min_scale) for pc in pieces]
+        bodies.append(ph.add_hull(pieces, masses[i], inertia[i] * density, pos[i], tr.orientation, lin[i], w0,
+                                  rb.friction, rb.restitution, group=group_bits, mask=mask))
+    t2 = time.perf_counter()
+
+    renderer = world.resources.get("renderer")
+    handles = [-1] * n
+    local_verts = [verts[i] - coms[i] for i in range(n)]
+    interiors = [np.asarray(f.interior, dtype=bool) if f.interior is not None else None for f in frags]
+    uvs = [f.uv for f in frags]
+    t3 = time.perf_counter()
+    if renderer is not None:
+        handles = renderer.add_meshes([
+            dict(vertices=local_verts[i], faces=faces[i], interior=interiors[i], uv=uvs[i],
+                 color=np.asarray(shape.color, dtype=np.float64))
+            for i in range(n)
+        ])
+    t4 = time.perf_counter()
+
+    be = world.resources.setdefault("body_entity", {})
+    members = set()
+    orn = np.asarray(tr.orientation, dtype=np.float64)
+    out = []
+    for i in range(n):
+        mesh = trimesh.Trimesh(local_verts[i], faces[i], process=False, validate=False)
+        comps = [
+            Transform(pos[i].copy(), orn.copy(), pos[i].copy(), orn.copy()),
+            Velocity(lin[i].copy(), np.array(w0, dtype=np.float64)),
+            Shape(mesh, interiors[i], uvs[i], hulls[i], "fragment", shape.color),
+            RigidBody(bodies[i], float(masses[i]), density, rb.friction, rb.restitution),
+            FragmentOf(eid, break_id, now),
+            Name(f"{name}/{i}"),
+        ]
+        if renderer is not None:
+            comps.append(RenderMesh(int(handles[i]), len(faces[i]), len(local_verts[i])))
+        if can_rebreak and vols[i] >= d.min_volume:
+            comps.append(Destructible(seeds=d.seeds, method=d.method, threshold=d.threshold, density=density,
+                                      rebreak=True, max_depth=d.max_depth, min_volume=d.min_volume,
+                                      radius=d.radius, depth=child_depth))
+        feid = world.spawn(*comps)
+        be[bodies[i]] = feid
+        members.add(feid)
+        out.append(feid)
+    if use_ghosts:
+        grp = ghosts.setdefault(bit, {"members": set(), "next_check": now, "offset": 0, "born": now})
+        grp["members"] |= members
+        grp["next_check"] = now  # test the new siblings on the next frame
+    t5 = time.perf_counter()
+
+    rec = BreakRecord(time=now, object=name, fragments=n, fracture_ms=(t1 - t0) * 1000.0,
+                      spawn_ms=((t2 - t1) + (t3 - t2) + (t5 - t4)) * 1000.0, upload_ms=(t4 - t3) * 1000.0,
+                      entity=eid, method=d.method, seeds=d.seeds)
+    world.resources.setdefault("breaks", []).append(rec)
+    if frame is None:
+        frame = world.resources.get("frame")
+    if frame is not None and getattr(frame, "stats", None) is not None:
+        frame.stats.breaks.append(rec)
+    return out
+
+
+def collider_pieces(frag, verts, faces, volume, com, max_pieces: int = 16) -> list[np.ndarray]:
+    """Convex pieces (body frame, relative to ``com``) whose union is the fragment's collider.
+
+    A convex fragment (hull volume = its volume) is its own hull. A non-convex
+    fragment that is star-shaped from an apex (every surface-method fragment)
+    is split into the tetrahedra ``(apex, surface triangle)``, which are exactly
+    the thesis's per-triangle pyramids and do not overlap those of any other
+    fragment; with more than ``max_pieces`` triangles, angularly adjacent
+    triangles are grouped (recursive median split of their directions from the
+    apex) and each group's hull with the apex is one piece. Anything else falls
+    back to the convex hull.
+    """
+    hull = np.asarray(frag.hull_vertices, dtype=np.float64)
+    apex = getattr(frag, "apex", None)
+    if apex is None or max_pieces <= 1:
+        return [hull - com]
+    try:
+        from scipy.spatial import ConvexHull
+
+        hvol = ConvexHull(hull).volume
+    except Exception:
+        return [hull - com]
+    if abs(hvol - volume) <= 1e-6 * max(volume, 1e-300):
+        return [hull - com]
+    apex = np.asarray(apex, dtype=np.float64)
+    interior = np.asarray(frag.interior, dtype=bool)
+    tri = verts[faces[~interior]]                      # (k, 3, 3) surface triangles
+    if len(tri) == 0:
+        return [hull - com]
+    det = np.einsum("ij,ij->i", tri[:, 0] - apex, np.cross(tri[:, 1] - apex, tri[:, 2] - apex))
+    tri = tri[det > 1e-12 * max(volume, 1e-300)]
+    if len(tri) == 0:
+        return [hull - com]
+    if len(tri) <= max_pieces:
+        groups = [np.array([i]) for i in range(len(tri))]
+    else:
+        d = tri.mean(axis=1) - apex
+        d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-300)
+        groups = [np.arange(len(tri))]
+        while len(groups) < max_pieces:
+            j = max(range(len(groups)), key=lambda g: len(groups[g]))
+            g = groups[j]
+            if len(g) < 2:
+                break
+            x = d[g] - d[g].mean(axis=0)
+            axis = np.linalg.svd(x, full_matrices=False)[2][0]
+            order = g[np.argsort(x @ axis)]
+            groups[j:j + 1] = [order[: len(g) // 2], order[len(g) // 2:]]
+    from fracture.finish import capped_hull_vertices
+
+    out = []
+    for g in groups:
+        pts = np.vstack([apex[None], tri[g].reshape(-1, 3)])
+        if len(pts) > 64:
+            pts = capped_hull_vertices(pts)
+        out.append(pts - com)
+    return out
+
+
+def _prepare(frags, parent_mesh):
+    """Validate a fracture result; returns the kept fragments and their geometry or raises ValueError."""
+    if frags is None or len(frags) == 0:
+        raise ValueError("the fracture produced no fragments")
+    parent_volume = float(abs(parent_mesh.volume))
+    verts, faces, vols, coms, keep = [], [], [], [], []
+    for f in frags:
+        v = np.asarray(f.mesh.vertices, dtype=np.float64)
+        fc = np.asarray(f.mesh.faces, dtype=np.int64)
+        vol = float(f.volume)
+        c = np.asarray(f.center_mass, dtype=np.float64)
+        if not (np.isfinite(v).all() and np.isfinite(vol) and np.isfinite(c).all()) or len(fc) < 4:
+            raise ValueError("a fragment has non-finite geometry or fewer than 4 faces")
+        if vol <= 0:
+            raise ValueError(f"a fragment has non-positive volume {vol}")
+        h = np.asarray(f.hull_vertices, dtype=np.float64)
+        if vol < DUST_RELATIVE * parent_volume or len(h) < 4 or np.linalg.matrix_rank(h - h.mean(0), 1e-9) < 3:
+            continue  # dust: too small or flat to simulate
+        keep.append(f)
+        verts.append(v)
+        faces.append(fc)
+        vols.append(vol)
+        coms.append(c)
+    if not keep:
+        raise ValueError("every fragment was degenerate")
+    vols = np.array(vols)
+    if parent_volume > 0 and abs(vols.sum() - parent_volume) > VOLUME_SUM_TOLERANCE * parent_volume:
+        raise ValueError(f"fragment volumes sum to {vols.sum():.6g}, the object has {parent_volume:.6g}")
+    coms = np.array(coms)
+    _, _, inertia = mass_properties_batch(verts, faces, refs=coms)
+    return keep, verts, faces, vols, coms, inertia
+
+
+# -- ghost groups ------------------------------------------------------------------
+def _ghost_bit(ghosts: dict) -> int:
+    for b in GHOST_BITS:
+        if b not in ghosts:
+            return b
+    return min(ghosts, key=lambda b: ghosts[b]["born"])  # all in use: share the oldest group's bit
+
+
+def _update_ghosts(world, frame) -> None:
+    ghosts = world.resources.get("ghosts")
+    if not ghosts:
+        return
+    clock = world.resources.get("clock")
+    now = clock.time if clock is not None else frame.time
+    settings = world.resources.get("settings", {})
+    interval = float(settings.get("ghost_check_s", 0.05))
+    budget = int(settings.get("ghost_pairs_per_frame", 4000))
+    ph = world.resources["physics"]
+    for bit in list(ghosts):
+        grp = ghosts[bit]
+        alive = {e for e in grp["members"] if world.alive(e) and world.has(e, RigidBody)}
+        grp["members"] = alive
+        if not alive:
+            del ghosts[bit]
+            continue
+        if now + 1e-12 < grp["next_check"] or budget <= 0:
+            continue
+        grp["next_check"] = now + interval
+        ents = sorted(alive)
+        ids = [world.get(e, RigidBody).body_id for e in ents]
+        if len(ents) == 1:
+            ph.set_filter(ids[0], DEFAULT_GROUP, ALL_MASK)
+            del ghosts[bit]
+            continue
+        lo, hi = ph.aabbs(ids)
+        ov = np.all((lo[:, None, :] <= hi[None, :, :]) & (lo[None, :, :] <= hi[:, None, :]), axis=2)
+        iu, ju = np.nonzero(np.triu(ov, 1))
+        m = len(iu)
+        overlapping = np.zeros(len(ents), bool)
+        checked = np.zeros(len(ents), np.int64)
+        need = ov.sum(axis=1) - 1   # candidate pairs per member
+        if m:
+            start = grp["offset"] % m
+            order = np.roll(np.arange(m), -start)[:budget]
+            grp["offset"] = start + len(order)
+            budget -= len(order)
+            for k in order:
+                i, j = iu[k], ju[k]
+                checked[i] += 1
+                checked[j] += 1
+                if overlapping[i] and overlapping[j]:
+                    continue
+                dist = ph.closest_distance(ids[i], ids[j], 0.0)
+                if dist is not None and dist < 0.0:
+                    overlapping[i] = overlapping[j] = True
+        free = (~overlapping) & (checked >= need)
+        for k in np.nonzero(free)[0]:
+            ph.set_filter(ids[k], DEFAULT_GROUP, ALL_MASK)
+            alive.discard(ents[k])
+        if not alive:
+            del ghosts[bit]
