@@ -303,7 +303,7 @@ def _subset_components(sd: SurfaceData, S: np.ndarray, owner: np.ndarray, tag: i
     nb = sd.nbf.reshape(-1, 3)[S]
     local = np.full(sd.F, -1, dtype=np.int64)
     local[S] = np.arange(len(S))
-    inside = owner[nb] == tag
+    inside = local[nb] >= 0
     rows = np.repeat(np.arange(len(S)), 3)[inside.reshape(-1)]
     cols = local[nb[inside]]
     g = csr_matrix((np.ones(len(rows), np.int8), (rows, cols)), shape=(len(S), len(S)))
