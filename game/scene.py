@@ -43,6 +43,7 @@ DEFAULT_SETTINGS = {
     "ghost_siblings": True,        # siblings of one break ignore each other while their hulls overlap
     "ghost_check_s": 0.05,         # how often overlapping siblings are re-tested (simulated s)
     "ghost_pairs_per_frame": 4000, # getClosestPoints budget per frame for that test
+    "break_grace_s": 0.1,          # contacts in the first 0.1 s of a body's life (settling) never break it
     "subtract_weight": True,       # contact impulse counts only above the body's own weight support
 }
 
@@ -99,6 +100,7 @@ def reset(world: World) -> None:
     world.resources["schedule"].clear()
     world.resources["ghosts"].clear()
     world.resources["body_entity"].clear()
+    world.resources.get("grace", {}).clear()
 
 
 def _as_quat(orientation) -> np.ndarray:
@@ -158,6 +160,9 @@ def spawn_body(world: World, mesh: trimesh.Trimesh, position, orientation=None, 
         comps.append(RenderMesh(h, len(f), len(v)))
     eid = world.spawn(*comps)
     world.resources["body_entity"][body] = eid
+    clock = world.resources.get("clock")
+    world.resources.setdefault("grace", {})[eid] = (clock.time if clock else 0.0) + \
+        float(world.resources["settings"].get("break_grace_s", 0.1))
     return eid
 
 

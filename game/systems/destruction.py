@@ -10,7 +10,9 @@ Breaking rule
     body's own weight support ``m |g| dt`` (so an object resting on the ground
     never breaks itself; setting ``subtract_weight``), exceeds
     ``Destructible.threshold`` (N s) the entity breaks. A BreakRequest breaks
-    it unconditionally. Each entity breaks at most once per frame.
+    it unconditionally. Each entity breaks at most once per frame. Contacts in
+    the first ``break_grace_s`` of a body's life (spawn settling, fragments just
+    released) do not count.
 
 Breaking (:func:`break_entity`, thesis 5.4)
     ``fracture.fracture_mesh`` on the body-frame mesh (method, seeds, a seed
@@ -84,13 +86,18 @@ def run(world, frame) -> None:
             todo[req.entity] = (None if req.impact is None else np.asarray(req.impact, dtype=np.float64),
                                 float(req.impulse), req.reason)
     contacts = world.events.read(Contact)
+    grace = world.resources.setdefault("grace", {})
+    clock = world.resources.get("clock")
+    now = clock.time if clock is not None else frame.time
+    for e in [e for e, until in grace.items() if until <= now or not world.alive(e)]:
+        del grace[e]
     if contacts:
         dstore = world.store(Destructible)
         sums: dict = defaultdict(float)
         wpos: dict = defaultdict(lambda: np.zeros(3))
         for c in contacts:
             for e in (c.entity_a, c.entity_b):
-                if e is not None and e in dstore:
+                if e is not None and e in dstore and e not in grace:
                     key = (e, c.step)
                     sums[key] += c.impulse
                     wpos[key] = wpos[key] + c.impulse * c.position
@@ -265,10 +272,15 @@ def break_entity(world, eid: int, impact=None, reason: str = "script", frame=Non
         grp = ghosts.setdefault(bit, {"members": set(), "next_check": now, "offset": 0, "born": now})
         grp["members"] |= members
         grp["next_check"] = now  # test the new siblings on the next frame
+    grace_until = now + float(settings.get("break_grace_s", 0.1))
+    grace = world.resources.setdefault("grace", {})
+    for feid in out:
+        grace[feid] = grace_until
     t5 = time.perf_counter()
 
     rec = BreakRecord(time=now, object=name, fragments=n, fracture_ms=(t1 - t0) * 1000.0,
-                      spawn_ms=((t2 - t1) + (t3 - t2) + (t5 - t4)) * 1000.0, upload_ms=(t4 - t3) * 1000.0,
+                      spawn_ms=((t2 - t1) + (t3 - t2) + (t5 - t4)) * 1000.0,
+                      upload_ms=(t4 - t3) * 1000.0 if renderer is not None else 0.0,
                       entity=eid, method=d.method, seeds=d.seeds)
     world.resources.setdefault("breaks", []).append(rec)
     if frame is None:

@@ -1,0 +1,181 @@
+"""Destruction: thresholds, momentum, no explosion at release, failures, no leaks (physics-only)."""
+import logging
+
+import numpy as np
+import pytest
+
+import fracture
+from fracture.shapes import cube, cylinder
+from game.components import Destructible, FragmentOf, RigidBody, Velocity
+from game.events import BreakRequest
+from game.loop import ORDER, Game
+from game.scene import find_entity, make_world, release, release_max_speed, reset, spawn_body, spawn_projectile
+from game.systems.destruction import break_entity
+
+
+@pytest.fixture
+def world():
+    w = make_world()
+    yield w
+    release(w)
+
+
+def _cylinder_on_ground(world, threshold=20.0, seeds=10):
+    return spawn_body(world, cylinder(), (0.0, 1.0, 0.0), density=500, name="cyl",
+                      destructible=Destructible(seeds=seeds, threshold=threshold))
+
+
+def test_projectile_above_threshold_breaks_the_cylinder(world):
+    e = _cylinder_on_ground(world)
+    spawn_projectile(world, (0.0, 1.2, 6.0), (0.0, 0.0, -30.0), radius=0.1, mass=2.0)
+    Game(world).run_for(0.5)
+    assert not world.alive(e)
+    frags = list(world.query(FragmentOf))
+    assert len(frags) > 1
+    recs = world.resources["breaks"]
+    assert len(recs) == 1 and recs[0].object == "cyl" and recs[0].fragments == len(frags)
+    assert recs[0].upload_ms == 0.0
+    stats = [s for s in world.resources["stats"].frames if s.breaks]
+    assert len(stats) == 1 and stats[0].breaks[0] is recs[0]
+
+
+def test_projectile_below_threshold_does_not(world):
+    e = _cylinder_on_ground(world)
+    spawn_projectile(world, (0.0, 1.2, 1.0), (0.0, 0.0, -3.0), radius=0.1, mass=2.0)
+    Game(world).run_for(1.0)
+    assert world.alive(e)
+    assert not world.resources["breaks"]
+
+
+def test_resting_heavy_object_does_not_break_itself(world):
+    e = _cylinder_on_ground(world, threshold=5.0)
+    Game(world).run_for(1.0)
+    assert world.alive(e)
+
+
+def test_fragments_conserve_linear_momentum():
+    w = make_world(gravity=False)
+    try:
+        e = spawn_body(w, cylinder(), (1.0, 3.0, -2.0), orientation=[0.1, 0.2, 0.3, 0.927],
+                       velocity=(2.0, 0.5, -1.0), angular_velocity=(0.3, 1.0, 0.2),
+                       destructible=Destructible(seeds=50))
+        Game(w).run(3)
+        v = w.get(e, Velocity).linear.copy()
+        m = w.get(e, RigidBody).mass
+        p_before = m * v
+        frags = break_entity(w, e)
+        assert frags and len(frags) > 5
+        p_after = sum(w.get(f, RigidBody).mass * w.get(f, Velocity).linear for f in frags)
+        assert np.linalg.norm(p_after - p_before) <= 0.01 * np.linalg.norm(p_before)
+        total_mass = sum(w.get(f, RigidBody).mass for f in frags)
+        assert total_mass == pytest.approx(m, rel=1e-6)
+    finally:
+        release(w)
+
+
+@pytest.mark.parametrize("shape", ["cube", "cylinder"])
+@pytest.mark.parametrize("seeds", [10, 50, 100])
+def test_no_explosion_at_release(shape, seeds):
+    v = release_max_speed(shape, seeds, method="surface")
+    assert v < 0.05, f"{shape} {seeds} seeds: fragments reach {v:.4f} m/s at rest"
+
+
+def test_the_thesis_setup_does_explode():
+    """Control: without non-overlapping colliders and ghosting the fragments push apart (thesis 6.3)."""
+    v = release_max_speed("cube", 10, settings={"hull_shrink_m": 0.0, "ghost_siblings": False, "collider_pieces": 1})
+    assert v > 0.5
+
+
+def test_fracture_failure_leaves_the_object_intact(world, monkeypatch, caplog):
+    def boom(*a, **k):
+        raise RuntimeError("injected")
+
+    monkeypatch.setattr(fracture, "fracture_mesh", boom)
+    e = _cylinder_on_ground(world)
+    ph = world.resources["physics"]
+    n = ph.body_count()
+    world.events.post(BreakRequest(e))
+    g = Game(world)
+    with caplog.at_level(logging.WARNING):
+        g.run(10)
+    assert world.alive(e) and world.has(e, RigidBody) and world.has(e, Destructible)
+    assert ph.body_count() == n
+    warns = [r for r in caplog.records if r.levelno >= logging.WARNING]
+    assert len(warns) == 1 and "injected" in warns[0].getMessage()
+    assert g.index == 10 and world.resources["clock"].steps_total == 40
+
+
+@pytest.mark.parametrize("result", [[], None])
+def test_empty_fracture_result_is_a_failure(world, monkeypatch, caplog, result):
+    monkeypatch.setattr(fracture, "fracture_mesh", lambda *a, **k: result)
+    e = _cylinder_on_ground(world)
+    with caplog.at_level(logging.WARNING):
+        assert break_entity(world, e) is None
+    assert world.alive(e)
+    assert len([r for r in caplog.records if r.levelno >= logging.WARNING]) == 1
+
+
+def test_break_then_reset_leaves_nothing_behind(world):
+    ph = world.resources["physics"]
+    bodies0, ents0 = ph.body_count(), world.entity_count
+    g = Game(world)
+    for i in range(50):
+        mesh = cube() if i % 2 else cylinder()
+        e = spawn_body(world, mesh, (0.0, 1.0, 0.0), destructible=Destructible(seeds=10))
+        spawn_projectile(world, (3.0, 1.0, 0.0), (-1.0, 0.0, 0.0))
+        world.events.post(BreakRequest(e))
+        g.frame(1 / 60)
+        assert not world.alive(e)
+        reset(world)
+        assert ph.body_count() == bodies0
+        assert world.entity_count == ents0
+    assert len(world.resources["breaks"]) == 50
+
+
+def test_rebreak_depth_is_limited(world):
+    e = spawn_body(world, cube(), (0.0, 3.0, 0.0),
+                   destructible=Destructible(seeds=10, rebreak=True, max_depth=2, min_volume=0.0))
+    frags = break_entity(world, e)
+    d = [world.get(f, Destructible) for f in frags]
+    assert all(x is not None and x.depth == 1 for x in d)
+    grand = break_entity(world, frags[0])
+    assert grand and all(world.get(f, Destructible) is None for f in grand)
+    assert all(world.get(f, FragmentOf).parent == frags[0] for f in grand)
+
+
+def test_scripted_break_request_and_one_upload_per_break():
+    class FakeRenderer:
+        def __init__(self):
+            self.batches = []
+            self.live = set()
+            self.n = 0
+
+        def add_mesh(self, vertices, faces, interior=None, uv=None, color=None):
+            self.n += 1
+            self.live.add(self.n)
+            return self.n
+
+        def add_meshes(self, items):
+            self.batches.append(len(items))
+            return [self.add_mesh(**it) for it in items]
+
+        def remove_mesh(self, h):
+            self.live.remove(h)
+
+    r = FakeRenderer()
+    w = make_world(renderer=r)
+    try:
+        e = spawn_body(w, cylinder(), (0, 1, 0), name="target", destructible=Destructible(seeds=50))
+        w.resources["schedule"].append((0.1, BreakRequest(find_entity(w, "target"))))
+        g = Game(w, order=[s for s in ORDER if s != "render"])
+        g.run_for(0.2)
+        assert not w.alive(e)
+        n = len(list(w.query(FragmentOf)))
+        assert r.batches == [n]
+        assert len(r.live) == n  # the intact mesh was removed
+        rec = w.resources["breaks"][0]
+        assert rec.time == pytest.approx(0.1, abs=1 / 60)
+        reset(w)
+        assert not r.live
+    finally:
+        release(w)

@@ -1,0 +1,110 @@
+"""pybullet wrapper: resting, rolling, removal, state reads, contacts (physics-only, no GL)."""
+import numpy as np
+import pytest
+import trimesh
+
+from fracture.shapes import cube, sphere
+from game.components import Transform, Velocity
+from game.loop import Game
+from game.physics import Physics, mass_properties_batch, quat_mul, quat_to_matrix
+from game.scene import make_world, release, reset, spawn_body, spawn_projectile
+
+
+@pytest.fixture
+def world():
+    w = make_world()
+    yield w
+    release(w)
+
+
+def test_dropped_cube_comes_to_rest_on_the_ground(world):
+    e = spawn_body(world, cube(0.5), (0.0, 2.0, 0.0), density=500)
+    Game(world).run_for(2.0)
+    tr = world.get(e, Transform)
+    assert abs(tr.position[1] - 0.25) < 1e-3
+    assert np.linalg.norm(world.get(e, Velocity).linear) < 0.05
+
+
+def test_sphere_rolls_off_a_slope(world):
+    angle = np.radians(20)
+    q = np.array([0.0, 0.0, np.sin(angle / 2), np.cos(angle / 2)])  # about +Z: slope descends toward -X
+    slope = trimesh.creation.box(extents=(4.0, 0.2, 2.0))
+    spawn_body(world, slope, (0.0, 1.0, 0.0), orientation=q, static=True)
+    e = spawn_projectile(world, (1.0, 1.0 + np.tan(angle) * 1.0 + 0.25, 0.0), (0, 0, 0), radius=0.1, mass=1.0)
+    start = world.get(e, Transform).position.copy()
+    Game(world).run_for(2.5)
+    end = world.get(e, Transform).position
+    assert end[0] < -2.0, "rolled down the slope toward -X and off its end"
+    assert end[1] < 0.2, "and fell to the ground"
+    assert end[1] > 0.0
+
+
+def test_bodies_are_removed_cleanly(world):
+    ph = world.resources["physics"]
+    start = ph.body_count()
+    es = [spawn_body(world, cube(0.3), (i, 1.0, 0.0)) for i in range(5)]
+    ps = [spawn_projectile(world, (i, 3.0, 0.0), (0, 0, 1)) for i in range(3)]
+    Game(world).run(5)
+    assert ph.body_count() == start + 8
+    for e in es[:2]:
+        world.despawn(e)
+    world.flush()
+    assert ph.body_count() == start + 6
+    reset(world)
+    assert ph.body_count() == start
+    assert world.entity_count == 0
+
+
+def test_orientation_round_trips_through_principal_axes(world):
+    # an asymmetric solid: its inertia tensor is not diagonal in the mesh frame
+    mesh = trimesh.convex.convex_hull(np.array([[0, 0, 0], [1.0, 0.1, 0], [0.2, 0.7, 0.1], [0.1, 0.2, 0.5], [0.6, 0.5, 0.4]]))
+    q = np.array([0.2, 0.3, -0.1, 0.9]) / np.linalg.norm([0.2, 0.3, -0.1, 0.9])
+    e = spawn_body(world, mesh, (0.0, 3.0, 0.0), orientation=q)
+    ph = world.resources["physics"]
+    rb_id = world.get(e, __import__("game.components", fromlist=["RigidBody"]).RigidBody).body_id
+    pos, orn, lin, ang = ph.read_states([rb_id])
+    assert np.allclose(pos[0], (0, 3, 0), atol=1e-9)
+    assert abs(abs(np.dot(orn[0], q)) - 1.0) < 1e-9
+
+
+def test_mass_properties_batch_matches_trimesh():
+    meshes = [cube(0.7), trimesh.creation.cylinder(0.3, 1.2, sections=24), sphere(0.4)]
+    for m in meshes:
+        m.apply_translation([0.3, -0.2, 0.5])
+    V, C, I = mass_properties_batch([m.vertices for m in meshes], [m.faces for m in meshes])
+    for k, m in enumerate(meshes):
+        assert V[k] == pytest.approx(m.volume, rel=1e-9)
+        assert np.allclose(C[k], m.center_mass, atol=1e-9)
+        assert np.allclose(I[k], m.moment_inertia / m.density, atol=1e-9)
+
+
+def test_contacts_report_impulses(world):
+    spawn_body(world, cube(0.5), (0.0, 0.3, 0.0))
+    ph = world.resources["physics"]
+    for _ in range(30):
+        ph.step()
+    cs = ph.contacts()
+    assert cs and all(len(c) == 5 for c in cs)
+    total = sum(c[4] for c in cs)
+    weight = 500 * 0.125 * 9.81 / 240
+    assert total == pytest.approx(weight, rel=0.2)
+    assert all(abs(c[3][1]) > 0.99 for c in cs)  # normals along Y
+
+
+def test_physics_setup():
+    ph = Physics()
+    try:
+        assert ph.body_count() == 1  # the ground plane
+        assert ph.gravity == (0.0, -9.81, 0.0)
+        info = ph.client.getPhysicsEngineParameters()
+        assert info["fixedTimeStep"] == pytest.approx(1 / 240)
+    finally:
+        ph.release()
+
+
+def test_quaternion_helpers():
+    q = np.array([0.1, -0.4, 0.3, 0.85])
+    q /= np.linalg.norm(q)
+    R = quat_to_matrix(q)
+    assert np.allclose(R @ R.T, np.eye(3))
+    assert np.allclose(quat_to_matrix(quat_mul(q, q)), R @ R)

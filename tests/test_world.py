@@ -1,0 +1,137 @@
+"""ECS world semantics, removal callbacks, event delivery point, loop resilience."""
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from game.components import Name, RigidBody, Transform
+from game.events import BreakRequest
+from game.loop import ORDER, Game
+from game.scene import make_world, release
+from game.world import World
+
+
+def test_spawn_despawn_flush():
+    w = World()
+    a = w.spawn(Name("a"), Transform())
+    b = w.spawn(Name("b"))
+    assert w.entity_count == 2 and w.alive(a)
+    w.despawn(a)
+    w.despawn(a)  # twice is once
+    assert w.alive(a), "despawn is deferred to flush"
+    assert [e for e, _ in w.query(Name)] == [a, b]
+    assert w.flush() == 1
+    assert not w.alive(a) and w.alive(b)
+    assert [e for e, _ in w.query(Name)] == [b]
+    assert w.get(a, Name) is None
+    assert w.flush() == 0
+
+
+def test_on_remove_runs_once_per_component():
+    w = World()
+    seen = []
+    w.on_remove[Name].append(lambda world, e, c: seen.append((e, c.value)))
+    a = w.spawn(Name("a"))
+    b = w.spawn(Name("b"))
+    w.remove_component(b, Name)
+    w.despawn(a)
+    w.flush()
+    w.clear()
+    assert seen == [(b, "b"), (a, "a")]
+
+
+def test_query_needs_all_components():
+    w = World()
+    a = w.spawn(Name("a"), Transform())
+    w.spawn(Name("b"))
+    assert [r[0] for r in w.query(Name, Transform)] == [a]
+
+
+@dataclass(frozen=True)
+class Ping:
+    tag: str
+
+
+def test_events_are_delivered_only_at_the_destruction_point(monkeypatch):
+    import game.systems.cleanup as cleanup
+    import game.systems.destruction as destruction
+    import game.systems.physics as physics
+
+    w = make_world()
+    seen = {}
+    try:
+        w.resources["schedule"].append((0.0, lambda world: (world.events.post(Ping("x")),
+                                                            seen.setdefault("script", list(world.events.read(Ping))))))
+        orig_p, orig_d, orig_c = physics.run, destruction.run, cleanup.run
+        monkeypatch.setattr(physics, "run", lambda world, f: (seen.setdefault("physics", list(world.events.read(Ping))), orig_p(world, f)))
+        monkeypatch.setattr(destruction, "run", lambda world, f: (seen.setdefault("destruction", list(world.events.read(Ping))), orig_d(world, f)))
+        monkeypatch.setattr(cleanup, "run", lambda world, f: (seen.setdefault("cleanup", list(world.events.read(Ping))), orig_c(world, f)))
+        Game(w).frame(1 / 60)
+        assert seen["script"] == [] and seen["physics"] == []
+        assert seen["destruction"] == [Ping("x")] and seen["cleanup"] == [Ping("x")]
+    finally:
+        release(w)
+
+
+def test_order_is_documented_and_explicit():
+    assert ORDER == ("script", "physics", "destruction", "cleanup", "render")
+
+
+def test_a_failing_system_is_logged_once_and_the_loop_goes_on(monkeypatch, caplog):
+    import game.systems.cleanup as cleanup
+
+    def boom(world, frame):
+        raise RuntimeError("cleanup exploded")
+
+    monkeypatch.setattr(cleanup, "run", boom)
+    w = make_world()
+    try:
+        g = Game(w)
+        with caplog.at_level(logging.WARNING, logger="game.loop"):
+            stats = g.run(10)
+        warnings = [r for r in caplog.records if r.levelno == logging.WARNING and "cleanup" in r.getMessage()]
+        assert len(warnings) == 1
+        assert all(s.errors == 1 for s in stats)
+        assert w.resources["clock"].steps_total == 40
+    finally:
+        release(w)
+
+
+def test_removing_entities_frees_bodies_and_gpu_meshes():
+    from fracture.shapes import cube
+
+    from game.scene import reset, spawn_body, spawn_projectile
+
+    class FakeRenderer:
+        def __init__(self):
+            self.live = set()
+            self.n = 0
+            self.batches = 0
+
+        def add_mesh(self, vertices, faces, interior=None, uv=None, color=None):
+            self.n += 1
+            self.live.add(self.n)
+            return self.n
+
+        def add_meshes(self, items):
+            self.batches += 1
+            return [self.add_mesh(**it) for it in items]
+
+        def remove_mesh(self, h):
+            self.live.remove(h)
+
+    r = FakeRenderer()
+    w = make_world(renderer=r)
+    try:
+        ph = w.resources["physics"]
+        start = ph.body_count()
+        e = spawn_body(w, cube(0.5), (0, 1, 0))
+        spawn_projectile(w, (0, 3, 0), (0, 0, 0))
+        assert ph.body_count() == start + 2 and len(r.live) == 2
+        w.despawn(e)
+        w.flush()
+        assert ph.body_count() == start + 1 and len(r.live) == 1
+        reset(w)
+        assert ph.body_count() == start and not r.live and w.entity_count == 0
+    finally:
+        release(w)
