@@ -1,7 +1,7 @@
 #version 330
 #include "lighting.glsl"
 
-uniform vec3 u_ground_color;     // sRGB
+uniform vec3 u_ground_color;     // linear
 uniform float u_tile;            // checker tile size in metres
 
 in vec3 v_world;
@@ -19,8 +19,8 @@ void main() {
     // Thin anti-aliased grid lines on tile borders.
     vec2 g = abs(fract(xz - 0.5) - 0.5) / max(w, vec2(1e-4));
     float line = 1.0 - min(min(g.x, g.y), 1.0);
-    vec3 albedo = to_linear(u_ground_color) * (1.0 + (checker - 0.5) * 0.10 * fade) * (1.0 - 0.22 * line * fade);
+    vec3 albedo = u_ground_color * (1.0 + (checker - 0.5) * 0.10 * fade) * (1.0 - 0.22 * line * fade);
     float shadow = shadow_factor(v_light);
-    vec3 rgb = blinn_phong(albedo, vec3(0.0, 1.0, 0.0), v_world, 0.05, 16.0, shadow);
+    vec3 rgb = lambert_up(albedo, shadow);
     f_color = vec4(finish(rgb, v_world), 1.0);
 }

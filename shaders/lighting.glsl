@@ -10,15 +10,32 @@ uniform sampler2DShadow u_shadow;
 uniform vec2 u_shadow_texel;     // 1 / shadow map size
 uniform float u_shadow_on;       // 0: no shadow map this frame
 
-vec3 to_linear(vec3 c) { return pow(c, vec3(2.2)); }
+#ifndef PCF_TAPS
+#define PCF_TAPS 5
+#endif
+
+// Gamma 2.0 instead of 2.2: square / square root are far cheaper than pow on a
+// CPU rasteriser (llvmpipe) and look the same to the eye.
+vec3 to_linear(vec3 c) { return c * c; }
 
 float shadow_factor(vec4 light_clip) {
     if (u_shadow_on < 0.5) return 1.0;
     vec3 p = light_clip.xyz / light_clip.w * 0.5 + 0.5;
     if (p.x <= 0.0 || p.x >= 1.0 || p.y <= 0.0 || p.y >= 1.0) return 1.0;
     p.z = clamp(p.z, 0.0, 1.0);
-    // Each lookup is a hardware 2x2 bilinear comparison; 4 rotated taps plus the
-    // centre give a soft ~4-texel penumbra for 5 fetches.
+    // Each lookup is a hardware 2x2 bilinear comparison (linear filter + compare mode).
+#if PCF_TAPS == 1
+    return texture(u_shadow, p);
+#elif PCF_TAPS == 4
+    // 4 taps on a rotated grid: a ~3-texel soft edge for 4 fetches.
+    vec2 t = u_shadow_texel;
+    float s = texture(u_shadow, vec3(p.xy + vec2(-1.0, -0.4) * t, p.z));
+    s += texture(u_shadow, vec3(p.xy + vec2( 0.4, -1.0) * t, p.z));
+    s += texture(u_shadow, vec3(p.xy + vec2( 1.0,  0.4) * t, p.z));
+    s += texture(u_shadow, vec3(p.xy + vec2(-0.4,  1.0) * t, p.z));
+    return s * 0.25;
+#else
+    // centre (weighted 2) plus 4 rotated taps: a softer ~4-texel penumbra.
     vec2 t = u_shadow_texel;
     float s = 2.0 * texture(u_shadow, p);
     s += texture(u_shadow, vec3(p.xy + vec2(-1.5, -0.5) * t, p.z));
@@ -26,6 +43,7 @@ float shadow_factor(vec4 light_clip) {
     s += texture(u_shadow, vec3(p.xy + vec2( 1.5,  0.5) * t, p.z));
     s += texture(u_shadow, vec3(p.xy + vec2(-0.5,  1.5) * t, p.z));
     return s / 6.0;
+#endif
 }
 
 vec3 blinn_phong(vec3 albedo, vec3 n, vec3 world, float spec_strength, float shininess, float shadow) {
@@ -38,9 +56,14 @@ vec3 blinn_phong(vec3 albedo, vec3 n, vec3 world, float spec_strength, float shi
     return albedo * (ambient + u_light_color * ndl * shadow) + u_light_color * spec * shadow;
 }
 
+// Diffuse only, for an up-facing surface (the ground): no specular, sky ambient.
+vec3 lambert_up(vec3 albedo, float shadow) {
+    return albedo * (u_ambient_sky + u_light_color * (max(u_light_dir.y, 0.0) * shadow));
+}
+
 vec3 finish(vec3 linear_rgb, vec3 world) {
     float d = length(u_eye - world);
-    float fog = 1.0 - exp(-d * u_fog_density);
-    vec3 c = mix(linear_rgb, u_sky_linear, clamp(fog, 0.0, 1.0));
-    return pow(max(c, vec3(0.0)), vec3(1.0 / 2.2));
+    float fog = 1.0 - exp2(-d * u_fog_density * 1.4427);
+    vec3 c = mix(linear_rgb, u_sky_linear, fog);
+    return sqrt(max(c, vec3(0.0)));
 }

@@ -12,21 +12,20 @@ in vec4 v_light;
 out vec4 f_color;
 
 // Interior (fracture) faces: rough, darker, warmer stone with noise from the planar UV.
-const vec3 STONE = vec3(0.50, 0.40, 0.31);
+const vec3 STONE = vec3(0.25, 0.16, 0.096);   // linear
 
 void main() {
     vec3 n = normalize(v_normal);
     if (!gl_FrontFacing) n = -n;
     float shadow = shadow_factor(v_light);
-    vec3 base = to_linear(v_color);
     vec3 rgb;
     if (v_interior > 0.5) {
         float g = fbm(v_uv * 9.0);
         float speck = smoothstep(0.70, 0.85, value_noise(v_uv * 41.0));
-        vec3 albedo = to_linear(mix(v_color * 0.55, STONE, 0.6)) * (0.70 + 0.55 * g) * (1.0 - 0.25 * speck);
+        vec3 albedo = mix(v_color * 0.3, STONE, 0.6) * (0.70 + 0.55 * g) * (1.0 - 0.25 * speck);
         rgb = blinn_phong(albedo, n, v_world, 0.04, 6.0, shadow);
     } else {
-        rgb = blinn_phong(base, n, v_world, 0.30, 48.0, shadow);
+        rgb = blinn_phong(v_color, n, v_world, 0.30, 48.0, shadow);
     }
     f_color = vec4(finish(rgb, v_world), 1.0);
 }

@@ -15,7 +15,7 @@ out vec3 v_world;
 out vec3 v_normal;
 out vec2 v_uv;
 out float v_interior;
-out vec3 v_color;
+out vec3 v_color;              // linear
 out vec4 v_light;
 
 void main() {
@@ -30,7 +30,7 @@ void main() {
     v_normal = n;
     v_uv = in_uv;
     v_interior = in_interior;
-    v_color = c.rgb;
+    v_color = c.rgb * c.rgb;       // sRGB-ish -> linear (gamma 2)
     v_light = u_light_vp * vec4(world + n * u_normal_bias, 1.0);
     gl_Position = u_view_proj * vec4(world, 1.0);
 }

@@ -54,7 +54,8 @@ class RenderStats:
 
 
 def _srgb_to_linear(c):
-    return tuple(float(v) ** 2.2 for v in c)
+    """The shaders' gamma-2 approximation of sRGB (square in, square root out)."""
+    return tuple(float(v) ** 2 for v in c)
 
 
 def pack_mesh(vertices, faces, interior=None, uv=None) -> np.ndarray:
@@ -107,11 +108,11 @@ def pack_mesh(vertices, faces, interior=None, uv=None) -> np.ndarray:
 
 
 class Renderer:
-    def __init__(self, ctx, size=(1280, 720), fbo=None, *, shadow_size: int = 2048,
+    def __init__(self, ctx, size=(1280, 720), fbo=None, *, shadow_size: int = 1024,
                  sky=(0.62, 0.74, 0.86), ground: bool = True, ground_y: float = 0.0,
                  ground_color=(0.55, 0.55, 0.52), light_dir=(-0.65, -1.0, 0.15),
                  max_shadow_radius: float = 40.0, initial_vertices: int = 1 << 15,
-                 initial_bodies: int = BODIES_PER_ROW, timer: bool = True):
+                 initial_bodies: int = BODIES_PER_ROW, timer: bool = True, pcf_taps: int = 4):
         self.ctx = ctx
         self.gpu = GpuResources(ctx)
         self.size = (int(size[0]), int(size[1]))
@@ -134,9 +135,13 @@ class Renderer:
         self._frame = 0
 
         # programs
-        self.prog_mesh = self.gpu.program("mesh")
+        if pcf_taps not in (1, 4, 5):
+            raise ValueError(f"pcf_taps must be 1, 4 or 5, got {pcf_taps}")
+        self.pcf_taps = pcf_taps
+        defines = {"PCF_TAPS": pcf_taps}
+        self.prog_mesh = self.gpu.program("mesh", defines)
         self.prog_shadow = self.gpu.program("shadow")
-        self.prog_ground = self.gpu.program("ground")
+        self.prog_ground = self.gpu.program("ground", defines)
 
         # ground quad
         corners = np.array([-1, -1, 1, -1, -1, 1, 1, 1], np.float32)
@@ -498,9 +503,7 @@ class Renderer:
                 ctx.cull_face = "front"
                 ctx.polygon_offset = (1.1, 2.0)
                 self._body_tex.use(0)
-                p = self.prog_shadow
-                p["u_bodies"].value = 0
-                p["u_light_vp"].write(light_vp)
+                self._set_uniforms(self.prog_shadow, {"u_bodies": 0, "u_light_vp": light_vp})
                 self._draw(self._vao_shadow, ctx.TRIANGLES, self._hw, self._hw // 3)
                 ctx.polygon_offset = (0.0, 0.0)
 
@@ -515,19 +518,16 @@ class Renderer:
             if self._hw:
                 p = self.prog_mesh
                 self._set_uniforms(p, common)
-                p["u_bodies"].value = 0
-                p["u_view_proj"].write(view_proj)
-                p["u_light_vp"].write(light_vp)
+                self._set_uniforms(p, {"u_bodies": 0, "u_view_proj": view_proj, "u_light_vp": light_vp})
                 self._draw(self._vao_mesh, ctx.TRIANGLES, self._hw, self._hw // 3)
             if self.ground:
                 p = self.prog_ground
                 self._set_uniforms(p, common)
-                p["u_view_proj"].write(view_proj)
-                p["u_light_vp"].write(light_vp)
+                self._set_uniforms(p, {"u_view_proj": view_proj, "u_light_vp": light_vp})
                 self._set_uniforms(p, {
                     "u_ground_y": self.ground_y, "u_half_size": self.ground_half_size,
                     "u_center": (float(camera.target[0]), float(camera.target[2])),
-                    "u_ground_color": self.ground_color, "u_tile": self.ground_tile})
+                    "u_ground_color": _srgb_to_linear(self.ground_color), "u_tile": self.ground_tile})
                 ctx.disable(ctx.CULL_FACE)
                 self._draw(self._ground_vao, ctx.TRIANGLE_STRIP, 4, 2)
             ctx.disable(ctx.DEPTH_TEST | ctx.CULL_FACE)
@@ -558,7 +558,10 @@ class Renderer:
     def _set_uniforms(prog, values: dict):
         for k, v in values.items():
             if k in prog:
-                prog[k].value = v
+                if isinstance(v, bytes):
+                    prog[k].write(v)
+                else:
+                    prog[k].value = v
 
     # -- output -------------------------------------------------------------------------
     def read_pixels(self, fbo=None) -> np.ndarray:

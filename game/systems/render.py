@@ -1,9 +1,12 @@
 """Render system (last in the frame): interpolate poses, upload them once, draw every pass.
 
 Reads ``world.resources["renderer"]`` and ``["camera"]``; writes the frame's
-numbers into ``world.resources["frame_stats"]`` (attributes batches, triangles,
-vertices, shadow_casters, render_ms, gpu_ms) when present, else into the dict
-``world.resources["render_stats"]``.
+numbers (batches, triangles, vertices, shadow_casters, render_ms, gpu_ms) as
+attributes of ``world.resources["frame_stats"]`` when present, else of
+``frame.stats`` (the loop's :class:`game.stats.FrameStats`; its ``render_ms``
+is the loop's own timing of this whole system and is left alone), and always
+into the dict ``world.resources["render_stats"]`` (``render_ms`` there is the
+renderer's submission time alone).
 """
 from __future__ import annotations
 
@@ -56,9 +59,15 @@ def run(world, frame) -> None:
         p, r = interpolate(prev_pos, pos, prev_q, q, alpha)
         renderer.set_transforms(handles, p, r)
     stats = renderer.render(camera)
+    values = {k: getattr(stats, k) for k in STAT_KEYS}
+    world.resources["render_stats"] = values
     record = world.resources.get("frame_stats")
     if record is not None:
-        for k in STAT_KEYS:
-            setattr(record, k, getattr(stats, k))
+        for k, v in values.items():
+            setattr(record, k, v)
     else:
-        world.resources["render_stats"] = {k: getattr(stats, k) for k in STAT_KEYS}
+        record = getattr(frame, "stats", None)
+        if record is not None:
+            for k, v in values.items():
+                if k != "render_ms":
+                    setattr(record, k, v)
