@@ -23,3 +23,25 @@ VOLUME_RELATIVE = 1e-6
 MAX_SEEDS = 10_000
 #: Largest triangle count accepted by fracture_mesh (beyond: refused, see FractureError).
 MAX_TRIANGLES = 2_000_000
+
+# --- volume method (fracture.volume, fracture.voronoi) ---
+#: Seeds closer than this (relative to the bounding-box diagonal) are one seed.
+SEED_MERGE_RELATIVE = 1e-9
+#: Delaunay tetrahedra with |det| below this times (edge length)**3 are flat and skipped.
+TET_DEGENERATE_RELATIVE = 1e-12
+#: Distance of the eight Voronoi guard points from the box centre, in bounding-box diagonals.
+GUARD_DISTANCE = 2.5
+#: Tolerance (relative to the diagonal) for "a cut face lies on its cell's bisector plane".
+CUT_PLANE_RELATIVE = 1e-7
+#: Rejection sampling gives up after this many rounds (thin or tiny solids).
+SEED_SAMPLING_ROUNDS = 40
+#: Tree of solid pieces (fracture.volume._Chunk): a child's half-box is grown by this fraction of the parent's extent.
+CHUNK_OVERLAP = 0.1
+#: Pieces with at most this many triangles are not subdivided further.
+CHUNK_MIN_TRIANGLES = 2000
+#: Depth limit of the octree of pieces.
+CHUNK_MAX_DEPTH = 2
+#: Resolution (per axis) of the coarse material grid that tightens cell bounds before clipping.
+COARSE_GRID = 16
+#: Most closed bodies the volume method merges by boolean union when they touch non-manifoldly.
+MAX_UNION_BODIES = 256

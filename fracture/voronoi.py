@@ -1,0 +1,294 @@
+"""3D Voronoi cells and a fast point-in-solid test for the volume method.
+
+Two independent pieces of geometry used by :mod:`fracture.volume`:
+
+* :func:`voronoi_cells` - bounded convex Voronoi cells of a seed set, from one
+  ``scipy.spatial.Delaunay`` (qhull) call. Eight far "guard" points (corners of
+  a box ``GUARD_DISTANCE`` bounding-box diagonals away) make every real cell
+  bounded; their bisectors with any seed lie outside the region of interest,
+  so every face of a cell that can touch the solid lies on the bisector plane
+  of its seed and a Delaunay neighbour. A cell's vertices are the circumcentres
+  of the Delaunay tetrahedra incident to its seed; the cell is their convex hull.
+  The cells are also greedily coloured so that cells sharing a colour are not
+  Delaunay neighbours (they do not share a face), which lets the volume method
+  intersect one whole colour class with the solid in a single boolean.
+* :class:`ParityGrid` - vectorised "is this point inside the closed mesh"
+  test: a ray along +X from every query point, crossings counted against the
+  triangles binned on a uniform YZ grid. Shared edges are evaluated in one
+  canonical direction so a ray through an edge is counted exactly once.
+
+Only numpy and scipy are used.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import Delaunay, QhullError
+
+from . import tolerances as tol
+from .errors import FractureError
+
+__all__ = ["VoronoiCells", "voronoi_cells", "ParityGrid", "dedupe_seeds"]
+
+
+@dataclass(eq=False)
+class VoronoiCells:
+    """Bounded Voronoi cells of ``S`` seeds.
+
+    Attributes
+    ----------
+    seeds : (S, 3) float64
+    vertices : list of (K_i, 3) float64
+        Vertices of cell ``i`` (circumcentres of its incident Delaunay
+        tetrahedra; may repeat). The cell is their convex hull.
+    indptr, indices : (S + 1,) int64, (E,) int64
+        CSR Delaunay adjacency between real seeds: the neighbours of ``i`` are
+        ``indices[indptr[i]:indptr[i + 1]]``. Every cell face that can touch
+        the solid lies on the bisector of ``i`` and one of these.
+    colour : (S,) int64
+        Greedy colouring: Delaunay neighbours never share a colour.
+    """
+
+    seeds: np.ndarray
+    vertices: list
+    indptr: np.ndarray
+    indices: np.ndarray
+    colour: np.ndarray
+
+    def neighbours(self, i: int) -> np.ndarray:
+        """(k,) int64: Delaunay neighbours of seed ``i`` among the real seeds."""
+        return self.indices[self.indptr[i]:self.indptr[i + 1]]
+
+    def planes(self, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """Bisector planes of cell ``i``.
+
+        Returns
+        -------
+        normals : (k, 3) float64
+            Unit normals pointing from seed ``i`` towards each neighbour.
+        offsets : (k,) float64
+            ``normals[j] @ x == offsets[j]`` on the bisector; the cell is
+            ``normals @ x <= offsets``.
+        """
+        nb = self.neighbours(i)
+        s = self.seeds[i]
+        d = self.seeds[nb] - s
+        n = d / np.linalg.norm(d, axis=1, keepdims=True)
+        mid = 0.5 * (self.seeds[nb] + s)
+        return n, np.einsum("ij,ij->i", n, mid)
+
+
+def dedupe_seeds(seeds: np.ndarray, scale: float) -> np.ndarray:
+    """Drop seeds closer than ``SEED_MERGE_RELATIVE * scale`` to an earlier one.
+
+    Parameters
+    ----------
+    seeds : (S, 3) float
+    scale : float
+        Length scale (bounding-box diagonal).
+
+    Returns
+    -------
+    (S', 3) float64, first occurrences in input order.
+    """
+    s = np.asarray(seeds, dtype=np.float64)
+    q = np.floor(s / (tol.SEED_MERGE_RELATIVE * scale)).astype(np.int64)
+    _, first = np.unique(q, axis=0, return_index=True)
+    return s[np.sort(first)]
+
+
+def _circumcentres(p: np.ndarray, tets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    a = p[tets[:, 0]]
+    A = p[tets[:, 1:]] - a[:, None, :]
+    rhs = 0.5 * np.einsum("ijk,ijk->ij", A, A)
+    det = np.linalg.det(A)
+    scale = np.einsum("ijk,ijk->i", A, A) ** 1.5 + 1e-300
+    ok = np.abs(det) > tol.TET_DEGENERATE_RELATIVE * scale
+    cc = np.full_like(a, np.nan)
+    if ok.any():
+        cc[ok] = a[ok] + np.linalg.solve(A[ok], rhs[ok][:, :, None])[:, :, 0]
+    ok &= np.isfinite(cc).all(axis=1)
+    return cc, ok
+
+
+def _greedy_colour(indptr: np.ndarray, indices: np.ndarray, n: int) -> np.ndarray:
+    colour = np.full(n, -1, np.int64)
+    deg = np.diff(indptr)
+    for i in np.argsort(-deg, kind="stable"):
+        used = set(colour[indices[indptr[i]:indptr[i + 1]]].tolist())
+        c = 0
+        while c in used:
+            c += 1
+        colour[i] = c
+    return colour
+
+
+def voronoi_cells(seeds: np.ndarray, lo: np.ndarray, hi: np.ndarray, extra: np.ndarray | None = None) -> VoronoiCells:
+    """Bounded 3D Voronoi cells of ``seeds``.
+
+    Parameters
+    ----------
+    seeds : (S, 3) float
+        Distinct seed points (see :func:`dedupe_seeds`), S >= 1.
+    lo, hi : (3,) float
+        Region of interest (the solid's bounding box); seeds may lie outside.
+    extra : (G, 3) float, optional
+        Further sites that take part in the diagram but whose cells are not
+        returned (e.g. the mirror guards of impact-localised fracture). Cells
+        of ``seeds`` are bounded by them too.
+
+    Returns
+    -------
+    VoronoiCells
+        Cells of the S seeds only; adjacency lists only seed-seed neighbours.
+
+    Raises
+    ------
+    FractureError
+        When qhull cannot triangulate the sites (it should not: the eight
+        guard points always span 3D).
+    """
+    s = np.asarray(seeds, dtype=np.float64)
+    n = len(s)
+    lo = np.minimum(np.asarray(lo, np.float64), s.min(axis=0))
+    hi = np.maximum(np.asarray(hi, np.float64), s.max(axis=0))
+    centre = 0.5 * (lo + hi)
+    diag = max(float(np.linalg.norm(hi - lo)), 1e-12)
+    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], np.float64)
+    # slightly irregular so the guards are never cospherical with each other
+    corners *= np.array([1.0, 1.013, 0.987])
+    guards = centre + tol.GUARD_DISTANCE * diag * corners
+    parts = [s] if extra is None or len(extra) == 0 else [s, np.asarray(extra, np.float64)]
+    pts = np.vstack(parts + [guards])
+    try:
+        dt = Delaunay(pts, qhull_options="Qbb Qc Qz Q12")
+    except QhullError as exc:  # pragma: no cover - guards span 3D
+        raise FractureError(f"qhull could not build the Voronoi diagram of {n} seeds: {exc}") from exc
+    tets = dt.simplices.astype(np.int64)
+    cc, ok = _circumcentres(pts, tets)
+    tets, cc = tets[ok], cc[ok]
+    # group tetrahedra by incident real seed
+    flat_v = tets.reshape(-1)
+    flat_t = np.repeat(np.arange(len(tets)), 4)
+    real = flat_v < n
+    flat_v, flat_t = flat_v[real], flat_t[real]
+    order = np.argsort(flat_v, kind="stable")
+    flat_v, flat_t = flat_v[order], flat_t[order]
+    bounds = np.searchsorted(flat_v, np.arange(n + 1))
+    verts = [cc[flat_t[bounds[i]:bounds[i + 1]]] for i in range(n)]
+    # seed-seed adjacency from tetrahedron edges
+    ii, jj = np.triu_indices(4, 1)
+    e = np.concatenate([tets[:, ii].reshape(-1, 1), tets[:, jj].reshape(-1, 1)], axis=1)
+    e = e[(e < n).all(axis=1)]
+    key = np.unique(np.concatenate([e[:, 0] * n + e[:, 1], e[:, 1] * n + e[:, 0]]))
+    indptr = np.searchsorted(key, np.arange(n + 1) * n).astype(np.int64)
+    indices = (key % n).astype(np.int64)
+    colour = _greedy_colour(indptr, indices, n)
+    return VoronoiCells(seeds=s, vertices=verts, indptr=indptr, indices=indices, colour=colour)
+
+
+class ParityGrid:
+    """Point-in-closed-mesh test by +X ray parity on a binned YZ projection.
+
+    Parameters
+    ----------
+    vertices : (V, 3) float
+    faces : (F, 3) int
+        Closed triangle mesh (any orientation; parity ignores winding).
+
+    Notes
+    -----
+    Triangles are binned by their YZ bounding box on a ``G x G`` grid
+    (``G ~ sqrt(F) / 2``). A query point is inside when the number of
+    triangles whose YZ projection contains it, at an X greater than the
+    point's, is odd. Edge functions are computed once per undirected edge in
+    a canonical direction (sign 0 counts as positive), so a ray passing
+    exactly through a shared edge hits exactly one of its two triangles.
+    """
+
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray):
+        v = np.asarray(vertices, dtype=np.float64)
+        f = np.asarray(faces, dtype=np.int64)
+        self._v, self._f = v, f
+        yz = v[:, 1:3]
+        self._lo = yz.min(axis=0)
+        span = np.maximum(yz.max(axis=0) - self._lo, 1e-300)
+        g = int(np.clip(np.sqrt(len(f)) / 2.0, 1, 256))
+        self._g = g
+        self._cell = span / g
+        t = yz[f]  # (F, 3, 2)
+        c0 = np.clip(((t.min(axis=1) - self._lo) / self._cell).astype(np.int64), 0, g - 1)
+        c1 = np.clip(((t.max(axis=1) - self._lo) / self._cell).astype(np.int64), 0, g - 1)
+        ny = c1[:, 0] - c0[:, 0] + 1
+        nz = c1[:, 1] - c0[:, 1] + 1
+        cnt = ny * nz
+        tri = np.repeat(np.arange(len(f)), cnt)
+        start = np.repeat(np.cumsum(cnt) - cnt, cnt)
+        k = np.arange(len(tri)) - start
+        by = c0[tri, 0] + k % ny[tri]
+        bz = c0[tri, 1] + k // ny[tri]
+        key = by * g + bz
+        order = np.argsort(key, kind="stable")
+        self._tri = tri[order]
+        self._ptr = np.searchsorted(key[order], np.arange(g * g + 1))
+        # plane x = x0 + a*(y-y0) + b*(z-z0) per triangle, from its YZ projection
+        p0, p1, p2 = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+        d1, d2 = p1 - p0, p2 - p0
+        det = d1[:, 1] * d2[:, 2] - d1[:, 2] * d2[:, 1]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            a = (d1[:, 0] * d2[:, 2] - d2[:, 0] * d1[:, 2]) / det
+            b = (d2[:, 0] * d1[:, 1] - d1[:, 0] * d2[:, 1]) / det
+        self._det_sign = np.sign(det)
+        self._a, self._b = a, b
+
+    def contains(self, points: np.ndarray) -> np.ndarray:
+        """Inside test.
+
+        Parameters
+        ----------
+        points : (Q, 3) float
+
+        Returns
+        -------
+        (Q,) bool
+            True for points strictly inside (points on the surface are
+            classified arbitrarily but consistently).
+        """
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        q = len(p)
+        if q == 0:
+            return np.zeros(0, bool)
+        g = self._g
+        c = np.floor((p[:, 1:3] - self._lo) / self._cell).astype(np.int64)
+        valid = ((c >= 0) & (c < g)).all(axis=1)
+        key = np.where(valid, c[:, 0] * g + np.clip(c[:, 1], 0, g - 1), 0)
+        key = np.clip(key, 0, g * g - 1)
+        s, e = self._ptr[key], self._ptr[key + 1]
+        cnt = np.where(valid, e - s, 0)
+        pid = np.repeat(np.arange(q), cnt)
+        if len(pid) == 0:
+            return np.zeros(q, bool)
+        start = np.repeat(np.cumsum(cnt) - cnt, cnt)
+        tri = self._tri[s[pid] + np.arange(len(pid)) - start]
+        f = self._f[tri]
+        v = self._v
+        py, pz = p[pid, 1], p[pid, 2]
+        inside = np.ones(len(pid), bool)
+        for k in range(3):
+            ia, ib = f[:, k], f[:, (k + 1) % 3]
+            flip = ia > ib
+            lo_i = np.where(flip, ib, ia)
+            hi_i = np.where(flip, ia, ib)
+            ya, za = v[lo_i, 1], v[lo_i, 2]
+            yb, zb = v[hi_i, 1], v[hi_i, 2]
+            ev = (yb - ya) * (pz - za) - (zb - za) * (py - ya)
+            sg = np.where(ev >= 0, 1.0, -1.0)
+            sg = np.where(flip, -sg, sg)
+            inside &= sg == self._det_sign[tri]
+        inside &= self._det_sign[tri] != 0
+        x0 = v[f[:, 0]]
+        with np.errstate(invalid="ignore", over="ignore"):
+            xs = x0[:, 0] + self._a[tri] * (py - x0[:, 1]) + self._b[tri] * (pz - x0[:, 2])
+            hit = inside & (xs > p[pid, 0])
+        return (np.bincount(pid[hit], minlength=q) % 2) == 1

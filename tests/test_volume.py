@@ -1,0 +1,355 @@
+"""Tests of the volume method (true 3D Voronoi cells clipped to the solid).
+
+Every (shape, seed count) fracture is computed once per module (``_fracture``
+cache); the 20k-triangle icosphere at 100 seeds runs exactly once.
+"""
+from __future__ import annotations
+
+import glob
+import os
+import warnings
+
+import manifold3d as m3
+import numpy as np
+import pytest
+import trimesh
+
+import fracture
+from fracture import FractureError, FractureWarning, shapes
+from fracture import tolerances as tol
+from fracture.volume import FAR, fracture_volume_detailed, solid_for
+from fracture.voronoi import ParityGrid, voronoi_cells
+
+try:
+    import pybullet_data
+
+    _PB = pybullet_data.getDataPath()
+except ImportError:  # pragma: no cover
+    _PB = None
+
+VOL_REL = 1e-4
+AREA_REL = 1e-4
+SEEDS = (1, 10, 50, 100)
+RANDOM_URDFS = ("random_urdfs/000/000.obj", "random_urdfs/014/014.obj", "random_urdfs/023/023.obj")
+PYBULLET = ("bunny.obj", "teddy2_VHACD_CHs.obj", "objects/mug_col.obj") + RANDOM_URDFS
+
+
+def _load(name: str) -> trimesh.Trimesh:
+    if name in ("cube", "cylinder", "icosphere20k"):
+        return shapes.by_name(name)
+    if _PB is None:
+        pytest.skip("pybullet_data not installed")
+    return trimesh.load(os.path.join(_PB, name), force="mesh", process=False)
+
+
+_MESHES: dict = {}
+_RESULTS: dict = {}
+
+
+def _mesh(name):
+    if name not in _MESHES:
+        _MESHES[name] = _load(name)
+    return _MESHES[name]
+
+
+def _fracture(name, n):
+    key = (name, n)
+    if key not in _RESULTS:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", FractureWarning)  # mug / teddy: bodies merged (tested below)
+            _RESULTS[key] = fracture_volume_detailed(_mesh(name), n, np.random.default_rng(1234))
+    return _RESULTS[key]
+
+
+CASES = [(s, n) for s in ("cube", "cylinder", "icosphere20k") + PYBULLET for n in SEEDS]
+
+
+def _frag_arrays(fr):
+    m = fr.mesh
+    return np.asarray(m.vertices), np.asarray(m.faces)
+
+
+def _area(v, f):
+    t = v[f]
+    return 0.5 * np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1)
+
+
+@pytest.mark.parametrize("name,n", CASES)
+def test_fragments_closed_and_conserve_volume(name, n):
+    res = _fracture(name, n)
+    solid = solid_for(_mesh(name))
+    assert res.fragments
+    for fr in res.fragments:
+        assert fr.mesh.is_watertight
+        assert fr.mesh.is_winding_consistent
+        assert fr.volume > 0
+        assert fr.interior.shape == (len(fr.mesh.faces),)
+        assert len(fr.hull_vertices) <= tol.MAX_HULL_VERTICES
+    total = sum(fr.volume for fr in res.fragments)
+    assert abs(total - solid.prep.volume) <= VOL_REL * solid.prep.volume
+    if name in ("cube", "cylinder", "icosphere20k", "bunny.obj") or name.startswith("random"):
+        # closed input: the prepared volume is the input's own
+        assert abs(total - abs(_mesh(name).volume)) <= VOL_REL * abs(_mesh(name).volume)
+
+
+@pytest.mark.parametrize("name,n", CASES)
+def test_fragments_inside_their_cells_and_cuts_on_bisectors(name, n):
+    """Every fragment lies in its Voronoi cell (so fragments cannot overlap:
+    the cells are disjoint) and every interior face lies on one bisector plane
+    of its cell."""
+    res = _fracture(name, n)
+    diag = solid_for(_mesh(name)).prep.diagonal
+    eps = 1e-7 * diag
+    if res.cells is None:
+        assert all(not fr.interior.any() for fr in res.fragments)
+        return
+    for fr, i in zip(res.fragments, res.cell):
+        v, f = _frag_arrays(fr)
+        nrm, off = res.cells.planes(int(i))
+        d = v @ nrm.T - off  # (V, k)
+        assert (d <= eps).all(), f"fragment of cell {i} leaves its cell by {d.max():.3g}"
+        if fr.interior.any():
+            tri = d[f[fr.interior]]  # (T, 3, k)
+            on = (np.abs(tri) <= eps).all(axis=1)  # (T, k): all three corners on plane k
+            assert on.any(axis=1).all(), "an interior face is not on a bisector plane of its cell"
+
+
+@pytest.mark.parametrize("name,n", CASES)
+def test_exterior_faces_cover_input_surface(name, n):
+    res = _fracture(name, n)
+    solid = solid_for(_mesh(name))
+    area_in = _area(solid.prep.vertices, solid.prep.faces).sum()
+    area_out = 0.0
+    for fr in res.fragments:
+        v, f = _frag_arrays(fr)
+        area_out += _area(v, f[~fr.interior]).sum()
+    assert abs(area_out - area_in) <= AREA_REL * area_in
+    # every input face ends up (whole or in parts) in some fragment
+    src = np.unique(np.concatenate([fr.source_faces for fr in res.fragments]))
+    expected = np.unique(solid.prep.face_index[solid.prep.face_index >= 0])
+    np.testing.assert_array_equal(src, expected)
+    # cut faces are shared by two fragments (back to back), or lie on the far part
+    if res.cells is not None and n > 1:
+        cut = sum(_area(*_frag_arrays(fr))[fr.interior].sum() for fr in res.fragments)
+        assert cut > 0
+
+
+@pytest.mark.parametrize("name", ["cube", "cylinder", "icosphere20k", "bunny.obj", "objects/mug_col.obj"])
+def test_union_volume_equals_sum_no_overlap(name):
+    """Boolean union of all fragments has the summed volume (no overlaps, no gaps)."""
+    res = _fracture(name, 50)
+    parts = []
+    for fr in res.fragments:
+        v, f = _frag_arrays(fr)
+        parts.append(m3.Manifold(m3.Mesh64(np.ascontiguousarray(v), np.ascontiguousarray(f, dtype=np.uint64))))
+    union = m3.Manifold.batch_boolean(parts, m3.OpType.Add)
+    total = sum(fr.volume for fr in res.fragments)
+    assert abs(union.volume() - total) <= VOL_REL * total
+    # neighbouring pairs: intersection volume zero
+    for a in range(min(len(parts), 12)):
+        for b in range(a + 1, min(len(parts), 12)):
+            assert (parts[a] ^ parts[b]).volume() <= VOL_REL * total / len(parts)
+
+
+@pytest.mark.parametrize("name", ["cube", "cylinder", "icosphere20k"])
+@pytest.mark.parametrize("n", SEEDS)
+def test_fragment_count_follows_seed_count_on_convex_solids(name, n):
+    res = _fracture(name, n)
+    assert len(res.fragments) == n
+    assert sorted(res.cell.tolist()) == list(range(n))
+
+
+def test_thesis_cylinder_100_fragments_via_api():
+    cyl = shapes.cylinder()
+    assert len(cyl.faces) == 80
+    frags = fracture.fracture_mesh(cyl, 100, method="volume", seed=3)
+    assert len(frags) == 100
+    assert all(f.mesh.is_watertight for f in frags)
+
+
+def test_non_convex_islands_give_one_fragment_each():
+    """The bunny (non-convex): some cell meets it in several islands, each its own fragment."""
+    res = _fracture("bunny.obj", 50)
+    assert len(res.fragments) >= 50
+    counts = np.bincount(res.cell)
+    assert (counts >= 1).all()
+
+
+def test_determinism():
+    m = shapes.icosphere(0.5, 2)
+    a = fracture.fracture_mesh(m, 30, method="volume", seed=7)
+    b = fracture.fracture_mesh(m, 30, method="volume", seed=7)
+    c = fracture.fracture_mesh(m, 30, method="volume", seed=8)
+    assert len(a) == len(b)
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x.mesh.vertices, y.mesh.vertices)
+        np.testing.assert_array_equal(x.mesh.faces, y.mesh.faces)
+        np.testing.assert_array_equal(x.interior, y.interior)
+    assert not np.allclose(sorted(f.volume for f in a), sorted(f.volume for f in c)[: len(a)])
+
+
+def test_explicit_points_and_outside_points():
+    cube = shapes.cube()
+    pts = np.array([[-0.25, 0, 0], [0.25, 0, 0], [5.0, 5.0, 5.0]])  # last one outside: no fragment
+    frags = fracture.fracture_mesh(cube, method="volume", points=pts)
+    assert len(frags) == 2
+    np.testing.assert_allclose(sorted(f.volume for f in frags), [0.5, 0.5], rtol=1e-9)
+    with pytest.raises(FractureError, match=r"\(S, 3\)"):
+        fracture.fracture_mesh(cube, method="volume", points=np.zeros((3, 2)))
+
+
+def test_uv_exterior_interpolated_interior_planar():
+    """A cube whose UV is (x, z) of the position: exterior vertices keep exactly that."""
+    cube = shapes.cube()
+    cube.visual = trimesh.visual.TextureVisuals(uv=np.asarray(cube.vertices)[:, [0, 2]])
+    frags = fracture.fracture_mesh(cube, 20, method="volume", seed=1)
+    for fr in frags:
+        v = np.asarray(fr.mesh.vertices)
+        assert fr.uv is not None and fr.uv.shape == (len(v), 2)
+        ext_v = np.unique(np.asarray(fr.mesh.faces)[~fr.interior])
+        np.testing.assert_allclose(fr.uv[ext_v], v[ext_v][:, [0, 2]], atol=1e-9)
+        assert np.isfinite(fr.uv).all()
+
+
+def test_source_faces_map_to_input():
+    cyl = shapes.cylinder()
+    frags = fracture.fracture_mesh(cyl, 10, method="volume", seed=2)
+    allsrc = np.unique(np.concatenate([f.source_faces for f in frags]))
+    np.testing.assert_array_equal(allsrc, np.arange(len(cyl.faces)))
+
+
+# --------------------------------------------------------------------------- localised
+
+
+def _localised(name="icosphere20k", n=40, radius=0.25):
+    m = _mesh(name)
+    impact = np.array([0.5, 0.0, 0.0]) if name == "icosphere20k" else np.asarray(m.vertices[0])
+    return fracture_volume_detailed(m, n, np.random.default_rng(5), impact=impact, radius=radius)
+
+
+def test_localised_small_near_one_far():
+    res = _localised()
+    solid = solid_for(_mesh("icosphere20k"))
+    far = res.cell == FAR
+    assert far.sum() == 1, "exactly one fragment holds the far part"
+    near = [fr for fr, c in zip(res.fragments, res.cell) if c != FAR]
+    assert len(near) >= 30
+    far_frag = res.fragments[int(np.flatnonzero(far)[0])]
+    assert np.mean([f.volume for f in near]) < far_frag.volume / 10
+    total = sum(f.volume for f in res.fragments)
+    assert abs(total - solid.prep.volume) <= VOL_REL * solid.prep.volume
+    assert all(f.mesh.is_watertight for f in res.fragments)
+    # near fragments stay around the impact; the far part holds most of the solid
+    for fr in near:
+        assert np.linalg.norm(fr.center_mass - res.impact) < 2.5 * res.radius
+    assert far_frag.volume > 0.8 * solid.prep.volume
+    assert far_frag.interior.any()
+
+
+def test_localised_near_fragments_smaller_than_outside():
+    """Without a radius cap the density still falls off: pieces near the impact
+    are smaller on average than those far from it."""
+    m = _mesh("icosphere20k")
+    impact = np.array([0.5, 0.0, 0.0])
+    res = fracture_volume_detailed(m, 60, np.random.default_rng(9), impact=impact)
+    d = np.array([np.linalg.norm(f.center_mass - impact) for f in res.fragments])
+    v = np.array([f.volume for f in res.fragments])
+    r = 0.35
+    assert (d < r).sum() >= 5 and (d >= r).sum() >= 5
+    assert v[d < r].mean() < v[d >= r].mean()
+
+
+def test_localised_via_api_and_impact_outside_is_projected():
+    cube = shapes.cube()
+    with pytest.warns(FractureWarning, match="outside the solid"):
+        frags = fracture.fracture_mesh(cube, 20, method="volume", seed=0, impact=(3.0, 0.1, 0.0), radius=0.3)
+    assert abs(sum(f.volume for f in frags) - 1.0) <= VOL_REL
+    assert all(f.mesh.is_watertight for f in frags)
+    with pytest.raises(FractureError, match="radius"):
+        fracture.fracture_mesh(cube, 5, method="volume", impact=(0, 0, 0), radius=-1.0)
+    with pytest.raises(FractureError, match="impact"):
+        fracture.fracture_mesh(cube, 5, method="volume", radius=0.2)
+
+
+def test_localised_non_convex_far_part_islands():
+    """On the mug a ball can cut the far part into islands: one fragment each,
+    all flagged FAR, volume conserved."""
+    m = _mesh("objects/mug_col.obj")
+    solid = solid_for(m)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FractureWarning)
+        res = fracture_volume_detailed(
+            m, 30, np.random.default_rng(2), impact=solid.prep.vertices[0], radius=0.2 * solid.prep.diagonal
+        )
+    assert (res.cell == FAR).sum() >= 1
+    total = sum(f.volume for f in res.fragments)
+    assert abs(total - solid.prep.volume) <= VOL_REL * solid.prep.volume
+
+
+# --------------------------------------------------------------------------- repair / fallback
+
+
+def test_open_mesh_repaired_with_warning():
+    box = shapes.cube()
+    box.faces = box.faces[1:]  # one triangle missing: fill_holes can close it
+    with pytest.warns(FractureWarning):
+        frags = fracture.fracture_mesh(box, 8, method="volume", seed=0)
+    assert abs(sum(f.volume for f in frags) - 1.0) <= VOL_REL
+    assert all(f.mesh.is_watertight for f in frags)
+
+
+def test_unrepairable_mesh_falls_back_or_errors_cleanly():
+    """A lone open strip cannot be closed: the volume method falls back to the
+    surface method with a FractureWarning (or, if that cannot handle it either,
+    raises FractureError): never a crash or a silently wrong result."""
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0], [2, 0, 0], [2, 1, 0.3]], float)
+    f = np.array([[0, 1, 2], [1, 3, 2], [1, 4, 3], [4, 5, 3]])
+    strip = trimesh.Trimesh(v, f, process=False)
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        try:
+            frags = fracture.fracture_mesh(strip, 4, method="volume", seed=0)
+        except FractureError as exc:
+            assert "closed" in str(exc) or "surface" in str(exc) or "volume" in str(exc)
+            return
+    assert any("falling back to the surface method" in str(x.message) for x in w)
+    assert isinstance(frags, list)
+
+
+def test_multi_body_touching_merged_with_warning():
+    m = _mesh("objects/mug_col.obj")
+    solid_for.__globals__["_CACHE"].clear()
+    with pytest.warns(FractureWarning, match="bodies"):
+        fracture.fracture_mesh(m, 5, method="volume", seed=0)
+
+
+# --------------------------------------------------------------------------- building blocks
+
+
+def test_parity_grid_matches_exact_inside_test():
+    sph = shapes.icosphere(0.5, 3)
+    g = ParityGrid(sph.vertices, sph.faces)
+    p = np.random.default_rng(0).uniform(-0.6, 0.6, (3000, 3))
+    r = np.linalg.norm(p, axis=1)
+    inside = g.contains(p)
+    # the icosphere is inscribed in the sphere: exact answers away from the shell
+    assert inside[r < 0.49].all()
+    assert not inside[r > 0.5].any()
+    # rays through vertices/edges of a grid-aligned cube are counted once
+    cube = shapes.cube()
+    gc = ParityGrid(cube.vertices, cube.faces)
+    q = np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.0, 0.5 - 1e-12, 0.0], [0.0, 0.25, 0.25]])
+    assert gc.contains(q).all()
+
+
+def test_voronoi_cells_are_exact():
+    rng = np.random.default_rng(0)
+    s = rng.uniform(-1, 1, (60, 3))
+    cells = voronoi_cells(s, -np.ones(3), np.ones(3))
+    for i in range(60):
+        v = cells.vertices[i]
+        d = ((v[:, None, :] - s[None]) ** 2).sum(axis=2)
+        # every cell vertex is (to rounding) equidistant to its seed and the nearest seed
+        assert np.allclose(d[:, i], d.min(axis=1), rtol=1e-7, atol=1e-9)
+        nb = cells.neighbours(i)
+        assert (cells.colour[nb] != cells.colour[i]).all()
