@@ -24,7 +24,9 @@ float shadow_factor(vec4 light_clip) {
     if (p.x <= 0.0 || p.x >= 1.0 || p.y <= 0.0 || p.y >= 1.0) return 1.0;
     p.z = clamp(p.z, 0.0, 1.0);
     // Each lookup is a hardware 2x2 bilinear comparison (linear filter + compare mode).
-#if PCF_TAPS == 1
+#if PCF_TAPS == 0
+    return 1.0;    // variant for surfaces outside the shadow map's footprint
+#elif PCF_TAPS == 1
     return texture(u_shadow, p);
 #elif PCF_TAPS == 4
     // 4 taps on a rotated grid: a ~3-texel soft edge for 4 fetches.

@@ -93,7 +93,7 @@ def test_window_smoke_under_xvfb(tmp_path):
         out = subprocess.run([sys.executable, "-c", WINDOW_SCRIPT, str(shot)], cwd=ROOT, env=env,
                              capture_output=True, text=True, timeout=120)
         assert out.returncode == 0, out.stdout + out.stderr
-        assert "FRAMES 5 BATCHES 3" in out.stdout, out.stdout
+        assert "FRAMES 5 BATCHES 4" in out.stdout, out.stdout
         from PIL import Image
 
         img = np.asarray(Image.open(shot)).astype(int)

@@ -70,8 +70,8 @@ def test_known_scene_object_shadow_and_sky(renderer):
     shadow_px, lit_px = pixel(img, sx, sy), pixel(img, lx, ly)
     assert lum(shadow_px) < 0.75 * lum(lit_px), (shadow_px, lit_px)
     assert stats.shadow_casters == 1
-    assert stats.batches == 3       # shadow pass + bodies + ground
-    assert stats.triangles == 12 * 2 + 2 and stats.vertices == 36 * 2 + 4
+    assert stats.batches == 4       # shadow pass + bodies + ground (shadow footprint, rest)
+    assert stats.triangles == 12 * 2 + 4 and stats.vertices == 36 * 2 + 8
 
 
 def test_batches_do_not_grow_with_bodies(gl_ctx):
@@ -85,8 +85,8 @@ def test_batches_do_not_grow_with_bodies(gl_ctx):
             seen[n] = s
         finally:
             r.release()
-    assert seen[10].batches == seen[100].batches == seen[1000].batches == 3
-    assert seen[1000].triangles == 1000 * 12 * 2 + 2
+    assert seen[10].batches == seen[100].batches == seen[1000].batches == 4
+    assert seen[1000].triangles == 1000 * 12 * 2 + 4
     assert [seen[n].shadow_casters for n in (10, 100, 1000)] == [10, 100, 1000]
 
 
@@ -130,6 +130,11 @@ def test_interior_material_differs(renderer):
     assert ci[0] - ci[2] > ce[0] - ce[2]                      # warmer
     vi = np.std([lum(pixel(img, x, y)) for x, y, _ in pi])
     assert vi > 0.5                                           # procedural noise
+
+
+def test_empty_scene_draws_only_the_ground(renderer):
+    s = renderer.render(Camera(aspect=W / H))
+    assert s.batches == 1 and s.shadow_casters == 0 and s.triangles == 2
 
 
 def test_removed_mesh_leaves_no_ghost(renderer):
@@ -252,14 +257,14 @@ def test_render_system_interpolates_and_records_stats(renderer):
     q = renderer._body[h, 1]
     assert np.allclose(q, [0, np.sin(np.pi / 8), 0, np.cos(np.pi / 8)], atol=1e-6)   # half of 90 degrees
     st = world.resources["render_stats"]
-    assert st["batches"] == 3 and st["shadow_casters"] == 1 and st["render_ms"] > 0
+    assert st["batches"] == 4 and st["shadow_casters"] == 1 and st["render_ms"] > 0
 
     class Record:
         pass
 
     world.resources["frame_stats"] = rec = Record()
     render_system.run(world, Frame())
-    assert rec.batches == 3 and rec.triangles == 12 * 2 + 2 and hasattr(rec, "gpu_ms")
+    assert rec.batches == 4 and rec.triangles == 12 * 2 + 4 and hasattr(rec, "gpu_ms")
 
 
 def test_interpolate_takes_shortest_arc():

@@ -121,7 +121,7 @@ class Renderer:
         self.ground_y = float(ground_y)
         self.ground_color = tuple(ground_color)
         self.ground_tile = 1.0
-        self.ground_half_size = 150.0
+        self.ground_half_size = 150.0           # the ground square follows the camera target
         d = -np.asarray(light_dir, dtype=np.float64)
         self.light_dir = d / np.linalg.norm(d)          # towards the light
         self.light_color = _srgb_to_linear((1.0, 0.96, 0.90))
@@ -142,11 +142,15 @@ class Renderer:
         self.prog_mesh = self.gpu.program("mesh", defines)
         self.prog_shadow = self.gpu.program("shadow")
         self.prog_ground = self.gpu.program("ground", defines)
+        self.prog_ground_lit = self.gpu.program("ground", {"PCF_TAPS": 0})
 
-        # ground quad
-        corners = np.array([-1, -1, 1, -1, -1, 1, 1, 1], np.float32)
-        self._ground_vbo = self.gpu.buffer(corners.tobytes())
-        self._ground_vao = self.gpu.vertex_array(self.prog_ground, [(self._ground_vbo, "2f", "in_corner")])
+        # ground: the shadow map's footprint on the ground (shadow lookups) and the
+        # big square around it (no lookups: llvmpipe pays for every sample, so the
+        # lookups are kept to where a shadow can be). 8 corners (x, z), one write a frame.
+        self._ground_vbo = self.gpu.buffer(reserve=8 * 2 * 4, dynamic=True)
+        self._ground_vao = self.gpu.vertex_array(self.prog_ground, [(self._ground_vbo, "2f", "in_xz")])
+        self._ground_lit_vao = self.gpu.vertex_array(self.prog_ground_lit, [(self._ground_vbo, "2f", "in_xz")])
+        self._footprint = None
 
         # shadow map
         self._shadow_tex = self.gpu.depth_texture((self.shadow_size, self.shadow_size))
@@ -454,10 +458,20 @@ class Renderer:
         # the view has its eye at the centre; ortho near/far are distances from it
         self._light_vp = (proj @ view).astype(np.float32)
         self._normal_bias = 1.5 * texel
+        # where the light-space square meets the ground (a parallelogram), slightly grown
+        right, upv = view[0, :3], view[1, :3]
+        grow = radius * 1.02
+        corners = []
+        for u, v in ((-1, -1), (1, -1), (-1, 1), (1, 1)):
+            p0 = center + right * (u * grow + dx) + upv * (v * grow + dy)
+            t = (p0[1] - self.ground_y) / max(L[1], 1e-3)
+            p = p0 - L * t
+            corners.append((p[0], p[2]))
+        self._footprint = np.asarray(corners, dtype=np.float32)
         return casters
 
-    def _draw(self, vao, mode, vertices: int, triangles: int):
-        vao.render(mode, vertices=vertices)
+    def _draw(self, vao, mode, vertices: int, triangles: int, first: int = 0):
+        vao.render(mode, vertices=vertices, first=first)
         s = self.stats
         s.batches += 1
         s.vertices += vertices
@@ -521,15 +535,7 @@ class Renderer:
                 self._set_uniforms(p, {"u_bodies": 0, "u_view_proj": view_proj, "u_light_vp": light_vp})
                 self._draw(self._vao_mesh, ctx.TRIANGLES, self._hw, self._hw // 3)
             if self.ground:
-                p = self.prog_ground
-                self._set_uniforms(p, common)
-                self._set_uniforms(p, {"u_view_proj": view_proj, "u_light_vp": light_vp})
-                self._set_uniforms(p, {
-                    "u_ground_y": self.ground_y, "u_half_size": self.ground_half_size,
-                    "u_center": (float(camera.target[0]), float(camera.target[2])),
-                    "u_ground_color": _srgb_to_linear(self.ground_color), "u_tile": self.ground_tile})
-                ctx.disable(ctx.CULL_FACE)
-                self._draw(self._ground_vao, ctx.TRIANGLE_STRIP, 4, 2)
+                self._draw_ground(camera, common, view_proj, light_vp, casters)
             ctx.disable(ctx.DEPTH_TEST | ctx.CULL_FACE)
         finally:
             if q is not None:
@@ -537,6 +543,29 @@ class Renderer:
         self._frame += 1
         stats.render_ms = (time.perf_counter() - t0) * 1000.0
         return stats
+
+    def _draw_ground(self, camera, common, view_proj, light_vp, casters):
+        ctx = self.ctx
+        cx, cz, h = float(camera.target[0]), float(camera.target[2]), self.ground_half_size
+        square = np.array([(cx - h, cz - h), (cx + h, cz - h), (cx - h, cz + h), (cx + h, cz + h)], np.float32)
+        shadowed = casters > 0 and self._footprint is not None
+        data = np.concatenate([self._footprint if shadowed else square, square])
+        self._ground_vbo.write(data.tobytes())
+        ground = {"u_view_proj": view_proj, "u_light_vp": light_vp, "u_ground_y": self.ground_y,
+                  "u_ground_color": _srgb_to_linear(self.ground_color), "u_tile": self.ground_tile}
+        ctx.disable(ctx.CULL_FACE)
+        if shadowed:
+            p = self.prog_ground
+            self._set_uniforms(p, common)
+            self._set_uniforms(p, ground)
+            self._draw(self._ground_vao, ctx.TRIANGLE_STRIP, 4, 2)
+            # the rest of the square, pushed back so the footprint wins where they overlap
+            ctx.polygon_offset = (1.0, 4.0)
+        p = self.prog_ground_lit
+        self._set_uniforms(p, common)
+        self._set_uniforms(p, ground)
+        self._draw(self._ground_lit_vao, ctx.TRIANGLE_STRIP, 4, 2, first=4)
+        ctx.polygon_offset = (0.0, 0.0)
 
     def _common_uniforms(self, camera, casters) -> dict:
         li = tuple(c * self.light_intensity for c in self.light_color)
