@@ -1,0 +1,210 @@
+"""`shatter play`: no-display error, defaults, controls, overlay (EGL), and a played window under Xvfb."""
+import argparse
+import math
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import require
+
+ROOT = Path(__file__).resolve().parents[1]
+PY = str(ROOT / ".venv" / "bin" / "python") if (ROOT / ".venv" / "bin" / "python").exists() else sys.executable
+SUMMARY = re.compile(r"^play: .*\bbreaks=(\d+) fragments=(\d+)\b.*$", re.M)
+
+
+def _env_without_display():
+    return {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+
+
+def test_play_without_display_is_one_error_line():
+    out = subprocess.run([PY, "-m", "game", "play"], cwd=ROOT, env=_env_without_display(),
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2, out.stdout + out.stderr
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error:"), out.stderr
+    assert "no display" in lines[0] and "shatter run" in lines[0]
+
+
+def test_bad_options_are_error_lines():
+    from game.commands import play
+    from game.errors import UsageError
+
+    for bad in (["--fire-at", "x:1,2"], ["--fire-at", "3:1"], ["--screenshot-at", "5"], ["--size", "big"],
+                ["--seeds", "0"], ["--frames", "0"]):
+        p = argparse.ArgumentParser()
+        play.add_arguments(p)
+        args = p.parse_args(bad)
+        with pytest.raises(UsageError):
+            play.config(args)
+
+
+def test_default_args_and_scene_frame_the_cylinder():
+    from game import scenario
+    from game.commands import play
+    from game.render.camera import Camera
+
+    args = play.default_args()
+    assert args.scenario is None and args.size == "1280x720" and args.frames is None and args.seeds is None
+    cfg = play.config(args)
+    assert cfg.scenario == play.DEFAULT_SCENARIO and cfg.size == (1280, 720) and cfg.overlay
+    sc = scenario.load(cfg.scenario)
+    objs = {o.name: o for o in sc.objects}
+    cyl = objs["cylinder"]
+    assert cyl.shape == "cylinder" and cyl.position == (0.0, 1.0, 0.0) and cyl.scale == (1.0, 1.0, 1.0)
+    assert any(o.shape == "cube" and o.scale == (1.0, 1.0, 1.0) for o in sc.objects)
+    assert any(o.shape == "mesh" and o.mesh.name == "bunny.obj" for o in sc.objects)
+    assert all(o.destructible is not None for o in sc.objects)
+    cam = Camera(eye=sc.camera.eye, target=sc.camera.target, fov_deg=sc.camera.fov, aspect=1280 / 720)
+    x, y, _ = cam.project((0.0, 1.0, 0.0), 1280, 720)
+    assert abs(x - 640) < 1 and abs(y - 360) < 1
+    # the centre ray passes within the cylinder (radius 0.5 about the y axis, 0 <= y <= 2)
+    o, d = cam.ray(640, 360, 1280, 720)
+    ts = np.linspace(0, 20, 4001)
+    pts = o + ts[:, None] * d
+    inside = (np.hypot(pts[:, 0], pts[:, 2]) < 0.5) & (pts[:, 1] > 0) & (pts[:, 1] < 2)
+    assert inside.any()
+
+
+class _Actions:
+    def __init__(self):
+        self.calls = []
+
+    def __getattr__(self, name):
+        if name.startswith("_"):
+            raise AttributeError(name)
+        return lambda *a: self.calls.append((name, *a))
+
+    def window_size(self):
+        return (1280, 720)
+
+
+def test_controls_map_keys_and_mouse():
+    glfw = pytest.importorskip("glfw")
+    from game.play.controls import Controls
+    from game.render.camera import Camera
+
+    cam = Camera(eye=(0, 2, 6), target=(0, 1, 0))
+    acts = _Actions()
+    c = Controls(cam, acts)
+    for key in (glfw.KEY_1, glfw.KEY_2, glfw.KEY_3, glfw.KEY_M, glfw.KEY_R, glfw.KEY_P, glfw.KEY_H, glfw.KEY_F1,
+                glfw.KEY_F12, glfw.KEY_ESCAPE):
+        c.on_key(key, 0, glfw.PRESS, 0)
+    names = [n for n, *_ in acts.calls]
+    assert acts.calls[:3] == [("set_seeds", 10), ("set_seeds", 50), ("set_seeds", 100)]
+    assert names[3:] == ["toggle_method", "reset", "toggle_pause", "toggle_help", "toggle_stats",
+                         "request_screenshot", "quit"]
+    acts.calls.clear()
+    c.on_cursor(100, 200)                               # click: fire where pressed
+    c.on_mouse_button(glfw.MOUSE_BUTTON_LEFT, glfw.PRESS, 0)
+    c.on_mouse_button(glfw.MOUSE_BUTTON_LEFT, glfw.RELEASE, 0)
+    assert acts.calls == [("fire", 100.0, 200.0)]
+    eye0 = cam.eye.copy()                               # drag: orbit, no shot
+    c.on_mouse_button(glfw.MOUSE_BUTTON_LEFT, glfw.PRESS, 0)
+    c.on_cursor(160, 200)
+    c.on_mouse_button(glfw.MOUSE_BUTTON_LEFT, glfw.RELEASE, 0)
+    assert len(acts.calls) == 1 and not np.allclose(cam.eye, eye0)
+    assert math.isclose(cam.distance, np.linalg.norm(eye0 - cam.target), rel_tol=1e-6)
+    d0 = cam.distance
+    c.on_scroll(0, 1)
+    assert cam.distance < d0
+    t0 = cam.target.copy()
+    c.on_key(glfw.KEY_W, 0, glfw.PRESS, 0)
+    c.update(0.1)
+    c.on_key(glfw.KEY_W, 0, glfw.RELEASE, 0)
+    c.update(0.1)
+    moved = cam.target - t0
+    assert moved[2] < 0 and abs(moved[1]) < 1e-9       # forward is -z for this camera, on the ground plane
+
+
+@pytest.mark.gl
+def test_overlay_draws_text_in_two_calls_and_releases(gl_ctx):
+    from game.play.overlay import FontAtlas, Overlay
+
+    font = FontAtlas(px=15)
+    assert font.image.max() == 255 and font.advance > 0 and font.visible[ord("A")] and not font.visible[ord(" ")]
+    fbo = gl_ctx.simple_framebuffer((320, 120))
+    fbo.use()
+    fbo.clear(0.6, 0.7, 0.8, 1.0)
+    ov = Overlay(gl_ctx, (320, 120))
+    ov.begin()
+    ov.panel(4, 4, 200, 60)
+    ov.text(10, 10, "FPS 60.0  batches 3", (1, 1, 1, 1))
+    ov.bars(np.arange(10, 100, 3, dtype=np.float32), 110, 2, np.linspace(5, 40, 30), np.tile([[1, 0, 0, 1]], (30, 1)))
+    assert ov.draw(fbo) == 2
+    img = np.frombuffer(fbo.read(components=3), np.uint8).reshape(120, 320, 3)[::-1].astype(int)
+    panel = img[30:60, 150:200]                         # panel, no text
+    assert panel.mean() < 80                            # dark over the light background
+    text = img[10:10 + font.line_height, 10:120]
+    assert text.max() > 200 and (text > 200).mean() > 0.05
+    assert (img[72:108, 10:100, 0] > 150).any() and img[72:108, 10:100, 2].min() < 100   # red bars
+    assert img[5:115, 260:315].reshape(-1, 3).std(axis=0).max() < 1   # untouched
+    ov.release()
+    assert sum(ov.gpu.counts().values()) == 0
+    fbo.release()
+
+
+@pytest.fixture(scope="module")
+def xvfb_display():
+    xvfb = shutil.which("Xvfb")
+    require(xvfb is not None, "Xvfb is not installed (apt-get install xvfb)")
+    proc = subprocess.Popen([xvfb, "-displayfd", "1", "-screen", "0", "1280x720x24", "-nolisten", "tcp"],
+                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    try:
+        display = proc.stdout.readline().strip()      # Xvfb picks a free display number and prints it
+        assert display.isdigit(), "Xvfb did not start"
+        yield f":{display}"
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+
+
+def _play(display, *args, timeout=120):
+    env = dict(os.environ, DISPLAY=display, LIBGL_ALWAYS_SOFTWARE="1")
+    env.pop("WAYLAND_DISPLAY", None)
+    out = subprocess.run([PY, "-m", "game", "play", *args], cwd=ROOT, env=env, capture_output=True, text=True,
+                         timeout=timeout)
+    assert out.returncode == 0, out.stdout + out.stderr
+    m = SUMMARY.search(out.stdout)
+    assert m, out.stdout + out.stderr
+    return m, out
+
+
+def _img(path):
+    from PIL import Image
+
+    return np.asarray(Image.open(path).convert("RGB")).astype(float)
+
+
+@pytest.mark.window
+def test_play_shoots_the_cylinder_and_draws_the_overlay(xvfb_display, tmp_path):
+    before, after, bare = tmp_path / "before.png", tmp_path / "after.png", tmp_path / "bare.png"
+    # 640x360 keeps llvmpipe fast; a click at the window centre on frame 3, frame 2 saved before it
+    m, out = _play(xvfb_display, "--size", "640x360", "--no-help", "--frames", "60", "--fire-at", "3:320,180",
+                   "--screenshot-at", f"2:{before}", "--screenshot", str(after))
+    breaks, fragments = int(m.group(1)), int(m.group(2))
+    assert breaks >= 1 and fragments > 1, m.group(0)
+    assert re.search(r"\bbroken=\S*\bcylinder\b", m.group(0)), m.group(0)
+    a, b = _img(before), _img(after)
+    assert a.shape == (360, 640, 3)
+    # where the cylinder stood (its lower half, below the stats panel): the picture changed
+    region = (slice(195, 245), slice(295, 345))
+    diff = np.abs(a[region] - b[region]).mean()
+    assert diff > 8.0, f"centre region changed by only {diff:.1f}"
+    # the same frame without the overlay: the stats panel's region differs, the rest of the picture does not
+    _play(xvfb_display, "--size", "640x360", "--no-overlay", "--frames", "3", "--screenshot", str(bare))
+    c = _img(bare)
+    panel = (slice(12, 90), slice(12, 200))
+    assert np.abs(a[panel] - c[panel]).mean() > 30.0
+    assert a[panel].mean() < c[panel].mean() - 30.0          # the panel darkens the sky behind it
+    assert (a[panel] > 200).any()                            # light text on it
+    elsewhere = (slice(230, 360), slice(420, 640))
+    assert np.abs(a[elsewhere] - c[elsewhere]).mean() < 2.0
