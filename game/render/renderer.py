@@ -83,13 +83,7 @@ def pack_mesh(vertices, faces, interior=None, uv=None) -> np.ndarray:
 
     normals = np.repeat(fn_unit[:, None, :], 3, axis=1)
     if ext.any():
-        idx = F[ext].ravel()
-        w = np.repeat(fn[ext], 3, axis=0)                  # area-weighted
-        vn = np.stack([np.bincount(idx, w[:, k], minlength=len(V)) for k in range(3)], axis=1)
-        vn /= np.maximum(np.linalg.norm(vn, axis=1, keepdims=True), 1e-20)
-        corner = vn[F]
-        use = (np.einsum("fcj,fj->fc", corner, fn_unit) > _SMOOTH_COS) & ext[:, None]
-        normals = np.where(use[..., None], corner, normals)
+        normals = _smooth_corner_normals(F, fn, fn_unit, ext, normals)
 
     if uv is not None:
         tuv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)[F]
@@ -107,12 +101,48 @@ def pack_mesh(vertices, faces, interior=None, uv=None) -> np.ndarray:
     return out.reshape(nf * 3, FLOATS_PER_VERTEX)
 
 
+def _smooth_corner_normals(F, fn, fn_unit, ext, normals):
+    """Per-corner "auto smooth": each exterior corner averages (area-weighted) the
+    exterior faces around its vertex whose normal is within the crease angle of
+    its own face. Cubes stay flat, cylinders and spheres come out smooth."""
+    ef = np.flatnonzero(ext)
+    cv = F[ef].ravel()                                  # corner -> vertex
+    cf = np.repeat(ef, 3)                               # corner -> face
+    order = np.argsort(cv, kind="stable")
+    sv = cv[order]
+    starts = np.flatnonzero(np.r_[True, sv[1:] != sv[:-1]])
+    deg = np.diff(np.r_[starts, len(sv)])
+    group = np.repeat(np.arange(len(starts)), deg)      # sorted corner -> vertex group
+    d = deg[group]                                      # faces around each corner's vertex
+    total = int(d.sum())
+    if total > 5_000_000:                               # huge mesh: keep flat normals
+        return normals
+    i = np.repeat(np.arange(len(sv), dtype=np.int32), d)   # pair (corner i, corner j) at the same vertex
+    ramp = np.arange(total, dtype=np.int32) - np.repeat((np.cumsum(d) - d).astype(np.int32), d)
+    j = starts[group].astype(np.int32)[i] + ramp
+    sf = cf[order].astype(np.int32)
+    fi, fj = sf[i], sf[j]
+    fu = fn_unit.astype(np.float32)
+    fw = fn.astype(np.float32)
+    keep = np.einsum("ij,ij->i", fu[fi], fu[fj]) > _SMOOTH_COS
+    i, fj = i[keep], fj[keep]
+    w = fw[fj]                                          # area-weighted neighbour normals
+    acc = np.stack([np.bincount(i, w[:, k], minlength=len(sv)) for k in range(3)], axis=1)
+    acc /= np.maximum(np.linalg.norm(acc, axis=1, keepdims=True), 1e-20)
+    out = normals.reshape(-1, 3).copy()
+    # sorted corner -> (face, slot) position in the (F, 3) layout
+    corner_pos = (np.repeat(ef, 3) * 3 + np.tile(np.arange(3), len(ef)))[order]
+    out[corner_pos] = acc
+    return out.reshape(normals.shape)
+
+
 class Renderer:
     def __init__(self, ctx, size=(1280, 720), fbo=None, *, shadow_size: int = 1024,
                  sky=(0.62, 0.74, 0.86), ground: bool = True, ground_y: float = 0.0,
                  ground_color=(0.55, 0.55, 0.52), light_dir=(-0.65, -1.0, 0.15),
                  max_shadow_radius: float = 40.0, initial_vertices: int = 1 << 15,
-                 initial_bodies: int = BODIES_PER_ROW, timer: bool = True, pcf_taps: int = 4):
+                 initial_bodies: int = BODIES_PER_ROW, timer: bool = True, pcf_taps: int = 4,
+                 mesh_pcf_taps: int | None = 1):
         self.ctx = ctx
         self.gpu = GpuResources(ctx)
         self.size = (int(size[0]), int(size[1]))
@@ -135,11 +165,15 @@ class Renderer:
         self._frame = 0
 
         # programs
-        if pcf_taps not in (1, 4, 5):
-            raise ValueError(f"pcf_taps must be 1, 4 or 5, got {pcf_taps}")
-        self.pcf_taps = pcf_taps
+        # PCF taps on the ground (where shadows are big and seen) and on bodies (small,
+        # busy surfaces: one bilinear 2x2 comparison is enough and saves llvmpipe time).
+        mesh_pcf_taps = pcf_taps if mesh_pcf_taps is None else mesh_pcf_taps
+        for t in (pcf_taps, mesh_pcf_taps):
+            if t not in (1, 4, 5):
+                raise ValueError(f"PCF taps must be 1, 4 or 5, got {t}")
+        self.pcf_taps, self.mesh_pcf_taps = pcf_taps, mesh_pcf_taps
         defines = {"PCF_TAPS": pcf_taps}
-        self.prog_mesh = self.gpu.program("mesh", defines)
+        self.prog_mesh = self.gpu.program("mesh", {"PCF_TAPS": mesh_pcf_taps})
         self.prog_shadow = self.gpu.program("shadow")
         self.prog_ground = self.gpu.program("ground", defines)
         self.prog_ground_lit = self.gpu.program("ground", {"PCF_TAPS": 0})
