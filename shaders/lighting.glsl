@@ -66,6 +66,10 @@ vec3 lambert_up(vec3 albedo, float shadow) {
 vec3 finish(vec3 linear_rgb, vec3 world) {
     float d = length(u_eye - world);
     float fog = 1.0 - exp2(-d * u_fog_density * 1.4427);
-    vec3 c = mix(linear_rgb, u_sky_linear, fog);
+    // extended Reinhard tone curve (white point 2.5) on an exposure of 1.5: highlights
+    // roll off instead of clipping; then the fog, so the far ground meets the sky colour
+    vec3 e = linear_rgb * 1.5;
+    vec3 t = e * (1.0 + e * 0.16) / (1.0 + e);
+    vec3 c = mix(t, u_sky_linear, fog);
     return sqrt(max(c, vec3(0.0)));
 }
