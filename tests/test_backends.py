@@ -73,6 +73,16 @@ WINDOW_SCRIPT = textwrap.dedent("""
             r.screenshot(sys.argv[1])
         b.present()
     print("FRAMES", b.frames, "BATCHES", stats.batches, "SIZE", b.size, "GL", b.ctx.info["GL_RENDERER"])
+    import glfw, time
+    glfw.set_window_size(b.window, 400, 300)
+    for _ in range(50):
+        b.poll()
+        if b.size == (400, 300):
+            break
+        time.sleep(0.02)
+    r.render(cam)
+    b.present()
+    print("RESIZED", b.size, r.size, round(cam.aspect, 3), r.read_pixels().shape)
     r.release()
     b.close()
 """)
@@ -94,6 +104,7 @@ def test_window_smoke_under_xvfb(tmp_path):
                              capture_output=True, text=True, timeout=120)
         assert out.returncode == 0, out.stdout + out.stderr
         assert "FRAMES 5 BATCHES 4" in out.stdout, out.stdout
+        assert "RESIZED (400, 300) (400, 300) 1.333 (300, 400, 3)" in out.stdout, out.stdout
         from PIL import Image
 
         img = np.asarray(Image.open(shot)).astype(int)

@@ -274,3 +274,29 @@ def test_interpolate_takes_shortest_arc():
     q1 = -np.array([[0.0, np.sin(0.1), 0.0, np.cos(0.1)]])      # same rotation, other hemisphere
     _, r = interpolate(np.zeros((1, 3)), np.zeros((1, 3)), q0, q1, 0.5)
     assert r[0, 3] > 0.99
+
+
+def test_resize_own_framebuffer_keeps_counts(renderer):
+    before = renderer.resource_counts()
+    renderer.resize(160, 90)
+    renderer.render(Camera(aspect=160 / 90))
+    assert renderer.read_pixels().shape == (90, 160, 3)
+    assert renderer.resource_counts() == before
+
+
+def test_renderer_release_returns_context_to_start(gl_ctx):
+    """Creating and releasing whole renderers leaves no GL objects behind (queries are pooled)."""
+    from game.render.gpu import _QUERY_POOL
+
+    r = Renderer(gl_ctx, (W, H), shadow_size=256)
+    r.render(Camera(aspect=W / H))
+    r.release()
+    pooled = sum(len(v) for v in _QUERY_POOL.get(gl_ctx, {}).values())
+    for _ in range(3):
+        r = Renderer(gl_ctx, (W, H), shadow_size=256)
+        grid_cubes(r, 100)
+        r.render(Camera(aspect=W / H))
+        r.remove_meshes(list(r._ranges))
+        r.release()
+        assert sum(r.resource_counts().values()) == 0
+    assert sum(len(v) for v in _QUERY_POOL.get(gl_ctx, {}).values()) == pooled

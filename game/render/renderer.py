@@ -10,8 +10,20 @@ Design
   4 texels per body, 256 bodies per row. ``set_transforms`` writes a numpy
   mirror; ``render`` uploads the used rows once per frame.
 * Each pass draws all bodies with ONE call (``vao.render`` over the used vertex
-  range): the shadow pass (depth only), the main pass, then the ground quad.
-  Draw calls per frame are 3 whatever the number of bodies.
+  range): the shadow pass (depth only), the main pass, then the ground in two
+  quads (the shadow map's footprint with PCF lookups, the rest of the square
+  without). Draw calls per frame: 4 whatever the number of bodies (1 for an
+  empty scene: the ground alone).
+* Shadows: the light's orthographic frustum is fitted every frame to the
+  bounding box of the shadow casters (clipped to ``max_shadow_radius`` around
+  the camera target), its size quantised and its centre snapped to whole
+  texels so edges do not shimmer. Front faces are culled in the depth pass,
+  plus a small polygon offset and a normal offset of 1.5 texels on lookup:
+  no acne on lit faces, no visible peter-panning at contacts.
+* Stats (:class:`RenderStats`): ``render_ms`` is the wall time of
+  :meth:`Renderer.render` (submission; on llvmpipe it includes vertex shading
+  and the wait for the shadow pass, which the main pass samples); ``gpu_ms``
+  is a GL timer query read three frames later (None where unsupported).
 * Vertex ranges: appended into a capacity-doubling buffer; removed ranges are
   zeroed (degenerate triangles) and kept in a free list for reuse (first fit);
   when more than half of the used range is garbage the buffer is compacted.
@@ -137,6 +149,12 @@ def _smooth_corner_normals(F, fn, fn_unit, ext, normals):
 
 
 class Renderer:
+    """Batched forward renderer. ``fbo``: draw into this framebuffer (e.g. a
+    backend's); None: the renderer owns an offscreen one of ``size``.
+    ``shadow_size`` square depth map; ``pcf_taps`` (1, 4, 5) on the ground,
+    ``mesh_pcf_taps`` on bodies; ``ground``: draw the checkered ground plane at
+    ``ground_y``; ``light_dir``: the direction light travels."""
+
     def __init__(self, ctx, size=(1280, 720), fbo=None, *, shadow_size: int = 1024,
                  sky=(0.62, 0.74, 0.86), ground: bool = True, ground_y: float = 0.0,
                  ground_color=(0.55, 0.55, 0.52), light_dir=(-0.65, -1.0, 0.15),
