@@ -58,18 +58,22 @@ vec3 blinn_phong(vec3 albedo, vec3 n, vec3 world, float spec_strength, float shi
     return albedo * (ambient + u_light_color * ndl * shadow) + u_light_color * spec * shadow;
 }
 
-// Diffuse only, for an up-facing surface (the ground): no specular, sky ambient.
-vec3 lambert_up(vec3 albedo, float shadow) {
-    return albedo * (u_ambient_sky + u_light_color * (max(u_light_dir.y, 0.0) * shadow));
+
+float fog_amount(vec3 world) {
+    // x / (1 + x): the shape of 1 - exp(-x) near the camera for one division
+    float x = length(u_eye - world) * u_fog_density;
+    return x / (1.0 + x);
 }
 
-vec3 finish(vec3 linear_rgb, vec3 world) {
-    float d = length(u_eye - world);
-    float fog = 1.0 - exp2(-d * u_fog_density * 1.4427);
-    // extended Reinhard tone curve (white point 2.5) on an exposure of 1.5: highlights
-    // roll off instead of clipping; then the fog, so the far ground meets the sky colour
+// extended Reinhard tone curve (white point 2.5) on an exposure of 1.5: highlights
+// roll off instead of clipping. Renderer.tone_map is the same curve in numpy.
+vec3 tone_map(vec3 linear_rgb) {
     vec3 e = linear_rgb * 1.5;
-    vec3 t = e * (1.0 + e * 0.16) / (1.0 + e);
-    vec3 c = mix(t, u_sky_linear, fog);
+    return e * (1.0 + e * 0.16) / (1.0 + e);
+}
+
+// tone curve, then fog (so the far ground meets the sky colour), then gamma 2
+vec3 finish(vec3 linear_rgb, vec3 world) {
+    vec3 c = mix(tone_map(linear_rgb), u_sky_linear, fog_amount(world));
     return sqrt(max(c, vec3(0.0)));
 }

@@ -70,6 +70,12 @@ def _srgb_to_linear(c):
     return tuple(float(v) ** 2 for v in c)
 
 
+def tone_map(linear_rgb):
+    """The shaders' tone curve (shaders/lighting.glsl ``tone_map``)."""
+    e = np.asarray(linear_rgb, dtype=np.float64) * 1.5
+    return e * (1.0 + e * 0.16) / (1.0 + e)
+
+
 def pack_mesh(vertices, faces, interior=None, uv=None) -> np.ndarray:
     """Un-weld a mesh into the renderer's vertex layout; returns (3F, 10) float32 (body column 0).
 
@@ -176,7 +182,7 @@ class Renderer:
         self.light_intensity = 2.3
         self.ambient_sky = _srgb_to_linear((0.60, 0.68, 0.80))
         self.ambient_ground = _srgb_to_linear((0.46, 0.41, 0.36))
-        self.fog_density = 0.006
+        self.fog_density = 0.0075
         self.shadow_size = int(shadow_size)
         self.max_shadow_radius = float(max_shadow_radius)
         self.stats = RenderStats()
@@ -603,8 +609,12 @@ class Renderer:
         shadowed = casters > 0 and self._footprint is not None
         data = np.concatenate([self._footprint if shadowed else square, square])
         self._ground_vbo.write(data.tobytes())
+        albedo = np.asarray(_srgb_to_linear(self.ground_color))
+        sky = np.asarray(self.ambient_sky)
+        sun = np.asarray(self.light_color) * self.light_intensity * max(float(self.light_dir[1]), 0.0)
         ground = {"u_view_proj": view_proj, "u_light_vp": light_vp, "u_ground_y": self.ground_y,
-                  "u_ground_color": _srgb_to_linear(self.ground_color), "u_tile": self.ground_tile}
+                  "u_ground_lit": tuple(tone_map(albedo * (sky + sun))),
+                  "u_ground_shade": tuple(tone_map(albedo * sky)), "u_tile": self.ground_tile}
         ctx.disable(ctx.CULL_FACE)
         if shadowed:
             p = self.prog_ground
