@@ -188,17 +188,17 @@ def _img(path):
 def test_play_shoots_the_cylinder_and_draws_the_overlay(xvfb_display, tmp_path):
     before, after, bare = tmp_path / "before.png", tmp_path / "after.png", tmp_path / "bare.png"
     # 640x360 keeps llvmpipe fast; a click at the window centre on frame 3, frame 2 saved before it
-    m, out = _play(xvfb_display, "--size", "640x360", "--no-help", "--frames", "60", "--fire-at", "3:320,180",
+    m, out = _play(xvfb_display, "--size", "640x360", "--no-help", "--frames", "90", "--fire-at", "3:320,180",
                    "--screenshot-at", f"2:{before}", "--screenshot", str(after))
     breaks, fragments = int(m.group(1)), int(m.group(2))
     assert breaks >= 1 and fragments > 1, m.group(0)
     assert re.search(r"\bbroken=\S*\bcylinder\b", m.group(0)), m.group(0)
     a, b = _img(before), _img(after)
     assert a.shape == (360, 640, 3)
-    # where the cylinder stood (its lower half, below the stats panel): the picture changed
-    region = (slice(195, 245), slice(295, 345))
+    # where the cylinder stood (the window centre, right of the stats panel): the picture changed
+    region = (slice(120, 250), slice(295, 350))
     diff = np.abs(a[region] - b[region]).mean()
-    assert diff > 8.0, f"centre region changed by only {diff:.1f}"
+    assert diff > 10.0, f"centre region changed by only {diff:.1f}"
     # the same frame without the overlay: the stats panel's region differs, the rest of the picture does not
     _play(xvfb_display, "--size", "640x360", "--no-overlay", "--frames", "3", "--screenshot", str(bare))
     c = _img(bare)

@@ -33,6 +33,8 @@ def add_arguments(p):
     p.add_argument("--max-fragments", type=int, default=2000, metavar="N",
                    help="despawn the oldest fragments beyond N live ones (default 2000; 0 = no limit)")
     p.add_argument("--speed", type=float, default=25.0, help="projectile speed in m/s (default 25)")
+    p.add_argument("--projectile-mass", type=float, default=4.0, metavar="KG",
+                   help="projectile mass in kg (default 4; radius 0.12 m)")
     p.add_argument("--no-overlay", action="store_true", help="start with the stats overlay and help hidden")
     p.add_argument("--no-help", action="store_true", help="start with the help panel hidden")
     p.add_argument("--frames", type=int, default=None, metavar="N",
@@ -105,6 +107,8 @@ def config(args):
         raise UsageError(f"--frames must be at least 1, got {args.frames}")
     if not args.speed > 0:
         raise UsageError(f"--speed must be > 0 m/s, got {args.speed}")
+    if not args.projectile_mass > 0:
+        raise UsageError(f"--projectile-mass must be > 0 kg, got {args.projectile_mass}")
     if args.cleanup_seconds < 0:
         raise UsageError(f"--cleanup-seconds must be >= 0 (0 = never), got {args.cleanup_seconds}")
     if args.max_fragments < 0:
@@ -113,6 +117,7 @@ def config(args):
     return PlayConfig(
         scenario=scenario, size=_size(args.size), seeds=args.seeds, method=args.method,
         cleanup_seconds=args.cleanup_seconds or None, max_fragments=args.max_fragments, speed=args.speed,
+        projectile_mass=args.projectile_mass,
         frames=args.frames, screenshot=args.screenshot, screenshots_at=parse_shots(args.screenshot_at),
         fire_at=parse_fire(args.fire_at), overlay=not args.no_overlay, help=not args.no_help,
         vsync=not args.no_vsync and args.frames is None,

@@ -28,7 +28,7 @@ FIXED_DELTA = 1.0 / 60.0
 ARM_DELAY_S = 0.2
 METHOD_CYCLE = ("surface", "volume")
 PROJECTILE_RADIUS = 0.12   # m
-PROJECTILE_MASS = 4.0      # kg
+PROJECTILE_MASS = 4.0      # kg (default of --projectile-mass)
 
 # overlay colours (straight RGBA)
 PANEL = (0.035, 0.045, 0.065, 0.78)
@@ -48,6 +48,7 @@ class PlayConfig:
     cleanup_seconds: float | None = 8.0
     max_fragments: int = 2000
     speed: float = 25.0
+    projectile_mass: float = PROJECTILE_MASS
     frames: int | None = None
     screenshot: str | None = None
     screenshots_at: dict = field(default_factory=dict)    # frame -> [paths]
@@ -177,7 +178,7 @@ class PlayApp:
         w, h = self.backend.window_size
         origin, direction = self.camera.ray(float(x), float(y), max(w, 1), max(h, 1))
         eid = spawn_projectile(self.world, origin + direction * 0.05, direction * self.cfg.speed,
-                               radius=PROJECTILE_RADIUS, mass=PROJECTILE_MASS, color=(0.16, 0.17, 0.2))
+                               radius=PROJECTILE_RADIUS, mass=self.cfg.projectile_mass, color=(0.16, 0.17, 0.2))
         self.projectiles += 1
         return eid
 
@@ -301,8 +302,9 @@ class PlayApp:
                 self.frame_index += 1
                 if last:
                     break
-            if cfg.frames is None and cfg.screenshot:
-                self.save_screenshot(cfg.screenshot)   # the back buffer still holds the last frame
+            if cfg.frames is None and cfg.screenshot and not self.backend.should_close():
+                self.step(0.0)                         # draw once more: the last frame was swapped away
+                self.save_screenshot(cfg.screenshot)
         finally:
             elapsed = glfw.get_time() - t0
         from game.components import FragmentOf
@@ -390,17 +392,18 @@ class PlayApp:
                 for s, col in ln:
                     x = ov.text(x, y, s, col)
                 y += lh
-            # frame-time graph: one bar per frame (newest right), 0..100 ms, breaks marked on top
+    
             gx, gy, gw = x0 + pad, y + 4, pw - 2 * pad
-            ov.text(gx, gy, "frame ms (0-100), breaks marked", DIM)
+            scale = self._graph_scale(int(gw // 2))
+            ov.text(gx, gy, f"frame ms (0-{scale}), breaks marked", DIM)
             gy += lh
-            self._draw_graph(gx, gy, gw, graph_h)
+            self._draw_graph(gx, gy, gw, graph_h, scale)
         if self._toast is not None:
             t, msg, col = self._toast
             if time.perf_counter() - t < 2.5:
-                tw = f.text_width(msg)
-                ov.panel(W / 2 - tw / 2 - pad, H - 3 * lh - pad, tw + 2 * pad, lh + pad, PANEL)
-                ov.text(W / 2 - tw / 2, H - 3 * lh - pad / 2, msg, col)
+                tw = f.text_width(msg)         # bottom right, clear of the help panel
+                ov.panel(W - tw - 2 * pad - 8, H - lh - pad - 8, tw + 2 * pad, lh + pad, PANEL)
+                ov.text(W - tw - pad - 8, H - lh - pad / 2 - 8, msg, col)
             else:
                 self._toast = None
         warn = self._tap.last
@@ -414,7 +417,13 @@ class PlayApp:
             self._draw_help(W, H, lh, pad)
         ov.draw(self.renderer.fbo)
 
-    def _draw_graph(self, x, y, w, h) -> None:
+    def _graph_scale(self, n: int) -> int:
+        """Full height of the graph in ms: the smallest of 50/100/200/500/1000 above most recent frames."""
+        hist = list(self.history)[-n:]
+        p90 = float(np.percentile([m for _, m, _ in hist], 90)) if hist else 0.0
+        return next((s for s in (50, 100, 200, 500) if p90 <= 0.8 * s), 1000)
+
+    def _draw_graph(self, x, y, w, h, scale: float = 100.0) -> None:
         ov = self.overlay
         ov.rect(x, y, w, h, (0.0, 0.0, 0.0, 0.35))
         bar = 2
@@ -424,7 +433,7 @@ class PlayApp:
             ms = np.array([m for _, m, _ in hist], np.float32)
             broke = np.array([b for _, _, b in hist], bool)
             xs = x + w - bar * np.arange(len(hist), 0, -1, dtype=np.float32)
-            hts = np.clip(ms / 100.0, 0.0, 1.0) * h
+            hts = np.clip(ms / scale, 0.0, 1.0) * h
             cols = np.empty((len(hist), 4), np.float32)
             cols[:] = (0.35, 0.80, 0.45, 0.95)
             cols[ms > 1000.0 / 55.0] = (0.95, 0.80, 0.30, 0.95)
@@ -435,7 +444,7 @@ class PlayApp:
                 ov.bars(bx - 1, y + 6, bar + 1.5, np.full(len(bx), 6.0, np.float32),
                         np.tile(np.array([[1.0, 0.55, 0.15, 1.0]], np.float32), (len(bx), 1)))
         for ms_line, col in ((1000.0 / 60.0, (0.8, 0.9, 1.0, 0.45)), (1000.0 / 30.0, (1.0, 0.6, 0.5, 0.45))):
-            ly = y + h - ms_line / 100.0 * h
+            ly = y + h - ms_line / scale * h
             ov.rect(x, ly, w, 1, col)
 
     HELP = (
