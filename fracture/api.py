@@ -1,35 +1,92 @@
-"""Public entry point: :func:`fracture_mesh`, input checking and dispatch."""
+"""Public entry point: :func:`fracture_mesh`, input checking and dispatch.
+
+Every rejected input raises :class:`fracture.FractureError` (a ``ValueError``)
+whose message says what is wrong; every repair warns with
+:class:`fracture.FractureWarning`. See README.md, "Reliability".
+"""
 from __future__ import annotations
 
 import numbers
+import warnings
 
 import numpy as np
 import trimesh
 
 from . import tolerances as tol
-from .errors import FractureError
+from .errors import FractureError, FractureWarning
 from .fragment import Fragment
 
 METHODS = ("surface", "volume")
+
+#: Phrase of prepare_mesh's "stays open after repair" error; only then are duplicate triangles looked for.
+_NOT_CLOSED = "closed (watertight) mesh is needed"
 
 
 def _rng(seed) -> np.random.Generator:
     if isinstance(seed, np.random.Generator):
         return seed
-    if seed is None or isinstance(seed, numbers.Integral):
-        return np.random.default_rng(seed)
-    raise FractureError(f"seed must be an int, None or a numpy Generator, got {type(seed).__name__}")
+    if seed is None or (isinstance(seed, numbers.Integral) and not isinstance(seed, bool)):
+        try:
+            return np.random.default_rng(seed)
+        except (ValueError, TypeError) as exc:  # negative seeds
+            raise FractureError(f"seed must be a non-negative integer, got {seed!r} ({exc})") from None
+    raise FractureError(f"seed must be an int, None or a numpy Generator, got {type(seed).__name__} {seed!r}")
 
 
 def _check_count(n_seeds) -> int:
     if isinstance(n_seeds, bool) or not isinstance(n_seeds, numbers.Integral):
-        raise FractureError(f"n_seeds must be an integer, got {n_seeds!r}")
+        raise FractureError(f"n_seeds must be an integer, got {type(n_seeds).__name__} {n_seeds!r}")
     n = int(n_seeds)
     if n < 1:
         raise FractureError(f"n_seeds must be at least 1, got {n}")
     if n > tol.MAX_SEEDS:
-        raise FractureError(f"n_seeds must be at most {tol.MAX_SEEDS}, got {n}")
+        raise FractureError(f"n_seeds must be at most {tol.MAX_SEEDS} (tolerances.MAX_SEEDS), got {n}")
     return n
+
+
+def _check_impact(impact, radius):
+    c = None
+    if impact is not None:
+        try:
+            c = np.asarray(impact, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError):
+            raise FractureError(f"impact must be a finite (x, y, z) point, got {impact!r}") from None
+        if c.shape != (3,) or not np.isfinite(c).all():
+            raise FractureError(f"impact must be a finite (x, y, z) point, got {impact!r}")
+    if radius is not None:
+        if impact is None:
+            raise FractureError("radius needs an impact point (impact=(x, y, z))")
+        if isinstance(radius, bool) or not isinstance(radius, numbers.Real) or not np.isfinite(radius) or radius <= 0:
+            raise FractureError(f"radius must be a positive finite length in metres, got {radius!r}")
+    return c
+
+
+def _without_duplicate_faces(mesh: trimesh.Trimesh):
+    """``(mesh without repeated triangles, how many were dropped)``, or None when there are none.
+
+    Two triangles are duplicates when they use the same three vertex positions
+    (after welding as :func:`fracture.prepare.prepare_mesh` welds), in any
+    order or winding; the first one is kept.
+    """
+    from .prepare import weld
+
+    v = np.asarray(mesh.vertices, dtype=np.float64)
+    f = np.asarray(mesh.faces, dtype=np.int64)
+    if len(f) == 0 or not np.isfinite(v).all():
+        return None
+    diag = float(np.linalg.norm(v.max(axis=0) - v.min(axis=0)))
+    if not diag > 0:
+        return None
+    _, inverse = weld(v, tol.WELD_RELATIVE * diag)
+    key = np.sort(inverse[f], axis=1)
+    _, first = np.unique(key, axis=0, return_index=True)
+    if len(first) == len(f):
+        return None
+    keep = np.zeros(len(f), dtype=bool)
+    keep[first] = True
+    out = mesh.copy()
+    out.update_faces(keep)
+    return out, int(len(f) - len(first))
 
 
 def fracture_mesh(
@@ -47,20 +104,25 @@ def fracture_mesh(
     Parameters
     ----------
     mesh : trimesh.Trimesh
-        The solid to break. Units metres, Y up.
+        The solid to break. Units metres, Y up. At most
+        ``tolerances.MAX_TRIANGLES`` triangles.
     n_seeds : int
         Number of Voronoi seeds (1 .. ``tolerances.MAX_SEEDS``); ignored when
         ``points`` is given.
     method : {"surface", "volume"}
         ``"surface"``: the thesis method (2D Voronoi on XZ, triangles fanned to
         an apex). ``"volume"``: true 3D Voronoi cells clipped to the solid.
-    seed : int, numpy.random.Generator or None
+    seed : int >= 0, numpy.random.Generator or None
         Makes seed placement deterministic.
     points : (S, 2) or (S, 3) float, optional
-        Explicit seeds instead of a count. For the surface method (S, 2) are
-        XZ coordinates and (S, 3) points are projected onto XZ.
+        Explicit seeds instead of a count (finite, 1 .. ``MAX_SEEDS`` of them).
+        For the surface method (S, 2) are XZ coordinates and (S, 3) points are
+        projected onto XZ; the volume method needs (S, 3).
     impact : (3,) float, optional
-        Impact point (volume method): seeds are concentrated around it.
+        Impact point (volume method): seeds are concentrated around it. A
+        point outside the solid is moved to the nearest surface point with a
+        FractureWarning. Checked (finite (3,)) but not used by the surface
+        method, whose seeds live on the XZ plane.
     radius : float, optional
         With ``impact``: only the region within ``radius`` breaks into small
         pieces, the rest stays one fragment.
@@ -74,24 +136,71 @@ def fracture_mesh(
     ------
     FractureError
         Bad mesh or parameters; the message says what is wrong.
+
+    Warns
+    -----
+    FractureWarning
+        The input was repaired (holes filled, winding fixed, inverted bodies
+        flipped, duplicate triangles removed) or a method fell back; the
+        result is still valid.
     """
-    if method not in METHODS:
+    if not isinstance(method, str) or method not in METHODS:
         raise FractureError(f"unknown method {method!r}; expected one of {', '.join(METHODS)}")
     if not isinstance(mesh, trimesh.Trimesh):
         raise FractureError(f"mesh must be a trimesh.Trimesh, got {type(mesh).__name__}")
+    n_tri = len(mesh.faces)
+    if n_tri > tol.MAX_TRIANGLES:
+        raise FractureError(
+            f"mesh has {n_tri} triangles; at most {tol.MAX_TRIANGLES} (tolerances.MAX_TRIANGLES) are accepted, "
+            "simplify it first"
+        )
     rng = _rng(seed)
     if points is not None:
-        pts = np.asarray(points, dtype=np.float64)
+        try:
+            pts = np.asarray(points, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise FractureError(f"points must be an (S, 2) or (S, 3) array of numbers, got {points!r}") from None
         if pts.ndim != 2 or pts.shape[1] not in (2, 3) or len(pts) == 0:
             raise FractureError(f"points must have shape (S, 2) or (S, 3) with S >= 1, got {pts.shape}")
         if not np.isfinite(pts).all():
-            raise FractureError("points contain NaN or infinite coordinates")
+            bad = int((~np.isfinite(pts).all(axis=1)).sum())
+            raise FractureError(f"points contain NaN or infinite coordinates ({bad} of {len(pts)} points)")
         if len(pts) > tol.MAX_SEEDS:
             raise FractureError(f"at most {tol.MAX_SEEDS} seed points are accepted, got {len(pts)}")
         n = len(pts)
     else:
         pts = None
         n = _check_count(n_seeds)
+    impact = _check_impact(impact, radius)
+
+    state = rng.bit_generator.state
+    try:
+        # warnings of an attempt that then fails (e.g. the volume method announcing its
+        # fallback) are only shown if nothing better is found
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            out = _dispatch(mesh, n, method, rng, pts, impact, radius)
+    except FractureError as exc:
+        fixed = _without_duplicate_faces(mesh) if _NOT_CLOSED in str(exc) else None
+        if fixed is None:
+            _reissue(caught)
+            raise
+    else:
+        _reissue(caught)
+        return out
+    mesh, n_dup = fixed
+    warnings.warn(f"mesh had {n_dup} duplicate triangles (same three vertices); removed them", FractureWarning,
+                  stacklevel=2)
+    rng.bit_generator.state = state  # the failed attempt must not change the result
+    return _dispatch(mesh, n, method, rng, pts, impact, radius)
+
+
+def _reissue(caught) -> None:
+    for w in caught:
+        warnings.warn_explicit(w.message, w.category, w.filename, w.lineno, source=w.source)
+
+
+def _dispatch(mesh, n, method, rng, pts, impact, radius):
     if method == "surface":
         from .surface import fracture_surface
 

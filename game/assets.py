@@ -31,7 +31,7 @@ def load_mesh(path) -> trimesh.Trimesh:
     Raises
     ------
     UsageError
-        Missing file, unsupported extension, unreadable file, no triangles,
+        Missing or empty file, unsupported extension, unreadable file, no triangles,
         NaN / infinite coordinates. The message names the file and the problem.
     """
     p = os.fspath(path)
@@ -43,10 +43,21 @@ def load_mesh(path) -> trimesh.Trimesh:
     if not os.path.isfile(p):
         raise UsageError(f"{p}: not a file")
     try:
+        size = os.path.getsize(p)
+    except OSError as exc:
+        raise UsageError(f"{p}: cannot read: {exc.strerror or exc}") from None
+    if size == 0:
+        raise UsageError(f"{p}: file is empty (0 bytes); expected a mesh")
+    try:
         mesh = trimesh.load(p, force="mesh", process=False)
+    except PermissionError:
+        raise UsageError(f"{p}: cannot read: permission denied") from None
     except Exception as exc:  # trimesh raises many kinds on bad files
-        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise UsageError(f"{p}: cannot read mesh ({msg})") from None
+        if isinstance(exc, ImportError):  # a format sniffer's optional dependency: the file was not recognised
+            msg = "the file is not a valid mesh of this format"
+        else:
+            msg = " ".join(str(exc).split())[:200] or type(exc).__name__
+        raise UsageError(f"{p}: cannot read as a {ext} mesh ({msg})") from None
     if isinstance(mesh, trimesh.Scene):  # older trimesh versions
         geoms = [g for g in mesh.dump() if isinstance(g, trimesh.Trimesh)]
         mesh = trimesh.util.concatenate(geoms) if geoms else None

@@ -15,7 +15,8 @@ import numpy as np
 
 from .components import FragmentOf, Name, Projectile, RigidBody, Shape, Transform
 from .loop import Game
-from .populate import populate
+from .errors import ScenarioError, UsageError
+from .populate import schedule_scenario, spawn_object
 from .scenario import Scenario
 from .scene import make_world, release
 
@@ -57,6 +58,40 @@ def bodies_snapshot(world) -> list[dict]:
     return out
 
 
+def check_meshes(sc: Scenario) -> None:
+    """Load every ``shape = "mesh"`` object's file and check that it is a solid the engine can
+    spawn; raises :class:`ScenarioError` naming the scenario, the object and the problem."""
+    import warnings
+
+    from fracture.prepare import prepare_mesh
+
+    from .populate import object_mesh
+
+    source = str(sc.path) if sc.path is not None else sc.name
+    for i, spec in enumerate(sc.objects):
+        if spec.shape != "mesh":
+            continue
+        try:
+            mesh = object_mesh(spec)
+            with warnings.catch_warnings():  # repairs are reported when the object breaks
+                warnings.simplefilter("ignore")
+                prepare_mesh(mesh)
+        except (UsageError, ValueError) as exc:  # FractureError is a ValueError
+            raise ScenarioError(f"{source}: objects[{i}] ({spec.name!r}): {exc}") from None
+
+
+def _populate_checked(world, sc: Scenario) -> None:
+    """:func:`game.populate.populate`, but an object that cannot be spawned (an unreadable
+    or zero-volume mesh) is a :class:`ScenarioError` naming the file and the object."""
+    source = str(sc.path) if sc.path is not None else sc.name
+    for i, spec in enumerate(sc.objects):
+        try:
+            spawn_object(world, spec)
+        except (UsageError, ValueError) as exc:  # FractureError is a ValueError
+            raise ScenarioError(f"{source}: objects[{i}] ({spec.name!r}): {exc}") from None
+    schedule_scenario(world, sc)
+
+
 def run_scenario(sc: Scenario, out: str | Path | None = None, shots=(), render: bool = True,
                  size=(1280, 720), duration: float | None = None, progress: bool = False) -> dict:
     """Run ``sc`` for ``duration`` (default ``sc.duration``) simulated seconds.
@@ -68,6 +103,7 @@ def run_scenario(sc: Scenario, out: str | Path | None = None, shots=(), render: 
     from .render.camera import Camera
 
     duration = float(sc.duration if duration is None else duration)
+    check_meshes(sc)  # before any GL context or pybullet client exists
     view = None
     if render:
         cam = Camera(eye=sc.camera.eye, target=sc.camera.target, fov_deg=sc.camera.fov, aspect=size[0] / size[1])
@@ -81,7 +117,7 @@ def run_scenario(sc: Scenario, out: str | Path | None = None, shots=(), render: 
     pending_shots = sorted(float(t) for t in shots)
     shot_files = []
     try:
-        populate(world, sc)
+        _populate_checked(world, sc)
         game = Game(world)
         clock = world.resources["clock"]
         n_frames = int(np.ceil(duration / FRAME_DELTA - 1e-9))

@@ -175,8 +175,16 @@ def parse(text: str, source: str = "<scenario>", base_dir: Path | None = None) -
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        # tomllib's message already carries "(at line N, column M)".
-        raise ScenarioError(f"{source}: TOML syntax error: {exc}") from None
+        # tomllib's message carries "(at line N, column M)", or "(at end of document)"
+        # for an unclosed array / table / string: then the last line is named.
+        msg = " ".join(str(exc).split())
+        if "line " not in msg:
+            n_lines = max(1, len(text.splitlines()))
+            if "end of document" in msg:
+                msg = msg.replace("end of document", f"end of document, line {n_lines}")
+            else:
+                msg += f" (line {n_lines})"
+        raise ScenarioError(f"{source}: TOML syntax error: {msg}") from None
     chk.keys(data, ("name", "duration", "seed", "gravity", "camera", "objects", "projectiles", "breaks"), "")
     default_name = Path(source).stem if source and not source.startswith("<") else "scenario"
     name = chk.string(data, "name", "", default_name)
@@ -217,7 +225,12 @@ def parse(text: str, source: str = "<scenario>", base_dir: Path | None = None) -
             rel = chk.string(o, "mesh", w, None)
             if rel is None:
                 chk.fail(f"objects[{i}]", "shape = \"mesh\" needs a mesh = \"path/to/file.obj\" key")
+            from .assets import MESH_EXTENSIONS
+
             p = resolve_mesh_path(rel, base_dir)
+            if p.suffix.lower() not in MESH_EXTENSIONS:
+                chk.fail(f"{w}mesh", f"unsupported mesh format {p.suffix or '(no extension)'!r}; "
+                                     f"expected one of {', '.join(MESH_EXTENSIONS)}")
             if not p.is_file():
                 chk.fail(f"{w}mesh", f"file not found: {p}")
             spec.mesh = p
@@ -264,6 +277,8 @@ def parse(text: str, source: str = "<scenario>", base_dir: Path | None = None) -
 def load(path) -> Scenario:
     """Read and validate a scenario file."""
     p = Path(path)
+    if p.is_dir():
+        raise ScenarioError(f"{p}: is a folder, not a scenario file")
     if not p.is_file():
         raise ScenarioError(f"scenario file not found: {p}")
     try:
