@@ -614,9 +614,13 @@ def _clip_cells(solid: _Solid, cells: VoronoiCells, which: np.ndarray, seed_insi
     -------
     pieces : list of (cell index, MeshGL64)
     hulls : dict cell index -> Manifold
+    stats : dict
+        ``free_cells`` (no boolean), ``booleans``, ``boolean_triangles``
+        (summed size of the solid pieces the booleans ran on).
     """
     hulls = {}
     pieces = []
+    stats = {"free_cells": 0, "booleans": 0, "boolean_triangles": 0}
     lo_all, hi_all = solid.lo, solid.hi
     boxes_lo = np.empty((len(which), 3))
     boxes_hi = np.empty((len(which), 3))
@@ -628,21 +632,47 @@ def _clip_cells(solid: _Solid, cells: VoronoiCells, which: np.ndarray, seed_insi
             pn, pd = cells.planes(int(i))
             blo, bhi = solid.material_box(pn, pd, blo, bhi)
         boxes_lo[k], boxes_hi[k] = blo, bhi
-    free = solid.surface_free(boxes_lo, boxes_hi) & seed_inside[which]
+    if big:
+        free = solid.surface_free(boxes_lo, boxes_hi)
+    else:
+        # small mesh: exact-enough per-cell test against every triangle; a
+        # triangle is clear of the cell when one bisector has it wholly outside
+        # (separating axes: the cell's bisector normals and the triangle's normal)
+        tris = solid.prep.vertices[solid.prep.faces]  # (F, 3, 3)
+        tn = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
+        tn /= np.linalg.norm(tn, axis=1, keepdims=True)
+        td = np.einsum("ij,ij->i", tn, tris[:, 0])
+        eps = tol.CUT_PLANE_RELATIVE * solid.prep.diagonal
+        free = np.zeros(len(which), bool)
+        for k, i in enumerate(which):
+            pn, pd = cells.planes(int(i))
+            if len(pn) == 0:
+                continue
+            sep = (tris @ pn.T - pd > eps).all(axis=1).any(axis=1)  # (F,)
+            if not sep.all():
+                dv = cells.vertices[i] @ tn[~sep].T - td[~sep]  # (K, F')
+                sep[~sep] = (dv > eps).all(axis=0) | (dv < -eps).all(axis=0)
+            free[k] = bool(sep.all())
+    free &= seed_inside[which]
     root = solid.root
+    todo = []
     for k, i in enumerate(which):
         i = int(i)
         h = m3.Manifold.hull_points(cells.vertices[i])
         hulls[i] = h
         if free[k]:
             pieces.append((i, h.to_mesh64()))
-            continue
-        if (boxes_lo[k] > boxes_hi[k]).any():
-            continue  # cell misses the solid's bounding box
-        node = root.find(boxes_lo[k], boxes_hi[k])
-        for part in _islands(node.piece ^ h):
+            stats["free_cells"] += 1
+        elif not (boxes_lo[k] > boxes_hi[k]).any():  # else: cell misses the solid
+            todo.append(k)
+    for k in todo:
+        i = int(which[k])
+        node = root.find(boxes_lo[k], boxes_hi[k]) if big else root
+        stats["booleans"] += 1
+        stats["boolean_triangles"] += node.ntri
+        for part in _islands(node.piece ^ hulls[i]):
             pieces.append((i, part.to_mesh64()))
-    return pieces, hulls
+    return pieces, hulls, stats
 
 
 def _order_key(frag: Fragment):
@@ -715,7 +745,7 @@ def fracture_volume_detailed(
     cells = voronoi_cells(seeds, solid.lo, solid.hi, extra=extra)
     which = np.arange(len(seeds))
     seed_inside = np.ones(len(seeds), bool) if points is None else solid.grid.contains(seeds)
-    pieces, hulls = _clip_cells(solid, cells, which, seed_inside)
+    pieces, hulls, stats = _clip_cells(solid, cells, which, seed_inside)
     out = []
     for i, g in pieces:
         pn, pd = cells.planes(i)
@@ -735,7 +765,7 @@ def fracture_volume_detailed(
         far.sort(key=_order_key)
         frags += far
         cell_of += [FAR] * len(far)
-    return VolumeFracture(frags, np.asarray(cell_of, np.int64), seeds, cells, c, radius)
+    return VolumeFracture(frags, np.asarray(cell_of, np.int64), seeds, cells, c, radius, stats)
 
 
 def fracture_volume(

@@ -1,0 +1,181 @@
+"""Volume-fracture benchmark: ``fracture.volume`` against the straightforward approach.
+
+``naive_volume_fracture`` is what a user would write with the same libraries:
+scipy Voronoi cells (bounded by far points), each cell a
+``Manifold.hull_points``, intersected with the mesh's Manifold one at a time,
+islands split with ``decompose`` and returned as trimesh meshes.
+
+``compare`` times both in the same process on the same seed points:
+
+* ``naive_ms``: the naive function, Manifold built inside it (as a user writes it);
+* ``naive_prebuilt_ms``: the naive loop with the mesh Manifold built beforehand
+  (its fairest version for repeated fractures of one mesh);
+* ``cold_ms``: ``fracture_mesh(method="volume")`` with its per-mesh cache cleared
+  (includes prepare_mesh, Manifold construction, inside-test grid, pieces tree);
+* ``warm_ms``: the same call on an already prepared mesh (the real-time case:
+  a prop that is broken many times, or prepared at load);
+* ``warm_mesh_ms``: warm, plus building every fragment's trimesh (Fragment
+  meshes are otherwise built lazily on first access).
+
+Ratios are naive / ours. Run ``python -m game.bench.volume_baseline``.
+"""
+from __future__ import annotations
+
+import statistics
+import time
+
+import manifold3d as m3
+import numpy as np
+import trimesh
+from scipy.spatial import Voronoi
+
+import fracture
+from fracture import shapes as shape_lib
+from fracture import volume as vol
+
+
+def _mesh_manifold(mesh: trimesh.Trimesh) -> m3.Manifold:
+    return m3.Manifold(
+        m3.Mesh64(np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.uint64))
+    )
+
+
+def _naive_cells(mesh: trimesh.Trimesh, points: np.ndarray) -> list:
+    lo, hi = mesh.bounds
+    c, d = 0.5 * (lo + hi), float(np.linalg.norm(hi - lo))
+    far = c + 10.0 * d * np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
+    vor = Voronoi(np.vstack([points, far]))
+    cells = []
+    for i in range(len(points)):
+        region = vor.regions[vor.point_region[i]]
+        if not region or -1 in region:
+            continue
+        cells.append(vor.vertices[region])
+    return cells
+
+
+def naive_volume_fracture(mesh: trimesh.Trimesh, points: np.ndarray, manifold: m3.Manifold | None = None) -> list:
+    """Straightforward 3D Voronoi fracture.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+        Closed mesh.
+    points : (S, 3) float
+        Seeds.
+    manifold : manifold3d.Manifold, optional
+        Prebuilt Manifold of ``mesh`` (otherwise built here).
+
+    Returns
+    -------
+    list of trimesh.Trimesh
+        One per island of each cell ∩ mesh (no interior flags, no UVs).
+    """
+    M = _mesh_manifold(mesh) if manifold is None else manifold
+    out = []
+    for verts in _naive_cells(mesh, np.asarray(points, dtype=np.float64)):
+        hull = m3.Manifold.hull_points(verts)
+        for part in (M ^ hull).decompose():
+            g = part.to_mesh()
+            if len(g.tri_verts):
+                out.append(trimesh.Trimesh(np.asarray(g.vert_properties)[:, :3], np.asarray(g.tri_verts), process=False))
+    return out
+
+
+def _time(fn, repeat: int) -> float:
+    ts = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t)
+    return 1e3 * statistics.median(ts)
+
+
+def compare(shapes=("cylinder", "icosphere20k"), seeds=(10, 50, 100), repeat: int = 5) -> list[dict]:
+    """Time the naive and the library volume fracture on the same seeds.
+
+    Parameters
+    ----------
+    shapes : sequence of str
+        Names for :func:`fracture.shapes.by_name`.
+    seeds : sequence of int
+    repeat : int
+        Timed runs per measurement (median reported; one untimed warm-up).
+
+    Returns
+    -------
+    list of dict
+        Keys: shape, triangles, seeds, fragments, naive_fragments, naive_ms,
+        naive_prebuilt_ms, cold_ms, warm_ms, warm_mesh_ms, ratio_warm
+        (naive_ms / warm_ms), ratio_prebuilt (naive_prebuilt_ms / warm_ms),
+        ratio_cold (naive_ms / cold_ms).
+    """
+    rows = []
+    for name in shapes:
+        mesh = shape_lib.by_name(name)
+        solid = vol.solid_for(mesh)
+        for n in seeds:
+            pts = vol.sample_seeds(solid, n, np.random.default_rng(n))
+            M = _mesh_manifold(mesh)
+            naive = naive_volume_fracture(mesh, pts)
+            naive_ms = _time(lambda: naive_volume_fracture(mesh, pts), repeat)
+            naive_pre_ms = _time(lambda: naive_volume_fracture(mesh, pts, M), repeat)
+
+            def ours():
+                return fracture.fracture_mesh(mesh, method="volume", points=pts)
+
+            def cold():
+                vol._CACHE.clear()
+                return ours()
+
+            cold()
+            cold_ms = _time(cold, repeat)
+            frags = ours()
+            warm_ms = _time(ours, repeat)
+            warm_mesh_ms = _time(lambda: [f.mesh for f in ours()], repeat)
+            rows.append(
+                dict(
+                    shape=name,
+                    triangles=len(mesh.faces),
+                    seeds=n,
+                    fragments=len(frags),
+                    naive_fragments=len(naive),
+                    naive_ms=naive_ms,
+                    naive_prebuilt_ms=naive_pre_ms,
+                    cold_ms=cold_ms,
+                    warm_ms=warm_ms,
+                    warm_mesh_ms=warm_mesh_ms,
+                    ratio_warm=naive_ms / warm_ms,
+                    ratio_prebuilt=naive_pre_ms / warm_ms,
+                    ratio_cold=naive_ms / cold_ms,
+                )
+            )
+    return rows
+
+
+def format_table(rows: list[dict]) -> str:
+    """Plain-text table of :func:`compare` rows."""
+    head = (
+        f"{'shape':<13}{'tris':>7}{'seeds':>6}{'frags':>6}{'naive':>9}{'naive*':>9}"
+        f"{'cold':>9}{'warm':>9}{'warm+m':>9}{'x warm':>8}{'x pre':>7}{'x cold':>8}"
+    )
+    lines = [head, "-" * len(head)]
+    for r in rows:
+        lines.append(
+            f"{r['shape']:<13}{r['triangles']:>7}{r['seeds']:>6}{r['fragments']:>6}"
+            f"{r['naive_ms']:>9.1f}{r['naive_prebuilt_ms']:>9.1f}{r['cold_ms']:>9.1f}{r['warm_ms']:>9.1f}"
+            f"{r['warm_mesh_ms']:>9.1f}{r['ratio_warm']:>8.2f}{r['ratio_prebuilt']:>7.2f}{r['ratio_cold']:>8.2f}"
+        )
+    lines.append("times in ms (median); naive* = naive with a prebuilt Manifold; x = naive / ours")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--shapes", default="cylinder,icosphere20k")
+    ap.add_argument("--seeds", default="10,50,100")
+    ap.add_argument("--repeat", type=int, default=5)
+    a = ap.parse_args()
+    print(format_table(compare(tuple(a.shapes.split(",")), tuple(int(s) for s in a.seeds.split(",")), a.repeat)))
