@@ -20,8 +20,11 @@ void main() {
     float shadow = shadow_factor(v_light);
     vec3 rgb;
     if (v_interior > 0.5) {
-        float g = fbm(v_uv * 9.0);
-        float speck = smoothstep(0.70, 0.85, value_noise(v_uv * 41.0));
+        // two octaves of value noise; the fine one also gives the darker specks
+        // (llvmpipe runs both sides of a branch, so every body fragment pays for this)
+        float fine = value_noise(v_uv * 23.0 + 7.3);
+        float g = 0.65 * value_noise(v_uv * 8.0) + 0.35 * fine;
+        float speck = smoothstep(0.78, 0.92, fine);
         vec3 albedo = mix(v_color * 0.3, STONE, 0.6) * (0.70 + 0.55 * g) * (1.0 - 0.25 * speck);
         rgb = blinn_phong(albedo, n, v_world, 0.04, 6.0, shadow);
     } else {

@@ -1,4 +1,4 @@
-// Cheap 2D value noise and a 3-octave fbm (for the interior stone material).
+// Cheap 2D value noise (for the interior stone material) and a 3-octave fbm.
 float hash12(vec2 p) {
     vec3 p3 = fract(vec3(p.xyx) * 0.1031);
     p3 += dot(p3, p3.yzx + 33.33);
