@@ -187,6 +187,8 @@ class Renderer:
         self.max_shadow_radius = float(max_shadow_radius)
         self.stats = RenderStats()
         self._frame = 0
+        #: set the camera's aspect from the target size on every render (resizes just work)
+        self.auto_aspect = True
 
         # programs
         # PCF taps on the ground (where shadows are big and seen) and on bodies (small,
@@ -542,6 +544,8 @@ class Renderer:
         target = fbo if fbo is not None else self.fbo
         stats = self.stats = RenderStats(gpu_ms=None)
         width, height = self.size
+        if self.auto_aspect:
+            camera.aspect = width / max(height, 1)
 
         # GPU time of the frame issued len(ring) frames ago
         q = None
