@@ -35,8 +35,10 @@ GUARD_DISTANCE = 2.5
 CUT_PLANE_RELATIVE = 1e-7
 #: Rejection sampling gives up after this many rounds (thin or tiny solids).
 SEED_SAMPLING_ROUNDS = 40
-#: Tree of solid pieces (fracture.volume._Chunk): a child's half-box is grown by this fraction of the parent's extent.
-CHUNK_OVERLAP = 0.1
+#: Tree of solid pieces (fracture.volume._Chunk): a child's box is this fraction of its parent's per axis ...
+CHUNK_SHRINK = 0.6
+#: ... at one of CHUNK_STEPS + 1 evenly spaced offsets per axis.
+CHUNK_STEPS = 4
 #: Pieces with at most this many triangles are not subdivided further.
 CHUNK_MIN_TRIANGLES = 2000
 #: Depth limit of the octree of pieces.
@@ -45,3 +47,5 @@ CHUNK_MAX_DEPTH = 2
 COARSE_GRID = 16
 #: Most closed bodies the volume method merges by boolean union when they touch non-manifoldly.
 MAX_UNION_BODIES = 256
+#: Voronoi cells are bounded by the region box grown by this fraction of its diagonal (seed mirrors).
+CELL_BOX_PAD = 0.01

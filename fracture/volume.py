@@ -132,8 +132,8 @@ class _Solid:
 
     @property
     def coarse(self) -> tuple:
-        """(centres (K, 3), half (3,)) of the coarse voxels that may hold solid
-        material: touched by a surface-triangle bounding box, or centre inside."""
+        """(material (G, G, G) bool, voxel (3,)): coarse voxels that may hold solid
+        material (touched by a surface-triangle bounding box, or centre inside)."""
         if self._coarse is None:
             g = tol.COARSE_GRID
             v, f = self.prep.vertices, self.prep.faces
@@ -150,10 +150,9 @@ class _Solid:
             occ[i0[tri, 0] + k % e[:, 0], i0[tri, 1] + (k // e[:, 0]) % e[:, 1], i0[tri, 2] + k // (e[:, 0] * e[:, 1])] = True
             idx = np.stack(np.meshgrid(np.arange(g), np.arange(g), np.arange(g), indexing="ij"), axis=-1).reshape(-1, 3)
             centres = self.lo + (idx + 0.5) * vox
-            free = ~occ.reshape(-1)
-            keep = ~free
-            keep[free] = self.grid.contains(centres[free])
-            self._coarse = (centres[keep], 0.5 * vox)
+            mat = occ.reshape(-1).copy()
+            mat[~mat] = self.grid.contains(centres[~mat])
+            self._coarse = (mat.reshape(g, g, g), vox)
         return self._coarse
 
     def material_box(self, normals: np.ndarray, offsets: np.ndarray, lo: np.ndarray, hi: np.ndarray):
@@ -170,15 +169,30 @@ class _Solid:
         -------
         lo, hi : (3,) ; ``lo > hi`` somewhere when the cell surely misses the solid.
         """
-        c, half = self.coarse
-        sel = ((c + half) >= lo).all(axis=1) & ((c - half) <= hi).all(axis=1)
-        cs = c[sel]
-        if len(cs) and len(normals):
+        mat, vox = self.coarse
+        g = mat.shape[0]
+        a = np.clip(np.floor((lo - self.lo) / vox).astype(np.int64), 0, g - 1)
+        b = np.clip(np.floor((hi - self.lo) / vox).astype(np.int64), 0, g - 1) + 1
+        sub = mat[a[0]:b[0], a[1]:b[1], a[2]:b[2]]
+        ijk = np.argwhere(sub)
+        if len(ijk) == 0:
+            return hi, lo
+        half = 0.5 * vox
+        cs = self.lo + (ijk + a + 0.5) * vox
+        if len(normals):
             slack = np.abs(normals) @ half
             cs = cs[(cs @ normals.T - offsets <= slack).all(axis=1)]
         if len(cs) == 0:
             return hi, lo
         return np.maximum(lo, cs.min(axis=0) - half), np.minimum(hi, cs.max(axis=0) + half)
+
+    def material_boxes(self, cells: VoronoiCells, which: np.ndarray, lo: np.ndarray, hi: np.ndarray):
+        """:meth:`material_box` of cells ``which`` with clipped boxes ``lo``/``hi`` (C, 3)."""
+        out_lo, out_hi = lo.copy(), hi.copy()
+        for k, i in enumerate(which):
+            pn, pd = cells.planes(int(i))
+            out_lo[k], out_hi[k] = self.material_box(pn, pd, lo[k], hi[k])
+        return out_lo, out_hi
 
     @property
     def root(self) -> "_Chunk":
@@ -197,14 +211,14 @@ class _Solid:
 class _Chunk:
     """Node of a lazily built tree of overlapping pieces ``solid ∩ box``.
 
-    Along each axis a child covers one of three overlapping intervals of its
-    parent's box: the low half, the middle half or the high half, each grown
-    by ``CHUNK_OVERLAP`` of the parent's extent (27 possible children), so
-    any cell narrower than about a third of the box fits in one child. A cell
-    whose (bounding-box-clipped) extent fits strictly inside a child's box is
-    intersected with that child's piece instead of the whole solid: same
-    result (the cell never reaches the piece's box faces), a much smaller
-    boolean. Pieces are built on first use and kept with the cached solid.
+    A child's box is ``CHUNK_SHRINK`` times its parent's along each axis and
+    starts at one of ``CHUNK_STEPS + 1`` evenly spaced positions (so any
+    interval up to ``CHUNK_SHRINK - 1 / CHUNK_STEPS`` of the parent's extent
+    fits one child). A cell whose (conservative) extent fits strictly inside a
+    child's box is intersected with that child's piece instead of the whole
+    solid: the same result (the cell never reaches the piece's box faces), a
+    much smaller boolean. Pieces are built on first use and kept with the
+    cached solid, so repeated fractures of one mesh reuse them.
     """
 
     __slots__ = ("lo", "hi", "piece", "depth", "children", "ntri")
@@ -214,29 +228,25 @@ class _Chunk:
         self.children = {}
         self.ntri = piece.num_tri()
 
-    def _intervals(self):
-        ext = self.hi - self.lo
-        m = tol.CHUNK_OVERLAP * ext
-        lo = np.stack([self.lo, self.lo + 0.25 * ext - m, self.lo + 0.5 * ext - m])  # (3 choices, 3 axes)
-        hi = np.stack([self.lo + 0.5 * ext + m, self.lo + 0.75 * ext + m, self.hi])
-        return lo, hi
-
     def find(self, lo: np.ndarray, hi: np.ndarray) -> "_Chunk":
         """Deepest chunk (built on demand) whose box strictly contains ``[lo, hi]``."""
         node = self
+        steps = tol.CHUNK_STEPS
         while node.ntri > tol.CHUNK_MIN_TRIANGLES and node.depth < tol.CHUNK_MAX_DEPTH:
-            ilo, ihi = node._intervals()
-            fits = (lo[None, :] > ilo) & (hi[None, :] < ihi)  # (3, 3)
-            if not fits.any(axis=0).all():
+            ext = node.hi - node.lo
+            size = tol.CHUNK_SHRINK * ext
+            stride = (ext - size) / steps
+            j = np.clip(np.floor((lo - node.lo) / stride), 0, steps).astype(np.int64)
+            blo = node.lo + j * stride
+            bhi = blo + size
+            if not ((lo > blo).all() and (hi < bhi).all()):
                 break
-            choice = tuple(int(np.argmax(fits[:, a])) for a in range(3))
-            c = node.children.get(choice)
+            key = tuple(j.tolist())
+            c = node.children.get(key)
             if c is None:
-                blo = ilo[list(choice), [0, 1, 2]]
-                bhi = ihi[list(choice), [0, 1, 2]]
                 box = m3.Manifold.cube(tuple(bhi - blo)).translate(tuple(blo))
                 c = _Chunk(blo, bhi, node.piece ^ box, node.depth + 1)
-                node.children[choice] = c
+                node.children[key] = c
             node = c
         return node
 
@@ -537,9 +547,8 @@ def _unpack(g, run_id: int):
     return vp[vidx, :3], faces, exterior, fid, vp, tri, compact[rep]
 
 
-def _piece_fragment(
-    g, solid: _Solid, plane_n: np.ndarray | None, plane_d: np.ndarray | None
-) -> Fragment | None:
+def _piece_geometry(g, solid: _Solid, plane_n: np.ndarray | None, plane_d: np.ndarray | None):
+    """MeshGL64 of one piece -> (vertices, faces, interior, uv, source_faces) or None."""
     v, f, ext, fid, vp, tri, rep = _unpack(g, solid.run_id)
     if len(f) < 4:
         return None
@@ -564,10 +573,51 @@ def _piece_fragment(
         if ext.any():
             corners = tri[ext].reshape(-1)
             uv[rep[corners]] = vp[corners, 3:5]
-    frag = make_fragment(v, f, interior, uv=uv, source_faces=src)
-    if not frag.volume > tol.MIN_FRAGMENT_VOLUME_RELATIVE * solid.prep.volume:
-        return None
-    return frag
+    return v, f, interior, uv, src
+
+
+def _finish(geoms: list, solid: _Solid) -> list:
+    """Fragments of many piece geometries, mass properties computed in one batch.
+
+    Parameters
+    ----------
+    geoms : list of (vertices, faces, interior, uv, source_faces) or None
+
+    Returns
+    -------
+    list of Fragment or None (None for missing or dust pieces), aligned with ``geoms``.
+    """
+    ok = [k for k, gm in enumerate(geoms) if gm is not None]
+    out = [None] * len(geoms)
+    if not ok:
+        return out
+    tris = []
+    lab = []
+    refs = np.empty((len(ok), 3))
+    for j, k in enumerate(ok):
+        v, f = geoms[k][0], geoms[k][1]
+        refs[j] = v[0]
+        tris.append(v[f] - v[0])
+        lab.append(np.full(len(f), j))
+    t = np.concatenate(tris)
+    lab = np.concatenate(lab)
+    det = np.einsum("ij,ij->i", t[:, 0], np.cross(t[:, 1], t[:, 2]))
+    vol6 = np.bincount(lab, weights=det, minlength=len(ok))
+    mom = np.stack([np.bincount(lab, weights=det * t[:, :, a].sum(axis=1), minlength=len(ok)) for a in range(3)], axis=1)
+    dust = tol.MIN_FRAGMENT_VOLUME_RELATIVE * solid.prep.volume
+    for j, k in enumerate(ok):
+        volume = vol6[j] / 6.0
+        if not volume > dust:
+            continue
+        v, f, interior, uv, src = geoms[k]
+        com = refs[j] + mom[j] / (4.0 * vol6[j])
+        out[k] = make_fragment(v, f, interior, uv=uv, source_faces=src, volume=volume, center_mass=com)
+    return out
+
+
+def _piece_fragment(g, solid: _Solid, plane_n=None, plane_d=None) -> Fragment | None:
+    """One piece's Fragment (None for an empty or dust piece)."""
+    return _finish([_piece_geometry(g, solid, plane_n, plane_d)], solid)[0]
 
 
 @dataclass(eq=False)
@@ -622,16 +672,11 @@ def _clip_cells(solid: _Solid, cells: VoronoiCells, which: np.ndarray, seed_insi
     pieces = []
     stats = {"free_cells": 0, "booleans": 0, "boolean_triangles": 0}
     lo_all, hi_all = solid.lo, solid.hi
-    boxes_lo = np.empty((len(which), 3))
-    boxes_hi = np.empty((len(which), 3))
     big = solid.prep.faces.shape[0] > tol.CHUNK_MIN_TRIANGLES
-    for k, i in enumerate(which):
-        blo = np.maximum(cells.vertices[i].min(axis=0), lo_all)
-        bhi = np.minimum(cells.vertices[i].max(axis=0), hi_all)
-        if big:  # worth tightening: a smaller box finds a smaller piece of the solid
-            pn, pd = cells.planes(int(i))
-            blo, bhi = solid.material_box(pn, pd, blo, bhi)
-        boxes_lo[k], boxes_hi[k] = blo, bhi
+    boxes_lo = np.array([np.maximum(cells.vertices[i].min(axis=0), lo_all) for i in which]).reshape(-1, 3)
+    boxes_hi = np.array([np.minimum(cells.vertices[i].max(axis=0), hi_all) for i in which]).reshape(-1, 3)
+    if big:  # worth tightening: a smaller box finds a smaller piece of the solid
+        boxes_lo, boxes_hi = solid.material_boxes(cells, np.asarray(which), boxes_lo, boxes_hi)
     if big:
         free = solid.surface_free(boxes_lo, boxes_hi)
     else:
@@ -746,12 +791,8 @@ def fracture_volume_detailed(
     which = np.arange(len(seeds))
     seed_inside = np.ones(len(seeds), bool) if points is None else solid.grid.contains(seeds)
     pieces, hulls, stats = _clip_cells(solid, cells, which, seed_inside)
-    out = []
-    for i, g in pieces:
-        pn, pd = cells.planes(i)
-        fr = _piece_fragment(g, solid, pn, pd)
-        if fr is not None:
-            out.append((i, fr))
+    geoms = [_piece_geometry(g, solid, *cells.planes(i)) for i, g in pieces]
+    out = [(i, fr) for (i, _), fr in zip(pieces, _finish(geoms, solid)) if fr is not None]
     out.sort(key=lambda t: (t[0],) + _order_key(t[1]))
     frags = [fr for _, fr in out]
     cell_of = [i for i, _ in out]

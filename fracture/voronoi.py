@@ -3,9 +3,10 @@
 Two independent pieces of geometry used by :mod:`fracture.volume`:
 
 * :func:`voronoi_cells` - bounded convex Voronoi cells of a seed set, from one
-  ``scipy.spatial.Delaunay`` (qhull) call. Eight far "guard" points (corners of
-  a box ``GUARD_DISTANCE`` bounding-box diagonals away) make every real cell
-  bounded; their bisectors with any seed lie outside the region of interest,
+  ``scipy.spatial.Delaunay`` (qhull) call. The seeds' mirror images across the
+  six faces of the padded region box bound every cell by that box (small cell
+  hulls), and eight far "guard" points keep qhull's input full-dimensional.
+  The box faces and the guards' bisectors lie outside the region of interest,
   so every face of a cell that can touch the solid lies on the bisector plane
   of its seed and a Delaunay neighbour. A cell's vertices are the circumcentres
   of the Delaunay tetrahedra incident to its seed; the cell is their convex hull.
@@ -55,6 +56,7 @@ class VoronoiCells:
     indptr: np.ndarray
     indices: np.ndarray
     colour: np.ndarray
+    _planes: tuple | None = None
 
     def neighbours(self, i: int) -> np.ndarray:
         """(k,) int64: Delaunay neighbours of seed ``i`` among the real seeds."""
@@ -71,12 +73,19 @@ class VoronoiCells:
             ``normals[j] @ x == offsets[j]`` on the bisector; the cell is
             ``normals @ x <= offsets``.
         """
-        nb = self.neighbours(i)
-        s = self.seeds[i]
-        d = self.seeds[nb] - s
-        n = d / np.linalg.norm(d, axis=1, keepdims=True)
-        mid = 0.5 * (self.seeds[nb] + s)
-        return n, np.einsum("ij,ij->i", n, mid)
+        if self._planes is None:
+            src = np.repeat(np.arange(len(self.seeds)), np.diff(self.indptr))
+            d = self.seeds[self.indices] - self.seeds[src]
+            n = d / np.linalg.norm(d, axis=1, keepdims=True)
+            mid = 0.5 * (self.seeds[self.indices] + self.seeds[src])
+            self._planes = (n, np.einsum("ij,ij->i", n, mid))
+        a, b = self.indptr[i], self.indptr[i + 1]
+        return self._planes[0][a:b], self._planes[1][a:b]
+
+    def all_planes(self) -> tuple[np.ndarray, np.ndarray]:
+        """All bisector planes, CSR-aligned with ``indices``: (E, 3) normals, (E,) offsets."""
+        self.planes(0)
+        return self._planes
 
 
 def dedupe_seeds(seeds: np.ndarray, scale: float) -> np.ndarray:
@@ -153,6 +162,9 @@ def voronoi_cells(seeds: np.ndarray, lo: np.ndarray, hi: np.ndarray, extra: np.n
     n = len(s)
     lo = np.minimum(np.asarray(lo, np.float64), s.min(axis=0))
     hi = np.maximum(np.asarray(hi, np.float64), s.max(axis=0))
+    if extra is not None and len(extra):
+        lo = np.minimum(lo, np.asarray(extra).min(axis=0))
+        hi = np.maximum(hi, np.asarray(extra).max(axis=0))
     centre = 0.5 * (lo + hi)
     diag = max(float(np.linalg.norm(hi - lo)), 1e-12)
     corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], np.float64)
@@ -160,6 +172,16 @@ def voronoi_cells(seeds: np.ndarray, lo: np.ndarray, hi: np.ndarray, extra: np.n
     corners *= np.array([1.0, 1.013, 0.987])
     guards = centre + tol.GUARD_DISTANCE * diag * corners
     parts = [s] if extra is None or len(extra) == 0 else [s, np.asarray(extra, np.float64)]
+    # mirror images of the seeds across the six faces of the (padded) box: every
+    # cell is then bounded by the box, so its hull stays small (cheaper booleans);
+    # the box faces lie outside the solid and never become fragment faces
+    pad = tol.CELL_BOX_PAD * diag
+    blo, bhi = lo - pad, hi + pad
+    for ax in range(3):
+        for plane in (blo[ax], bhi[ax]):
+            m = s.copy()
+            m[:, ax] = 2.0 * plane - m[:, ax]
+            parts.append(m)
     pts = np.vstack(parts + [guards])
     try:
         dt = Delaunay(pts, qhull_options="Qbb Qc Qz Q12")
