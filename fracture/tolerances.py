@@ -49,3 +49,7 @@ COARSE_GRID = 16
 MAX_UNION_BODIES = 256
 #: Voronoi cells are bounded by the region box grown by this fraction of its diagonal (seed mirrors).
 CELL_BOX_PAD = 0.01
+#: Seeds closer to a box face than this many mean seed spacings get a mirror image across it.
+MIRROR_REACH = 1.0
+#: Element budget of one vectorised cell-vs-triangle separation batch (memory bound).
+SAT_BATCH = 2_000_000

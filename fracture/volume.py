@@ -19,14 +19,24 @@ Algorithm
    bounding box with :class:`fracture.voronoi.ParityGrid`), or dense around
    an impact point, or given explicitly.
 3. Cells: :func:`fracture.voronoi.voronoi_cells` (one qhull Delaunay call,
-   cell vertices = circumcentres), each cell a ``Manifold.hull_points``.
-4. Clipping: cells are greedily coloured so that cells of one colour share no
-   face; all cells of a colour are composed into one Manifold and intersected
-   with the solid in one boolean (about 8-10 booleans instead of one per cell).
-   The result is decomposed into islands, and each island is assigned to the
-   cell whose seed is nearest to all its vertices; an island whose vertices
-   disagree (degenerate seeds whose same-colour cells touch at an edge or a
-   vertex) makes its cells be redone one by one.
+   cell vertices = circumcentres, cells bounded by the padded bounding box),
+   each cell a ``Manifold.hull_points``.
+4. Clipping, one manifold3d intersection per cell, except:
+
+   * cells that surely miss the surface (separating-axis test on small
+     meshes, a voxel occupancy table on big ones) and whose seed is inside
+     are wholly inside the solid: their hull is the fragment, no boolean;
+   * on big meshes (more than ``CHUNK_MIN_TRIANGLES``) a cell is intersected
+     with the smallest piece ``solid ∩ box`` of a lazily built, cached tree
+     of overlapping boxes that contains the cell's conservative material box
+     (:class:`_Chunk`), not with the whole solid: a boolean's cost grows
+     with the triangle count of its operands.
+
+   ``decompose()`` splits a cell's result into islands (one fragment each).
+   Measured alternatives that were slower here: clipping by the cell's
+   planes with ``trim_by_plane``, and composing all non-adjacent cells of a
+   colour class into one operand (manifold3d holds the GIL, so threads do
+   not help either).
 5. Faces whose ``run_original_id`` is the solid's are exterior (input
    normals, interpolated input UVs, ``face_id`` gives ``source_faces``);
    all others come from cell planes and are flagged ``interior`` with planar
@@ -652,6 +662,42 @@ def _islands(man: m3.Manifold) -> list:
     return man.decompose()
 
 
+def _clear_of_surface(solid: _Solid, cells: VoronoiCells, which: np.ndarray) -> np.ndarray:
+    """(C,) bool: cells that surely meet no surface triangle (small meshes).
+
+    Separating-axis test with the cell's bisector normals (a triangle wholly
+    beyond one bisector) and the triangle's own normal (the cell's vertices
+    wholly on one side of the triangle's plane); other axes are not tried, so
+    False may be returned for a cell that is in fact clear (it then just gets
+    its boolean).
+    """
+    tris = solid.prep.vertices[solid.prep.faces]  # (F, 3, 3)
+    F = len(tris)
+    tn = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
+    tn /= np.linalg.norm(tn, axis=1, keepdims=True) + 1e-300
+    td = np.einsum("ij,ij->i", tn, tris[:, 0])
+    eps = tol.CUT_PLANE_RELATIVE * solid.prep.diagonal
+    pn_all, pd_all = cells.all_planes()
+    free = np.zeros(len(which), bool)
+    step = max(1, int(tol.SAT_BATCH // max(F * 3, 1)))
+    for c0 in range(0, len(which), step):
+        ws = which[c0:c0 + step]
+        starts, ends = cells.indptr[ws], cells.indptr[ws + 1]
+        if (ends == starts).any():
+            continue  # a cell without bisectors (one seed): never clear
+        e = np.concatenate([np.arange(a, b) for a, b in zip(starts, ends)])
+        d = tris.reshape(-1, 3) @ pn_all[e].T - pd_all[e]  # (3F, E)
+        out = (d.reshape(F, 3, -1) > eps).all(axis=1)  # (F, E): triangle beyond plane
+        off = np.r_[0, np.cumsum(ends - starts)[:-1]]
+        sep = np.logical_or.reduceat(out, off, axis=1)  # (F, C)
+        cv = [cells.vertices[int(i)] for i in ws]
+        koff = np.r_[0, np.cumsum([len(v) for v in cv])[:-1]]
+        dv = np.vstack(cv) @ tn.T - td  # (K, F)
+        side = np.logical_and.reduceat(dv > eps, koff, axis=0) | np.logical_and.reduceat(dv < -eps, koff, axis=0)
+        free[c0:c0 + len(ws)] = (sep | side.T).all(axis=0)
+    return free
+
+
 def _clip_cells(solid: _Solid, cells: VoronoiCells, which: np.ndarray, seed_inside: np.ndarray) -> tuple[list, dict]:
     """Intersect cells ``which`` with the solid.
 
@@ -682,22 +728,7 @@ def _clip_cells(solid: _Solid, cells: VoronoiCells, which: np.ndarray, seed_insi
     else:
         # small mesh: exact-enough per-cell test against every triangle; a
         # triangle is clear of the cell when one bisector has it wholly outside
-        # (separating axes: the cell's bisector normals and the triangle's normal)
-        tris = solid.prep.vertices[solid.prep.faces]  # (F, 3, 3)
-        tn = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
-        tn /= np.linalg.norm(tn, axis=1, keepdims=True)
-        td = np.einsum("ij,ij->i", tn, tris[:, 0])
-        eps = tol.CUT_PLANE_RELATIVE * solid.prep.diagonal
-        free = np.zeros(len(which), bool)
-        for k, i in enumerate(which):
-            pn, pd = cells.planes(int(i))
-            if len(pn) == 0:
-                continue
-            sep = (tris @ pn.T - pd > eps).all(axis=1).any(axis=1)  # (F,)
-            if not sep.all():
-                dv = cells.vertices[i] @ tn[~sep].T - td[~sep]  # (K, F')
-                sep[~sep] = (dv > eps).all(axis=0) | (dv < -eps).all(axis=0)
-            free[k] = bool(sep.all())
+        free = _clear_of_surface(solid, cells, np.asarray(which))
     free &= seed_inside[which]
     root = solid.root
     todo = []

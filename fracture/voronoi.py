@@ -10,9 +10,6 @@ Two independent pieces of geometry used by :mod:`fracture.volume`:
   so every face of a cell that can touch the solid lies on the bisector plane
   of its seed and a Delaunay neighbour. A cell's vertices are the circumcentres
   of the Delaunay tetrahedra incident to its seed; the cell is their convex hull.
-  The cells are also greedily coloured so that cells sharing a colour are not
-  Delaunay neighbours (they do not share a face), which lets the volume method
-  intersect one whole colour class with the solid in a single boolean.
 * :class:`ParityGrid` - vectorised "is this point inside the closed mesh"
   test: a ray along +X from every query point, crossings counted against the
   triangles binned on a uniform YZ grid. Shared edges are evaluated in one
@@ -47,15 +44,12 @@ class VoronoiCells:
         CSR Delaunay adjacency between real seeds: the neighbours of ``i`` are
         ``indices[indptr[i]:indptr[i + 1]]``. Every cell face that can touch
         the solid lies on the bisector of ``i`` and one of these.
-    colour : (S,) int64
-        Greedy colouring: Delaunay neighbours never share a colour.
     """
 
     seeds: np.ndarray
     vertices: list
     indptr: np.ndarray
     indices: np.ndarray
-    colour: np.ndarray
     _planes: tuple | None = None
 
     def neighbours(self, i: int) -> np.ndarray:
@@ -108,29 +102,20 @@ def dedupe_seeds(seeds: np.ndarray, scale: float) -> np.ndarray:
 
 
 def _circumcentres(p: np.ndarray, tets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Circumcentres (T, 3) of tetrahedra and a mask of the non-flat ones."""
     a = p[tets[:, 0]]
-    A = p[tets[:, 1:]] - a[:, None, :]
-    rhs = 0.5 * np.einsum("ijk,ijk->ij", A, A)
-    det = np.linalg.det(A)
-    scale = np.einsum("ijk,ijk->i", A, A) ** 1.5 + 1e-300
+    u = p[tets[:, 1]] - a
+    v = p[tets[:, 2]] - a
+    w = p[tets[:, 3]] - a
+    vw, wu, uv = np.cross(v, w), np.cross(w, u), np.cross(u, v)
+    det = np.einsum("ij,ij->i", u, vw)
+    uu, vv, ww = (u * u).sum(1), (v * v).sum(1), (w * w).sum(1)
+    scale = np.maximum(np.maximum(uu, vv), ww) ** 1.5 + 1e-300
     ok = np.abs(det) > tol.TET_DEGENERATE_RELATIVE * scale
-    cc = np.full_like(a, np.nan)
-    if ok.any():
-        cc[ok] = a[ok] + np.linalg.solve(A[ok], rhs[ok][:, :, None])[:, :, 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cc = a + (uu[:, None] * vw + vv[:, None] * wu + ww[:, None] * uv) / (2.0 * det[:, None])
     ok &= np.isfinite(cc).all(axis=1)
     return cc, ok
-
-
-def _greedy_colour(indptr: np.ndarray, indices: np.ndarray, n: int) -> np.ndarray:
-    colour = np.full(n, -1, np.int64)
-    deg = np.diff(indptr)
-    for i in np.argsort(-deg, kind="stable"):
-        used = set(colour[indices[indptr[i]:indptr[i + 1]]].tolist())
-        c = 0
-        while c in used:
-            c += 1
-        colour[i] = c
-    return colour
 
 
 def voronoi_cells(seeds: np.ndarray, lo: np.ndarray, hi: np.ndarray, extra: np.ndarray | None = None) -> VoronoiCells:
@@ -175,13 +160,18 @@ def voronoi_cells(seeds: np.ndarray, lo: np.ndarray, hi: np.ndarray, extra: np.n
     # mirror images of the seeds across the six faces of the (padded) box: every
     # cell is then bounded by the box, so its hull stays small (cheaper booleans);
     # the box faces lie outside the solid and never become fragment faces
+    # (a mirror never owns a point inside the box, so any subset is exact; only
+    # seeds near a face have cells that reach it)
     pad = tol.CELL_BOX_PAD * diag
     blo, bhi = lo - pad, hi + pad
+    reach = tol.MIRROR_REACH * float(np.prod(np.maximum(bhi - blo, 1e-300)) / max(n, 1)) ** (1.0 / 3.0)
     for ax in range(3):
         for plane in (blo[ax], bhi[ax]):
-            m = s.copy()
-            m[:, ax] = 2.0 * plane - m[:, ax]
-            parts.append(m)
+            near = np.abs(s[:, ax] - plane) < reach
+            if near.any():
+                m = s[near].copy()
+                m[:, ax] = 2.0 * plane - m[:, ax]
+                parts.append(m)
     pts = np.vstack(parts + [guards])
     try:
         dt = Delaunay(pts, qhull_options="Qbb Qc Qz Q12")
@@ -206,8 +196,7 @@ def voronoi_cells(seeds: np.ndarray, lo: np.ndarray, hi: np.ndarray, extra: np.n
     key = np.unique(np.concatenate([e[:, 0] * n + e[:, 1], e[:, 1] * n + e[:, 0]]))
     indptr = np.searchsorted(key, np.arange(n + 1) * n).astype(np.int64)
     indices = (key % n).astype(np.int64)
-    colour = _greedy_colour(indptr, indices, n)
-    return VoronoiCells(seeds=s, vertices=verts, indptr=indptr, indices=indices, colour=colour)
+    return VoronoiCells(seeds=s, vertices=verts, indptr=indptr, indices=indices)
 
 
 class ParityGrid:

@@ -351,5 +351,6 @@ def test_voronoi_cells_are_exact():
         d = ((v[:, None, :] - s[None]) ** 2).sum(axis=2)
         # every cell vertex is (to rounding) equidistant to its seed and the nearest seed
         assert np.allclose(d[:, i], d.min(axis=1), rtol=1e-7, atol=1e-9)
-        nb = cells.neighbours(i)
-        assert (cells.colour[nb] != cells.colour[i]).all()
+        # neighbours are symmetric
+        for j in cells.neighbours(i):
+            assert i in cells.neighbours(int(j))
