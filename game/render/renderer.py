@@ -17,9 +17,10 @@ Design
 * Shadows: the light's orthographic frustum is fitted every frame to the
   bounding box of the shadow casters (clipped to ``max_shadow_radius`` around
   the camera target), its size quantised and its centre snapped to whole
-  texels so edges do not shimmer. Front faces are culled in the depth pass,
-  plus a small polygon offset and a normal offset of 1.5 texels on lookup:
-  no acne on lit faces, no visible peter-panning at contacts.
+  texels so edges do not shimmer. The depth pass draws light-facing faces
+  (culling front faces instead leaks light along contacts with the ground),
+  with a slope-scaled polygon offset, and lookups are offset 1.5 texels along
+  the normal: no acne on lit faces, shadows meet bodies at contacts.
 * Stats (:class:`RenderStats`): ``render_ms`` is the wall time of
   :meth:`Renderer.render` (submission; on llvmpipe it includes vertex shading
   and the wait for the shadow pass, which the main pass samples); ``gpu_ms``
@@ -572,12 +573,14 @@ class Renderer:
             q.__enter__()
         try:
             ctx.enable(ctx.DEPTH_TEST | ctx.CULL_FACE)
-            # 1. shadow pass: back faces only (front faces culled) -> no acne on lit faces
+            # 1. shadow pass: faces towards the light (back faces culled: culling front
+            #    faces instead leaks light where a body's bottom touches the ground);
+            #    slope-scaled polygon offset + the normal offset on lookup against acne
             self._shadow_fbo.use()
             self._shadow_fbo.clear(depth=1.0)
             if casters:
-                ctx.cull_face = "front"
-                ctx.polygon_offset = (1.1, 2.0)
+                ctx.cull_face = "back"
+                ctx.polygon_offset = (2.0, 4.0)
                 self._body_tex.use(0)
                 self._set_uniforms(self.prog_shadow, {"u_bodies": 0, "u_light_vp": light_vp})
                 self._draw(self._vao_shadow, ctx.TRIANGLES, self._hw, self._hw // 3)
