@@ -120,6 +120,14 @@ def main(counts=(100, 1000), size=(1280, 720), out="out/bench-bodies", frames: i
                   f"{r['physics_ms']:8.2f} {r['systems_ms']:8.2f} {r['render_ms']:8.2f} {gpu:>8}", flush=True)
     finally:
         backend.close()
+    try:
+        import os
+
+        load = os.getloadavg()
+        print(f"load average after the run: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} on {os.cpu_count()} cores "
+              "(other processes on these cores slow physics and llvmpipe alike)")
+    except (OSError, AttributeError):
+        pass
     (outdir / "results.json").write_text(json.dumps(results, indent=2) + "\n")
     print(f"wrote {outdir / 'results.json'}")
     return 0
