@@ -10,5 +10,6 @@ True
 from .errors import FractureError, FractureWarning
 from .fragment import Fragment
 from .api import fracture_mesh, METHODS
+from .prepare import precompute
 
-__all__ = ["fracture_mesh", "Fragment", "FractureError", "FractureWarning", "METHODS"]
+__all__ = ["fracture_mesh", "precompute", "Fragment", "FractureError", "FractureWarning", "METHODS"]

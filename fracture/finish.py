@@ -3,9 +3,11 @@
 :func:`make_fragment` turns raw fragment geometry into a :class:`Fragment`:
 the trimesh mesh (built with ``process=False``: no merging, no reordering, the
 arrays are used as given), volume and centre of mass (divergence theorem,
-numpy), and the convex-hull vertices for a physics collider (scipy
-``ConvexHull``, capped to ``tolerances.MAX_HULL_VERTICES`` by farthest-point
-subsampling of the hull vertices and re-hulling).
+numpy), and the convex-hull points for a physics collider
+(:func:`capped_hull_vertices`: at most ``tolerances.MAX_HULL_VERTICES``; above
+that the support points along evenly spread directions, one matrix product).
+A caller that computed the collider points (and whether the fragment is
+convex) for many fragments at once passes them as ``hull=`` / ``convex=``.
 
 The trimesh object and the hull are the two expensive per-fragment steps, so
 they are computed lazily on first access of ``fragment.mesh`` /
@@ -21,7 +23,8 @@ from scipy.spatial import ConvexHull, QhullError
 from . import tolerances as tol
 from .fragment import Fragment
 
-__all__ = ["make_fragment", "mass_properties", "capped_hull_vertices", "planar_uv"]
+__all__ = ["make_fragment", "mass_properties", "capped_hull_vertices", "support_points", "support_points_batch",
+           "fibonacci_directions", "fragment_arrays", "planar_uv"]
 
 
 def mass_properties(vertices: np.ndarray, faces: np.ndarray, ref: np.ndarray | None = None) -> tuple[float, np.ndarray]:
@@ -53,6 +56,79 @@ def mass_properties(vertices: np.ndarray, faces: np.ndarray, ref: np.ndarray | N
     return float(vol6 / 6.0), com
 
 
+_DIRECTIONS: dict[int, np.ndarray] = {}
+
+
+def fibonacci_directions(k: int) -> np.ndarray:
+    """(3, k) unit vectors spread evenly over the sphere (Fibonacci lattice), cached per ``k``."""
+    k = max(int(k), 1)
+    d = _DIRECTIONS.get(k)
+    if d is None:
+        i = np.arange(k, dtype=np.float64) + 0.5
+        z = 1.0 - 2.0 * i / k
+        r = np.sqrt(np.maximum(0.0, 1.0 - z * z))
+        phi = i * (np.pi * (3.0 - np.sqrt(5.0)))
+        d = _DIRECTIONS[k] = np.ascontiguousarray(np.stack([r * np.cos(phi), r * np.sin(phi), z]))
+    return d
+
+
+def support_points(points: np.ndarray, cap: int | None = None) -> np.ndarray:
+    """At most ``cap`` extreme points of ``points``: the argmax along ``cap`` Fibonacci directions.
+
+    Every support point is a vertex of the point set's convex hull, so their
+    hull is the exact hull when it has few vertices and a close inner
+    approximation otherwise; one (N, 3) @ (3, cap) product, no qhull.
+    """
+    cap = tol.MAX_HULL_VERTICES if cap is None else int(cap)
+    p = np.asarray(points, dtype=np.float64)
+    idx = np.unique(np.argmax(p @ fibonacci_directions(cap), axis=0))
+    return p[idx]
+
+
+def support_points_batch(points: np.ndarray, starts: np.ndarray, cap: int | None = None) -> list[np.ndarray]:
+    """:func:`support_points` of many point sets stored back to back, in one pass.
+
+    Parameters
+    ----------
+    points : (N, 3) float
+        All point sets concatenated.
+    starts : (M + 1,) int
+        Set m is ``points[starts[m]:starts[m + 1]]`` (non-empty).
+    cap : int, optional
+        Defaults to ``tolerances.MAX_HULL_VERTICES``.
+
+    Returns
+    -------
+    list of (H_m, 3) float64
+        Sets with at most ``cap`` points are returned whole (their hull is the
+        set's hull, exactly); larger ones as their support points along ``cap``
+        Fibonacci directions (segment maxima with ``np.maximum.reduceat``).
+    """
+    cap = tol.MAX_HULL_VERTICES if cap is None else int(cap)
+    p = np.asarray(points, dtype=np.float64)
+    starts = np.asarray(starts, dtype=np.int64)
+    counts = np.diff(starts)
+    out = [p[starts[m]:starts[m + 1]] for m in range(len(counts))]
+    big = np.flatnonzero(counts > cap)
+    if len(big) == 0:
+        return out
+    sel = np.concatenate([np.arange(starts[m], starts[m + 1]) for m in big])
+    bc = counts[big]
+    bstart = np.concatenate([[0], np.cumsum(bc)[:-1]])
+    owner = np.repeat(np.arange(len(big)), bc)
+    proj = p[sel] @ fibonacci_directions(cap)                 # (n, cap)
+    seg_max = np.maximum.reduceat(proj, bstart, axis=0)        # (len(big), cap)
+    hit = (proj >= seg_max[owner]).any(axis=1)
+    n_hit = np.bincount(owner[hit], minlength=len(big))
+    for j, m in enumerate(big):
+        if n_hit[j] <= cap:
+            rows = sel[bstart[j]:bstart[j] + bc[j]][hit[bstart[j]:bstart[j] + bc[j]]]
+            out[m] = p[rows]
+        else:  # ties along some direction: one point per direction
+            out[m] = support_points(out[m], cap)
+    return out
+
+
 def capped_hull_vertices(points: np.ndarray, cap: int | None = None) -> np.ndarray:
     """Convex-hull vertices of a point set, at most ``cap`` of them.
 
@@ -65,32 +141,32 @@ def capped_hull_vertices(points: np.ndarray, cap: int | None = None) -> np.ndarr
     Returns
     -------
     (H, 3) float64
-        H <= cap. When the hull has more than ``cap`` vertices, ``cap`` of them
-        are chosen by farthest-point sampling and re-hulled (so the result is
-        again exactly the vertex set of a convex hull). Degenerate (flat)
-        input returns the unique points, capped the same way.
+        H <= cap, every row a vertex of the hull of ``points``. With at most
+        ``cap`` points the exact hull vertices (scipy ``ConvexHull``); with
+        more, the support points along ``cap`` Fibonacci directions
+        (:func:`support_points`: one matrix product, no qhull), whose hull is
+        the exact hull when it has few vertices and a close inner
+        approximation otherwise. Degenerate (flat) input returns the unique
+        points, capped the same way.
     """
     cap = tol.MAX_HULL_VERTICES if cap is None else int(cap)
     p = np.asarray(points, dtype=np.float64)
+    if len(p) > cap:
+        return support_points(p, cap)
     try:
-        hv = p[ConvexHull(p).vertices]
+        return p[ConvexHull(p).vertices]
     except (QhullError, ValueError):
         hv = np.unique(p, axis=0)
-    if len(hv) <= cap:
-        return hv
-    # farthest-point sampling, start at the point farthest from the centroid
-    d = np.linalg.norm(hv - hv.mean(axis=0), axis=1)
-    chosen = [int(np.argmax(d))]
-    dist = np.linalg.norm(hv - hv[chosen[0]], axis=1)
-    for _ in range(cap - 1):
-        i = int(np.argmax(dist))
-        chosen.append(i)
-        np.minimum(dist, np.linalg.norm(hv - hv[i], axis=1), out=dist)
-    sub = hv[np.array(chosen)]
-    try:
-        return sub[ConvexHull(sub).vertices]
-    except (QhullError, ValueError):
-        return sub
+    return hv if len(hv) <= cap else support_points(hv, cap)
+
+
+def fragment_arrays(frag) -> tuple[np.ndarray, np.ndarray]:
+    """``(vertices, faces)`` of a fragment without building its trimesh object when it is lazy."""
+    geom = getattr(frag, "_geom", None)
+    if geom is not None and frag.__dict__.get("_mesh") is None:
+        return geom
+    m = frag.mesh
+    return np.asarray(m.vertices, dtype=np.float64), np.asarray(m.faces, dtype=np.int64)
 
 
 def planar_uv(positions: np.ndarray, normals: np.ndarray, scale: float = 1.0) -> np.ndarray:
@@ -119,6 +195,9 @@ def planar_uv(positions: np.ndarray, normals: np.ndarray, scale: float = 1.0) ->
 class _LazyFragment(Fragment):
     """Fragment whose ``mesh`` and ``hull_vertices`` are built on first access."""
 
+    #: True / False when the fracture method knows whether the fragment is convex, else None.
+    convex = None
+
     def _get_mesh(self):
         m = self.__dict__.get("_mesh")
         if m is None:
@@ -135,7 +214,8 @@ class _LazyFragment(Fragment):
     def _get_hull(self):
         h = self.__dict__.get("_hull")
         if h is None:
-            h = capped_hull_vertices(self._geom[0])
+            v = self._geom[0]
+            h = support_points(v) if len(v) > tol.MAX_HULL_VERTICES else capped_hull_vertices(v)
             self.__dict__["_hull"] = h
         return h
 
@@ -161,6 +241,8 @@ def make_fragment(
     volume: float | None = None,
     center_mass: np.ndarray | None = None,
     lazy: bool = True,
+    hull: np.ndarray | None = None,
+    convex: bool | None = None,
 ) -> Fragment:
     """Build a :class:`Fragment` from closed fragment geometry.
 
@@ -183,6 +265,13 @@ def make_fragment(
         here when omitted.
     lazy : bool
         Build the trimesh object and the collider hull on first access.
+    hull : (H, 3) float, optional
+        Precomputed collider points (H <= ``MAX_HULL_VERTICES``, their convex
+        hull is the fragment's hull or a close inner approximation); computed
+        lazily with :func:`capped_hull_vertices` when omitted.
+    convex : bool, optional
+        Whether the fragment is convex, when the caller knows (set as
+        ``fragment.convex``; None = unknown).
 
     Returns
     -------
@@ -209,6 +298,9 @@ def make_fragment(
         source_faces=sf,
     )
     frag._geom = (v, f)
+    frag.convex = None if convex is None else bool(convex)
+    if hull is not None:
+        frag.hull_vertices = np.asarray(hull, dtype=np.float64)
     if not lazy:
         frag.mesh  # noqa: B018 - force construction
         frag.hull_vertices  # noqa: B018

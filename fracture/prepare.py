@@ -31,7 +31,7 @@ from scipy.sparse.csgraph import connected_components
 from . import tolerances as tol
 from .errors import FractureError, FractureWarning
 
-__all__ = ["PreparedMesh", "prepare_mesh", "weld", "edge_topology", "signed_volumes"]
+__all__ = ["PreparedMesh", "prepare_mesh", "precompute", "weld", "edge_topology", "signed_volumes"]
 
 
 @dataclass(eq=False)
@@ -380,3 +380,34 @@ def prepare_mesh(mesh: trimesh.Trimesh) -> PreparedMesh:
         edge_neighbour=nb,
         repairs=repairs,
     )
+
+
+def precompute(mesh: trimesh.Trimesh, method: str = "surface") -> None:
+    """Do the per-mesh work of a fracture method now (at load time), not at the first break.
+
+    The preparation (:func:`prepare_mesh`) and the method's mesh-only data are
+    cached on / keyed by the mesh's content: ``method="surface"`` stores them
+    in the trimesh object's own cache (cleared by trimesh when the vertices
+    or faces change, so a changed mesh is prepared again on its next
+    fracture), ``method="volume"`` in :func:`fracture.volume.solid_for`'s
+    content-keyed cache. Calling it again on an unchanged mesh costs a hash.
+
+    Raises
+    ------
+    FractureError
+        As :func:`prepare_mesh` (bad mesh) or for an unknown method.
+    """
+    if method == "surface":
+        from .surface import surface_data
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", FractureWarning)  # repairs are warned about at fracture time
+            surface_data(mesh)
+    elif method == "volume":
+        from .volume import solid_for
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", FractureWarning)
+            solid_for(mesh)
+    else:
+        raise FractureError(f"unknown method {method!r}; expected 'surface' or 'volume'")

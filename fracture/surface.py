@@ -137,6 +137,11 @@ class SurfaceData:
         self.cross = np.cross(r[:, 1] - r[:, 0], r[:, 2] - r[:, 0])  # (F, 3) = 2 * area * normal
         self.det0 = np.einsum("ij,ij->i", r[:, 0], np.cross(r[:, 1], r[:, 2]))  # (F,) 6 * tetra(C, tri)
         self.csum = r.sum(axis=1)  # (F, 3) a + b + c - 3C
+        # convex edges: across half-edge 3f + k the neighbour's far vertex is on or behind f's plane
+        partner = prep.edge_neighbour
+        opp = f.reshape(-1)[3 * (partner // 3) + (partner % 3 + 2) % 3]
+        rel = v[opp] - np.repeat(t[:, 0], 3, axis=0)
+        self.edge_convex = np.einsum("ij,ij->i", np.repeat(self.normals, 3, axis=0), rel) <= self.margin
 
 
 def surface_data(mesh) -> SurfaceData:
@@ -441,6 +446,54 @@ def _assemble(sd: SurfaceData, label: np.ndarray, apex: np.ndarray) -> list[Frag
     if sd.prep.uv is not None:
         UV[upos] = sd.prep.uv[uvert]
 
+    # convexity (a closed surface whose every edge is convex bounds a convex solid): original edges
+    # inside a patch are convex where the input is (precomputed); edges between a kept triangle and
+    # its fan face always are (the apex sees the triangle from the inside); the fan edge (b, apex)
+    # between the fan faces of consecutive boundary edges a -> b -> c is convex iff c is on or behind
+    # the plane of (b, a, apex).
+    reflex = np.bincount(lf[~bmask & ~sd.edge_convex], minlength=P) > 0
+    if nb:
+        pos_of = np.full(U, -1, dtype=np.int64)
+        pos_of[uid[bnd]] = np.arange(nb)
+        succ = pos_of[uid[sd.next_he[bnd]]]
+        a = sd.vertices[sd.start_vertex[bnd]]
+        b = sd.vertices[sd.end_vertex[bnd]]
+        c = sd.vertices[sd.end_vertex[bnd[succ]]]
+        X = apex[blab]
+        ab, xb, cb = a - b, X - b, c - b
+        det = np.einsum("ij,ij->i", np.cross(ab, xb), cb)
+        scale = np.linalg.norm(ab, axis=1) * np.linalg.norm(xb, axis=1) * np.linalg.norm(cb, axis=1)
+        bad = (succ < 0) | (det > tol.APEX_VISIBILITY_RELATIVE * scale)
+        reflex |= np.bincount(blab[bad], minlength=P) > 0
+
+    # Edge convexity alone misses a patch that winds around a vertex (all edges convex, the solid
+    # not): the candidates are confirmed by "every vertex on or behind every face plane" (one pass
+    # over (vertex, face) pairs). That costs V * F per fragment, so fragments above
+    # _CONVEX_CHECK_PAIRS pairs are reported non-convex (conservative: a compound collider).
+    cand = np.flatnonzero(~reflex)
+    if len(cand):
+        vcount = (nloc + (bcount > 0))[cand]
+        fcount_p = (fo[1:] - fo[:-1])[cand]
+        pairs = vcount * fcount_p
+        big = pairs > _CONVEX_CHECK_PAIRS
+        reflex[cand[big]] = True
+        cand, vcount, pairs = cand[~big], vcount[~big], pairs[~big]
+    if len(cand):
+        tot = int(pairs.sum())
+        pair_owner = np.repeat(np.arange(len(cand)), pairs)
+        within = np.arange(tot) - np.repeat(np.cumsum(pairs) - pairs, pairs)
+        fi = fo[cand][pair_owner] + within // vcount[pair_owner]
+        vi = vstart[cand][pair_owner] + within % vcount[pair_owner]
+        tri = VV[FF[fi] + vstart[cand][pair_owner][:, None]]
+        nrm = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        dist = np.einsum("ij,ij->i", nrm, VV[vi] - tri[:, 0])
+        lim = tol.APEX_VISIBILITY_RELATIVE * sd.prep.diagonal * np.linalg.norm(nrm, axis=1)
+        reflex[cand[np.unique(pair_owner[dist > lim])]] = True
+
+    # collider points: a fragment with at most MAX_HULL_VERTICES vertices is its own point set (its
+    # hull is the fragment's hull, exactly; no qhull); larger ones get support points on first access.
+    small_frag = (apex_pos + (bcount > 0) - vstart) <= tol.MAX_HULL_VERTICES
+
     src = sd.face_index[order]
     frags = []
     for p in range(P):
@@ -459,10 +512,15 @@ def _assemble(sd: SurfaceData, label: np.ndarray, apex: np.ndarray) -> list[Frag
                 source_faces=sf,
                 volume=vol[p],
                 center_mass=com[p],
+                hull=VV[vs:ve] if small_frag[p] else None,
+                convex=not reflex[p],
             )
         )
     return frags
 
+
+#: Largest (vertices x faces) of a fragment whose convexity is confirmed exactly (see _assemble).
+_CONVEX_CHECK_PAIRS = 2048
 
 #: planar UV projection per dominant normal axis: x -> (z, y), y -> (x, z), z -> (x, y)
 _PLANAR_AXES = np.array([[2, 1], [0, 2], [0, 1]])

@@ -162,24 +162,43 @@ class Physics:
                  linear_damping: float = 0.0, angular_damping: float = 0.05, ground_friction: float = 0.8):
         self.step_size = float(step)
         self.client = bullet_client.BulletClient(connection_mode=p.DIRECT)
-        self.client.setPhysicsEngineParameter(
-            fixedTimeStep=self.step_size, numSolverIterations=int(solver_iterations), numSubSteps=0,
-            deterministicOverlappingPairs=1, enableFileCaching=0,
-        )
         self._tmpdir = None
         self._names = itertools.count()
         self.gravity = GRAVITY if gravity else (0.0, 0.0, 0.0)
-        self.client.setGravity(*self.gravity)
         self.linear_damping = linear_damping
         self.angular_damping = angular_damping
+        self.solver_iterations = int(solver_iterations)
+        self.ground = bool(ground)
+        self.ground_friction = float(ground_friction)
+        #: pybullet useMaximalCoordinates for fragment bodies (0: link-less btMultiBody, as add_hull)
+        self.maximal = 0
         self.steps = 0
         #: body id -> (principal rotation xyzw, collision shape id)
         self._bodies: dict[int, tuple[np.ndarray | None, int]] = {}
         self.ground_id = -1
-        if ground:
+        self._setup()
+
+    def _setup(self) -> None:
+        """Engine parameters, gravity and the ground plane (after connecting or resetSimulation)."""
+        self.client.setPhysicsEngineParameter(
+            fixedTimeStep=self.step_size, numSolverIterations=self.solver_iterations, numSubSteps=0,
+            deterministicOverlappingPairs=1, enableFileCaching=0,
+        )
+        self.client.setGravity(*self.gravity)
+        self.ground_id = -1
+        if self.ground:
             shape = self.client.createCollisionShape(p.GEOM_PLANE, planeNormal=[0.0, 1.0, 0.0])
             self.ground_id = self.client.createMultiBody(0.0, shape, basePosition=[0.0, 0.0, 0.0])
-            self.client.changeDynamics(self.ground_id, -1, lateralFriction=ground_friction, restitution=0.0)
+            self.client.changeDynamics(self.ground_id, -1, lateralFriction=self.ground_friction, restitution=0.0)
+
+    def reset(self) -> None:
+        """Empty the world: ``resetSimulation`` (which frees every body *and* collision shape; removing
+        bodies one by one leaves their shapes allocated, about 4 KB each, and ``removeCollisionShape``
+        on them only prints a b3Warning), then the same parameters, gravity and ground as at creation.
+        Body ids start again from the ground's."""
+        self._bodies.clear()
+        self.client.resetSimulation()
+        self._setup()
 
     # -- bodies ---------------------------------------------------------------
     def _finish(self, body, mass, friction, restitution, inertia_diag=None, group=None, mask=None, sleep=True):
@@ -235,6 +254,79 @@ class Physics:
         if mass > 0:
             self.client.resetBaseVelocity(body, [float(x) for x in linear_velocity], [float(x) for x in angular_velocity])
         return body
+
+    def add_hulls(self, pieces, masses, inertias, positions, orientation=(0, 0, 0, 1), linear_velocities=None,
+                  angular_velocity=(0, 0, 0), friction: float = 0.6, restitution: float = 0.05,
+                  group: int | None = None, mask: int | None = None) -> list[int]:
+        """Many bodies at once (the fragments of one break): :meth:`add_hull` semantics per body.
+
+        ``pieces[i]``: an (H, 3) array (one convex hull) or a list of them (a
+        compound), body frame. ``masses`` (M,), ``inertias`` (M, 3, 3),
+        ``positions`` (M, 3); one ``orientation`` and ``angular_velocity`` for
+        all, ``linear_velocities`` (M, 3). The principal frames are found with
+        one batched ``eigh``; what is left per body is the pybullet calls
+        (``createCollisionShape`` + ``createMultiBody`` + ``changeDynamics``,
+        about 0.1 ms together, most of it pybullet's per-body bookkeeping).
+        """
+        m = len(pieces)
+        if m == 0:
+            return []
+        masses = np.asarray(masses, dtype=np.float64).reshape(m)
+        inertias = np.asarray(inertias, dtype=np.float64).reshape(m, 3, 3)
+        positions = np.asarray(positions, dtype=np.float64).reshape(m, 3)
+        lin = np.zeros((m, 3)) if linear_velocities is None else np.asarray(linear_velocities, np.float64).reshape(m, 3)
+        ang = [float(x) for x in np.asarray(angular_velocity, dtype=np.float64).reshape(3)]
+        orn = np.asarray(orientation, dtype=np.float64).reshape(4)
+        sym = 0.5 * (inertias + np.swapaxes(inertias, 1, 2))
+        vals, vecs = np.linalg.eigh(sym)
+        flip = np.linalg.det(vecs) < 0
+        vecs[flip, :, 2] *= -1.0
+        diag_in = np.einsum("nii->ni", sym)
+        off = np.abs(sym - diag_in[:, :, None] * np.eye(3)).max(axis=(1, 2))
+        already = off <= 1e-9 * np.maximum(np.abs(diag_in).max(axis=1), 1e-300)
+        c = self.client
+        kw_dyn = dict(lateralFriction=friction, restitution=restitution, linearDamping=self.linear_damping,
+                      angularDamping=self.angular_damping, activationState=p.ACTIVATION_STATE_ENABLE_SLEEPING)
+        out = []
+        for i in range(m):
+            pc = pieces[i]
+            plist = [np.asarray(h, dtype=np.float64).reshape(-1, 3) for h in pc] if isinstance(pc, (list, tuple)) \
+                else [np.asarray(pc, dtype=np.float64).reshape(-1, 3)]
+            q_p = None
+            mass = float(masses[i])
+            if mass > 0:
+                if already[i]:
+                    diag = np.maximum(diag_in[i], 1e-12)
+                else:
+                    diag = np.maximum(vals[i], 1e-12)
+                    q = matrix_to_quat(vecs[i])
+                    if abs(q[3]) < 1.0 - 1e-15:
+                        q_p = q
+                        Rp = vecs[i]  # principal axes as columns: body -> principal is v @ Rp
+                        plist = [h @ Rp for h in plist]
+            path = None
+            if len(plist) == 1:
+                shape = c.createCollisionShape(p.GEOM_MESH, vertices=plist[0].tolist())
+            else:
+                shape, path = self._compound_shape(plist)
+            o = quat_mul(orn, q_p) if q_p is not None else orn
+            try:
+                body = c.createMultiBody(mass, shape, basePosition=positions[i].tolist(), baseOrientation=o.tolist(),
+                                         useMaximalCoordinates=self.maximal)
+            finally:
+                if path is not None:
+                    os.remove(path)
+            self._bodies[body] = (q_p, shape)
+            if mass > 0:
+                c.changeDynamics(body, -1, localInertiaDiagonal=diag.tolist(), **kw_dyn)
+            else:
+                c.changeDynamics(body, -1, **kw_dyn)
+            if group is not None:
+                c.setCollisionFilterGroupMask(body, -1, int(group), int(ALL_MASK if mask is None else mask))
+            if mass > 0:
+                c.resetBaseVelocity(body, lin[i].tolist(), ang)
+            out.append(body)
+        return out
 
     def _compound_shape(self, pieces) -> int:
         """Compound of convex hulls. pybullet builds one from a Wavefront file with one object

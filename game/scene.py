@@ -45,6 +45,7 @@ DEFAULT_SETTINGS = {
     "ghost_pairs_per_frame": 4000, # getClosestPoints budget per frame for that test
     "break_grace_s": 0.1,          # contacts in the first 0.1 s of a body's life (settling) never break it
     "subtract_weight": True,       # contact impulse counts only above the body's own weight support
+    "fracture_budget_ms": 50.0,    # estimated fracture cost above this: fewer seeds, or refused (None: no budget)
 }
 
 
@@ -92,15 +93,20 @@ def release(world: World) -> None:
 
 
 def reset(world: World) -> None:
-    """Remove every entity (bodies and GPU meshes with them), queued events, schedule and ghost groups.
+    """Remove every entity (bodies and GPU meshes with them), queued events, schedule and ghost groups,
+    then :meth:`Physics.reset` (pybullet's resetSimulation: collision shapes freed too).
 
-    The ground plane belongs to :class:`Physics`, not to an entity, so it stays.
+    The ground plane belongs to :class:`Physics`, not to an entity; it is re-created by the reset.
     """
     world.clear()
     world.resources["schedule"].clear()
     world.resources["ghosts"].clear()
     world.resources["body_entity"].clear()
     world.resources.get("grace", {}).clear()
+    world.resources.get("fracture_budget_warned", set()).clear()
+    ph = world.resources.get("physics")
+    if ph is not None and ph.client is not None:
+        ph.reset()  # frees the collision shapes pybullet keeps after removeBody (no growth over many resets)
 
 
 def _as_quat(orientation) -> np.ndarray:
@@ -114,6 +120,19 @@ def _hull(vertices: np.ndarray) -> np.ndarray:
     from fracture.finish import capped_hull_vertices
 
     return capped_hull_vertices(vertices)
+
+
+def _precompute(mesh, method: str, name: str) -> None:
+    """Fracture preparation at load time (``fracture.precompute``), so the break frame does not pay it.
+    A mesh that cannot be prepared is only logged here: its break will fail and leave it intact."""
+    import logging
+
+    import fracture
+
+    try:
+        fracture.precompute(mesh, method)
+    except Exception as exc:  # noqa: BLE001 - reported at break time again
+        logging.getLogger("game.scene").debug("precompute of %s failed: %s", name, exc)
 
 
 def spawn_body(world: World, mesh: trimesh.Trimesh, position, orientation=None, density: float = 500.0,
@@ -153,6 +172,8 @@ def spawn_body(world: World, mesh: trimesh.Trimesh, position, orientation=None, 
     elif isinstance(destructible, Destructible):
         destructible.density = density
         comps.append(destructible)
+    if destructible is True or isinstance(destructible, Destructible):
+        _precompute(local, comps[-1].method, name or kind)
     renderer = world.resources.get("renderer")
     if renderer is not None:
         h = renderer.add_mesh(vertices=local.vertices, faces=local.faces, interior=comps[2].interior, uv=uv,

@@ -64,6 +64,7 @@ import numpy as np
 import trimesh
 
 import fracture
+from fracture.finish import fragment_arrays
 
 from ..components import (Destructible, FragmentOf, Name, RenderMesh, RigidBody, Shape, Transform, Velocity)
 from ..events import BreakRequest, Contact
@@ -74,6 +75,8 @@ log = logging.getLogger("game.systems.destruction")
 
 #: Fragments below this fraction of the parent volume, or with a flat hull, are dropped as dust.
 DUST_RELATIVE = 1e-7
+#: Fragments below this fraction of the parent volume get the (SVD) flat-hull test.
+_FLAT_CHECK_RELATIVE = 1e-3
 #: A fracture whose fragment volumes do not sum to the parent's within this fraction is degenerate.
 VOLUME_SUM_TOLERANCE = 0.25
 
@@ -178,11 +181,14 @@ def break_entity(world, eid: int, impact=None, reason: str = "script", frame=Non
 
     # -- fracture --------------------------------------------------------------
     t0 = time.perf_counter()
+    seeds = budget_seeds(world, eid, name, shape.mesh, d.seeds, d.method)
+    if seeds is None:
+        return None
     try:
         kw = {}
         if d.method == "volume":
             kw = {"impact": _body_frame(tr, impact), "radius": d.radius}
-        frags = fracture.fracture_mesh(shape.mesh, d.seeds, method=d.method, seed=rng, **kw)
+        frags = fracture.fracture_mesh(shape.mesh, seeds, method=d.method, seed=rng, **kw)
         geo = _prepare(frags, shape.mesh)
     except Exception as exc:
         log.warning("fracture of %s failed (%s: %s); it stays intact", name, type(exc).__name__, exc)
@@ -219,15 +225,10 @@ def break_entity(world, eid: int, impact=None, reason: str = "script", frame=Non
     can_rebreak = d.rebreak and child_depth < d.max_depth
 
     max_pieces = int(settings.get("collider_pieces", 32))
-    bodies = []
-    hulls = []
-    for i, f in enumerate(frags):
-        hull = np.asarray(f.hull_vertices, dtype=np.float64) - coms[i]
-        hulls.append(hull)
-        pieces = collider_pieces(f, verts[i], faces[i], vols[i], coms[i], max_pieces)
-        pieces = [shrink_piece(pc, shrink_m, min_scale) for pc in pieces]
-        bodies.append(ph.add_hull(pieces, masses[i], inertia[i] * density, pos[i], tr.orientation, lin[i], w0,
-                                  rb.friction, rb.restitution, group=group_bits, mask=mask))
+    hulls = [np.asarray(f.hull_vertices, dtype=np.float64) - coms[i] for i, f in enumerate(frags)]
+    pieces = collider_pieces_batch(frags, verts, faces, vols, coms, hulls, max_pieces, shrink_m, min_scale)
+    bodies = ph.add_hulls(pieces, masses, inertia * density, pos, tr.orientation, lin, w0, rb.friction,
+                          rb.restitution, group=group_bits, mask=mask)
     t2 = time.perf_counter()
 
     renderer = world.resources.get("renderer")
@@ -349,6 +350,149 @@ def collider_pieces(frag, verts, faces, volume, com, max_pieces: int = 16) -> li
     return out
 
 
+# -- colliders, fast path ----------------------------------------------------------
+def _shrink_scale(dmin: np.ndarray, inset: float, min_scale: float) -> np.ndarray:
+    """Scale factors about the centroid that move faces at least ``dmin`` away inward by ``inset``."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = 1.0 - inset / dmin
+    s = np.where(np.isfinite(s), s, 1.0)
+    return np.where(dmin > 0, np.maximum(s, min_scale), 1.0)
+
+
+def collider_pieces_batch(frags, verts, faces, vols, coms, hulls, max_pieces: int = 32, inset: float = 0.003,
+                          min_scale: float = 0.25) -> list:
+    """Shrunk convex collider pieces (body frame) of every fragment, mostly in one numpy pass.
+
+    Same colliders as :func:`collider_pieces` followed by :func:`shrink_piece`,
+    without qhull where the fracture told us enough:
+
+    * a fragment the fracture reports convex (``fragment.convex``; the surface
+      method does) is one piece, its collider points scaled about their
+      centroid; the inset distance is measured to the fragment's own face
+      planes, which for a convex solid are its hull's planes (capped collider
+      points lie inside them, so the gap to a sibling is never smaller);
+    * a non-convex star-shaped fragment with at most ``max_pieces`` surface
+      triangles is the compound of its pyramids ``(apex, triangle)``; a
+      tetrahedron's centroid lies ``3 V / (4 A_i)`` from face i, so the inset
+      is exact and vectorised over all pyramids of the break;
+    * anything else (unknown convexity: the volume method; more triangles
+      than ``max_pieces``) takes the general path (qhull).
+
+    Returns a list with, per fragment, an (H, 3) array (one convex piece) or a
+    list of them (a compound).
+    """
+    n = len(frags)
+    out: list = [None] * n
+    convex_ids, pyr_ids, slow_ids = [], [], []
+    pyr_tris = []
+    for i, f in enumerate(frags):
+        cv = getattr(f, "convex", None)
+        apex = getattr(f, "apex", None)
+        if max_pieces <= 1 or cv is True:
+            convex_ids.append(i)
+            continue
+        if cv is False and apex is not None:
+            interior = np.asarray(f.interior, dtype=bool)
+            tri = verts[i][faces[i][~interior]]
+            a = np.asarray(apex, dtype=np.float64)
+            det = np.einsum("ij,ij->i", tri[:, 0] - a, np.cross(tri[:, 1] - a, tri[:, 2] - a))
+            tri = tri[det > 1e-12 * max(vols[i], 1e-300)]
+            if 0 < len(tri) <= max_pieces:
+                pyr_ids.append(i)
+                pyr_tris.append(np.concatenate([np.broadcast_to(a - coms[i], (len(tri), 1, 3)), tri - coms[i]], axis=1))
+                continue
+        slow_ids.append(i)
+    if convex_ids:
+        if max_pieces <= 1:
+            # the thesis's single hull: shrink against the hull itself (qhull), the fragment may be non-convex
+            for i in convex_ids:
+                out[i] = shrink_piece(hulls[i], inset, min_scale)
+        else:
+            cents = np.array([hulls[i].mean(axis=0) for i in convex_ids])
+            counts = np.array([len(faces[i]) for i in convex_ids])
+            tris = np.concatenate([verts[i][faces[i]] - coms[i] for i in convex_ids])
+            owner = np.repeat(np.arange(len(convex_ids)), counts)
+            nrm = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
+            ln = np.linalg.norm(nrm, axis=1)
+            ok = ln > 0
+            dist = np.full(len(tris), np.inf)
+            dist[ok] = np.einsum("ij,ij->i", nrm[ok], tris[ok, 0] - cents[owner[ok]]) / ln[ok]
+            dmin = np.minimum.reduceat(dist, np.concatenate([[0], np.cumsum(counts)[:-1]]))
+            scale = _shrink_scale(dmin, inset, min_scale)
+            for k, i in enumerate(convex_ids):
+                out[i] = cents[k] + (hulls[i] - cents[k]) * scale[k]
+    if pyr_ids:
+        tet = np.concatenate(pyr_tris)                      # (T, 4, 3): apex, a, b, c (body frame)
+        counts = [len(t) for t in pyr_tris]
+        x, a, b, c = tet[:, 0], tet[:, 1], tet[:, 2], tet[:, 3]
+        vol6 = np.abs(np.einsum("ij,ij->i", a - x, np.cross(b - x, c - x)))
+        area2 = np.stack([np.linalg.norm(np.cross(b - a, c - a), axis=1), np.linalg.norm(np.cross(b - x, c - x), axis=1),
+                          np.linalg.norm(np.cross(a - x, c - x), axis=1), np.linalg.norm(np.cross(a - x, b - x), axis=1)], 1)
+        # distance centroid -> face i = h_i / 4 = (3 V / A_i) / 4 = vol6 / (4 * area2_i)
+        dmin = vol6 / (4.0 * np.maximum(area2.max(axis=1), 1e-300))
+        scale = _shrink_scale(dmin, inset, min_scale)
+        cen = tet.mean(axis=1)
+        shrunk = cen[:, None, :] + (tet - cen[:, None, :]) * scale[:, None, None]
+        start = 0
+        for i, k in zip(pyr_ids, counts):
+            out[i] = list(shrunk[start:start + k])
+            start += k
+    for i in slow_ids:
+        pcs = collider_pieces(frags[i], verts[i], faces[i], vols[i], coms[i], max_pieces)
+        pcs = [shrink_piece(pc, inset, min_scale) for pc in pcs]
+        out[i] = pcs[0] if len(pcs) == 1 else pcs
+    return out
+
+
+# -- fracture budget -----------------------------------------------------------------
+#: Cost model of ``fracture_mesh`` + building every fragment's arrays and collider points (ms), from a
+#: mesh prepared at load: ``base + per_ktri * triangles / 1000 + per_seed * seeds``. Calibrated on
+#: ``shatter bench --fracture-only`` (2-core llvmpipe box: cylinder 80 tris x 100 seeds ~1.2 ms,
+#: 20k-triangle icosphere x 100 seeds ~11 ms for the surface method); deliberately pessimistic
+#: (about 1.5x) for the volume method, which clips a 3D cell per seed.
+COST_MODEL = {
+    "surface": {"base": 0.6, "per_ktri": 0.45, "per_seed": 0.01},
+    "volume": {"base": 2.0, "per_ktri": 0.5, "per_seed": 0.6},
+}
+
+
+def estimate_fracture_ms(triangles: int, seeds: int, method: str = "surface") -> float:
+    """Predicted fracture cost in ms (see :data:`COST_MODEL`)."""
+    m = COST_MODEL.get(method, COST_MODEL["volume"])
+    return m["base"] + m["per_ktri"] * triangles / 1000.0 + m["per_seed"] * seeds
+
+
+def budget_seeds(world, eid: int, name: str, mesh, seeds: int, method: str) -> int | None:
+    """The seed count to fracture with under ``settings["fracture_budget_ms"]`` (None or <= 0: no budget).
+
+    Within budget: ``seeds``. Over it: the largest seed count the model fits in
+    the budget (one warning). If even one seed does not fit: None, the object
+    stays intact (one warning per object; later attempts are refused silently).
+    """
+    budget = world.resources.get("settings", {}).get("fracture_budget_ms", 50.0)
+    if budget is None or budget <= 0:
+        return seeds
+    tris = len(mesh.faces)
+    est = estimate_fracture_ms(tris, seeds, method)
+    if est <= budget:
+        return seeds
+    m = COST_MODEL.get(method, COST_MODEL["volume"])
+    fit = int((budget - m["base"] - m["per_ktri"] * tris / 1000.0) // m["per_seed"]) if m["per_seed"] > 0 else seeds
+    warned = world.resources.setdefault("fracture_budget_warned", set())
+    if fit < 1:
+        if eid not in warned:
+            warned.add(eid)
+            log.warning("fracture of %s refused: %d triangles x %d seeds (%s) is estimated at %.1f ms, over the "
+                        "%.1f ms fracture budget even with one seed; it stays intact", name, tris, seeds, method, est,
+                        budget)
+        return None
+    fit = min(fit, seeds)
+    log.warning("fracture of %s reduced from %d to %d seeds: %d triangles x %d seeds (%s) is estimated at %.1f ms, "
+                "over the %.1f ms fracture budget", name, seeds, fit, tris, seeds, method, est, budget)
+    return fit
+
+
+
 def _prepare(frags, parent_mesh):
     """Validate a fracture result; returns the kept fragments and their geometry or raises ValueError."""
     if frags is None or len(frags) == 0:
@@ -356,17 +500,21 @@ def _prepare(frags, parent_mesh):
     parent_volume = float(abs(parent_mesh.volume))
     verts, faces, vols, coms, keep = [], [], [], [], []
     for f in frags:
-        v = np.asarray(f.mesh.vertices, dtype=np.float64)
-        fc = np.asarray(f.mesh.faces, dtype=np.int64)
+        v, fc = fragment_arrays(f)
+        v = np.asarray(v, dtype=np.float64)
+        fc = np.asarray(fc, dtype=np.int64)
         vol = float(f.volume)
         c = np.asarray(f.center_mass, dtype=np.float64)
         if not (np.isfinite(v).all() and np.isfinite(vol) and np.isfinite(c).all()) or len(fc) < 4:
             raise ValueError("a fragment has non-finite geometry or fewer than 4 faces")
         if vol <= 0:
             raise ValueError(f"a fragment has non-positive volume {vol}")
+        if vol < DUST_RELATIVE * parent_volume:
+            continue  # dust: too small to simulate
         h = np.asarray(f.hull_vertices, dtype=np.float64)
-        if vol < DUST_RELATIVE * parent_volume or len(h) < 4 or np.linalg.matrix_rank(h - h.mean(0), 1e-9) < 3:
-            continue  # dust: too small or flat to simulate
+        # flat hull (rank < 3): only possible for a tiny volume, so the SVD runs only there
+        if len(h) < 4 or (vol < _FLAT_CHECK_RELATIVE * parent_volume and np.linalg.matrix_rank(h - h.mean(0), 1e-9) < 3):
+            continue
         keep.append(f)
         verts.append(v)
         faces.append(fc)
