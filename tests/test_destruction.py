@@ -179,3 +179,67 @@ def test_scripted_break_request_and_one_upload_per_break():
         assert not r.live
     finally:
         release(w)
+
+
+def test_fracture_budget_refuses_a_huge_estimate(world, caplog):
+    from game.systems.destruction import estimate_fracture_ms
+
+    # a 1M-triangle mesh at 100 seeds is far over the default 50 ms budget
+    assert estimate_fracture_ms(1_000_000, 100, "surface") > world.resources["settings"]["fracture_budget_ms"]
+    world.resources["settings"]["fracture_budget_ms"] = 0.01  # the cylinder now looks like a huge mesh
+    e = _cylinder_on_ground(world)
+    ph = world.resources["physics"]
+    n = ph.body_count()
+    with caplog.at_level(logging.WARNING):
+        assert break_entity(world, e) is None
+        assert break_entity(world, e) is None  # refused again, silently
+    assert world.alive(e) and world.has(e, RigidBody) and ph.body_count() == n
+    warns = [r for r in caplog.records if r.levelno >= logging.WARNING]
+    assert len(warns) == 1 and "budget" in warns[0].getMessage()
+
+
+def test_fracture_budget_reduces_the_seed_count(world, caplog):
+    from game.systems.destruction import COST_MODEL
+
+    m = COST_MODEL["surface"]
+    tris = len(cylinder().faces)
+    # room for about 5 seeds
+    world.resources["settings"]["fracture_budget_ms"] = m["base"] + m["per_ktri"] * tris / 1000 + 5.5 * m["per_seed"]
+    e = _cylinder_on_ground(world, seeds=100)
+    with caplog.at_level(logging.WARNING):
+        frags = break_entity(world, e)
+    assert frags and not world.has(e, RigidBody)
+    assert len(frags) <= 12  # 5 seeds on the cylinder (a seed's caps may split), not ~60 fragments
+    warns = [r for r in caplog.records if r.levelno >= logging.WARNING]
+    assert len(warns) == 1 and "reduced from 100 to 5 seeds" in warns[0].getMessage()
+
+
+def test_spawn_prepares_the_mesh_at_load(world):
+    from fracture import surface
+
+    e = _cylinder_on_ground(world)
+    mesh = world.get(e, __import__("game.components", fromlist=["Shape"]).Shape).mesh
+    assert surface._CACHE_KEY in mesh._cache.cache  # prepared before any break
+
+
+def test_reset_frees_pybullet_state(world):
+    ph = world.resources["physics"]
+    g = Game(world)
+    for _ in range(3):
+        e = _cylinder_on_ground(world)
+        world.events.post(BreakRequest(e))
+        g.frame(1 / 60)
+        reset(world)
+        assert ph.body_count() == 1 and ph.dynamic_count() == 0
+    # the world still works after the reset: ground, gravity
+    e = spawn_body(world, cube(0.5), (0.0, 2.0, 0.0))
+    g.run_for(1.5)
+    from game.components import Transform
+
+    assert abs(world.get(e, Transform).position[1] - 0.25) < 1e-2
+
+
+@pytest.mark.parametrize("shape", ["cube", "cylinder"])
+@pytest.mark.parametrize("seeds", [10, 50, 100])
+def test_release_is_still(shape, seeds):
+    assert release_max_speed(shape, seeds, method="surface") < 0.01

@@ -108,3 +108,41 @@ def test_quaternion_helpers():
     R = quat_to_matrix(q)
     assert np.allclose(R @ R.T, np.eye(3))
     assert np.allclose(quat_to_matrix(quat_mul(q, q)), R @ R)
+
+
+def test_physics_reset_recreates_the_world():
+    ph = Physics()
+    try:
+        for i in range(20):
+            ph.add_hull(cube(0.3).vertices, 1.0, None, (0.0, 1.0 + i, 0.0))
+        ph.reset()
+        assert ph.body_count() == 1 and ph.dynamic_count() == 0
+        info = ph.client.getPhysicsEngineParameters()
+        assert info["fixedTimeStep"] == pytest.approx(1 / 240)
+        b = ph.add_hull(cube(0.5).vertices - 0.0, 1.0, None, (0.0, 1.0, 0.0))
+        for _ in range(480):
+            ph.step()
+        pos, _, _, _ = ph.read_states([b])
+        assert abs(pos[0][1] - 0.25) < 1e-2  # gravity and ground are back
+    finally:
+        ph.release()
+
+
+def test_add_hulls_matches_add_hull():
+    meshes = [cube(0.4), trimesh.convex.convex_hull(np.array([[0, 0, 0], [1.0, 0.1, 0], [0.2, 0.7, 0.1], [0.1, 0.2, 0.5]]))]
+    V, C, I = mass_properties_batch([m.vertices for m in meshes], [m.faces for m in meshes])
+    ph = Physics(gravity=False)
+    try:
+        pieces = [m.vertices - C[k] for k, m in enumerate(meshes)]
+        q = np.array([0.1, 0.2, 0.3, 0.927]); q /= np.linalg.norm(q)
+        ids = ph.add_hulls(pieces, V * 500, I * 500, [(0, 2, 0), (3, 2, 0)], q, [(1, 0, 0), (0, 1, 0)], (0, 0, 0.5))
+        ref = [ph.add_hull(pieces[k], V[k] * 500, I[k] * 500, (k * 3.0, 6, 0), q, [(1, 0, 0), (0, 1, 0)][k], (0, 0, 0.5))
+               for k in range(2)]
+        p1, o1, l1, a1 = ph.read_states(ids)
+        p2, o2, l2, a2 = ph.read_states(ref)
+        assert np.allclose(abs(np.einsum("ij,ij->i", o1, o2)), 1.0, atol=1e-9)
+        assert np.allclose(l1, l2) and np.allclose(a1, a2)
+        for a, b in zip(ids, ref):
+            assert ph.client.getDynamicsInfo(a, -1)[2] == pytest.approx(ph.client.getDynamicsInfo(b, -1)[2])
+    finally:
+        ph.release()

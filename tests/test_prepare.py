@@ -115,3 +115,33 @@ def test_capped_hull():
     assert 4 <= len(h) <= 16
     flat = np.c_[np.random.default_rng(2).random((10, 2)), np.zeros(10)]
     assert len(capped_hull_vertices(flat)) <= 10
+
+
+def test_support_points_are_hull_vertices():
+    from scipy.spatial import ConvexHull
+
+    from fracture.finish import support_points, support_points_batch
+
+    pts = np.random.default_rng(3).normal(size=(2000, 3))
+    hv = set(map(tuple, pts[ConvexHull(pts).vertices]))
+    s = support_points(pts, 64)
+    assert 4 <= len(s) <= 64 and all(tuple(x) in hv for x in s)
+    assert len(capped_hull_vertices(pts)) <= 64
+    sets = support_points_batch(np.vstack([pts, pts[:30]]), np.array([0, 2000, 2030]))
+    np.testing.assert_array_equal(np.sort(sets[0], axis=0), np.sort(s, axis=0))
+    assert len(sets[1]) == 30  # small sets are kept whole
+
+
+def test_precompute_caches_and_follows_changes():
+    import fracture
+    from fracture import surface
+
+    m = shapes.cylinder()
+    fracture.precompute(m)
+    assert surface._CACHE_KEY in m._cache.cache
+    before = fracture.fracture_mesh(m, n_seeds=10, seed=0)
+    m.vertices = m.vertices * 2.0  # the mesh changes: its cache is dropped, the next fracture prepares again
+    after = fracture.fracture_mesh(m, n_seeds=10, seed=0)
+    assert sum(p.volume for p in after) == pytest.approx(8.0 * sum(p.volume for p in before), rel=1e-9)
+    with pytest.raises(FractureError, match="unknown method"):
+        fracture.precompute(m, "nope")

@@ -261,3 +261,14 @@ def test_property_random_seed_sets(meshes, name, pts):
 def test_property_counts(meshes, n, seed):
     m = meshes["cylinder"]
     check_fragments(m, fracture.fracture_mesh(m, n_seeds=n, seed=seed), True)
+
+
+@pytest.mark.parametrize("name", ["cylinder", "cube", "icosphere", "bunny", "duck"])
+def test_convex_flag_is_never_wrong_when_true(meshes, name):
+    from scipy.spatial import ConvexHull
+
+    for n in (5, 10, 50):
+        for p in fracture.fracture_mesh(meshes[name], n_seeds=n, seed=n):
+            assert p.convex in (True, False)
+            if p.convex:
+                assert ConvexHull(p.mesh.vertices).volume == pytest.approx(p.volume, rel=1e-6)

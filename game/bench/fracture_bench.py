@@ -1,12 +1,16 @@
 """`shatter bench --fracture-only`: median fracture time per (shape, method, seeds).
 
-Three numbers per row, all medians over ``repeat`` runs with seeds 0..repeat-1:
+Numbers per row, all medians over ``repeat`` runs with seeds 0..repeat-1:
 
-* ``ms``: ``fracture_mesh`` on a mesh already fractured once (its prepared
-  data is cached on the trimesh object, as in a game where one prefab breaks
-  many times); fragment trimesh objects and collider hulls are lazy and not built;
-* ``ms_full``: the same plus building every ``fragment.mesh`` and ``fragment.hull_vertices``;
-* ``ms_cold``: a fresh copy of the mesh each run (input preparation included), lazy parts not built.
+* ``ms_game`` (the headline): what a game pays in the break frame, from a mesh
+  whose preparation was done at load (``fracture.precompute``, as
+  ``game.scene.spawn_body`` does): ``fracture_mesh`` plus every fragment's
+  vertex/face arrays (``fracture.finish.fragment_arrays``, what the renderer
+  and physics take) and collider points (``fragment.hull_vertices``);
+* ``ms_lazy``: ``fracture_mesh`` alone on the prepared mesh (fragment meshes
+  and hulls that are built lazily are not built: a lower bound, not a cost);
+* ``ms_full``: ``ms_game`` plus building every ``fragment.mesh`` trimesh object;
+* ``ms_cold``: a fresh copy of the mesh each run (preparation included), then as ``ms_game``.
 """
 from __future__ import annotations
 
@@ -53,7 +57,16 @@ def main(seeds, methods, repeat: int = 20, out: str = "out/bench-fracture") -> i
 
     repeat = max(1, int(repeat))
     rows = []
-    print(f"{'shape':14s} {'method':8s} {'seeds':>6s} {'frags':>6s} {'ms':>9s} {'ms_full':>9s} {'ms_cold':>9s}")
+    from fracture.finish import fragment_arrays
+
+    def game_cost(pieces):
+        for p in pieces:
+            fragment_arrays(p), p.hull_vertices  # noqa: B018
+
+    print("ms_game: fracture_mesh + every fragment's arrays and collider points, mesh prepared at load (headline)")
+    print("ms_lazy: fracture_mesh only (lazy parts not built); ms_full: ms_game + fragment.mesh trimesh objects;")
+    print("ms_cold: like ms_game on a fresh, unprepared copy of the mesh (preparation included)")
+    print(f"{'shape':14s} {'method':8s} {'seeds':>6s} {'frags':>6s} {'ms_game':>9s} {'ms_lazy':>9s} {'ms_full':>9s} {'ms_cold':>9s}")
     for shape in SHAPES:
         base = shapes.by_name(shape)
         for method in methods:
@@ -61,17 +74,20 @@ def main(seeds, methods, repeat: int = 20, out: str = "out/bench-fracture") -> i
                 row = {"shape": shape, "method": method, "seeds": int(n), "triangles": int(len(base.faces)), "repeat": repeat}
                 try:
                     mesh = base.copy()
-                    pieces = fracture.fracture_mesh(mesh, n_seeds=n, method=method, seed=0)  # warm-up / cache
+                    fracture.precompute(mesh, method)  # load time
+                    pieces = fracture.fracture_mesh(mesh, n_seeds=n, method=method, seed=0)  # warm-up
                     row["fragments"] = len(pieces)
-                    row["ms"] = _time(lambda i: fracture.fracture_mesh(mesh, n_seeds=n, method=method, seed=i), repeat)
+                    row["ms_game"] = _time(lambda i: game_cost(fracture.fracture_mesh(mesh, n_seeds=n, method=method, seed=i)), repeat)
+                    row["ms_lazy"] = _time(lambda i: fracture.fracture_mesh(mesh, n_seeds=n, method=method, seed=i), repeat)
+                    row["ms"] = row["ms_game"]
 
                     def full(i):
                         for p in fracture.fracture_mesh(mesh, n_seeds=n, method=method, seed=i):
-                            p.mesh, p.hull_vertices  # noqa: B018
+                            fragment_arrays(p), p.hull_vertices, p.mesh  # noqa: B018
 
                     row["ms_full"] = _time(full, repeat)
                     copies = [base.copy() for _ in range(repeat)]
-                    row["ms_cold"] = _time(lambda i: fracture.fracture_mesh(copies[i], n_seeds=n, method=method, seed=i), repeat)
+                    row["ms_cold"] = _time(lambda i: game_cost(fracture.fracture_mesh(copies[i], n_seeds=n, method=method, seed=i)), repeat)
                 except (ImportError, NotImplementedError) as exc:
                     row["skipped"] = f"{type(exc).__name__}: {exc}"
                     print(f"{shape:14s} {method:8s} {n:6d}  skipped ({row['skipped']})")
@@ -79,12 +95,18 @@ def main(seeds, methods, repeat: int = 20, out: str = "out/bench-fracture") -> i
                     continue
                 rows.append(row)
                 print(
-                    f"{shape:14s} {method:8s} {n:6d} {row['fragments']:6d} {row['ms']:9.3f} {row['ms_full']:9.3f} {row['ms_cold']:9.3f}"
+                    f"{shape:14s} {method:8s} {n:6d} {row['fragments']:6d} {row['ms_game']:9.3f} {row['ms_lazy']:9.3f} "
+                    f"{row['ms_full']:9.3f} {row['ms_cold']:9.3f}"
                 )
     os.makedirs(out, exist_ok=True)
     path = os.path.join(out, "results.json")
     meta = {"machine": platform.platform(), "cpus": os.cpu_count(), "python": platform.python_version()}
     with open(path, "w") as fh:
-        json.dump({"meta": meta, "rows": rows}, fh, indent=2)
+        json.dump({"meta": meta, "columns": {
+            "ms_game": "fracture_mesh + every fragment's arrays and collider points, mesh prepared at load (headline)",
+            "ms": "same as ms_game (kept for old readers)",
+            "ms_lazy": "fracture_mesh only, lazy fragment parts not built",
+            "ms_full": "ms_game + every fragment.mesh trimesh object",
+            "ms_cold": "ms_game on a fresh unprepared copy (preparation included)"}, "rows": rows}, fh, indent=2)
     print(f"wrote {path}")
     return 0
