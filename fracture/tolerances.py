@@ -36,9 +36,9 @@ CUT_PLANE_RELATIVE = 1e-7
 #: Rejection sampling gives up after this many rounds (thin or tiny solids).
 SEED_SAMPLING_ROUNDS = 40
 #: Tree of solid pieces (fracture.volume._Chunk): a child's box is this fraction of its parent's per axis ...
-CHUNK_SHRINK = 0.6
+CHUNK_SHRINK = 0.65
 #: ... at one of CHUNK_STEPS + 1 evenly spaced offsets per axis.
-CHUNK_STEPS = 4
+CHUNK_STEPS = 2
 #: Pieces with at most this many triangles are not subdivided further.
 CHUNK_MIN_TRIANGLES = 2000
 #: Depth limit of the octree of pieces.

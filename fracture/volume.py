@@ -315,7 +315,7 @@ def solid_for(mesh: trimesh.Trimesh) -> _Solid:
     else:
         # several bodies that overlap (e.g. convex-decomposition collision
         # meshes): the solid is their union
-        bodies = _body_manifold(prep).decompose()
+        bodies = _body_manifold(prep).decompose() if _n_bodies(prep) > 1 else []
         if len(bodies) > 1:
             union_vol = m3.Manifold.batch_boolean(bodies, m3.OpType.Add).volume()
             if abs(union_vol - prep.volume) > tol.VOLUME_RELATIVE * prep.volume:
@@ -397,6 +397,18 @@ def _union_of_bodies(mesh: trimesh.Trimesh, exc: FractureError) -> PreparedMesh:
     if prep is None:
         raise exc
     return prep
+
+
+def _n_bodies(prep: PreparedMesh) -> int:
+    """Number of edge-connected bodies of a prepared (closed) mesh."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    nf = len(prep.faces)
+    a = np.repeat(np.arange(nf), 3)
+    b = prep.edge_neighbour // 3
+    g = coo_matrix((np.ones(len(a), np.int8), (a, b)), shape=(nf, nf))
+    return int(connected_components(g, directed=False)[0])
 
 
 def _body_manifold(prep: PreparedMesh, input_faces: np.ndarray | None = None) -> m3.Manifold:
@@ -645,6 +657,9 @@ class VolumeFracture:
     impact : (3,) float64 or None
         The impact point actually used (projected onto the surface if it was outside).
     radius : float or None
+    stats : dict
+        Work counters of the clipping step (``free_cells``: cells taken whole
+        without a boolean, ``booleans``, ``boolean_triangles``).
     """
 
     fragments: list

@@ -118,7 +118,9 @@ def _circumcentres(p: np.ndarray, tets: np.ndarray) -> tuple[np.ndarray, np.ndar
     return cc, ok
 
 
-def voronoi_cells(seeds: np.ndarray, lo: np.ndarray, hi: np.ndarray, extra: np.ndarray | None = None) -> VoronoiCells:
+def voronoi_cells(
+    seeds: np.ndarray, lo: np.ndarray, hi: np.ndarray, extra: np.ndarray | None = None, mirror: bool = True
+) -> VoronoiCells:
     """Bounded 3D Voronoi cells of ``seeds``.
 
     Parameters
@@ -131,6 +133,9 @@ def voronoi_cells(seeds: np.ndarray, lo: np.ndarray, hi: np.ndarray, extra: np.n
         Further sites that take part in the diagram but whose cells are not
         returned (e.g. the mirror guards of impact-localised fracture). Cells
         of ``seeds`` are bounded by them too.
+    mirror : bool
+        Bound the cells by the padded box with seed mirror images (smaller
+        cells, a larger triangulation); without, cells reach the far guards.
 
     Returns
     -------
@@ -165,7 +170,7 @@ def voronoi_cells(seeds: np.ndarray, lo: np.ndarray, hi: np.ndarray, extra: np.n
     pad = tol.CELL_BOX_PAD * diag
     blo, bhi = lo - pad, hi + pad
     reach = tol.MIRROR_REACH * float(np.prod(np.maximum(bhi - blo, 1e-300)) / max(n, 1)) ** (1.0 / 3.0)
-    for ax in range(3):
+    for ax in range(3 if mirror else 0):
         for plane in (blo[ax], bhi[ax]):
             near = np.abs(s[:, ax] - plane) < reach
             if near.any():
