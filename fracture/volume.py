@@ -671,10 +671,75 @@ class VolumeFracture:
     stats: dict = field(default_factory=dict)
 
 
+class _Joined:
+    """Several MeshGL64 shells as one mesh (an island and the cavities inside it)."""
+
+    def __init__(self, meshes: list):
+        nprop = max(np.asarray(g.vert_properties).shape[1] for g in meshes)
+        vp, tri, mf, mt, ri, ro, fid = [], [], [], [], [0], [], []
+        nv = nt = 0
+        for g in meshes:
+            p = np.asarray(g.vert_properties, dtype=np.float64)
+            if p.shape[1] < nprop:
+                p = np.hstack([p, np.zeros((len(p), nprop - p.shape[1]))])
+            t = np.asarray(g.tri_verts, dtype=np.int64).reshape(-1, 3)
+            vp.append(p)
+            tri.append(t + nv)
+            mf.append(np.asarray(g.merge_from_vert, dtype=np.int64) + nv)
+            mt.append(np.asarray(g.merge_to_vert, dtype=np.int64) + nv)
+            r = np.asarray(g.run_index, dtype=np.int64)
+            ri.extend((r[1:] + 3 * nt).tolist())
+            ro.extend(np.asarray(g.run_original_id, dtype=np.int64).tolist())
+            f = np.asarray(g.face_id, dtype=np.int64)
+            fid.append(f if len(f) == len(t) else np.full(len(t), -1, np.int64))
+            nv += len(p)
+            nt += len(t)
+        self.vert_properties = np.vstack(vp)
+        self.tri_verts = np.vstack(tri)
+        self.merge_from_vert = np.concatenate(mf)
+        self.merge_to_vert = np.concatenate(mt)
+        self.run_index = np.asarray(ri, np.int64)
+        self.run_original_id = np.asarray(ro, np.int64)
+        self.face_id = np.concatenate(fid)
+
+
 def _islands(man: m3.Manifold) -> list:
+    """Connected pieces of ``man`` as meshes (MeshGL64 or :class:`_Joined`).
+
+    ``decompose()`` also separates the boundary of a cavity (an inward-facing
+    shell, negative volume) from the island around it; such shells are joined
+    back to the smallest island that contains them, so each fragment is one
+    solid with its voids (e.g. the far part around a buried impact).
+    """
     if man.is_empty():
         return []
-    return man.decompose()
+    parts = man.decompose()
+    if len(parts) == 1:
+        return [parts[0].to_mesh64()]
+    vols = [p.volume() for p in parts]
+    eps = tol.MIN_FRAGMENT_VOLUME_RELATIVE * sum(abs(v) for v in vols)
+    pos = [k for k, v in enumerate(vols) if v > eps]
+    neg = [k for k, v in enumerate(vols) if v < -eps]  # zero-volume slivers are dropped
+    meshes = [p.to_mesh64() for p in parts]
+    if not neg:
+        return meshes
+    if not pos:
+        return []
+    groups = {k: [meshes[k]] for k in pos}
+    for c in neg:
+        pt = np.asarray(meshes[c].vert_properties)[:1, :3]
+        best = None
+        for k in pos:
+            if len(pos) > 1:
+                g = meshes[k]
+                inside = ParityGrid(np.asarray(g.vert_properties)[:, :3], np.asarray(g.tri_verts, dtype=np.int64)).contains(pt)[0]
+                if not inside:
+                    continue
+            if best is None or vols[k] < vols[best]:
+                best = k
+        if best is not None:
+            groups[best].append(meshes[c])
+    return [groups[k][0] if len(groups[k]) == 1 else _Joined(groups[k]) for k in pos]
 
 
 def _clear_of_surface(solid: _Solid, cells: VoronoiCells, which: np.ndarray) -> np.ndarray:
@@ -762,7 +827,7 @@ def _clip_cells(solid: _Solid, cells: VoronoiCells, which: np.ndarray, seed_insi
         stats["booleans"] += 1
         stats["boolean_triangles"] += node.ntri
         for part in _islands(node.piece ^ hulls[i]):
-            pieces.append((i, part.to_mesh64()))
+            pieces.append((i, part))
     return pieces, hulls, stats
 
 
@@ -823,13 +888,13 @@ def fracture_volume_detailed(
     if len(seeds) <= 1 and radius is None:
         frags = []
         for part in _islands(M):
-            fr = _piece_fragment(part.to_mesh64(), solid, None, None)
+            fr = _piece_fragment(part, solid, None, None)
             if fr is not None:
                 frags.append(fr)
         frags.sort(key=_order_key)
         return VolumeFracture(frags, np.zeros(len(frags), np.int64), seeds, None, c, radius)
     if len(seeds) == 0:  # radius set, but no seed could be placed: nothing breaks
-        frags = [fr for fr in (_piece_fragment(p.to_mesh64(), solid, None, None) for p in _islands(M)) if fr is not None]
+        frags = [fr for fr in (_piece_fragment(p, solid, None, None) for p in _islands(M)) if fr is not None]
         return VolumeFracture(frags, np.full(len(frags), FAR, np.int64), seeds, None, c, radius)
 
     extra = _impact_guards(seeds, c, radius) if radius is not None else None
@@ -844,9 +909,15 @@ def fracture_volume_detailed(
     cell_of = [i for i, _ in out]
     if radius is not None:
         union = m3.Manifold.batch_boolean([hulls[int(i)] for i in which], m3.OpType.Add)
+        # the union of face-touching cells can leave zero-volume sliver shells: drop them
+        up = union.decompose()
+        if len(up) > 1:
+            uv = [p.volume() for p in up]
+            keep = [p for p, v in zip(up, uv) if v > tol.MIN_FRAGMENT_VOLUME_RELATIVE * sum(uv)]
+            union = m3.Manifold.compose(keep) if keep else union
         far = []
         for part in _islands(M - union):
-            fr = _piece_fragment(part.to_mesh64(), solid, None, None)
+            fr = _piece_fragment(part, solid, None, None)
             if fr is not None:
                 far.append(fr)
         far.sort(key=_order_key)

@@ -354,3 +354,19 @@ def test_voronoi_cells_are_exact():
         # neighbours are symmetric
         for j in cells.neighbours(i):
             assert i in cells.neighbours(int(j))
+
+
+# --------------------------------------------------------------------------- cavities
+
+
+def test_buried_impact_far_part_keeps_its_cavity():
+    """Impact inside the solid: the near region is a buried ball; the far part is
+    one fragment whose surface has two shells (outside + the cavity)."""
+    cube = shapes.cube()
+    for n in (1, 5, 20):
+        res = fracture_volume_detailed(cube, n, np.random.default_rng(n), impact=(0.0, 0.0, 0.0), radius=0.2)
+        assert (res.cell == FAR).sum() == 1
+        far = res.fragments[int(np.flatnonzero(res.cell == FAR)[0])]
+        assert far.mesh.is_watertight and far.mesh.body_count == 2
+        assert abs(sum(f.volume for f in res.fragments) - 1.0) <= VOL_REL
+        assert far.volume < 1.0 - 1e-3
