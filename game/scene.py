@@ -45,6 +45,7 @@ DEFAULT_SETTINGS = {
     "ghost_pairs_per_frame": 4000, # getClosestPoints budget per frame for that test
     "break_grace_s": 0.1,          # contacts in the first 0.1 s of a body's life (settling) never break it
     "subtract_weight": True,       # contact impulse counts only above the body's own weight support
+    "contact_baseline_decay": 0.97, # per step: how fast a resting pair's impulse baseline forgets (see destruction)
     "fracture_budget_ms": 50.0,    # estimated fracture cost above this: fewer seeds, or refused (None: no budget)
 }
 

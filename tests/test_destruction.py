@@ -53,6 +53,26 @@ def test_resting_heavy_object_does_not_break_itself(world):
     assert world.alive(e)
 
 
+def test_a_resting_stack_does_not_break_under_its_own_load(world):
+    """The bottom cube carries two others: a steady load is not an impact."""
+    ids = [spawn_body(world, cube(), (0.0, 0.5 + i * 1.0, 0.0), density=600, name=f"c{i}",
+                      destructible=Destructible(seeds=10, threshold=5.0)) for i in range(3)]
+    Game(world).run_for(3.0)
+    assert all(world.alive(e) for e in ids)
+    assert not world.resources["breaks"]
+
+
+def test_a_hit_on_a_loaded_cube_still_breaks_it(world):
+    ids = [spawn_body(world, cube(), (0.0, 0.5 + i * 1.0, 0.0), density=600, name=f"c{i}",
+                      destructible=Destructible(seeds=10, threshold=5.0)) for i in range(2)]
+    game = Game(world)
+    game.run_for(0.5)
+    spawn_projectile(world, (0.0, 0.5, 2.0), (0.0, 0.0, -20.0), radius=0.1, mass=2.0)
+    game.run_for(0.5)
+    assert not world.alive(ids[0])
+    assert [b.object for b in world.resources["breaks"]][0] == "c0"
+
+
 def test_fragments_conserve_linear_momentum():
     w = make_world(gravity=False)
     try:

@@ -95,31 +95,75 @@ def run(world, frame) -> None:
     for e in [e for e, until in grace.items() if until <= now or not world.alive(e)]:
         del grace[e]
     if contacts:
-        dstore = world.store(Destructible)
-        sums: dict = defaultdict(float)
-        wpos: dict = defaultdict(lambda: np.zeros(3))
-        for c in contacts:
-            for e in (c.entity_a, c.entity_b):
-                if e is not None and e in dstore and e not in grace:
-                    key = (e, c.step)
-                    sums[key] += c.impulse
-                    wpos[key] = wpos[key] + c.impulse * c.position
-        ph = world.resources["physics"]
-        g = float(np.linalg.norm(ph.gravity))
-        subtract = world.resources.get("settings", {}).get("subtract_weight", True)
-        best: dict[int, tuple[float, np.ndarray]] = {}
-        for (e, step), imp in sums.items():
-            rb = world.get(e, RigidBody)
-            support = rb.mass * g * ph.step_size if (subtract and rb is not None) else 0.0
-            excess = imp - support
-            if excess > dstore[e].threshold and (e not in best or excess > best[e][0]):
-                best[e] = (excess, wpos[(e, step)] / imp)
-        for e in sorted(best):
-            if e not in todo and world.alive(e):
-                todo[e] = (best[e][1], best[e][0], "contact")
+        for e, (excess, point) in _impact_excess(world, contacts, grace).items():
+            if excess > world.store(Destructible)[e].threshold and e not in todo and world.alive(e):
+                todo[e] = (point, excess, "contact")
     for eid in todo:  # insertion order: requests first, then contacts by entity id
         impact, impulse, reason = todo[eid]
         break_entity(world, eid, impact=impact, reason=reason, frame=frame)
+
+
+def _impact_excess(world, contacts, grace) -> dict[int, tuple[float, np.ndarray]]:
+    """Per destructible entity: the largest per-step *impact* impulse this frame and where it acted.
+
+    A resting load is not an impact: for every contact pair (entity, other body)
+    a baseline follows the pair's recent impulse (a peak that decays by
+    ``contact_baseline_decay`` per step), and only the part of a step's impulse
+    above the pair's baseline counts. A new contact (a projectile, a landing)
+    counts in full; a stack resting on a cube, or the ground under it, does not,
+    however heavy. The body's own weight support ``m |g| dt`` is subtracted as
+    well (setting ``subtract_weight``), so the first touch of the ground after
+    a spawn settles instead of breaking.
+    """
+    dstore = world.store(Destructible)
+    settings = world.resources.get("settings", {})
+    # Why a decaying peak and not the previous step alone: pybullet's resting
+    # impulses alternate between neighbouring steps; the peak rides over that.
+    decay = float(settings.get("contact_baseline_decay", 0.97))
+    base: dict = world.resources.setdefault("contact_baseline", {})
+    per_pair: dict = defaultdict(float)          # (step, e, other) -> impulse
+    where: dict = defaultdict(lambda: np.zeros(3))
+    for c in contacts:
+        for e, other in ((c.entity_a, c.entity_b), (c.entity_b, c.entity_a)):
+            if e is not None and e in dstore:
+                key = (c.step, e, -1 if other is None else other)
+                per_pair[key] += c.impulse
+                where[key] = where[key] + c.impulse * c.position
+    ph = world.resources["physics"]
+    g = float(np.linalg.norm(ph.gravity))
+    subtract = settings.get("subtract_weight", True)
+    best: dict[int, tuple[float, np.ndarray]] = {}
+    steps = sorted({k[0] for k in per_pair})
+    for step in steps:
+        rows = [(k, v) for k, v in per_pair.items() if k[0] == step]
+        excess: dict = defaultdict(float)
+        point: dict = defaultdict(lambda: np.zeros(3))
+        weight: dict = defaultdict(float)
+        seen = set()
+        for (s_, e, other), imp in rows:
+            pair = (e, other)
+            seen.add(pair)
+            previous = base.get(pair, 0.0)
+            if imp > previous:
+                excess[e] += imp - previous
+                point[e] = point[e] + where[(s_, e, other)]
+                weight[e] += imp
+            base[pair] = max(imp, previous * decay)
+        for pair in [p for p in base if p not in seen]:
+            base[pair] *= decay
+            if base[pair] < 1e-6:
+                del base[pair]
+        for e, x in excess.items():
+            if e in grace:
+                continue
+            rb = world.get(e, RigidBody)
+            if subtract and rb is not None:
+                x -= rb.mass * g * ph.step_size
+            if x > 0 and (e not in best or x > best[e][0]):
+                best[e] = (x, point[e] / weight[e])
+    for pair in [p for p in base if not world.alive(p[0])]:
+        del base[pair]
+    return best
 
 
 def _body_frame(tr: Transform, point):
