@@ -154,13 +154,14 @@ def test_unrepairable_open_mesh_is_refused():
 
 
 def test_million_triangles_fracture_in_time():
-    """Documented in README "Reliability": about 6 s for 1.3 M triangles, 50 seeds, surface method."""
+    """Documented in README "Reliability": about 6 s for 1.3 M triangles, 50 seeds, surface method, on an
+    idle 2-core machine; the bound leaves room for a loaded machine (18 s seen next to a running soak)."""
     mesh = trimesh.creation.icosphere(subdivisions=8)
     assert len(mesh.faces) >= 1_000_000
     t0 = time.perf_counter()
     pieces = fracture.fracture_mesh(mesh, 50, "surface", seed=0)
     dt = time.perf_counter() - t0
-    assert dt < 20.0, f"{len(mesh.faces)} triangles took {dt:.1f} s"
+    assert dt < 30.0, f"{len(mesh.faces)} triangles took {dt:.1f} s"
     assert len(pieces) >= 40
     assert_valid(pieces, mesh.volume, rel=1e-9)
     assert sum(len(p.source_faces) for p in pieces) == len(mesh.faces)
