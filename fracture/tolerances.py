@@ -51,5 +51,3 @@ MAX_UNION_BODIES = 256
 CELL_BOX_PAD = 0.01
 #: Seeds closer to a box face than this many mean seed spacings get a mirror image across it.
 MIRROR_REACH = 1.0
-#: Element budget of one vectorised cell-vs-triangle separation batch (memory bound).
-SAT_BATCH = 2_000_000

@@ -23,9 +23,9 @@ Algorithm
    each cell a ``Manifold.hull_points``.
 4. Clipping, one manifold3d intersection per cell, except:
 
-   * cells that surely miss the surface (separating-axis test on small
-     meshes, a voxel occupancy table on big ones) and whose seed is inside
-     are wholly inside the solid: their hull is the fragment, no boolean;
+   * on big meshes, cells that surely miss the surface (a voxel occupancy
+     table of the surface triangles' boxes) and whose seed is inside are
+     wholly inside the solid: their hull is the fragment, no boolean;
    * on big meshes (more than ``CHUNK_MIN_TRIANGLES``) a cell is intersected
      with the smallest piece ``solid ∩ box`` of a lazily built, cached tree
      of overlapping boxes that contains the cell's conservative material box
@@ -76,6 +76,15 @@ from .voronoi import ParityGrid, VoronoiCells, dedupe_seeds, voronoi_cells
 __all__ = ["fracture_volume", "fracture_volume_detailed", "VolumeFracture", "solid_for", "sample_seeds"]
 
 FAR = -1  #: ``VolumeFracture.cell`` value of the far part's fragments
+
+
+def _dots(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(N, M) dot products of rows of ``a`` (N, 3) and ``b`` (M, 3).
+
+    ``einsum`` rather than ``a @ b.T``: for these small, skinny products the
+    threaded BLAS call costs milliseconds on a busy 2-core machine.
+    """
+    return np.einsum("ij,kj->ik", a, b)
 
 
 @dataclass(eq=False)
@@ -190,8 +199,8 @@ class _Solid:
         half = 0.5 * vox
         cs = self.lo + (ijk + a + 0.5) * vox
         if len(normals):
-            slack = np.abs(normals) @ half
-            cs = cs[(cs @ normals.T - offsets <= slack).all(axis=1)]
+            slack = np.einsum("ij,j->i", np.abs(normals), half)
+            cs = cs[(_dots(cs, normals) - offsets <= slack).all(axis=1)]
         if len(cs) == 0:
             return hi, lo
         return np.maximum(lo, cs.min(axis=0) - half), np.minimum(hi, cs.max(axis=0) + half)
@@ -585,7 +594,7 @@ def _piece_geometry(g, solid: _Solid, plane_n: np.ndarray | None, plane_d: np.nd
             ti = f[interior]
             if plane_n is not None and len(plane_n):
                 c = v[ti].mean(axis=1)
-                k = np.argmin(np.abs(c @ plane_n.T - plane_d), axis=1)
+                k = np.argmin(np.abs(_dots(c, plane_n) - plane_d), axis=1)
                 nrm = plane_n[k]
             else:
                 t = v[ti]
@@ -742,42 +751,6 @@ def _islands(man: m3.Manifold) -> list:
     return [groups[k][0] if len(groups[k]) == 1 else _Joined(groups[k]) for k in pos]
 
 
-def _clear_of_surface(solid: _Solid, cells: VoronoiCells, which: np.ndarray) -> np.ndarray:
-    """(C,) bool: cells that surely meet no surface triangle (small meshes).
-
-    Separating-axis test with the cell's bisector normals (a triangle wholly
-    beyond one bisector) and the triangle's own normal (the cell's vertices
-    wholly on one side of the triangle's plane); other axes are not tried, so
-    False may be returned for a cell that is in fact clear (it then just gets
-    its boolean).
-    """
-    tris = solid.prep.vertices[solid.prep.faces]  # (F, 3, 3)
-    F = len(tris)
-    tn = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
-    tn /= np.linalg.norm(tn, axis=1, keepdims=True) + 1e-300
-    td = np.einsum("ij,ij->i", tn, tris[:, 0])
-    eps = tol.CUT_PLANE_RELATIVE * solid.prep.diagonal
-    pn_all, pd_all = cells.all_planes()
-    free = np.zeros(len(which), bool)
-    step = max(1, int(tol.SAT_BATCH // max(F * 3, 1)))
-    for c0 in range(0, len(which), step):
-        ws = which[c0:c0 + step]
-        starts, ends = cells.indptr[ws], cells.indptr[ws + 1]
-        if (ends == starts).any():
-            continue  # a cell without bisectors (one seed): never clear
-        e = np.concatenate([np.arange(a, b) for a, b in zip(starts, ends)])
-        d = tris.reshape(-1, 3) @ pn_all[e].T - pd_all[e]  # (3F, E)
-        out = (d.reshape(F, 3, -1) > eps).all(axis=1)  # (F, E): triangle beyond plane
-        off = np.r_[0, np.cumsum(ends - starts)[:-1]]
-        sep = np.logical_or.reduceat(out, off, axis=1)  # (F, C)
-        cv = [cells.vertices[int(i)] for i in ws]
-        koff = np.r_[0, np.cumsum([len(v) for v in cv])[:-1]]
-        dv = np.vstack(cv) @ tn.T - td  # (K, F)
-        side = np.logical_and.reduceat(dv > eps, koff, axis=0) | np.logical_and.reduceat(dv < -eps, koff, axis=0)
-        free[c0:c0 + len(ws)] = (sep | side.T).all(axis=0)
-    return free
-
-
 def _clip_cells(solid: _Solid, cells: VoronoiCells, which: np.ndarray, seed_inside: np.ndarray) -> tuple[list, dict]:
     """Intersect cells ``which`` with the solid.
 
@@ -806,9 +779,9 @@ def _clip_cells(solid: _Solid, cells: VoronoiCells, which: np.ndarray, seed_insi
     if big:
         free = solid.surface_free(boxes_lo, boxes_hi)
     else:
-        # small mesh: exact-enough per-cell test against every triangle; a
-        # triangle is clear of the cell when one bisector has it wholly outside
-        free = _clear_of_surface(solid, cells, np.asarray(which))
+        # small meshes: a boolean costs ~0.15 ms; every exact "cell misses the
+        # surface" test tried (separating axes against all triangles) cost more
+        free = np.zeros(len(which), bool)
     free &= seed_inside[which]
     root = solid.root
     todo = []
