@@ -3,9 +3,8 @@
 For ``frame.steps`` steps: step pybullet; collect the contacts that touch a
 destructible body (posted as :class:`game.events.Contact`, one per contact
 point, with the step's normal impulse). The previous-step pose needed for
-render interpolation is read after step ``n-1`` and the current one after
-step ``n`` (equivalent to "copy prev, read" after every step, without reading
-every body every step). Transforms and velocities are written back to the
+render interpolation is the pose one step before the last, back-stepped
+from the velocities read after step ``n`` (one pybullet read per body per frame). Transforms and velocities are written back to the
 components.
 """
 from __future__ import annotations
@@ -14,6 +13,26 @@ import numpy as np
 
 from ..components import Destructible, RigidBody, Transform, Velocity
 from ..events import Contact
+from ..physics import quat_mul
+
+
+def _back_step(pos, orn, lin, ang, dt):
+    """The pose one step of ``dt`` earlier, from the velocities (K,3)/(K,4): exact for uniform motion.
+
+    Why not read pybullet again after step n-1: one read of every body costs
+    ~4 us per body (no batch query exists), and a read after every step is what
+    dominated the physics system at 1000 bodies. At 1/240 s the gravity term
+    this ignores is 0.5 g dt^2 = 0.09 mm, far below a pixel.
+    """
+    ppos = pos - lin * dt
+    half = -0.5 * dt * ang                           # rotate back by w dt: q_prev = exp(-w dt / 2) * q
+    angle = np.linalg.norm(half, axis=1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        axis = np.where(angle > 1e-12, half / np.maximum(angle, 1e-300), 0.0)
+    dq = np.concatenate([axis * np.sin(angle), np.cos(angle)], axis=1)
+    porn = quat_mul(dq, orn)
+    porn /= np.linalg.norm(porn, axis=1, keepdims=True)
+    return ppos, porn
 
 
 def run(world, frame) -> None:
@@ -22,28 +41,23 @@ def run(world, frame) -> None:
     if steps <= 0:
         return
     rows = [r for r in world.query(RigidBody, Transform, Velocity) if r[1].body_id >= 0 and r[1].mass > 0]
-    ids = [r[1].body_id for r in rows]
     be = world.resources.get("body_entity", {})
     watch = {rb.body_id for _, _, rb in world.query(Destructible, RigidBody)}
-    prev = None
     base_step = ph.steps
     for s in range(steps):
         ph.step()
         if watch:
             for a, b, pos, normal, imp in ph.contacts(0.0, watch):
                 world.events.post(Contact(be.get(a), be.get(b), pos, normal, imp, base_step + s + 1))
-        if s == steps - 2 and ids:
-            prev = ph.read_states(ids)
-    if not ids:
+    if not rows:
         return
-    pos, orn, lin, ang = ph.read_states(ids)
-    if prev is None:
-        for (eid, rb, tr, vel), p, q, l, a in zip(rows, pos, orn, lin, ang):
-            tr.prev_position = tr.position
-            tr.prev_orientation = tr.orientation
-            tr.position, tr.orientation, vel.linear, vel.angular = p, q, l, a
-    else:
-        ppos, porn = prev[0], prev[1]
+    pos, orn, lin, ang = ph.read_states([r[1].body_id for r in rows])
+    if steps >= 2:
+        ppos, porn = _back_step(pos, orn, lin, ang, ph.step_size)
         for (eid, rb, tr, vel), pp, pq, p, q, l, a in zip(rows, ppos, porn, pos, orn, lin, ang):
             tr.prev_position, tr.prev_orientation = pp, pq
+            tr.position, tr.orientation, vel.linear, vel.angular = p, q, l, a
+    else:
+        for (eid, rb, tr, vel), p, q, l, a in zip(rows, pos, orn, lin, ang):
+            tr.prev_position, tr.prev_orientation = tr.position, tr.orientation
             tr.position, tr.orientation, vel.linear, vel.angular = p, q, l, a
