@@ -340,7 +340,10 @@ def _resolve(sd: SurfaceData, S: np.ndarray, owner: np.ndarray, counter: list) -
             stack.extend(comps)
             continue
         if len(S) == 1:
-            out.append((S, _single_apex(sd, int(S[0]))))
+            # The shared centre keeps star-shaped inputs exactly tiled; only a
+            # triangle that C sees from the wrong side needs an apex of its own.
+            f = int(S[0])
+            out.append((S, sd.center if sd.sees_center[f] else _single_apex(sd, f)))
             continue
         if not _subset_pinched(sd, S, owner, counter[0]):
             if sd.sees_center[S].all():

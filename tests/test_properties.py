@@ -215,10 +215,6 @@ _HULL_V = [[-1.0298785608548628, -1.4886590659201013, -0.6126192994740253], [1.0
 _HULL_F = [[14, 3, 2], [7, 3, 11], [10, 3, 16], [0, 13, 16], [16, 3, 15], [14, 2, 8], [13, 12, 8], [17, 2, 3], [3, 10, 17], [13, 2, 17], [16, 13, 17], [17, 10, 16], [5, 0, 16], [7, 0, 5], [16, 15, 5], [3, 7, 5], [5, 15, 3], [1, 7, 11], [11, 12, 1], [19, 12, 13], [14, 8, 6], [6, 12, 11], [6, 8, 12], [6, 3, 14], [11, 3, 6], [18, 2, 13], [13, 8, 18], [18, 8, 2], [13, 0, 9], [9, 19, 13], [0, 19, 9], [12, 19, 4], [7, 1, 4], [4, 1, 12], [4, 0, 7], [4, 19, 0]]
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "fracture/surface.py _resolve: a single-triangle part of a split pinched patch always gets its own apex "
-    "(_single_apex) even where the shared centre C sees it, so on a convex input fragments overlap; "
-    "fix: use sd.center when sd.sees_center[f]"))
 def test_surface_convex_regression_pinched_patch():
     mesh = trimesh.Trimesh(_HULL_V, _HULL_F, process=False)
     assert mesh.is_convex and mesh.is_watertight
