@@ -21,6 +21,13 @@ def object_mesh(spec: ObjectSpec) -> trimesh.Trimesh:
         mesh = load_mesh(spec.mesh)
     else:
         mesh = shapes.by_name(spec.shape)
+    if not mesh.is_volume:
+        # An open or inverted mesh is repaired once here (with a FractureWarning),
+        # so its body has a real volume and its fracture starts from a closed solid.
+        from fracture.prepare import prepare_mesh
+
+        pm = prepare_mesh(mesh)
+        mesh = trimesh.Trimesh(pm.vertices, pm.faces, process=False)
     mesh = mesh.copy()
     scale = np.asarray(spec.scale, dtype=np.float64)
     if not np.allclose(scale, 1.0):
@@ -41,8 +48,7 @@ def spawn_object(world, spec: ObjectSpec) -> int:
     mesh = object_mesh(spec)
     q = Rotation.from_euler("xyz", spec.rotation, degrees=True)
     # spawn_body places the centre of mass, so move the origin-relative COM into world space.
-    com_local = mesh.center_mass if mesh.is_volume else mesh.centroid
-    com_world = np.asarray(spec.position) + q.apply(com_local)
+    com_world = np.asarray(spec.position) + q.apply(np.array(mesh.center_mass, dtype=np.float64))
     return spawn_body(world, mesh, com_world, orientation=q.as_quat(), density=spec.density,
                       destructible=destructible_from(spec), name=spec.name, kind=spec.shape,
                       color=spec.color, static=spec.static)
