@@ -7,7 +7,6 @@ whose message says what is wrong; every repair warns with
 from __future__ import annotations
 
 import numbers
-import warnings
 
 import numpy as np
 import trimesh
@@ -18,8 +17,6 @@ from .fragment import Fragment
 
 METHODS = ("surface", "volume")
 
-#: Phrase of prepare_mesh's "stays open after repair" error; only then are duplicate triangles looked for.
-_NOT_CLOSED = "closed (watertight) mesh is needed"
 
 
 def _rng(seed) -> np.random.Generator:
@@ -59,34 +56,6 @@ def _check_impact(impact, radius):
         if isinstance(radius, bool) or not isinstance(radius, numbers.Real) or not np.isfinite(radius) or radius <= 0:
             raise FractureError(f"radius must be a positive finite length in metres, got {radius!r}")
     return c
-
-
-def _without_duplicate_faces(mesh: trimesh.Trimesh):
-    """``(mesh without repeated triangles, how many were dropped)``, or None when there are none.
-
-    Two triangles are duplicates when they use the same three vertex positions
-    (after welding as :func:`fracture.prepare.prepare_mesh` welds), in any
-    order or winding; the first one is kept.
-    """
-    from .prepare import weld
-
-    v = np.asarray(mesh.vertices, dtype=np.float64)
-    f = np.asarray(mesh.faces, dtype=np.int64)
-    if len(f) == 0 or not np.isfinite(v).all():
-        return None
-    diag = float(np.linalg.norm(v.max(axis=0) - v.min(axis=0)))
-    if not diag > 0:
-        return None
-    _, inverse = weld(v, tol.WELD_RELATIVE * diag)
-    key = np.sort(inverse[f], axis=1)
-    _, first = np.unique(key, axis=0, return_index=True)
-    if len(first) == len(f):
-        return None
-    keep = np.zeros(len(f), dtype=bool)
-    keep[first] = True
-    out = mesh.copy()
-    out.update_faces(keep)
-    return out, int(len(f) - len(first))
 
 
 def fracture_mesh(
@@ -173,31 +142,7 @@ def fracture_mesh(
         n = _check_count(n_seeds)
     impact = _check_impact(impact, radius)
 
-    state = rng.bit_generator.state
-    try:
-        # warnings of an attempt that then fails (e.g. the volume method announcing its
-        # fallback) are only shown if nothing better is found
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            out = _dispatch(mesh, n, method, rng, pts, impact, radius)
-    except FractureError as exc:
-        fixed = _without_duplicate_faces(mesh) if _NOT_CLOSED in str(exc) else None
-        if fixed is None:
-            _reissue(caught)
-            raise
-    else:
-        _reissue(caught)
-        return out
-    mesh, n_dup = fixed
-    warnings.warn(f"mesh had {n_dup} duplicate triangles (same three vertices); removed them", FractureWarning,
-                  stacklevel=2)
-    rng.bit_generator.state = state  # the failed attempt must not change the result
     return _dispatch(mesh, n, method, rng, pts, impact, radius)
-
-
-def _reissue(caught) -> None:
-    for w in caught:
-        warnings.warn_explicit(w.message, w.category, w.filename, w.lineno, source=w.source)
 
 
 def _dispatch(mesh, n, method, rng, pts, impact, radius):

@@ -315,8 +315,22 @@ def prepare_mesh(mesh: trimesh.Trimesh) -> PreparedMesh:
         if uv is not None:
             uv = uv[used]
 
-    # 4. closure and winding
+    # 4. closure and winding. Duplicate triangles (same three vertices, any order)
+    # are only looked for when the edges do not pair up, so closed meshes pay nothing.
     key, nb, closed, consistent = edge_topology(f, len(v))
+    if not consistent:
+        _, first = np.unique(np.sort(f, axis=1), axis=0, return_index=True)
+        if len(first) < len(f):
+            first.sort()
+            n_dup = len(f) - len(first)
+            f = f[first]
+            face_index = face_index[first]
+            if corner_uv is not None:
+                corner_uv = corner_uv[first]
+            msg = f"mesh had {n_dup} duplicate triangles (same three vertices); removed them"
+            repairs.append(msg)
+            warnings.warn(msg, FractureWarning, stacklevel=2)
+            key, nb, closed, consistent = edge_topology(f, len(v))
     if not consistent:
         n_open = int((nb < 0).sum())
         what = f"open or non-manifold ({n_open} unpaired half-edges)" if not closed else "inconsistently wound"

@@ -16,18 +16,17 @@ from .scene import find_entity, spawn_body, spawn_projectile
 def object_mesh(spec: ObjectSpec) -> trimesh.Trimesh:
     """The spec's mesh, scaled, in its own frame (primitives are centred on the origin)."""
     if spec.shape == "mesh":
-        from .assets import load_mesh
-
-        mesh = load_mesh(spec.mesh)
-    else:
-        mesh = shapes.by_name(spec.shape)
-    if not mesh.is_volume:
-        # An open or inverted mesh is repaired once here (with a FractureWarning),
-        # so its body has a real volume and its fracture starts from a closed solid.
         from fracture.prepare import prepare_mesh
 
-        pm = prepare_mesh(mesh)
+        from .assets import load_mesh
+
+        # Validated and, where open or inverted, repaired once here (with a
+        # FractureWarning), so the body has a real volume and later fractures
+        # start from a closed solid. Raises FractureError on a mesh with no volume.
+        pm = prepare_mesh(load_mesh(spec.mesh))
         mesh = trimesh.Trimesh(pm.vertices, pm.faces, process=False)
+    else:
+        mesh = shapes.by_name(spec.shape)
     mesh = mesh.copy()
     scale = np.asarray(spec.scale, dtype=np.float64)
     if not np.allclose(scale, 1.0):

@@ -63,8 +63,6 @@ def check_meshes(sc: Scenario) -> None:
     spawn; raises :class:`ScenarioError` naming the scenario, the object and the problem."""
     import warnings
 
-    from fracture.prepare import prepare_mesh
-
     from .populate import object_mesh
 
     source = str(sc.path) if sc.path is not None else sc.name
@@ -72,10 +70,9 @@ def check_meshes(sc: Scenario) -> None:
         if spec.shape != "mesh":
             continue
         try:
-            mesh = object_mesh(spec)
-            with warnings.catch_warnings():  # repairs are reported when the object breaks
+            with warnings.catch_warnings():  # repairs are reported again when the object spawns
                 warnings.simplefilter("ignore")
-                prepare_mesh(mesh)
+                object_mesh(spec)
         except (UsageError, ValueError) as exc:  # FractureError is a ValueError
             raise ScenarioError(f"{source}: objects[{i}] ({spec.name!r}): {exc}") from None
 
