@@ -51,3 +51,5 @@ MAX_UNION_BODIES = 256
 CELL_BOX_PAD = 0.01
 #: Seeds closer to a box face than this many mean seed spacings get a mirror image across it.
 MIRROR_REACH = 1.0
+#: A missing piece of the tree is built only when at least this many cells of one call can use it.
+CHUNK_MIN_USES = 3

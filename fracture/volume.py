@@ -240,15 +240,23 @@ class _Chunk:
     cached solid, so repeated fractures of one mesh reuse them.
     """
 
-    __slots__ = ("lo", "hi", "piece", "depth", "children", "ntri")
+    __slots__ = ("lo", "hi", "piece", "depth", "children", "wanted", "ntri")
 
     def __init__(self, lo, hi, piece, depth):
         self.lo, self.hi, self.piece, self.depth = lo, hi, piece, depth
         self.children = {}
+        self.wanted = {}
         self.ntri = piece.num_tri()
 
     def find(self, lo: np.ndarray, hi: np.ndarray) -> "_Chunk":
-        """Deepest chunk (built on demand) whose box strictly contains ``[lo, hi]``."""
+        """Deepest existing chunk whose box strictly contains ``[lo, hi]``.
+
+        A child that does not exist yet is asked for (``wanted`` counter,
+        kept across calls) and built once it has been asked for
+        ``CHUNK_MIN_USES`` times: a one-off fracture builds only the pieces
+        several of its cells share, repeated fractures grow the tree where
+        they need it.
+        """
         node = self
         steps = tol.CHUNK_STEPS
         while node.ntri > tol.CHUNK_MIN_TRIANGLES and node.depth < tol.CHUNK_MAX_DEPTH:
@@ -263,6 +271,9 @@ class _Chunk:
             key = tuple(j.tolist())
             c = node.children.get(key)
             if c is None:
+                node.wanted[key] = node.wanted.get(key, 0) + 1
+                if node.wanted[key] < tol.CHUNK_MIN_USES:
+                    break
                 box = m3.Manifold.cube(tuple(bhi - blo)).translate(tuple(blo))
                 c = _Chunk(blo, bhi, node.piece ^ box, node.depth + 1)
                 node.children[key] = c
@@ -794,9 +805,12 @@ def _clip_cells(solid: _Solid, cells: VoronoiCells, which: np.ndarray, seed_insi
             stats["free_cells"] += 1
         elif not (boxes_lo[k] > boxes_hi[k]).any():  # else: cell misses the solid
             todo.append(k)
+    # cells in a stable order of their boxes, so which cell triggers a piece is deterministic
+    order = sorted(todo, key=lambda k: tuple(boxes_lo[k]))
+    nodes = {k: root.find(boxes_lo[k], boxes_hi[k]) for k in order} if big else {}
     for k in todo:
         i = int(which[k])
-        node = root.find(boxes_lo[k], boxes_hi[k]) if big else root
+        node = nodes[k] if big else root
         stats["booleans"] += 1
         stats["boolean_triangles"] += node.ntri
         for part in _islands(node.piece ^ hulls[i]):

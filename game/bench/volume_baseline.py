@@ -15,7 +15,9 @@ islands split with ``decompose`` and returned as trimesh meshes.
 * ``warm_ms``: the same call on an already prepared mesh (the real-time case:
   a prop that is broken many times, or prepared at load);
 * ``warm_mesh_ms``: warm, plus building every fragment's trimesh (Fragment
-  meshes are otherwise built lazily on first access).
+  meshes are otherwise built lazily on first access);
+* ``fresh_ms``: prepared mesh but new seed points on every run (the cached
+  tree of solid pieces may still have to grow for them).
 
 Ratios are naive / ours. Run ``python -m game.bench.volume_baseline``.
 """
@@ -106,7 +108,7 @@ def compare(shapes=("cylinder", "icosphere20k"), seeds=(10, 50, 100), repeat: in
     -------
     list of dict
         Keys: shape, triangles, seeds, fragments, naive_fragments, naive_ms,
-        naive_prebuilt_ms, cold_ms, warm_ms, warm_mesh_ms, ratio_warm
+        naive_prebuilt_ms, cold_ms, warm_ms, warm_mesh_ms, fresh_ms, ratio_warm
         (naive_ms / warm_ms), ratio_prebuilt (naive_prebuilt_ms / warm_ms),
         ratio_cold (naive_ms / cold_ms).
     """
@@ -133,6 +135,13 @@ def compare(shapes=("cylinder", "icosphere20k"), seeds=(10, 50, 100), repeat: in
             frags = ours()
             warm_ms = _time(ours, repeat)
             warm_mesh_ms = _time(lambda: [f.mesh for f in ours()], repeat)
+            fresh = []  # prepared mesh, but new seeds every time (pieces tree still growing)
+            for k in range(repeat):
+                p2 = vol.sample_seeds(solid, n, np.random.default_rng(1000 * n + k))
+                t = time.perf_counter()
+                fracture.fracture_mesh(mesh, method="volume", points=p2)
+                fresh.append(time.perf_counter() - t)
+            fresh_ms = 1e3 * statistics.median(fresh)
             rows.append(
                 dict(
                     shape=name,
@@ -145,6 +154,7 @@ def compare(shapes=("cylinder", "icosphere20k"), seeds=(10, 50, 100), repeat: in
                     cold_ms=cold_ms,
                     warm_ms=warm_ms,
                     warm_mesh_ms=warm_mesh_ms,
+                    fresh_ms=fresh_ms,
                     ratio_warm=naive_ms / warm_ms,
                     ratio_prebuilt=naive_pre_ms / warm_ms,
                     ratio_cold=naive_ms / cold_ms,
@@ -157,14 +167,14 @@ def format_table(rows: list[dict]) -> str:
     """Plain-text table of :func:`compare` rows."""
     head = (
         f"{'shape':<13}{'tris':>7}{'seeds':>6}{'frags':>6}{'naive':>9}{'naive*':>9}"
-        f"{'cold':>9}{'warm':>9}{'warm+m':>9}{'x warm':>8}{'x pre':>7}{'x cold':>8}"
+        f"{'cold':>9}{'warm':>9}{'warm+m':>9}{'fresh':>9}{'x warm':>8}{'x pre':>7}{'x cold':>8}"
     )
     lines = [head, "-" * len(head)]
     for r in rows:
         lines.append(
             f"{r['shape']:<13}{r['triangles']:>7}{r['seeds']:>6}{r['fragments']:>6}"
             f"{r['naive_ms']:>9.1f}{r['naive_prebuilt_ms']:>9.1f}{r['cold_ms']:>9.1f}{r['warm_ms']:>9.1f}"
-            f"{r['warm_mesh_ms']:>9.1f}{r['ratio_warm']:>8.2f}{r['ratio_prebuilt']:>7.2f}{r['ratio_cold']:>8.2f}"
+            f"{r['warm_mesh_ms']:>9.1f}{r['fresh_ms']:>9.1f}{r['ratio_warm']:>8.2f}{r['ratio_prebuilt']:>7.2f}{r['ratio_cold']:>8.2f}"
         )
     lines.append("times in ms (median); naive* = naive with a prebuilt Manifold; x = naive / ours")
     return "\n".join(lines)
