@@ -885,7 +885,9 @@ def fracture_volume_detailed(
         return VolumeFracture(frags, np.full(len(frags), FAR, np.int64), seeds, None, c, radius)
 
     extra = _impact_guards(seeds, c, radius) if radius is not None else None
-    cells = voronoi_cells(seeds, solid.lo, solid.hi, extra=extra)
+    # box-bounded cells (smaller hulls) pay off only where booleans are expensive
+    big = solid.prep.faces.shape[0] > tol.CHUNK_MIN_TRIANGLES
+    cells = voronoi_cells(seeds, solid.lo, solid.hi, extra=extra, mirror=big)
     which = np.arange(len(seeds))
     seed_inside = np.ones(len(seeds), bool) if points is None else solid.grid.contains(seeds)
     pieces, hulls, stats = _clip_cells(solid, cells, which, seed_inside)

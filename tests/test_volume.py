@@ -5,7 +5,6 @@ cache); the 20k-triangle icosphere at 100 seeds runs exactly once.
 """
 from __future__ import annotations
 
-import glob
 import os
 import warnings
 
