@@ -26,3 +26,25 @@ def gl_ctx():
         require(False, f"EGL context unavailable: {exc}")
     yield ctx
     ctx.release()
+
+
+@pytest.fixture(scope="session")
+def xvfb_display():
+    """A private Xvfb server for window tests; yields its DISPLAY string (":N")."""
+    import shutil
+    import subprocess
+
+    xvfb = shutil.which("Xvfb")
+    require(xvfb is not None, "Xvfb is not installed (apt-get install xvfb xauth)")
+    proc = subprocess.Popen([xvfb, "-displayfd", "1", "-screen", "0", "1280x720x24", "-nolisten", "tcp"],
+                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    try:
+        display = proc.stdout.readline().strip()      # Xvfb picks a free display number and prints it
+        assert display.isdigit(), "Xvfb did not start"
+        yield f":{display}"
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()

@@ -89,33 +89,20 @@ WINDOW_SCRIPT = textwrap.dedent("""
 
 
 @pytest.mark.window
-def test_window_smoke_under_xvfb(tmp_path):
-    xvfb = shutil.which("Xvfb")
-    require(xvfb is not None, "Xvfb is not installed (apt-get install xvfb)")
-    proc = subprocess.Popen([xvfb, "-displayfd", "1", "-screen", "0", "1280x720x24", "-nolisten", "tcp"],
-                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
-    try:
-        display = proc.stdout.readline().strip()      # Xvfb picks a free display number and prints it
-        assert display.isdigit(), "Xvfb did not start"
-        env = dict(os.environ, DISPLAY=f":{display}", LIBGL_ALWAYS_SOFTWARE="1")
-        env.pop("WAYLAND_DISPLAY", None)
-        shot = tmp_path / "window.png"
-        out = subprocess.run([sys.executable, "-c", WINDOW_SCRIPT, str(shot)], cwd=ROOT, env=env,
-                             capture_output=True, text=True, timeout=120)
-        assert out.returncode == 0, out.stdout + out.stderr
-        assert "FRAMES 5 BATCHES 4" in out.stdout, out.stdout
-        assert "RESIZED (400, 300) (400, 300) 1.333 (300, 400, 3)" in out.stdout, out.stdout
-        from PIL import Image
+def test_window_smoke_under_xvfb(tmp_path, xvfb_display):
+    env = dict(os.environ, DISPLAY=xvfb_display, LIBGL_ALWAYS_SOFTWARE="1")
+    env.pop("WAYLAND_DISPLAY", None)
+    shot = tmp_path / "window.png"
+    out = subprocess.run([sys.executable, "-c", WINDOW_SCRIPT, str(shot)], cwd=ROOT, env=env,
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert "FRAMES 5 BATCHES 4" in out.stdout, out.stdout
+    assert "RESIZED (400, 300) (400, 300) 1.333 (300, 400, 3)" in out.stdout, out.stdout
+    from PIL import Image
 
-        img = np.asarray(Image.open(shot)).astype(int)
-        assert img.shape == (240, 320, 3)
-        assert img.reshape(-1, 3).std(axis=0).max() > 0
-        sky = np.round(np.array([0.62, 0.74, 0.86]) * 255)
-        not_sky = np.abs(img - sky).max(axis=2) > 10
-        assert not_sky.mean() > 0.2, "window screenshot is all sky"
-    finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
+    img = np.asarray(Image.open(shot)).astype(int)
+    assert img.shape == (240, 320, 3)
+    assert img.reshape(-1, 3).std(axis=0).max() > 0
+    sky = np.round(np.array([0.62, 0.74, 0.86]) * 255)
+    not_sky = np.abs(img - sky).max(axis=2) > 10
+    assert not_sky.mean() > 0.2, "window screenshot is all sky"

@@ -149,24 +149,6 @@ def test_overlay_draws_text_in_two_calls_and_releases(gl_ctx):
     fbo.release()
 
 
-@pytest.fixture(scope="module")
-def xvfb_display():
-    xvfb = shutil.which("Xvfb")
-    require(xvfb is not None, "Xvfb is not installed (apt-get install xvfb)")
-    proc = subprocess.Popen([xvfb, "-displayfd", "1", "-screen", "0", "1280x720x24", "-nolisten", "tcp"],
-                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
-    try:
-        display = proc.stdout.readline().strip()      # Xvfb picks a free display number and prints it
-        assert display.isdigit(), "Xvfb did not start"
-        yield f":{display}"
-    finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-
-
 def _play(display, *args, timeout=120):
     env = dict(os.environ, DISPLAY=display, LIBGL_ALWAYS_SOFTWARE="1")
     env.pop("WAYLAND_DISPLAY", None)

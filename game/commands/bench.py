@@ -1,6 +1,7 @@
 """`shatter bench`: the benchmarks (Table 1 by default)."""
 from __future__ import annotations
 
+from game.commands.common import parse_size
 from game.errors import UsageError
 
 HELP = "run benchmarks: Table 1 destruction rows (default), --fracture-only, or --scene bodies"
@@ -32,16 +33,6 @@ def add_arguments(p):
     p.add_argument("--repeat", type=int, default=20, help="repetitions per timing for --fracture-only (default 20)")
 
 
-def _size(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise UsageError(f"--size must look like 1280x720, got {text!r}") from None
-    if w < 16 or h < 16 or w > 8192 or h > 8192:
-        raise UsageError(f"--size must be between 16x16 and 8192x8192, got {text!r}")
-    return w, h
-
-
 def run(args) -> int:
     seeds = _int_list(args.seeds)
     methods = ["surface", "volume"] if args.method == "both" else [args.method]
@@ -49,7 +40,7 @@ def run(args) -> int:
         from game.bench.fracture_bench import main as bench_main
 
         return bench_main(seeds=seeds, methods=methods, repeat=args.repeat, out=args.out or "out/bench-fracture")
-    size = _size(args.size)
+    size = parse_size(args.size)
     if args.scene == "bodies":
         from game.bench.bodies import main as bench_main
 

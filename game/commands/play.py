@@ -5,6 +5,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from game.commands.common import parse_size
 from game.errors import UsageError
 
 HELP = "open the playable window: click to shoot, break things, watch the frame cost"
@@ -52,16 +53,6 @@ def default_args() -> argparse.Namespace:
     p = argparse.ArgumentParser(add_help=False)
     add_arguments(p)
     return p.parse_args([])
-
-
-def _size(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise UsageError(f"--size must look like 1280x720, got {text!r}") from None
-    if w < 64 or h < 64 or w > 8192 or h > 8192:
-        raise UsageError(f"--size must be between 64x64 and 8192x8192, got {text!r}")
-    return w, h
 
 
 def _frame_key(text: str, opt: str, what: str) -> tuple[int, str]:
@@ -115,7 +106,7 @@ def config(args):
         raise UsageError(f"--max-fragments must be >= 0 (0 = no limit), got {args.max_fragments}")
     scenario = Path(args.scenario) if args.scenario else DEFAULT_SCENARIO
     return PlayConfig(
-        scenario=scenario, size=_size(args.size), seeds=args.seeds, method=args.method,
+        scenario=scenario, size=parse_size(args.size), seeds=args.seeds, method=args.method,
         cleanup_seconds=args.cleanup_seconds or None, max_fragments=args.max_fragments, speed=args.speed,
         projectile_mass=args.projectile_mass,
         frames=args.frames, screenshot=args.screenshot, screenshots_at=parse_shots(args.screenshot_at),

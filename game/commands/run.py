@@ -32,7 +32,7 @@ def parse_times(text: str) -> list[float]:
 
 def run(args) -> int:
     from game import scenario
-    from game.commands.bench import _size
+    from game.commands.common import parse_size
     from game.runner import run_scenario
 
     sc = scenario.load(args.scenario)
@@ -42,7 +42,7 @@ def run(args) -> int:
     if shots and args.no_render:
         raise UsageError("--shots needs rendering; drop --no-render")
     out = args.out or f"out/{sc.name}"
-    m = run_scenario(sc, out, shots=shots, render=not args.no_render, size=_size(args.size),
+    m = run_scenario(sc, out, shots=shots, render=not args.no_render, size=parse_size(args.size),
                      duration=args.duration, progress=args.progress)
     s = m["summary"]
     print(f"{sc.name}: {s['frames']} frames, {s['breaks']} breaks, {s['fragments']} fragments, "

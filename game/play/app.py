@@ -23,9 +23,6 @@ import numpy as np
 log = logging.getLogger("game.play")
 
 FIXED_DELTA = 1.0 / 60.0
-#: Destructibles are armed this long (simulated s) after a (re)spawn: a body placed on the ground
-#: receives a large contact impulse in its first steps while the solver settles it.
-ARM_DELAY_S = 0.2
 METHOD_CYCLE = ("surface", "volume")
 PROJECTILE_RADIUS = 0.12   # m
 PROJECTILE_MASS = 4.0      # kg (default of --projectile-mass)
@@ -114,8 +111,6 @@ class PlayApp:
         self.quit_requested = False
         self._shot_requested = False
         self._toast: tuple[float, str, tuple] | None = None
-        self._disarmed: dict = {}
-        self._armed_at = 0.0
         self.frame_index = 0
         self.breaks = 0
         self.fragments_made = 0
@@ -134,31 +129,17 @@ class PlayApp:
         return f"shatter play - {self.sc.name}"
 
     def _spawn_scene(self) -> None:
-        from game.components import Destructible
         from game.populate import populate
 
+        # Settling contacts after a spawn do not break anything: the destruction
+        # system counts impacts above each contact's resting baseline only.
         populate(self.world, self.sc)
-        # disarm until the resting contacts have settled (see ARM_DELAY_S)
-        store = self.world.store(Destructible)
-        self._disarmed = dict(store)
-        for eid in list(self._disarmed):
-            self.world.remove_component(eid, Destructible)
-        self._armed_at = self.world.resources["clock"].time + ARM_DELAY_S
         self._apply_overrides()
-
-    def _arm_if_due(self) -> None:
-        from game.components import Destructible, RigidBody
-
-        if self._disarmed and self.world.resources["clock"].time >= self._armed_at:
-            for eid, d in self._disarmed.items():
-                if self.world.alive(eid) and self.world.has(eid, RigidBody) and not self.world.has(eid, Destructible):
-                    self.world.add(eid, d)
-            self._disarmed = {}
 
     def destructibles(self) -> list:
         from game.components import Destructible
 
-        return list(self.world.store(Destructible).values()) + list(self._disarmed.values())
+        return list(self.world.store(Destructible).values())
 
     def _apply_overrides(self) -> None:
         for d in self.destructibles():
@@ -251,7 +232,6 @@ class PlayApp:
             self.fire(x, y)
         self._enforce_fragment_cap()
         fs = self.game.frame(0.0 if self.paused else delta)
-        self._arm_if_due()
         for b in fs.breaks:
             self.breaks += 1
             self.fragments_made += int(b.fragments)
