@@ -1,6 +1,5 @@
 """Backends: headless EGL framebuffer, and a GLFW window under Xvfb (started by the test)."""
 import os
-import shutil
 import subprocess
 import sys
 import textwrap
