@@ -30,13 +30,14 @@ Algorithm
      with the smallest piece ``solid ∩ box`` of a lazily built, cached tree
      of overlapping boxes that contains the cell's conservative material box
      (:class:`_Chunk`), not with the whole solid: a boolean's cost grows
-     with the triangle count of its operands.
+     with the triangle count of its operands;
+   * big-mesh cells left with the whole solid are coloured (no two Delaunay
+     neighbours alike) and each colour class is one composed operand.
 
    ``decompose()`` splits a cell's result into islands (one fragment each).
    Measured alternatives that were slower here: clipping by the cell's
-   planes with ``trim_by_plane``, and composing all non-adjacent cells of a
-   colour class into one operand (manifold3d holds the GIL, so threads do
-   not help either).
+   planes with ``trim_by_plane``, and colour classes on small meshes or on
+   pieces (manifold3d holds the GIL, so threads do not help either).
 5. Faces whose ``run_original_id`` is the solid's are exterior (input
    normals, interpolated input UVs, ``face_id`` gives ``source_faces``);
    all others come from cell planes and are flagged ``interior`` with planar
@@ -808,14 +809,63 @@ def _clip_cells(solid: _Solid, cells: VoronoiCells, which: np.ndarray, seed_insi
     # cells in a stable order of their boxes, so which cell triggers a piece is deterministic
     order = sorted(todo, key=lambda k: tuple(boxes_lo[k]))
     nodes = {k: root.find(boxes_lo[k], boxes_hi[k]) for k in order} if big else {}
+    at_root = []
     for k in todo:
         i = int(which[k])
         node = nodes[k] if big else root
+        if big and node is root:
+            at_root.append(i)
+            continue
         stats["booleans"] += 1
         stats["boolean_triangles"] += node.ntri
         for part in _islands(node.piece ^ hulls[i]):
             pieces.append((i, part))
+    # big solids, cells without a smaller piece: cells that are not Delaunay
+    # neighbours (share no face) are composed into one operand, one boolean on
+    # the whole solid for several cells (measured ~40% cheaper than one each);
+    # each island goes to the member whose seed is nearest to all its vertices,
+    # and an island whose vertices disagree (degenerate seeds: same-class cells
+    # touching at an edge or a vertex) makes its members be redone one by one
+    for cls in _colour_classes(cells, at_root):
+        stats["booleans"] += 1
+        stats["boolean_triangles"] += root.ntri
+        if len(cls) == 1:
+            pieces.extend((cls[0], part) for part in _islands(root.piece ^ hulls[cls[0]]))
+            continue
+        sd = cells.seeds[cls]
+        redo: set = set()
+        got = []
+        for part in _islands(root.piece ^ m3.Manifold.compose([hulls[i] for i in cls])):
+            pv = np.asarray(part.vert_properties)[:, :3]
+            d = (pv * pv).sum(axis=1)[:, None] - 2.0 * _dots(pv, sd) + (sd * sd).sum(axis=1)[None, :]
+            owner = np.unique(np.argmin(d, axis=1))
+            if len(owner) == 1:
+                got.append((cls[int(owner[0])], part))
+            else:
+                redo.update(cls[int(o)] for o in owner)
+        pieces.extend((i, g) for i, g in got if i not in redo)
+        for i in sorted(redo):
+            stats["booleans"] += 1
+            stats["boolean_triangles"] += root.ntri
+            pieces.extend((i, part) for part in _islands(root.piece ^ hulls[i]))
     return pieces, hulls, stats
+
+
+def _colour_classes(cells: VoronoiCells, members: list) -> list:
+    """Greedy colouring of ``members``: no two Delaunay neighbours share a class."""
+    pos = {m: k for k, m in enumerate(members)}
+    colour = [-1] * len(members)
+    classes: list = []
+    for k, i in enumerate(members):
+        used = {colour[pos[j]] for j in cells.neighbours(i).tolist() if j in pos}
+        c = 0
+        while c in used:
+            c += 1
+        colour[k] = c
+        if c == len(classes):
+            classes.append([])
+        classes[c].append(i)
+    return classes
 
 
 def _order_key(frag: Fragment):
