@@ -49,9 +49,13 @@ class FrameStats:
 
 
 class StatsLog:
-    """Ring buffer of frame stats plus the running break list."""
+    """Ring buffer of the most recent frame stats (bounded, so a long session does not grow).
 
-    def __init__(self, maxlen: int = 100_000):
+    One minute at 60 FPS by default; the scenario runner and the benchmarks keep
+    their own full per-frame series.
+    """
+
+    def __init__(self, maxlen: int = 3600):
         self.frames: deque[FrameStats] = deque(maxlen=maxlen)
 
     @property
