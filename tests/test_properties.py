@@ -222,9 +222,6 @@ def test_surface_convex_regression_pinched_patch():
     _check_valid(mesh, pieces, "surface", conserve_rel=1e-6)
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "fracture/volume.py: explicit seed points that all lie outside the solid (here on its bounding box) "
-    "give a fragment of 13.2 m^3 from a 1.93 m^3 tetrahedron-like hull: a cell is not clipped to the solid"))
 def test_volume_regression_outside_points():
     v = [[1.9130328605185276, -0.5508428912008189, -0.9725317235804398],
          [0.8416156890970873, -2.406023865130694, -2.2468717767051323],
