@@ -98,6 +98,15 @@ def main(seeds, methods, repeat: int = 20, out: str = "out/bench-fracture") -> i
                     f"{shape:14s} {method:8s} {n:6d} {row['fragments']:6d} {row['ms_game']:9.3f} {row['ms_lazy']:9.3f} "
                     f"{row['ms_full']:9.3f} {row['ms_cold']:9.3f}"
                 )
+    baseline = []
+    if "volume" in methods:
+        # Issue 5's comparison, in the same process: each cell's hull intersected with
+        # the mesh in manifold3d one at a time (what a user would write) vs the library.
+        from .volume_baseline import compare, format_table
+
+        print("\nvolume method against the straightforward approach (same seed points):")
+        baseline = compare(SHAPES, seeds, repeat=min(repeat, 5))
+        print(format_table(baseline))
     os.makedirs(out, exist_ok=True)
     path = os.path.join(out, "results.json")
     meta = {"machine": platform.platform(), "cpus": os.cpu_count(), "python": platform.python_version()}
@@ -107,6 +116,7 @@ def main(seeds, methods, repeat: int = 20, out: str = "out/bench-fracture") -> i
             "ms": "same as ms_game (kept for old readers)",
             "ms_lazy": "fracture_mesh only, lazy fragment parts not built",
             "ms_full": "ms_game + every fragment.mesh trimesh object",
-            "ms_cold": "ms_game on a fresh unprepared copy (preparation included)"}, "rows": rows}, fh, indent=2)
+            "ms_cold": "ms_game on a fresh unprepared copy (preparation included)"}, "rows": rows,
+            "volume_vs_naive": baseline}, fh, indent=2)
     print(f"wrote {path}")
     return 0
