@@ -225,6 +225,54 @@ def test_pack_mesh_layout_and_winding():
     assert np.allclose(np.linalg.norm(flipped[:, 3:6], axis=1), 1.0)
 
 
+def _batch_of_meshes():
+    import fracture
+    from fracture.shapes import cylinder, sphere
+
+    ms = []
+    for shape, seeds in ((cylinder(), 100), (cube(), 10), (sphere(0.5), 30)):
+        for p in fracture.fracture_mesh(shape, seeds, seed=1):
+            ms.append(dict(vertices=p.mesh.vertices - p.center_mass, faces=p.mesh.faces, interior=p.interior, uv=p.uv))
+    m = cube(1.0)
+    ms.append(dict(vertices=m.vertices, faces=m.faces[:, ::-1]))                       # inward: flipped
+    ms.append(dict(vertices=m.vertices, faces=np.zeros((0, 3), np.int64)))             # empty
+    ms.append(dict(vertices=m.vertices, faces=m.faces, interior=np.ones(12, bool)))    # all interior: flat
+    ms.append(dict(vertices=m.vertices, faces=m.faces, uv=m.vertices[:, :2] * 2.0))   # own UVs
+    return ms
+
+
+def test_batched_packing_equals_per_mesh_packing():
+    from game.render.renderer import pack_meshes
+
+    ms = _batch_of_meshes()
+    block, counts = pack_meshes(ms)
+    ref = [pack_mesh(d["vertices"], d["faces"], d.get("interior"), d.get("uv")) for d in ms]
+    assert counts.tolist() == [len(r) for r in ref]
+    assert block.dtype == np.float32 and np.array_equal(block, np.concatenate(ref))   # bit for bit
+
+
+def test_add_meshes_matches_add_mesh_one_by_one(gl_ctx):
+    ms = _batch_of_meshes()[:40]
+    for k, d in enumerate(ms):
+        d["color"] = (0.1 + 0.02 * k, 0.5, 0.3)
+        d["casts_shadow"] = k % 3 != 0
+    a = Renderer(gl_ctx, (64, 48))
+    b = Renderer(gl_ctx, (64, 48))
+    try:
+        ha = a.add_meshes(ms)
+        hb = [b.add_mesh(**d) for d in ms]
+        assert ha == hb
+        for h in ha:
+            sa, ca = a._ranges[h]
+            sb, cb = b._ranges[h]
+            assert ca == cb and np.array_equal(a._cpu[sa:sa + ca], b._cpu[sb:sb + cb])
+        assert np.array_equal(a._body[ha], b._body[hb])
+        assert np.allclose(a._radius[ha], b._radius[hb])
+    finally:
+        a.release()
+        b.release()
+
+
 def test_screenshot_png(renderer, tmp_path):
     from PIL import Image
 

@@ -155,6 +155,92 @@ def _smooth_corner_normals(F, fn, fn_unit, ext, normals):
     return out.reshape(normals.shape)
 
 
+def pack_meshes(meshes) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`pack_mesh` for many meshes in one numpy pass; returns ((sum 3F_i, 10) float32, (M,) vertex counts).
+
+    ``meshes``: dicts with ``vertices``, ``faces`` and optional ``interior``, ``uv``.
+    The meshes are concatenated (face indices offset, a mesh id per face), so
+    winding, normals, corner smoothing and UVs run once over the whole batch;
+    vertices of different meshes never share an index, so the smoothing sees
+    exactly the neighbourhoods it sees per mesh. Rows ``[sum(counts[:k]),
+    sum(counts[:k+1]))`` equal ``pack_mesh`` of mesh k (the tests check it).
+    """
+    m = len(meshes)
+    Vs, Fs = [], []
+    for d in meshes:
+        Vs.append(np.asarray(d["vertices"], dtype=np.float64).reshape(-1, 3))
+        Fs.append(np.asarray(d["faces"], dtype=np.int64).reshape(-1, 3))
+    nf = np.array([len(f) for f in Fs], dtype=np.int64)
+    counts = 3 * nf
+    total_f = int(nf.sum())
+    if total_f == 0:
+        return np.zeros((0, FLOATS_PER_VERTEX), np.float32), counts
+    nv = np.array([len(v) for v in Vs], dtype=np.int64)
+    voff = np.concatenate([[0], np.cumsum(nv)[:-1]])
+    V = np.concatenate(Vs)
+    F = np.concatenate(Fs) + np.repeat(voff, nf)[:, None]
+    owner = np.repeat(np.arange(m), nf)                    # face -> mesh
+    fstart = np.concatenate([[0], np.cumsum(nf)[:-1]])
+    tri = V[F]
+    fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    signed = np.bincount(owner, np.einsum("ij,ij->i", tri[:, 0], fn), minlength=m)
+    flip = (signed < 0.0)[owner]                           # inward-wound meshes: flip every face
+    if flip.any():
+        F[flip] = F[flip, ::-1]
+        tri[flip] = tri[flip, ::-1]
+        fn[flip] = -fn[flip]
+    length = np.linalg.norm(fn, axis=1, keepdims=True)
+    fn_unit = fn / np.maximum(length, 1e-20)
+    inter = np.zeros(total_f, bool)
+    for k, d in enumerate(meshes):
+        it = d.get("interior")
+        if it is not None and nf[k]:
+            inter[fstart[k]:fstart[k] + nf[k]] = np.asarray(it, bool).reshape(nf[k])
+    ext = ~inter
+
+    normals = np.repeat(fn_unit[:, None, :], 3, axis=1)
+    if ext.any():
+        normals = _smooth_batch(F, fn, fn_unit, ext, normals, owner, nf)
+
+    axis = np.argmax(np.abs(fn_unit), axis=1)
+    keep = np.array([[1, 2], [0, 2], [0, 1]])[axis]        # drop the dominant axis
+    tuv = np.take_along_axis(tri, np.repeat(keep[:, None, :], 3, axis=1), axis=2)
+    with_uv = [k for k, d in enumerate(meshes) if d.get("uv") is not None and nf[k]]
+    if with_uv:
+        UV = np.zeros((len(V), 2))
+        for k in with_uv:
+            UV[voff[k]:voff[k] + nv[k]] = np.asarray(meshes[k]["uv"], dtype=np.float64).reshape(-1, 2)[:nv[k]]
+        has = np.zeros(m, bool)
+        has[with_uv] = True
+        fu = has[owner]
+        tuv[fu] = UV[F[fu]]
+
+    out = np.empty((total_f, 3, FLOATS_PER_VERTEX), np.float32)
+    out[..., 0:3] = tri
+    out[..., 3:6] = normals
+    out[..., 6:8] = tuv
+    out[..., 8] = inter[:, None]
+    out[..., 9] = 0.0
+    return out.reshape(total_f * 3, FLOATS_PER_VERTEX), counts
+
+
+def _smooth_batch(F, fn, fn_unit, ext, normals, owner, nf):
+    """:func:`_smooth_corner_normals` over a batch; a batch over its pair limit is smoothed mesh by mesh
+    (so each mesh is kept flat exactly when ``pack_mesh`` would keep it flat)."""
+    ef = np.flatnonzero(ext)
+    deg = np.bincount(F[ef].ravel(), minlength=int(F.max()) + 1)
+    if int((deg.astype(np.int64) ** 2).sum()) <= 5_000_000:
+        return _smooth_corner_normals(F, fn, fn_unit, ext, normals)
+    out = normals.copy()
+    start = 0
+    for n in nf.tolist():
+        sl = slice(start, start + n)
+        start += n
+        if n and ext[sl].any():
+            out[sl] = _smooth_corner_normals(F[sl], fn[sl], fn_unit[sl], ext[sl], normals[sl])
+    return out
+
+
 class Renderer:
     """Batched forward renderer. ``fbo``: draw into this framebuffer (e.g. a
     backend's); None: the renderer owns an offscreen one of ``size``.
@@ -391,32 +477,42 @@ class Renderer:
                                      color=color, casts_shadow=casts_shadow)])[0]
 
     def add_meshes(self, meshes) -> list[int]:
-        """Upload many meshes with a single buffer write (one contiguous range); returns their handles."""
-        packed, handles = [], []
-        for m in meshes:
-            data = pack_mesh(m["vertices"], m["faces"], m.get("interior"), m.get("uv"))
-            slot = self._alloc_slot()
-            data[:, 9] = slot
-            packed.append(data)
-            handles.append(slot)
-            b = self._body[slot]
-            b[:] = 0.0
-            b[0, 3] = 1.0                     # visible
-            b[1] = (0.0, 0.0, 0.0, 1.0)
-            color = m.get("color")
-            b[2, :3] = color if color is not None else (0.75, 0.72, 0.68)
-            b[2, 3] = 1.0 if m.get("casts_shadow", True) else 0.0
-            v = np.asarray(m["vertices"], dtype=np.float64).reshape(-1, 3)
-            self._radius[slot] = float(np.sqrt((v * v).sum(axis=1).max())) if len(v) else 0.0
+        """Upload many meshes with a single buffer write (one contiguous range); returns their handles.
+
+        All meshes are packed in one pass (:func:`pack_meshes`); body slots, colours and
+        bounding radii are set with array writes."""
+        meshes = list(meshes)
+        m = len(meshes)
+        if m == 0:
+            return []
+        block, counts = pack_meshes(meshes)
+        handles = [self._alloc_slot() for _ in range(m)]
+        slots = np.array(handles, dtype=np.intp)
+        total = len(block)
+        if total:
+            block[:, 9] = np.repeat(slots, counts).astype(np.float32)
+        b = self._body
+        b[slots] = 0.0
+        b[slots, 0, 3] = 1.0                     # visible
+        b[slots, 1, 3] = 1.0                     # identity quaternion (x, y, z, w)
+        b[slots, 2, :3] = [m_.get("color") if m_.get("color") is not None else (0.75, 0.72, 0.68) for m_ in meshes]
+        b[slots, 2, 3] = [1.0 if m_.get("casts_shadow", True) else 0.0 for m_ in meshes]
+        verts = [np.asarray(m_["vertices"], dtype=np.float64).reshape(-1, 3) for m_ in meshes]
+        nv = np.array([len(v) for v in verts])
+        radius = np.zeros(m)
+        if nv.sum():
+            sq = np.einsum("ij,ij->i", *(2 * [np.concatenate(verts)]))
+            nz = nv > 0
+            starts = np.concatenate([[0], np.cumsum(nv)[:-1]])[nz]
+            radius[nz] = np.sqrt(np.maximum.reduceat(sq, starts))
+        self._radius[slots] = radius
         self._body_dirty = True
-        total = sum(len(p) for p in packed)
         start = self._alloc_vertices(total) if total else 0
         pos = start
-        for h, p in zip(handles, packed):
-            self._ranges[h] = (pos, len(p))
-            pos += len(p)
+        for h, c in zip(handles, counts.tolist()):
+            self._ranges[h] = (pos, c)
+            pos += c
         if total:
-            block = np.concatenate(packed) if len(packed) > 1 else packed[0]
             self._cpu[start:start + total] = block
             self._vbo.write(block.tobytes(), offset=start * VERTEX_BYTES)
         return handles
