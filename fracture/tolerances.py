@@ -53,3 +53,9 @@ CELL_BOX_PAD = 0.01
 MIRROR_REACH = 1.0
 #: A missing piece of the tree is built only when at least this many cells of one call can use it.
 CHUNK_MIN_USES = 3
+#: Convex fast path (fracture.volume): solids with at most this many triangles are tested for convexity ...
+CONVEX_MAX_FACES = 1024
+#: ... and use it when their faces lie on at most this many distinct planes.
+CONVEX_MAX_PLANES = 64
+#: Distance (relative to the diagonal) within which a vertex counts as on a plane (coplanar faces, convexity, clipping).
+CONVEX_PLANE_RELATIVE = 1e-9

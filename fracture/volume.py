@@ -72,7 +72,7 @@ from .errors import FractureError, FractureWarning
 from .finish import make_fragment, planar_uv
 from .fragment import Fragment
 from .prepare import PreparedMesh, edge_topology, prepare_mesh
-from .voronoi import ParityGrid, VoronoiCells, dedupe_seeds, voronoi_cells
+from .voronoi import ParityGrid, VoronoiCells, cell_faces, dedupe_seeds, voronoi_cells
 
 __all__ = ["fracture_volume", "fracture_volume_detailed", "VolumeFracture", "solid_for", "sample_seeds"]
 
@@ -220,6 +220,15 @@ class _Solid:
             pad = 1e-6 * self.prep.diagonal
             self._root = _Chunk(self.lo - pad, self.hi + pad, self.manifold, 0)
         return self._root
+
+    _convex: "_ConvexSolid | bool | None" = None
+
+    @property
+    def convex(self) -> "_ConvexSolid | None":
+        """The solid's plane description when it is convex with few planes (cached), else None."""
+        if self._convex is None:
+            self._convex = _convex_solid(self.prep) or False
+        return self._convex or None
 
     @property
     def mesh(self) -> trimesh.Trimesh:
@@ -872,6 +881,329 @@ def _order_key(frag: Fragment):
     return tuple(np.round(frag.center_mass, 12))
 
 
+# --------------------------------------------------------------------------- convex fast path
+
+
+@dataclass(eq=False)
+class _ConvexSolid:
+    """A convex solid as the intersection of its face planes (``normals @ x <= offsets``).
+
+    ``group`` (F,) gives each prepared face's plane; ``frames`` (G, 3, 3) rows
+    origin, u, w of each plane's 2D frame; ``uv_map`` (G, 2, 3) the affine
+    map ``(u, w, 1) -> uv`` of the input UVs on each plane (None without UVs);
+    ``tri2d`` (F, 3, 2) the prepared faces in their plane's frame.
+    """
+
+    normals: np.ndarray
+    offsets: np.ndarray
+    group: np.ndarray
+    frames: np.ndarray
+    uv_map: np.ndarray | None
+    tri2d: np.ndarray
+
+
+def _convex_solid(prep: PreparedMesh) -> _ConvexSolid | None:
+    """The plane description of a convex prepared mesh, or None (not convex, too many planes, non-affine UVs)."""
+    v, f = prep.vertices, prep.faces
+    if len(f) > tol.CONVEX_MAX_FACES:
+        return None
+    eps = tol.CONVEX_PLANE_RELATIVE * prep.diagonal
+    t = v[f]
+    cr = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
+    area2 = np.linalg.norm(cr, axis=1)
+    if not (area2 > 0).all():
+        return None
+    nrm = cr / area2[:, None]
+    off = np.einsum("ij,ij->i", nrm, t[:, 0])
+    # faces on one plane: the lowest-index face coplanar with each
+    same = (np.einsum("ij,kj->ik", nrm, nrm) > 1.0 - 1e-10) & (np.abs(off[:, None] - off[None, :]) <= eps)
+    first = np.argmax(same, axis=1)
+    reps, group = np.unique(first, return_inverse=True)
+    group = group.reshape(-1)
+    g = len(reps)
+    if g > tol.CONVEX_MAX_PLANES or g < 4:
+        return None
+    n = np.zeros((g, 3))
+    np.add.at(n, group, cr)
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    d = np.zeros(g)
+    cnt = np.bincount(group, minlength=g)
+    np.add.at(d, group, np.einsum("ij,ij->i", n[group], t.mean(axis=1)))
+    d /= cnt
+    # on its plane, and every vertex inside every plane: convex
+    if np.abs(np.einsum("fkj,fj->fk", t, n[group]) - d[group, None]).max() > eps:
+        return None
+    if (v @ n.T - d).max() > eps:
+        return None
+    # plane frames
+    helper = np.where(np.abs(n[:, :1]) < 0.9, np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]]))
+    u = np.cross(n, helper)
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    w = np.cross(n, u)
+    origin = n * d[:, None]
+    frames = np.stack([origin, u, w], axis=1)
+    rel = t - origin[group][:, None, :]
+    tri2d = np.stack([np.einsum("fkj,fj->fk", rel, u[group]), np.einsum("fkj,fj->fk", rel, w[group])], axis=2)
+    uv_map = None
+    if prep.uv is not None:
+        uvc = prep.uv[f]  # (F, 3, 2): what the Manifold carries as vertex properties
+        uv_map = np.zeros((g, 2, 3))
+        for k in range(g):
+            sel = group == k
+            a = np.concatenate([tri2d[sel].reshape(-1, 2), np.ones((3 * sel.sum(), 1))], axis=1)
+            b = uvc[sel].reshape(-1, 2)
+            m, *_ = np.linalg.lstsq(a, b, rcond=None)
+            scale = 1.0 + np.abs(b).max()
+            if np.abs(a @ m - b).max() > 1e-9 * scale:
+                return None  # UVs not one affine map per plane (seams): use the general path
+            uv_map[k] = m.T
+    return _ConvexSolid(n, d, group, frames, uv_map, tri2d)
+
+
+def _reorder_faces(size: np.ndarray, perm: np.ndarray) -> np.ndarray:
+    """Corner gather index putting faces (contiguous runs of ``size``) in order ``perm``."""
+    start = np.cumsum(size) - size
+    s = size[perm]
+    return np.repeat(start[perm] - (np.cumsum(s) - s), s) + np.arange(int(s.sum()))
+
+
+def _clip_polytopes(P, cv, size, fcell, flabel, normals, offsets, eps):
+    """Clip many convex polyhedra by a set of half-spaces, all at once.
+
+    Polyhedron ``c`` is the faces with ``fcell == c`` (polygons: contiguous runs
+    of ``size`` corners ``cv`` into points ``P``, counter-clockwise seen from
+    outside, faces sorted by cell). Each round clips every unfinished cell by
+    its most violated plane ``normals[g] @ x <= offsets[g]`` (Sutherland-Hodgman
+    on every face, crossing points shared by edge key, the cap fanned from one
+    of its vertices and labelled ``-1 - g``), until no vertex of any cell is
+    farther than ``eps`` outside any plane.
+
+    Returns
+    -------
+    P, cv, size, fcell, flabel
+        The clipped polyhedra in the same layout (cells that vanished have no faces).
+    """
+    done = []
+    G = len(offsets)
+    for _ in range(G + 1):
+        if len(size) == 0:
+            break
+        ncor = len(cv)
+        cf = np.repeat(np.arange(len(size)), size)
+        ccell = fcell[cf]
+        D = P[cv] @ normals.T - offsets                    # (C, G)
+        cstart = np.flatnonzero(np.r_[True, ccell[1:] != ccell[:-1]])
+        round_cells = ccell[cstart]
+        M = np.maximum.reduceat(D, cstart, axis=0)         # (A, G)
+        gbest = M.argmax(axis=1)
+        fin = M[np.arange(len(gbest)), gbest] <= eps
+        cell_rank = np.cumsum(np.r_[False, ccell[1:] != ccell[:-1]])
+        if fin.any():
+            fface = fin[cell_rank[np.cumsum(size) - size]]
+            done.append((cv[fin[cell_rank]], size[fface], fcell[fface], flabel[fface]))
+            if fin.all():
+                size = size[:0]
+                break
+            act = ~fin[cell_rank]
+            keepf = ~fface
+            cv, size, fcell, flabel = cv[act], size[keepf], fcell[keepf], flabel[keepf]
+            D, ccell, cell_rank = D[act], ccell[act], cell_rank[act]
+            ncor = len(cv)
+            cf = np.repeat(np.arange(len(size)), size)
+        g_c = gbest[cell_rank]
+        dist = D[np.arange(ncor), g_c]
+        inn = dist <= eps
+        on = inn & (dist >= -eps)
+        fstart = (np.cumsum(size) - size)[cf]
+        nxt = np.arange(1, ncor + 1)
+        last = np.cumsum(size) - 1
+        nxt[last] = fstart[last]
+        ib = inn[nxt]
+        vb = cv[nxt]
+        exit_ = inn & ~ib
+        newpt = (inn != ib) & ~np.where(inn, on, on[nxt])
+        # crossing points, one per (cell, edge)
+        nv = np.int64(len(P))
+        kidx = np.flatnonzero(newpt)
+        a, b = cv[kidx], vb[kidx]
+        lo, hi = np.minimum(a, b), np.maximum(a, b)
+        key = (ccell[kidx] * nv + lo) * nv + hi
+        ukey, ufirst, uinv = np.unique(key, return_index=True, return_inverse=True)
+        fk = kidx[ufirst]
+        da, db = dist[fk], dist[nxt[fk]]
+        swap = cv[fk] > vb[fk]
+        d_lo = np.where(swap, db, da)
+        d_hi = np.where(swap, da, db)
+        p_lo = P[np.where(swap, vb[fk], cv[fk])]
+        p_hi = P[np.where(swap, cv[fk], vb[fk])]
+        tpar = d_lo / (d_lo - d_hi)
+        newP = p_lo + tpar[:, None] * (p_hi - p_lo)
+        cross_id = np.full(ncor, -1, np.int64)
+        cross_id[kidx] = nv + uinv.reshape(-1)
+        P = np.vstack([P, newP])
+        # emission: slot 2k the corner itself (if inside), 2k+1 the crossing
+        ev = np.stack([cv, cross_id], axis=1).reshape(-1)
+        emask = np.stack([inn, newpt], axis=1).reshape(-1)
+        eexit = np.stack([exit_ & on, exit_ & ~on], axis=1).reshape(-1)
+        ev, eexit = ev[emask], eexit[emask]
+        eface = np.repeat(cf, 2)[emask]
+        nsize = np.bincount(eface, minlength=len(size))
+        estart = np.cumsum(nsize) - nsize
+        enxt = np.arange(1, len(ev) + 1)
+        elast = estart[nsize > 0] + nsize[nsize > 0] - 1
+        enxt[elast] = estart[nsize > 0]
+        # cap edges s -> e (reverse of the face's edge on the plane), fanned per cell
+        ex = np.flatnonzero(eexit)
+        cap_e, cap_s = ev[ex], ev[enxt[ex]]
+        cap_cell = fcell[eface[ex]]
+        ok = cap_s != cap_e
+        cap_e, cap_s, cap_cell = cap_e[ok], cap_s[ok], cap_cell[ok]
+        capf = np.zeros((0, 3), np.int64)
+        if len(cap_cell):
+            cst = np.flatnonzero(np.r_[True, cap_cell[1:] != cap_cell[:-1]])
+            v0 = np.repeat(cap_s[cst], np.diff(np.r_[cst, len(cap_cell)]))
+            tri_ok = (cap_s != v0) & (cap_e != v0)
+            capf = np.stack([v0, cap_s, cap_e], axis=1)[tri_ok]
+            cap_cell = cap_cell[tri_ok]
+        keepf = nsize >= 3
+        kc = keepf[eface]
+        cv2 = np.concatenate([ev[kc], capf.reshape(-1)])
+        size2 = np.concatenate([nsize[keepf], np.full(len(capf), 3, np.int64)])
+        fcell2 = np.concatenate([fcell[keepf], cap_cell])
+        cap_lab = -1 - gbest[np.searchsorted(round_cells, cap_cell)] if len(cap_cell) else np.zeros(0, np.int64)
+        flabel2 = np.concatenate([flabel[keepf], cap_lab])
+        perm = np.argsort(fcell2, kind="stable")
+        cv = cv2[_reorder_faces(size2, perm)]
+        size, fcell, flabel = size2[perm], fcell2[perm], flabel2[perm]
+    if len(size):
+        done.append((cv, size, fcell, flabel))
+    cv = np.concatenate([d[0] for d in done]) if done else np.zeros(0, np.int64)
+    size = np.concatenate([d[1] for d in done]) if done else np.zeros(0, np.int64)
+    fcell = np.concatenate([d[2] for d in done]) if done else np.zeros(0, np.int64)
+    flabel = np.concatenate([d[3] for d in done]) if done else np.zeros(0, np.int64)
+    perm = np.argsort(fcell, kind="stable")
+    return P, cv[_reorder_faces(size, perm)], size[perm], fcell[perm], flabel[perm]
+
+
+def _overlap_2d(a: np.ndarray, b: np.ndarray, eps: float) -> np.ndarray:
+    """(K,) bool: triangles ``a`` and ``b`` (K, 3, 2) overlap with positive area (separating axes)."""
+    sep = np.zeros(len(a), bool)
+    for tri in (a, b):
+        e = np.roll(tri, -1, axis=1) - tri                  # (K, 3, 2)
+        ax = np.stack([-e[..., 1], e[..., 0]], axis=2)     # (K, 3, 2)
+        pa = np.einsum("kij,kmj->kim", ax, a)               # (K, 3 axes, 3 pts)
+        pb = np.einsum("kij,kmj->kim", ax, b)
+        tol_ax = eps * np.linalg.norm(ax, axis=2)
+        sep |= ((pa.max(axis=2) <= pb.min(axis=2) + tol_ax) | (pb.max(axis=2) <= pa.min(axis=2) + tol_ax)).any(axis=1)
+    return ~sep
+
+
+def _fracture_convex(solid: _Solid, cs: _ConvexSolid, cells: VoronoiCells):
+    """Every cell ∩ convex solid by half-space clipping (no booleans).
+
+    Returns
+    -------
+    (fragments, cell index per fragment) or None when the cell complex is
+    degenerate or the result fails the volume check (callers use manifold3d).
+    """
+    cf = cell_faces(cells)
+    if cf is None:
+        return None
+    cv, size, fcell, fsite = cf
+    eps = tol.CONVEX_PLANE_RELATIVE * solid.prep.diagonal
+    P, cv, size, fcell, flabel = _clip_polytopes(cells.centres, cv, size, fcell, fsite, cs.normals, cs.offsets, eps)
+    if len(size) == 0:
+        return None
+    # fan triangles
+    fstart = np.cumsum(size) - size
+    ntri = size - 2
+    tface = np.repeat(np.arange(len(size)), ntri)
+    j = np.arange(int(ntri.sum())) - np.repeat(np.cumsum(ntri) - ntri, ntri) + 1
+    base = fstart[tface]
+    tri_g = np.stack([cv[base], cv[base + j], cv[base + j + 1]], axis=1)
+    tcell = fcell[tface]
+    tlab = flabel[tface]
+    # per-cell vertices
+    nv = np.int64(len(P))
+    key = tcell[:, None] * nv + tri_g
+    ukey, inv = np.unique(key.reshape(-1), return_inverse=True)
+    inv = inv.reshape(-1, 3)
+    vcell = ukey // nv
+    verts = P[ukey % nv]
+    cells_out, vstart = np.unique(vcell, return_index=True)
+    vcount = np.diff(np.r_[vstart, len(ukey)])
+    tstart = np.searchsorted(tcell, cells_out)
+    tcount = np.diff(np.r_[tstart, len(tcell)])
+    # mass properties, one pass
+    rank = np.repeat(np.arange(len(cells_out)), tcount)
+    ref = verts[vstart]
+    tv = verts[inv] - ref[rank][:, None, :]
+    det = np.einsum("ij,ij->i", tv[:, 0], np.cross(tv[:, 1], tv[:, 2]))
+    vol6 = np.bincount(rank, weights=det, minlength=len(cells_out))
+    mom = np.stack([np.bincount(rank, weights=det * tv[:, :, a].sum(axis=1), minlength=len(cells_out)) for a in range(3)], axis=1)
+    volume = vol6 / 6.0
+    total = volume.sum()
+    if abs(total - solid.prep.volume) > 10 * tol.VOLUME_RELATIVE * solid.prep.volume:
+        return None
+    com = ref + mom / (4.0 * np.where(vol6 == 0, 1.0, vol6))[:, None]
+    exterior = tlab < 0
+    # source faces: input triangles of the plane that an exterior triangle overlaps
+    ext_t = np.flatnonzero(exterior)
+    gp = -1 - tlab[ext_t]
+    src_pairs = np.zeros((0, 2), np.int64)
+    if len(ext_t):
+        order_f = np.argsort(cs.group, kind="stable")
+        gcount = np.bincount(cs.group, minlength=len(cs.offsets))
+        gstart = np.cumsum(gcount) - gcount
+        reps = gcount[gp]
+        pe = np.repeat(ext_t, reps)
+        pf = order_f[np.repeat(gstart[gp] - (np.cumsum(reps) - reps), reps) + np.arange(int(reps.sum()))]
+        g_pe = -1 - tlab[pe]
+        fr = cs.frames[g_pe]
+        rel = verts[inv[pe]] - fr[:, None, 0]
+        a2 = np.stack([np.einsum("kmj,kj->km", rel, fr[:, 1]), np.einsum("kmj,kj->km", rel, fr[:, 2])], axis=2)
+        hit = _overlap_2d(a2, cs.tri2d[pf], eps)
+        src_pairs = np.stack([rank[pe[hit]], solid.prep.face_index[pf[hit]]], axis=1)
+        src_pairs = src_pairs[src_pairs[:, 1] >= 0]
+        src_pairs = np.unique(src_pairs, axis=0)
+    sstart = np.searchsorted(src_pairs[:, 0], np.arange(len(cells_out) + 1))
+    # UVs: interior vertices planar UVs of their bisector, exterior ones the input's affine map
+    uv_all = None
+    if solid.has_uv:
+        uv_all = np.zeros((len(verts), 2))
+        it = np.flatnonzero(~exterior)
+        if len(it):
+            sites = cells.sites
+            nrm = sites[tlab[it]] - sites[tcell[it]]
+            corner = inv[it].reshape(-1)
+            uv_all[corner] = planar_uv(verts[corner], np.repeat(nrm, 3, axis=0))
+        if len(ext_t):
+            corner = inv[ext_t].reshape(-1)
+            g3 = np.repeat(gp, 3)
+            fr = cs.frames[g3]
+            rel = verts[corner] - fr[:, 0]
+            uw1 = np.stack([np.einsum("kj,kj->k", rel, fr[:, 1]), np.einsum("kj,kj->k", rel, fr[:, 2]), np.ones(len(corner))], axis=1)
+            uv_all[corner] = np.einsum("kij,kj->ki", cs.uv_map[g3], uw1)
+    from .finish import support_points_batch
+
+    hulls = support_points_batch(verts, np.r_[vstart, len(verts)])
+    dust = tol.MIN_FRAGMENT_VOLUME_RELATIVE * solid.prep.volume
+    frags, cell_of = [], []
+    for k, c in enumerate(cells_out.tolist()):
+        if not volume[k] > dust:
+            continue
+        v0, v1 = vstart[k], vstart[k] + vcount[k]
+        t0, t1 = tstart[k], tstart[k] + tcount[k]
+        frags.append(make_fragment(
+            verts[v0:v1], inv[t0:t1] - v0, ~exterior[t0:t1],
+            uv=None if uv_all is None else uv_all[v0:v1],
+            source_faces=src_pairs[sstart[k]:sstart[k + 1], 1],
+            volume=volume[k], center_mass=com[k], hull=hulls[k], convex=True,
+        ))
+        cell_of.append(c)
+    return frags, cell_of
+
+
 def fracture_volume_detailed(
     mesh: trimesh.Trimesh,
     n: int,
@@ -938,6 +1270,12 @@ def fracture_volume_detailed(
     # box-bounded cells (smaller hulls) pay off only where booleans are expensive
     big = solid.prep.faces.shape[0] > tol.CHUNK_MIN_TRIANGLES
     cells = voronoi_cells(seeds, solid.lo, solid.hi, extra=extra, mirror=big)
+    cs = solid.convex if radius is None else None
+    if cs is not None:
+        got = _fracture_convex(solid, cs, cells)
+        if got is not None:
+            return VolumeFracture(got[0], np.asarray(got[1], np.int64), seeds, cells, c, radius,
+                                  {"free_cells": 0, "booleans": 0, "boolean_triangles": 0, "convex": True})
     which = np.arange(len(seeds))
     seed_inside = np.ones(len(seeds), bool) if points is None else solid.grid.contains(seeds)
     pieces, hulls, stats = _clip_cells(solid, cells, which, seed_inside)

@@ -27,7 +27,7 @@ from scipy.spatial import Delaunay, QhullError
 from . import tolerances as tol
 from .errors import FractureError
 
-__all__ = ["VoronoiCells", "voronoi_cells", "ParityGrid", "dedupe_seeds"]
+__all__ = ["VoronoiCells", "voronoi_cells", "cell_faces", "ParityGrid", "dedupe_seeds"]
 
 
 @dataclass(eq=False)
@@ -51,6 +51,13 @@ class VoronoiCells:
     indptr: np.ndarray
     indices: np.ndarray
     _planes: tuple | None = None
+    #: all Delaunay sites (seeds first, then extra sites, mirrors, guards), (P, 3)
+    sites: np.ndarray | None = None
+    #: Delaunay tetrahedra into ``sites`` (T, 4) and their circumcentres (T, 3)
+    tets: np.ndarray | None = None
+    centres: np.ndarray | None = None
+    #: (T,) bool: tetrahedra that are not flat (only those have a circumcentre)
+    tet_ok: np.ndarray | None = None
 
     def neighbours(self, i: int) -> np.ndarray:
         """(k,) int64: Delaunay neighbours of seed ``i`` among the real seeds."""
@@ -182,9 +189,9 @@ def voronoi_cells(
         dt = Delaunay(pts, qhull_options="Qbb Qc Qz Q12")
     except QhullError as exc:  # pragma: no cover - guards span 3D
         raise FractureError(f"qhull could not build the Voronoi diagram of {n} seeds: {exc}") from exc
-    tets = dt.simplices.astype(np.int64)
-    cc, ok = _circumcentres(pts, tets)
-    tets, cc = tets[ok], cc[ok]
+    all_tets = dt.simplices.astype(np.int64)
+    all_cc, all_ok = _circumcentres(pts, all_tets)
+    tets, cc = all_tets[all_ok], all_cc[all_ok]
     # group tetrahedra by incident real seed
     flat_v = tets.reshape(-1)
     flat_t = np.repeat(np.arange(len(tets)), 4)
@@ -201,7 +208,83 @@ def voronoi_cells(
     key = np.unique(np.concatenate([e[:, 0] * n + e[:, 1], e[:, 1] * n + e[:, 0]]))
     indptr = np.searchsorted(key, np.arange(n + 1) * n).astype(np.int64)
     indices = (key % n).astype(np.int64)
-    return VoronoiCells(seeds=s, vertices=verts, indptr=indptr, indices=indices)
+    return VoronoiCells(seeds=s, vertices=verts, indptr=indptr, indices=indices,
+                        sites=pts, tets=all_tets, centres=all_cc, tet_ok=all_ok)
+
+
+# the 12 even permutations (x, y, k, l) of a tetrahedron's corners: for a
+# positively oriented tetrahedron det(y - x, k - x, l - x) > 0
+_EVEN = np.array([p for p in __import__("itertools").permutations(range(4))
+                  if sum(p[i] > p[j] for i in range(4) for j in range(i + 1, 4)) % 2 == 0], np.int64)
+
+
+def cell_faces(cells: VoronoiCells):
+    """Polygon faces of every seed's Voronoi cell, combinatorially exact.
+
+    The face of cell ``x`` towards site ``y`` is the ring of tetrahedra around
+    Delaunay edge ``(x, y)``; its order comes from tetrahedron orientation
+    (tetrahedron ``(x, y, k, l)`` with positive orientation is followed by the
+    one holding ``(x, y, l, m)``), not from angles, so faces sharing a cell edge
+    always list it in opposite directions (a closed, outward-wound polyhedron,
+    counter-clockwise seen from outside) even where circumcentres coincide.
+
+    Returns
+    -------
+    (corner_vertex, face_size, face_cell, face_site) or None
+        ``corner_vertex`` (C,) int64 indexes ``cells.centres``; faces are
+        contiguous runs of ``face_size`` (F,) corners, sorted by ``face_cell``
+        (F,) (the seed); ``face_site`` (F,) is the site across the face. None
+        when a tetrahedron at a seed is flat or the rings do not close
+        (degenerate input; callers fall back to another method).
+    """
+    if cells.tets is None:
+        return None
+    n = len(cells.seeds)
+    t = cells.tets
+    ns = np.int64(len(cells.sites))
+    real = (t < n).any(axis=1)
+    if not cells.tet_ok[real].all():
+        return None
+    tid = np.flatnonzero(real)
+    tt = t[tid]
+    p = cells.sites
+    a = p[tt[:, 0]]
+    sign = np.einsum("ij,ij->i", p[tt[:, 1]] - a, np.cross(p[tt[:, 2]] - a, p[tt[:, 3]] - a)) > 0
+    q = tt[:, _EVEN]                                      # (T, 12, 4)
+    neg = ~sign
+    q[neg, :, 2], q[neg, :, 3] = q[neg, :, 3], q[neg, :, 2].copy()
+    q = q.reshape(-1, 4)
+    el_t = np.repeat(tid, 12)
+    keep = q[:, 0] < n
+    q, el_t = q[keep], el_t[keep]
+    face_key = q[:, 0] * ns + q[:, 1]
+    k2 = face_key * ns + q[:, 2]
+    order = np.argsort(k2, kind="stable")
+    k2s = k2[order]
+    if len(k2s) > 1 and (k2s[1:] == k2s[:-1]).any():
+        return None
+    want = face_key[order] * ns + q[order, 3]
+    j = np.searchsorted(k2s, want)
+    j = np.minimum(j, len(k2s) - 1)
+    if not (k2s[j] == want).all():
+        return None
+    nxt = j                                               # successor, in sorted positions
+    fk = face_key[order]
+    start = np.flatnonzero(np.r_[True, fk[1:] != fk[:-1]])
+    size = np.diff(np.r_[start, len(fk)])
+    out = np.empty(len(fk), np.int64)
+    cur = start.copy()
+    off = start.copy()
+    for step in range(int(size.max())):
+        live = size > step
+        out[off[live] + step] = cur[live]
+        cur[live] = nxt[cur[live]]
+    if not (cur == start).all():
+        return None
+    corner_vertex = el_t[order][out]
+    face_cell = fk[start] // ns
+    face_site = fk[start] % ns
+    return corner_vertex, size, face_cell, face_site
 
 
 class ParityGrid:
