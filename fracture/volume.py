@@ -985,13 +985,15 @@ def _clip_polytopes(P, cv, size, fcell, flabel, normals, offsets, eps):
     """
     done = []
     G = len(offsets)
+    P = np.where(np.isfinite(P), P, 0.0)                   # centres of flat tetrahedra away from the cells are unused
+    DP = P @ normals.T - offsets                           # signed plane distances of every point (P, G)
     for _ in range(G + 1):
         if len(size) == 0:
             break
         ncor = len(cv)
         cf = np.repeat(np.arange(len(size)), size)
         ccell = fcell[cf]
-        D = P[cv] @ normals.T - offsets                    # (C, G)
+        D = DP[cv]                                         # (C, G)
         cstart = np.flatnonzero(np.r_[True, ccell[1:] != ccell[:-1]])
         round_cells = ccell[cstart]
         M = np.maximum.reduceat(D, cstart, axis=0)         # (A, G)
@@ -1007,11 +1009,11 @@ def _clip_polytopes(P, cv, size, fcell, flabel, normals, offsets, eps):
             act = ~fin[cell_rank]
             keepf = ~fface
             cv, size, fcell, flabel = cv[act], size[keepf], fcell[keepf], flabel[keepf]
-            D, ccell, cell_rank = D[act], ccell[act], cell_rank[act]
+            ccell, cell_rank = ccell[act], cell_rank[act]
             ncor = len(cv)
             cf = np.repeat(np.arange(len(size)), size)
         g_c = gbest[cell_rank]
-        dist = D[np.arange(ncor), g_c]
+        dist = DP[cv, g_c]
         inn = dist <= eps
         on = inn & (dist >= -eps)
         fstart = (np.cumsum(size) - size)[cf]
@@ -1041,6 +1043,7 @@ def _clip_polytopes(P, cv, size, fcell, flabel, normals, offsets, eps):
         cross_id = np.full(ncor, -1, np.int64)
         cross_id[kidx] = nv + uinv.reshape(-1)
         P = np.vstack([P, newP])
+        DP = np.vstack([DP, newP @ normals.T - offsets])
         # emission: slot 2k the corner itself (if inside), 2k+1 the crossing
         ev = np.stack([cv, cross_id], axis=1).reshape(-1)
         emask = np.stack([inn, newpt], axis=1).reshape(-1)
@@ -1087,14 +1090,19 @@ def _clip_polytopes(P, cv, size, fcell, flabel, normals, offsets, eps):
 
 def _overlap_2d(a: np.ndarray, b: np.ndarray, eps: float) -> np.ndarray:
     """(K,) bool: triangles ``a`` and ``b`` (K, 3, 2) overlap with positive area (separating axes)."""
+    ax_, ay_ = [np.ascontiguousarray(a[:, k, 0]) for k in range(3)], [np.ascontiguousarray(a[:, k, 1]) for k in range(3)]
+    bx_, by_ = [np.ascontiguousarray(b[:, k, 0]) for k in range(3)], [np.ascontiguousarray(b[:, k, 1]) for k in range(3)]
     sep = np.zeros(len(a), bool)
-    for tri in (a, b):
-        e = np.roll(tri, -1, axis=1) - tri                  # (K, 3, 2)
-        ax = np.stack([-e[..., 1], e[..., 0]], axis=2)     # (K, 3, 2)
-        pa = np.einsum("kij,kmj->kim", ax, a)               # (K, 3 axes, 3 pts)
-        pb = np.einsum("kij,kmj->kim", ax, b)
-        tol_ax = eps * np.linalg.norm(ax, axis=2)
-        sep |= ((pa.max(axis=2) <= pb.min(axis=2) + tol_ax) | (pb.max(axis=2) <= pa.min(axis=2) + tol_ax)).any(axis=1)
+    for tx, ty in ((ax_, ay_), (bx_, by_)):
+        for k in range(3):
+            nx = ty[k] - ty[(k + 1) % 3]
+            ny = tx[(k + 1) % 3] - tx[k]
+            pa = [ax_[m] * nx + ay_[m] * ny for m in range(3)]
+            pb = [bx_[m] * nx + by_[m] * ny for m in range(3)]
+            t = eps * (np.abs(nx) + np.abs(ny))
+            amax, amin = np.maximum(np.maximum(pa[0], pa[1]), pa[2]), np.minimum(np.minimum(pa[0], pa[1]), pa[2])
+            bmax, bmin = np.maximum(np.maximum(pb[0], pb[1]), pb[2]), np.minimum(np.minimum(pb[0], pb[1]), pb[2])
+            sep |= (amax <= bmin + t) | (bmax <= amin + t)
     return ~sep
 
 
@@ -1161,11 +1169,13 @@ def _fracture_convex(solid: _Solid, cs: _ConvexSolid, cells: VoronoiCells):
         g_pe = -1 - tlab[pe]
         fr = cs.frames[g_pe]
         rel = verts[inv[pe]] - fr[:, None, 0]
-        a2 = np.stack([np.einsum("kmj,kj->km", rel, fr[:, 1]), np.einsum("kmj,kj->km", rel, fr[:, 2])], axis=2)
-        hit = _overlap_2d(a2, cs.tri2d[pf], eps)
+        a2 = np.stack([(rel * fr[:, None, 1]).sum(axis=2), (rel * fr[:, None, 2]).sum(axis=2)], axis=2)
+        hit = reps[np.repeat(np.arange(len(ext_t)), reps)] == 1
+        multi = np.flatnonzero(~hit)
+        hit[multi] = _overlap_2d(a2[multi], cs.tri2d[pf[multi]], eps)
         src_pairs = np.stack([rank[pe[hit]], solid.prep.face_index[pf[hit]]], axis=1)
         src_pairs = src_pairs[src_pairs[:, 1] >= 0]
-        src_pairs = np.unique(src_pairs, axis=0)
+        src_pairs = src_pairs[np.unique(src_pairs[:, 0] * (len(cs.group) + 1) + src_pairs[:, 1], return_index=True)[1]]
     sstart = np.searchsorted(src_pairs[:, 0], np.arange(len(cells_out) + 1))
     # UVs: interior vertices planar UVs of their bisector, exterior ones the input's affine map
     uv_all = None
