@@ -35,6 +35,15 @@ DEFAULT_STEP = 1.0 / 240.0
 DEFAULT_GROUP = 1
 ALL_MASK = -1
 GHOST_BITS = tuple(range(2, 30))
+#: pybullet's contact breaking threshold (m; Bullet's default 0.02). Broadphase boxes are grown by it and
+#: manifold points live until the bodies are this far apart; a pile of slivers (the surface method's
+#: fragments) then has many pairs that are near but not touching. 5 mm keeps contacts between the hulls
+#: (1 mm margin each) and cuts the narrowphase by about a fifth.
+CONTACT_BREAKING_THRESHOLD = 0.005
+#: changeDynamics ``sleepThreshold`` for fragment bodies (None: Bullet's own; a body sleeps after 2 s below
+#: it, and only with its whole contact island). Measured on the 100-seed cylinder pile: 0.05 or 0.5 change
+#: nothing in the 3 s after the break (one sliding fragment keeps the island awake), so it is left alone.
+SLEEP_THRESHOLD = None
 
 
 # -- small vectorised quaternion / inertia helpers (x, y, z, w) -------------
@@ -92,6 +101,33 @@ def matrix_to_quat(m: np.ndarray) -> np.ndarray:
         q = [(m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s, (m[1, 0] - m[0, 1]) / s]
     q = np.array(q)
     return q / np.linalg.norm(q)
+
+
+def matrices_to_quats(m: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) proper rotation matrices -> (N, 4) xyzw quaternions (:func:`matrix_to_quat`, vectorised)."""
+    m = np.asarray(m, dtype=np.float64).reshape(-1, 3, 3)
+    n = len(m)
+    q = np.empty((n, 4))
+    m00, m11, m22 = m[:, 0, 0], m[:, 1, 1], m[:, 2, 2]
+    t = m00 + m11 + m22
+    c0 = t > 0
+    c1 = ~c0 & (m00 > m11) & (m00 > m22)
+    c2 = ~c0 & ~c1 & (m11 > m22)
+    c3 = ~(c0 | c1 | c2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        s = np.sqrt(np.maximum(t + 1.0, 0.0)) * 2
+        q[c0] = np.stack([(m[:, 2, 1] - m[:, 1, 2]) / s, (m[:, 0, 2] - m[:, 2, 0]) / s,
+                          (m[:, 1, 0] - m[:, 0, 1]) / s, 0.25 * s], 1)[c0]
+        s = np.sqrt(np.maximum(1.0 + m00 - m11 - m22, 0.0)) * 2
+        q[c1] = np.stack([0.25 * s, (m[:, 0, 1] + m[:, 1, 0]) / s, (m[:, 0, 2] + m[:, 2, 0]) / s,
+                          (m[:, 2, 1] - m[:, 1, 2]) / s], 1)[c1]
+        s = np.sqrt(np.maximum(1.0 + m11 - m00 - m22, 0.0)) * 2
+        q[c2] = np.stack([(m[:, 0, 1] + m[:, 1, 0]) / s, 0.25 * s, (m[:, 1, 2] + m[:, 2, 1]) / s,
+                          (m[:, 0, 2] - m[:, 2, 0]) / s], 1)[c2]
+        s = np.sqrt(np.maximum(1.0 + m22 - m00 - m11, 0.0)) * 2
+        q[c3] = np.stack([(m[:, 0, 2] + m[:, 2, 0]) / s, (m[:, 1, 2] + m[:, 2, 1]) / s, 0.25 * s,
+                          (m[:, 1, 0] - m[:, 0, 1]) / s], 1)[c3]
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
 
 
 def mass_properties_batch(vertices: list, faces: list, refs=None):
@@ -159,7 +195,9 @@ class Physics:
     """
 
     def __init__(self, step: float = DEFAULT_STEP, gravity: bool = True, solver_iterations: int = 20, ground: bool = True,
-                 linear_damping: float = 0.0, angular_damping: float = 0.05, ground_friction: float = 0.8):
+                 linear_damping: float = 0.0, angular_damping: float = 0.05, ground_friction: float = 0.8,
+                 contact_breaking_threshold: float | None = CONTACT_BREAKING_THRESHOLD,
+                 sleep_threshold: float | None = SLEEP_THRESHOLD, maximal: bool = True):
         self.step_size = float(step)
         self.client = bullet_client.BulletClient(connection_mode=p.DIRECT)
         self._tmpdir = None
@@ -170,8 +208,13 @@ class Physics:
         self.solver_iterations = int(solver_iterations)
         self.ground = bool(ground)
         self.ground_friction = float(ground_friction)
-        #: pybullet useMaximalCoordinates for fragment bodies (0: link-less btMultiBody, as add_hull)
-        self.maximal = 0
+        self.contact_breaking_threshold = contact_breaking_threshold
+        self.sleep_threshold = sleep_threshold
+        #: pybullet useMaximalCoordinates for the bodies of :meth:`add_hulls` (fragments): 1 makes each a
+        #: btRigidBody, whose contacts take the plain sequential-impulse path; a link-less btMultiBody (0,
+        #: what :meth:`add_hull` creates) costs about 4x more in the solver per contact (a 63-fragment pile:
+        #: solver 3.2 -> 0.8 ms per step)
+        self.maximal = int(bool(maximal))
         self.steps = 0
         #: body id -> (principal rotation xyzw, collision shape id)
         self._bodies: dict[int, tuple[np.ndarray | None, int]] = {}
@@ -180,9 +223,12 @@ class Physics:
 
     def _setup(self) -> None:
         """Engine parameters, gravity and the ground plane (after connecting or resetSimulation)."""
+        kw = {}
+        if self.contact_breaking_threshold is not None:
+            kw["contactBreakingThreshold"] = float(self.contact_breaking_threshold)
         self.client.setPhysicsEngineParameter(
             fixedTimeStep=self.step_size, numSolverIterations=self.solver_iterations, numSubSteps=0,
-            deterministicOverlappingPairs=1, enableFileCaching=0,
+            deterministicOverlappingPairs=1, enableFileCaching=0, **kw,
         )
         self.client.setGravity(*self.gravity)
         self.ground_id = -1
@@ -263,10 +309,12 @@ class Physics:
         ``pieces[i]``: an (H, 3) array (one convex hull) or a list of them (a
         compound), body frame. ``masses`` (M,), ``inertias`` (M, 3, 3),
         ``positions`` (M, 3); one ``orientation`` and ``angular_velocity`` for
-        all, ``linear_velocities`` (M, 3). The principal frames are found with
-        one batched ``eigh``; what is left per body is the pybullet calls
-        (``createCollisionShape`` + ``createMultiBody`` + ``changeDynamics``,
-        about 0.1 ms together, most of it pybullet's per-body bookkeeping).
+        all, ``linear_velocities`` (M, 3). Principal frames, their quaternions,
+        the bodies' orientations and the rotated hull points are computed for
+        all bodies in one numpy pass; what is left per body is the pybullet
+        calls. Bodies are created with ``useMaximalCoordinates`` = :attr:`maximal`.
+        Cost: about 0.12 ms per body, nearly all of it inside ``createMultiBody``
+        (pybullet serialises every new body and parses it again on the client).
         """
         m = len(pieces)
         if m == 0:
@@ -284,47 +332,70 @@ class Physics:
         diag_in = np.einsum("nii->ni", sym)
         off = np.abs(sym - diag_in[:, :, None] * np.eye(3)).max(axis=(1, 2))
         already = off <= 1e-9 * np.maximum(np.abs(diag_in).max(axis=1), 1e-300)
+        quats = matrices_to_quats(vecs)
+        rotate = (masses > 0) & ~already & (np.abs(quats[:, 3]) < 1.0 - 1e-15)
+        diags = np.maximum(np.where(already[:, None], diag_in, vals), 1e-12)
+        orns = np.broadcast_to(orn, (m, 4)).copy()
+        if rotate.any():
+            orns[rotate] = quat_mul(orn[None, :], quats[rotate])
+        # every piece of every body in one matmul: body -> principal is v @ Rp (principal axes as columns)
+        flat, owner, single = [], [], []
+        for i, pc in enumerate(pieces):
+            if isinstance(pc, (list, tuple)):
+                single.append(len(pc) == 1)
+                for h in pc:
+                    flat.append(np.asarray(h, dtype=np.float64).reshape(-1, 3))
+                    owner.append(i)
+            else:
+                single.append(True)
+                flat.append(np.asarray(pc, dtype=np.float64).reshape(-1, 3))
+                owner.append(i)
+        counts = np.array([len(h) for h in flat])
+        pts = np.concatenate(flat)
+        own = np.repeat(np.array(owner), counts)
+        rot = np.where(rotate[:, None, None], vecs, np.eye(3))
+        pts = np.einsum("nj,njk->nk", pts, rot[own])
+        split = np.split(pts, np.cumsum(counts)[:-1])
+        per_body: list[list] = [[] for _ in range(m)]
+        for k, i in enumerate(owner):
+            per_body[i].append(split[k])
         c = self.client
         kw_dyn = dict(lateralFriction=friction, restitution=restitution, linearDamping=self.linear_damping,
                       angularDamping=self.angular_damping, activationState=p.ACTIVATION_STATE_ENABLE_SLEEPING)
+        if self.sleep_threshold is not None:
+            kw_dyn["sleepThreshold"] = float(self.sleep_threshold)
+        pos_l = positions.tolist()
+        orn_l = orns.tolist()
+        lin_l = lin.tolist()
+        diag_l = diags.tolist()
+        mass_l = masses.tolist()
+        grp = None if group is None else (int(group), int(ALL_MASK if mask is None else mask))
+        maximal = self.maximal
         out = []
         for i in range(m):
-            pc = pieces[i]
-            plist = [np.asarray(h, dtype=np.float64).reshape(-1, 3) for h in pc] if isinstance(pc, (list, tuple)) \
-                else [np.asarray(pc, dtype=np.float64).reshape(-1, 3)]
-            q_p = None
-            mass = float(masses[i])
-            if mass > 0:
-                if already[i]:
-                    diag = np.maximum(diag_in[i], 1e-12)
-                else:
-                    diag = np.maximum(vals[i], 1e-12)
-                    q = matrix_to_quat(vecs[i])
-                    if abs(q[3]) < 1.0 - 1e-15:
-                        q_p = q
-                        Rp = vecs[i]  # principal axes as columns: body -> principal is v @ Rp
-                        plist = [h @ Rp for h in plist]
+            plist = per_body[i]
             path = None
-            if len(plist) == 1:
+            if single[i]:
                 shape = c.createCollisionShape(p.GEOM_MESH, vertices=plist[0].tolist())
             else:
                 shape, path = self._compound_shape(plist)
-            o = quat_mul(orn, q_p) if q_p is not None else orn
+            mass = mass_l[i]
             try:
-                body = c.createMultiBody(mass, shape, basePosition=positions[i].tolist(), baseOrientation=o.tolist(),
-                                         useMaximalCoordinates=self.maximal)
+                body = c.createMultiBody(mass, shape, basePosition=pos_l[i], baseOrientation=orn_l[i],
+                                         useMaximalCoordinates=maximal)
             finally:
                 if path is not None:
                     os.remove(path)
-            self._bodies[body] = (q_p, shape)
+            self._bodies[body] = (quats[i] if rotate[i] else None, shape)
             if mass > 0:
-                c.changeDynamics(body, -1, localInertiaDiagonal=diag.tolist(), **kw_dyn)
+                # mass again: for a maximal-coordinates body, localInertiaDiagonal alone resets its mass to 0
+                c.changeDynamics(body, -1, mass=mass, localInertiaDiagonal=diag_l[i], **kw_dyn)
             else:
                 c.changeDynamics(body, -1, **kw_dyn)
-            if group is not None:
-                c.setCollisionFilterGroupMask(body, -1, int(group), int(ALL_MASK if mask is None else mask))
+            if grp is not None:
+                c.setCollisionFilterGroupMask(body, -1, grp[0], grp[1])
             if mass > 0:
-                c.resetBaseVelocity(body, lin[i].tolist(), ang)
+                c.resetBaseVelocity(body, lin_l[i], ang)
             out.append(body)
         return out
 

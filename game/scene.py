@@ -40,6 +40,10 @@ DEFAULT_SETTINGS = {
     "hull_shrink_m": 0.003,        # every fragment collider piece is inset by this much (m) ...
     "hull_shrink_min_scale": 0.25, # ... but never scaled below this factor
     "collider_pieces": 32,         # non-convex fragments: compound of at most this many convex pieces
+    # ... or one hull where it has at most this fraction more volume than the fragment. 0: never. Fewer,
+    # looser pieces (0.02, or 6 pieces) overlap siblings, which then stay ghosts and sink 12-20 cm into
+    # each other in a resting pile (tests/test_destruction.py::test_fragments_collide_with_each_other...)
+    "collider_convex_tolerance": 0.0,
     "ghost_siblings": True,        # siblings of one break ignore each other while their hulls overlap
     "ghost_check_s": 0.05,         # how often overlapping siblings are re-tested (simulated s)
     "ghost_pairs_per_frame": 4000, # getClosestPoints budget per frame for that test

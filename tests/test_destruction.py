@@ -263,3 +263,42 @@ def test_reset_frees_pybullet_state(world):
 @pytest.mark.parametrize("seeds", [10, 50, 100])
 def test_release_is_still(shape, seeds):
     assert release_max_speed(shape, seeds, method="surface") < 0.01
+
+
+@pytest.mark.parametrize("options", [None, (6, 0.02)])
+@pytest.mark.parametrize("seeds", [10, 50, 100])
+def test_collider_pieces_respect_cap_and_tolerance(seeds, options):
+    """At most ``collider_pieces`` convex pieces per fragment; a nearly convex fragment is one hull."""
+    from scipy.spatial import ConvexHull
+
+    from game.scene import DEFAULT_SETTINGS
+    from game.systems.destruction import _prepare, collider_pieces_batch
+
+    mesh = cylinder()
+    frags = fracture.fracture_mesh(mesh, seeds, seed=np.random.default_rng(seeds))
+    fr, verts, faces, vols, coms, _ = _prepare(frags, mesh)
+    hulls = [np.asarray(f.hull_vertices, dtype=np.float64) - coms[i] for i, f in enumerate(fr)]
+    cap, tol = options or (DEFAULT_SETTINGS["collider_pieces"], DEFAULT_SETTINGS["collider_convex_tolerance"])
+    pieces = collider_pieces_batch(fr, verts, faces, vols, coms, hulls, cap, 0.003, 0.25, tol)
+    for i, pc in enumerate(pieces):
+        n = 1 if isinstance(pc, np.ndarray) else len(pc)
+        assert 1 <= n <= cap
+        if ConvexHull(hulls[i]).volume <= (1 + tol) * vols[i]:
+            assert n == 1
+
+
+def test_fragments_collide_with_each_other_once_separated(world):
+    """After the break and the landing every fragment has its normal filter back and none sinks into another."""
+    e = spawn_body(world, cylinder(), (0.0, 1.5, 0.0), density=500, name="cyl", destructible=Destructible(seeds=50))
+    world.events.post(BreakRequest(e))
+    g = Game(world)
+    g.run_for(4.0)
+    assert not world.alive(e)
+    assert not world.resources["ghosts"]                     # every sibling was released
+    ph = world.resources["physics"]
+    ids = [rb.body_id for _, rb, _f in world.query(RigidBody, FragmentOf)]
+    deepest = min((ph.closest_distance(a, b, 0.0) or 0.0) for k, a in enumerate(ids) for b in ids[k + 1:])
+    assert deepest > -0.01                                   # resting contacts, no sibling inside another
+    from game.components import Transform
+
+    assert all(tr.position[1] > 0.0 for _, tr, _f in world.query(Transform, FragmentOf))

@@ -146,3 +146,34 @@ def test_add_hulls_matches_add_hull():
             assert ph.client.getDynamicsInfo(a, -1)[2] == pytest.approx(ph.client.getDynamicsInfo(b, -1)[2])
     finally:
         ph.release()
+
+
+def test_add_hulls_bodies_keep_their_mass_and_fall():
+    """Fragment bodies use maximal coordinates (btRigidBody): mass and inertia survive changeDynamics."""
+    ph = Physics()
+    try:
+        assert ph.maximal == 1
+        m = cube(0.2)
+        V, C, I = mass_properties_batch([m.vertices], [m.faces])
+        ids = ph.add_hulls([m.vertices - C[0]] * 3, V.repeat(3) * 500, I.repeat(3, axis=0) * 500,
+                           [(0, 2, 0), (1, 2, 0), (2, 2, 0)])
+        for b in ids:
+            info = ph.client.getDynamicsInfo(b, -1)
+            assert info[0] == pytest.approx(V[0] * 500)
+            assert np.allclose(info[2], np.diag(I[0]) * 500)
+        for _ in range(240):
+            ph.step()
+        pos, _, _, _ = ph.read_states(ids)
+        assert np.all(np.isfinite(pos)) and np.allclose(pos[:, 1], 0.1, atol=5e-3)   # landed on the ground
+    finally:
+        ph.release()
+
+
+def test_matrices_to_quats_matches_matrix_to_quat():
+    from game.physics import matrices_to_quats, matrix_to_quat, quat_to_matrix
+
+    rng = np.random.default_rng(3)
+    q = rng.normal(size=(500, 4))
+    M = np.concatenate([quat_to_matrix(q), np.array([np.eye(3), np.diag([1.0, -1, -1]), np.diag([-1.0, 1, -1]),
+                                                     np.diag([-1.0, -1, 1])])])
+    assert np.allclose(matrices_to_quats(M), np.array([matrix_to_quat(x) for x in M]), atol=1e-12)

@@ -269,8 +269,10 @@ def break_entity(world, eid: int, impact=None, reason: str = "script", frame=Non
     can_rebreak = d.rebreak and child_depth < d.max_depth
 
     max_pieces = int(settings.get("collider_pieces", 32))
+    convex_tol = float(settings.get("collider_convex_tolerance", 0.0))
     hulls = [np.asarray(f.hull_vertices, dtype=np.float64) - coms[i] for i, f in enumerate(frags)]
-    pieces = collider_pieces_batch(frags, verts, faces, vols, coms, hulls, max_pieces, shrink_m, min_scale)
+    pieces = collider_pieces_batch(frags, verts, faces, vols, coms, hulls, max_pieces, shrink_m, min_scale,
+                                   convex_tol)
     bodies = ph.add_hulls(pieces, masses, inertia * density, pos, tr.orientation, lin, w0, rb.friction,
                           rb.restitution, group=group_bits, mask=mask)
     t2 = time.perf_counter()
@@ -404,7 +406,7 @@ def _shrink_scale(dmin: np.ndarray, inset: float, min_scale: float) -> np.ndarra
 
 
 def collider_pieces_batch(frags, verts, faces, vols, coms, hulls, max_pieces: int = 32, inset: float = 0.003,
-                          min_scale: float = 0.25) -> list:
+                          min_scale: float = 0.25, convex_tolerance: float = 0.0) -> list:
     """Shrunk convex collider pieces (body frame) of every fragment, mostly in one numpy pass.
 
     Same colliders as :func:`collider_pieces` followed by :func:`shrink_piece`,
@@ -419,21 +421,32 @@ def collider_pieces_batch(frags, verts, faces, vols, coms, hulls, max_pieces: in
       triangles is the compound of its pyramids ``(apex, triangle)``; a
       tetrahedron's centroid lies ``3 V / (4 A_i)`` from face i, so the inset
       is exact and vectorised over all pyramids of the break;
+    * a non-convex fragment whose hull is within ``convex_tolerance`` of its
+      volume (a slight bend: hull volume <= (1 + tol) x volume) is one piece,
+      its hull inset against the hull's own planes (qhull) - a compound costs
+      the narrowphase one convex test per piece and pair, and the few mm its
+      hull may reach into a neighbour are left to the ghost filter (siblings
+      ignore each other until they have moved apart). Off by default: in a
+      resting pile such siblings never move apart and sink into each other;
     * anything else (unknown convexity: the volume method; more triangles
-      than ``max_pieces``) takes the general path (qhull).
+      than ``max_pieces``) takes the general path (qhull), whose pieces are
+      groups of angularly adjacent pyramids, at most ``max_pieces`` of them.
 
     Returns a list with, per fragment, an (H, 3) array (one convex piece) or a
     list of them (a compound).
     """
     n = len(frags)
     out: list = [None] * n
-    convex_ids, pyr_ids, slow_ids = [], [], []
+    convex_ids, pyr_ids, slow_ids, hull_ids = [], [], [], []
     pyr_tris = []
     for i, f in enumerate(frags):
         cv = getattr(f, "convex", None)
         apex = getattr(f, "apex", None)
         if max_pieces <= 1 or cv is True:
             convex_ids.append(i)
+            continue
+        if cv is False and convex_tolerance > 0 and _nearly_convex(hulls[i], vols[i], convex_tolerance):
+            hull_ids.append(i)
             continue
         if cv is False and apex is not None:
             interior = np.asarray(f.interior, dtype=bool)
@@ -481,11 +494,23 @@ def collider_pieces_batch(frags, verts, faces, vols, coms, hulls, max_pieces: in
         for i, k in zip(pyr_ids, counts):
             out[i] = list(shrunk[start:start + k])
             start += k
+    for i in hull_ids:
+        out[i] = shrink_piece(hulls[i], inset, min_scale)
     for i in slow_ids:
         pcs = collider_pieces(frags[i], verts[i], faces[i], vols[i], coms[i], max_pieces)
         pcs = [shrink_piece(pc, inset, min_scale) for pc in pcs]
         out[i] = pcs[0] if len(pcs) == 1 else pcs
     return out
+
+
+def _nearly_convex(hull: np.ndarray, volume: float, tolerance: float) -> bool:
+    """Whether the convex hull of ``hull`` has at most ``(1 + tolerance) x volume``."""
+    from scipy.spatial import ConvexHull
+
+    try:
+        return ConvexHull(np.asarray(hull, dtype=np.float64)).volume <= (1.0 + tolerance) * volume
+    except Exception:
+        return False
 
 
 # -- fracture budget -----------------------------------------------------------------
