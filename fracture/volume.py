@@ -967,6 +967,47 @@ def _reorder_faces(size: np.ndarray, perm: np.ndarray) -> np.ndarray:
     return np.repeat(start[perm] - (np.cumsum(s) - s), s) + np.arange(int(s.sum()))
 
 
+def _cap_polygons(cap_s, cap_e, cap_cell, nv):
+    """Cap faces from directed cap edges ``s -> e`` (grouped by cell).
+
+    Each cell's edges normally form one cycle: it becomes one polygon. Where
+    they do not (degenerate touching configurations), every cell's cap is a fan
+    of triangles from its first vertex instead (closed either way).
+
+    Returns
+    -------
+    corners, sizes, cells : cap faces in the polygon layout of :func:`_clip_polytopes`.
+    """
+    if len(cap_cell) == 0:
+        z = np.zeros(0, np.int64)
+        return z, z, z
+    ks = cap_cell * nv + cap_s
+    o = np.argsort(ks, kind="stable")
+    kss = ks[o]
+    S = cap_s[o]
+    nxt = np.searchsorted(kss, cap_cell[o] * nv + cap_e[o])
+    nxt = np.minimum(nxt, len(kss) - 1)
+    c_sorted = cap_cell[o]
+    start = np.flatnonzero(np.r_[True, c_sorted[1:] != c_sorted[:-1]])
+    count = np.diff(np.r_[start, len(c_sorted)])
+    ok = (kss[nxt] == c_sorted * nv + cap_e[o]).all() and not (kss[1:] == kss[:-1]).any()
+    if ok:
+        out = np.empty(len(S), np.int64)
+        cur = start.copy()
+        for step in range(int(count.max())):
+            live = count > step
+            out[start[live] + step] = S[cur[live]]
+            cur[live] = nxt[cur[live]]
+        if (cur == start).all():
+            return out, count, c_sorted[start]
+    # fan fallback
+    cst = np.flatnonzero(np.r_[True, cap_cell[1:] != cap_cell[:-1]])
+    v0 = np.repeat(cap_s[cst], np.diff(np.r_[cst, len(cap_cell)]))
+    tri_ok = (cap_s != v0) & (cap_e != v0)
+    capf = np.stack([v0, cap_s, cap_e], axis=1)[tri_ok]
+    return capf.reshape(-1), np.full(len(capf), 3, np.int64), cap_cell[tri_ok]
+
+
 def _clip_polytopes(P, cv, size, fcell, flabel, normals, offsets, eps):
     """Clip many convex polyhedra by a set of half-spaces, all at once.
 
@@ -1061,17 +1102,11 @@ def _clip_polytopes(P, cv, size, fcell, flabel, normals, offsets, eps):
         cap_cell = fcell[eface[ex]]
         ok = cap_s != cap_e
         cap_e, cap_s, cap_cell = cap_e[ok], cap_s[ok], cap_cell[ok]
-        capf = np.zeros((0, 3), np.int64)
-        if len(cap_cell):
-            cst = np.flatnonzero(np.r_[True, cap_cell[1:] != cap_cell[:-1]])
-            v0 = np.repeat(cap_s[cst], np.diff(np.r_[cst, len(cap_cell)]))
-            tri_ok = (cap_s != v0) & (cap_e != v0)
-            capf = np.stack([v0, cap_s, cap_e], axis=1)[tri_ok]
-            cap_cell = cap_cell[tri_ok]
+        cap_corner, cap_size, cap_cell = _cap_polygons(cap_s, cap_e, cap_cell, np.int64(len(P)))
         keepf = nsize >= 3
         kc = keepf[eface]
-        cv2 = np.concatenate([ev[kc], capf.reshape(-1)])
-        size2 = np.concatenate([nsize[keepf], np.full(len(capf), 3, np.int64)])
+        cv2 = np.concatenate([ev[kc], cap_corner])
+        size2 = np.concatenate([nsize[keepf], cap_size])
         fcell2 = np.concatenate([fcell[keepf], cap_cell])
         cap_lab = -1 - gbest[np.searchsorted(round_cells, cap_cell)] if len(cap_cell) else np.zeros(0, np.int64)
         flabel2 = np.concatenate([flabel[keepf], cap_lab])

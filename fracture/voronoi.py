@@ -47,9 +47,9 @@ class VoronoiCells:
     """
 
     seeds: np.ndarray
-    vertices: list
-    indptr: np.ndarray
-    indices: np.ndarray
+    _vertices: list | None = None
+    _indptr: np.ndarray | None = None
+    _indices: np.ndarray | None = None
     _planes: tuple | None = None
     #: all Delaunay sites (seeds first, then extra sites, mirrors, guards), (P, 3)
     sites: np.ndarray | None = None
@@ -58,6 +58,44 @@ class VoronoiCells:
     centres: np.ndarray | None = None
     #: (T,) bool: tetrahedra that are not flat (only those have a circumcentre)
     tet_ok: np.ndarray | None = None
+
+    # vertices and adjacency are derived on first use (the convex fast path needs neither)
+    @property
+    def vertices(self) -> list:
+        if self._vertices is None:
+            n = len(self.seeds)
+            tets, cc = self.tets[self.tet_ok], self.centres[self.tet_ok]
+            flat_v = tets.reshape(-1)
+            flat_t = np.repeat(np.arange(len(tets)), 4)
+            real = flat_v < n
+            flat_v, flat_t = flat_v[real], flat_t[real]
+            order = np.argsort(flat_v, kind="stable")
+            flat_v, flat_t = flat_v[order], flat_t[order]
+            bounds = np.searchsorted(flat_v, np.arange(n + 1))
+            self._vertices = [cc[flat_t[bounds[i]:bounds[i + 1]]] for i in range(n)]
+        return self._vertices
+
+    def _adjacency(self):
+        n = len(self.seeds)
+        tets = self.tets[self.tet_ok]
+        ii, jj = np.triu_indices(4, 1)
+        e = np.concatenate([tets[:, ii].reshape(-1, 1), tets[:, jj].reshape(-1, 1)], axis=1)
+        e = e[(e < n).all(axis=1)]
+        key = np.unique(np.concatenate([e[:, 0] * n + e[:, 1], e[:, 1] * n + e[:, 0]]))
+        self._indptr = np.searchsorted(key, np.arange(n + 1) * n).astype(np.int64)
+        self._indices = (key % n).astype(np.int64)
+
+    @property
+    def indptr(self) -> np.ndarray:
+        if self._indptr is None:
+            self._adjacency()
+        return self._indptr
+
+    @property
+    def indices(self) -> np.ndarray:
+        if self._indices is None:
+            self._adjacency()
+        return self._indices
 
     def neighbours(self, i: int) -> np.ndarray:
         """(k,) int64: Delaunay neighbours of seed ``i`` among the real seeds."""
@@ -191,25 +229,7 @@ def voronoi_cells(
         raise FractureError(f"qhull could not build the Voronoi diagram of {n} seeds: {exc}") from exc
     all_tets = dt.simplices.astype(np.int64)
     all_cc, all_ok = _circumcentres(pts, all_tets)
-    tets, cc = all_tets[all_ok], all_cc[all_ok]
-    # group tetrahedra by incident real seed
-    flat_v = tets.reshape(-1)
-    flat_t = np.repeat(np.arange(len(tets)), 4)
-    real = flat_v < n
-    flat_v, flat_t = flat_v[real], flat_t[real]
-    order = np.argsort(flat_v, kind="stable")
-    flat_v, flat_t = flat_v[order], flat_t[order]
-    bounds = np.searchsorted(flat_v, np.arange(n + 1))
-    verts = [cc[flat_t[bounds[i]:bounds[i + 1]]] for i in range(n)]
-    # seed-seed adjacency from tetrahedron edges
-    ii, jj = np.triu_indices(4, 1)
-    e = np.concatenate([tets[:, ii].reshape(-1, 1), tets[:, jj].reshape(-1, 1)], axis=1)
-    e = e[(e < n).all(axis=1)]
-    key = np.unique(np.concatenate([e[:, 0] * n + e[:, 1], e[:, 1] * n + e[:, 0]]))
-    indptr = np.searchsorted(key, np.arange(n + 1) * n).astype(np.int64)
-    indices = (key % n).astype(np.int64)
-    return VoronoiCells(seeds=s, vertices=verts, indptr=indptr, indices=indices,
-                        sites=pts, tets=all_tets, centres=all_cc, tet_ok=all_ok)
+    return VoronoiCells(seeds=s, sites=pts, tets=all_tets, centres=all_cc, tet_ok=all_ok)
 
 
 # the 12 even permutations (x, y, k, l) of a tetrahedron's corners: for a
