@@ -179,6 +179,26 @@ def principal_frame(inertia: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.maximum(vals, 1e-12), matrix_to_quat(vecs)
 
 
+
+def _connect_quietly() -> bullet_client.BulletClient:
+    """A DIRECT client, with file descriptor 1 silenced while it connects: pybullet's C
+    code prints ``argv[0]=`` on stdout, which would pollute the CLI's one-line summaries."""
+    import sys
+
+    try:
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):  # stdout replaced: nothing to silence
+        return bullet_client.BulletClient(connection_mode=p.DIRECT)
+    sys.stdout.flush()
+    saved = os.dup(fd)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), fd)
+            return bullet_client.BulletClient(connection_mode=p.DIRECT)
+    finally:
+        os.dup2(saved, fd)
+        os.close(saved)
+
 class Physics:
     """pybullet world in DIRECT mode: ground plane, hull and sphere bodies, one-pass state reads.
 
@@ -199,7 +219,7 @@ class Physics:
                  contact_breaking_threshold: float | None = CONTACT_BREAKING_THRESHOLD,
                  sleep_threshold: float | None = SLEEP_THRESHOLD, maximal: bool = True):
         self.step_size = float(step)
-        self.client = bullet_client.BulletClient(connection_mode=p.DIRECT)
+        self.client = _connect_quietly()
         self._tmpdir = None
         self._names = itertools.count()
         self.gravity = GRAVITY if gravity else (0.0, 0.0, 0.0)
