@@ -48,3 +48,25 @@ def xvfb_display():
             proc.wait(timeout=10)
         except subprocess.TimeoutExpired:
             proc.kill()
+
+
+class FakeRenderer:
+    """Stands in for game.render.Renderer where a test needs no pixels: records
+    every batch upload (its size) and which handles are live."""
+
+    def __init__(self):
+        self.live = set()
+        self.n = 0
+        self.batches = []
+
+    def add_mesh(self, vertices, faces, interior=None, uv=None, color=None, **_):
+        self.n += 1
+        self.live.add(self.n)
+        return self.n
+
+    def add_meshes(self, items):
+        self.batches.append(len(items))
+        return [self.add_mesh(**it) for it in items]
+
+    def remove_mesh(self, h):
+        self.live.remove(h)

@@ -11,6 +11,7 @@ from game.events import BreakRequest
 from game.loop import ORDER, Game
 from game.scene import find_entity, make_world, release, release_max_speed, reset, spawn_body, spawn_projectile
 from game.systems.destruction import break_entity
+from conftest import FakeRenderer
 
 
 @pytest.fixture
@@ -164,24 +165,6 @@ def test_rebreak_depth_is_limited(world):
 
 
 def test_scripted_break_request_and_one_upload_per_break():
-    class FakeRenderer:
-        def __init__(self):
-            self.batches = []
-            self.live = set()
-            self.n = 0
-
-        def add_mesh(self, vertices, faces, interior=None, uv=None, color=None):
-            self.n += 1
-            self.live.add(self.n)
-            return self.n
-
-        def add_meshes(self, items):
-            self.batches.append(len(items))
-            return [self.add_mesh(**it) for it in items]
-
-        def remove_mesh(self, h):
-            self.live.remove(h)
-
     r = FakeRenderer()
     w = make_world(renderer=r)
     try:

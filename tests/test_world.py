@@ -9,6 +9,7 @@ from game.events import BreakRequest
 from game.loop import ORDER, Game
 from game.scene import make_world, release
 from game.world import World
+from conftest import FakeRenderer
 
 
 def test_spawn_despawn_flush():
@@ -101,24 +102,6 @@ def test_removing_entities_frees_bodies_and_gpu_meshes():
     from fracture.shapes import cube
 
     from game.scene import reset, spawn_body, spawn_projectile
-
-    class FakeRenderer:
-        def __init__(self):
-            self.live = set()
-            self.n = 0
-            self.batches = 0
-
-        def add_mesh(self, vertices, faces, interior=None, uv=None, color=None):
-            self.n += 1
-            self.live.add(self.n)
-            return self.n
-
-        def add_meshes(self, items):
-            self.batches += 1
-            return [self.add_mesh(**it) for it in items]
-
-        def remove_mesh(self, h):
-            self.live.remove(h)
 
     r = FakeRenderer()
     w = make_world(renderer=r)
