@@ -1257,8 +1257,12 @@ def fracture_volume_detailed(
     points=None,
     impact=None,
     radius: float | None = None,
+    convex_path: bool = True,
 ) -> VolumeFracture:
     """Volume fracture with its bookkeeping; see :func:`fracture_volume`.
+
+    ``convex_path=False`` forces the manifold3d clipping even where the convex
+    fast path applies (for tests and comparisons).
 
     Returns
     -------
@@ -1315,7 +1319,7 @@ def fracture_volume_detailed(
     # box-bounded cells (smaller hulls) pay off only where booleans are expensive
     big = solid.prep.faces.shape[0] > tol.CHUNK_MIN_TRIANGLES
     cells = voronoi_cells(seeds, solid.lo, solid.hi, extra=extra, mirror=big)
-    cs = solid.convex if radius is None else None
+    cs = solid.convex if radius is None and convex_path else None
     if cs is not None:
         got = _fracture_convex(solid, cs, cells)
         if got is not None:

@@ -369,3 +369,115 @@ def test_buried_impact_far_part_keeps_its_cavity():
         assert far.mesh.is_watertight and far.mesh.body_count == 2
         assert abs(sum(f.volume for f in res.fragments) - 1.0) <= VOL_REL
         assert far.volume < 1.0 - 1e-3
+
+
+# --------------------------------------------------------------------------- convex fast path
+
+
+def _tri_area(fr):
+    v, f = fr._geom if hasattr(fr, "_geom") else _frag_arrays(fr)
+    return _area(v, f)
+
+
+@pytest.mark.parametrize("name", ["cube", "cylinder"])
+@pytest.mark.parametrize("n", [2, 10, 50, 100])
+def test_convex_fast_path_equals_manifold_path(name, n):
+    """Convex few-plane solids are clipped by half-spaces (no booleans): the same
+    fragments as the manifold3d path, cell by cell, to rounding."""
+    m = _mesh(name)
+    solid = solid_for(m)
+    assert solid.convex is not None
+    pts = fracture.volume.sample_seeds(solid, n, np.random.default_rng(100 + n))
+    fast = fracture_volume_detailed(m, 0, None, points=pts)
+    slow = fracture_volume_detailed(m, 0, None, points=pts, convex_path=False)
+    assert fast.stats.get("convex") and not slow.stats.get("convex")
+    np.testing.assert_array_equal(fast.cell, slow.cell)
+    scale = solid.prep.volume
+    area_scale = _area(solid.prep.vertices, solid.prep.faces).sum()
+    for a, b in zip(fast.fragments, slow.fragments):
+        assert abs(a.volume - b.volume) <= 1e-9 * scale
+        np.testing.assert_allclose(a.center_mass, b.center_mass, atol=1e-9 * solid.prep.diagonal)
+        ta, tb = _tri_area(a), _tri_area(b)
+        assert abs(ta[~a.interior].sum() - tb[~b.interior].sum()) <= 1e-9 * area_scale
+        assert abs(ta[a.interior].sum() - tb[b.interior].sum()) <= 1e-9 * area_scale
+        np.testing.assert_array_equal(a.source_faces, b.source_faces)
+        assert a.convex is True
+        # collider points: the fragment's own vertices (all of them, or support points)
+        v = a._geom[0]
+        assert len(a.hull_vertices) <= tol.MAX_HULL_VERTICES
+        assert np.isin(a.hull_vertices.view([("", float)] * 3), v.view([("", float)] * 3)).all()
+
+
+def test_convex_fast_path_used_only_where_it_applies():
+    assert solid_for(_mesh("cube")).convex is not None
+    assert solid_for(_mesh("cylinder")).convex is not None
+    assert solid_for(_mesh("icosphere20k")).convex is None  # too many planes: manifold path
+    assert not _fracture("icosphere20k", 10).stats.get("convex")
+    if _PB is not None:
+        assert solid_for(_mesh("bunny.obj")).convex is None  # not convex
+        assert not _fracture("bunny.obj", 10).stats.get("convex")
+    # localised fracture (far part by boolean difference) keeps the manifold path
+    assert not _localised("cylinder", 10, 0.3).stats.get("convex")
+
+
+def test_convex_fast_path_uv_affine_and_non_affine():
+    """UVs that are one affine map per face plane go through the fast path
+    (exterior vertices keep it exactly); other UVs use the manifold path."""
+    cyl = shapes.cylinder()
+    v = np.asarray(cyl.vertices)
+    cyl.visual = trimesh.visual.TextureVisuals(uv=v[:, [0, 1]] * 2.0 + 0.5)
+    res = fracture_volume_detailed(cyl, 30, np.random.default_rng(4))
+    assert res.stats.get("convex")
+    for fr in res.fragments:
+        fv, ff = fr._geom
+        ext_v = np.unique(ff[~fr.interior])
+        np.testing.assert_allclose(fr.uv[ext_v], fv[ext_v][:, [0, 1]] * 2.0 + 0.5, atol=1e-9)
+        assert np.isfinite(fr.uv).all()
+    noisy = shapes.cylinder()
+    noisy.visual = trimesh.visual.TextureVisuals(uv=np.random.default_rng(0).uniform(0, 1, (len(noisy.vertices), 2)))
+    assert solid_for(noisy).convex is None
+    res = fracture_volume_detailed(noisy, 10, np.random.default_rng(4))
+    assert not res.stats.get("convex")
+
+
+@pytest.mark.parametrize("kind", ["grid", "coplanar", "near_face", "degenerate_cells"])
+def test_convex_fast_path_degenerate_seeds(kind, monkeypatch):
+    """Cospherical (grid) seeds make flat Delaunay tetrahedra: the fast path
+    declines and the manifold path runs; other awkward seeds stay exact."""
+    cube = shapes.cube()
+    g = np.linspace(-0.375, 0.375, 4)
+    if kind == "grid":
+        pts = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
+    elif kind == "coplanar":
+        pts = np.c_[np.random.default_rng(0).uniform(-0.4, 0.4, (20, 2)), np.zeros(20)]
+    elif kind == "near_face":
+        pts = np.random.default_rng(1).uniform(-0.5, 0.5, (30, 3))
+        pts[:10, 0] = 0.5 - 1e-9
+    else:
+        monkeypatch.setattr(fracture.volume, "cell_faces", lambda cells: None)
+        pts = np.random.default_rng(2).uniform(-0.5, 0.5, (30, 3))
+    res = fracture_volume_detailed(cube, 0, None, points=pts)
+    assert bool(res.stats.get("convex")) == (kind in ("coplanar", "near_face"))
+    assert len(res.fragments) == len(pts)
+    assert abs(sum(f.volume for f in res.fragments) - 1.0) <= 1e-9
+    eps = 1e-7 * solid_for(cube).prep.diagonal
+    for fr, i in zip(res.fragments, res.cell):
+        assert fr.mesh.is_watertight and fr.mesh.is_winding_consistent
+        v, f = _frag_arrays(fr)
+        nrm, off = res.cells.planes(int(i))
+        d = v @ nrm.T - off
+        assert (d <= eps).all()
+        on = (np.abs(d[f[fr.interior]]) <= eps).all(axis=1)
+        assert on.any(axis=1).all()
+    area = sum(_area(*_frag_arrays(fr))[~fr.interior].sum() for fr in res.fragments)
+    assert abs(area - 6.0) <= 1e-9 * 6.0
+
+
+def test_convex_fast_path_deterministic_order():
+    cyl = shapes.cylinder()
+    a = fracture.fracture_mesh(cyl, 40, method="volume", seed=11)
+    b = fracture.fracture_mesh(cyl, 40, method="volume", seed=11)
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x._geom[0], y._geom[0])
+        np.testing.assert_array_equal(x._geom[1], y._geom[1])
+        np.testing.assert_array_equal(x.interior, y.interior)
