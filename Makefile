@@ -20,7 +20,10 @@ test: setup
 demo: setup
 	$(BIN)/python -m game demo
 
+# All three benchmarks; each writes results.json (+ report) under out/.
 bench: setup
+	$(BIN)/python -m game bench --fracture-only
+	$(BIN)/python -m game bench --scene bodies
 	$(BIN)/python -m game bench
 
 clean:
