@@ -37,7 +37,27 @@ Algorithm
    ``decompose()`` splits a cell's result into islands (one fragment each).
    Measured alternatives that were slower here: clipping by the cell's
    planes with ``trim_by_plane``, and colour classes on small meshes or on
-   pieces (manifold3d holds the GIL, so threads do not help either).
+   pieces (manifold3d holds the GIL, so threads do not help either:
+   re-measured with manifold3d 3.5, 2 threads ran 40 booleans no faster).
+
+   **Convex fast path.** A convex solid with few face planes (at most
+   ``CONVEX_MAX_PLANES`` distinct planes among at most ``CONVEX_MAX_FACES``
+   triangles, UVs one affine map per plane; detected once and cached with the
+   solid) is the intersection of its face half-spaces, so every fragment is
+   one convex polytope: cell ∩ half-spaces. No boolean runs. The cells' exact
+   polygon faces come from :func:`fracture.voronoi.cell_faces` (rings of
+   Delaunay tetrahedra ordered by orientation, not by angle), and all cells
+   are clipped together, one vectorised Sutherland-Hodgman round per step,
+   each unfinished cell by its most violated plane (crossing points shared
+   by edge key, so every polytope stays closed by index; the cap is one
+   polygon per cell). Faces on a solid plane are exterior (``source_faces``:
+   the plane's input triangles they overlap, by a separating-axis test; UVs
+   from the plane's affine map), the rest interior. Mass properties, hull
+   points (a convex fragment's vertices) and per-fragment arrays are computed
+   for all fragments in one pass. The path declines (the manifold path runs)
+   for flat Delaunay tetrahedra at a seed (cospherical seeds, e.g. a grid),
+   for localised fracture (``radius``), and when the summed volume misses the
+   solid's by more than ``10 * VOLUME_RELATIVE``.
 5. Faces whose ``run_original_id`` is the solid's are exterior (input
    normals, interpolated input UVs, ``face_id`` gives ``source_faces``);
    all others come from cell planes and are flagged ``interior`` with planar
@@ -1201,13 +1221,19 @@ def _fracture_convex(solid: _Solid, cs: _ConvexSolid, cells: VoronoiCells):
         reps = gcount[gp]
         pe = np.repeat(ext_t, reps)
         pf = order_f[np.repeat(gstart[gp] - (np.cumsum(reps) - reps), reps) + np.arange(int(reps.sum()))]
-        g_pe = -1 - tlab[pe]
-        fr = cs.frames[g_pe]
-        rel = verts[inv[pe]] - fr[:, None, 0]
-        a2 = np.stack([(rel * fr[:, None, 1]).sum(axis=2), (rel * fr[:, None, 2]).sum(axis=2)], axis=2)
-        hit = reps[np.repeat(np.arange(len(ext_t)), reps)] == 1
+        pe_rank = np.repeat(np.arange(len(ext_t)), reps)
+        hit = reps[pe_rank] == 1                      # the plane's only input triangle
         multi = np.flatnonzero(~hit)
-        hit[multi] = _overlap_2d(a2[multi], cs.tri2d[pf[multi]], eps)
+        if len(multi):
+            em = np.flatnonzero(reps > 1)             # exterior triangles on planes of several input triangles
+            fr = cs.frames[gp[em]]
+            rel = verts[inv[ext_t[em]]] - fr[:, None, 0]
+            a2 = np.empty((len(em), 3, 2))
+            a2[:, :, 0] = np.einsum("kmj,kj->km", rel, fr[:, 1])
+            a2[:, :, 1] = np.einsum("kmj,kj->km", rel, fr[:, 2])
+            where = np.full(len(ext_t), -1, np.int64)
+            where[em] = np.arange(len(em))
+            hit[multi] = _overlap_2d(a2[where[pe_rank[multi]]], cs.tri2d[pf[multi]], eps)
         src_pairs = np.stack([rank[pe[hit]], solid.prep.face_index[pf[hit]]], axis=1)
         src_pairs = src_pairs[src_pairs[:, 1] >= 0]
         src_pairs = src_pairs[np.unique(src_pairs[:, 0] * (len(cs.group) + 1) + src_pairs[:, 1], return_index=True)[1]]

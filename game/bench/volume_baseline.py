@@ -16,6 +16,10 @@ islands split with ``decompose`` and returned as trimesh meshes.
   a prop that is broken many times, or prepared at load);
 * ``warm_mesh_ms``: warm, plus building every fragment's trimesh (Fragment
   meshes are otherwise built lazily on first access);
+* ``game_ms``: warm, plus every fragment's vertex/face arrays and collider
+  points (what a game pays in the break frame; ``fracture_bench``'s ``ms_game``);
+* ``path``: ``convex`` when the convex fast path (half-space clipping, no
+  booleans) ran, else ``manifold``;
 * ``fresh_ms``: prepared mesh but new seed points on every run (the cached
   tree of solid pieces may still have to grow for them).
 
@@ -34,6 +38,7 @@ from scipy.spatial import Voronoi
 import fracture
 from fracture import shapes as shape_lib
 from fracture import volume as vol
+from fracture.finish import fragment_arrays
 
 
 def _mesh_manifold(mesh: trimesh.Trimesh) -> m3.Manifold:
@@ -108,9 +113,10 @@ def compare(shapes=("cylinder", "icosphere20k"), seeds=(10, 50, 100), repeat: in
     -------
     list of dict
         Keys: shape, triangles, seeds, fragments, naive_fragments, naive_ms,
-        naive_prebuilt_ms, cold_ms, warm_ms, warm_mesh_ms, fresh_ms, ratio_warm
-        (naive_ms / warm_ms), ratio_prebuilt (naive_prebuilt_ms / warm_ms),
-        ratio_cold (naive_ms / cold_ms).
+        naive_prebuilt_ms, cold_ms, warm_ms, warm_mesh_ms, game_ms, path,
+        fresh_ms, ratio_warm (naive_ms / warm_ms), ratio_prebuilt
+        (naive_prebuilt_ms / warm_ms), ratio_cold (naive_ms / cold_ms),
+        ratio_game (naive_ms / game_ms).
     """
     rows = []
     for name in shapes:
@@ -135,6 +141,8 @@ def compare(shapes=("cylinder", "icosphere20k"), seeds=(10, 50, 100), repeat: in
             frags = ours()
             warm_ms = _time(ours, repeat)
             warm_mesh_ms = _time(lambda: [f.mesh for f in ours()], repeat)
+            game_ms = _time(lambda: [(fragment_arrays(f), f.hull_vertices) for f in ours()], repeat)
+            path = "convex" if vol.fracture_volume_detailed(mesh, 0, None, points=pts).stats.get("convex") else "manifold"
             fresh = []  # prepared mesh, but new seeds every time (pieces tree still growing)
             for k in range(repeat):
                 p2 = vol.sample_seeds(solid, n, np.random.default_rng(1000 * n + k))
@@ -154,10 +162,13 @@ def compare(shapes=("cylinder", "icosphere20k"), seeds=(10, 50, 100), repeat: in
                     cold_ms=cold_ms,
                     warm_ms=warm_ms,
                     warm_mesh_ms=warm_mesh_ms,
+                    game_ms=game_ms,
+                    path=path,
                     fresh_ms=fresh_ms,
                     ratio_warm=naive_ms / warm_ms,
                     ratio_prebuilt=naive_pre_ms / warm_ms,
                     ratio_cold=naive_ms / cold_ms,
+                    ratio_game=naive_ms / game_ms,
                 )
             )
     return rows
@@ -167,14 +178,15 @@ def format_table(rows: list[dict]) -> str:
     """Plain-text table of :func:`compare` rows."""
     head = (
         f"{'shape':<13}{'tris':>7}{'seeds':>6}{'frags':>6}{'naive':>9}{'naive*':>9}"
-        f"{'cold':>9}{'warm':>9}{'warm+m':>9}{'fresh':>9}{'x warm':>8}{'x pre':>7}{'x cold':>8}"
+        f"{'cold':>9}{'warm':>9}{'warm+m':>9}{'game':>9}{'fresh':>9}{'x warm':>8}{'x pre':>7}{'x cold':>8}{'x game':>8}  path"
     )
     lines = [head, "-" * len(head)]
     for r in rows:
         lines.append(
             f"{r['shape']:<13}{r['triangles']:>7}{r['seeds']:>6}{r['fragments']:>6}"
             f"{r['naive_ms']:>9.1f}{r['naive_prebuilt_ms']:>9.1f}{r['cold_ms']:>9.1f}{r['warm_ms']:>9.1f}"
-            f"{r['warm_mesh_ms']:>9.1f}{r['fresh_ms']:>9.1f}{r['ratio_warm']:>8.2f}{r['ratio_prebuilt']:>7.2f}{r['ratio_cold']:>8.2f}"
+            f"{r['warm_mesh_ms']:>9.1f}{r['game_ms']:>9.1f}{r['fresh_ms']:>9.1f}{r['ratio_warm']:>8.2f}{r['ratio_prebuilt']:>7.2f}"
+            f"{r['ratio_cold']:>8.2f}{r['ratio_game']:>8.2f}  {r['path']}"
         )
     lines.append("times in ms (median); naive* = naive with a prebuilt Manifold; x = naive / ours")
     return "\n".join(lines)
