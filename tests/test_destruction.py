@@ -6,7 +6,7 @@ import pytest
 
 import fracture
 from fracture.shapes import cube, cylinder
-from game.components import Destructible, FragmentOf, RigidBody, Velocity
+from game.components import Destructible, FragmentOf, RigidBody, Shape, Velocity
 from game.events import BreakRequest
 from game.loop import ORDER, Game
 from game.scene import find_entity, make_world, release, release_max_speed, reset, spawn_body, spawn_projectile
@@ -246,6 +246,28 @@ def test_reset_frees_pybullet_state(world):
 @pytest.mark.parametrize("seeds", [10, 50, 100])
 def test_release_is_still(shape, seeds):
     assert release_max_speed(shape, seeds, method="surface") < 0.01
+
+
+@pytest.mark.parametrize("shape", ["cube", "cylinder"])
+@pytest.mark.parametrize("seeds", [10, 50, 100])
+def test_volume_release_is_still(shape, seeds):
+    """Real 3D cells are convex and disjoint: released at rest, they stay at rest."""
+    assert release_max_speed(shape, seeds, method="volume") < 0.05
+
+
+def test_volume_fragment_breaks_again_at_the_impact(world):
+    e = spawn_body(world, cube(), (0.0, 3.0, 0.0),
+                   destructible=Destructible(seeds=8, method="volume", rebreak=True, max_depth=2, min_volume=1e-3))
+    frags = break_entity(world, e, impact=np.array([0.4, 3.4, 0.4]))
+    vols = {f: world.get(f, Shape).mesh.volume for f in frags}
+    breakable = [f for f in frags if world.get(f, Destructible) is not None]
+    assert breakable and all(vols[f] >= 1e-3 for f in breakable)
+    assert all(world.get(f, Destructible) is None for f in frags if vols[f] < 1e-3)
+    target = max(breakable, key=vols.get)
+    grand = break_entity(world, target)
+    assert grand and len(grand) > 1
+    assert sum(world.get(f, Shape).mesh.volume for f in grand) == pytest.approx(vols[target], rel=1e-4)
+    assert all(world.get(f, Destructible) is None for f in grand)
 
 
 @pytest.mark.parametrize("options", [None, (6, 0.02)])
