@@ -59,3 +59,6 @@ CONVEX_MAX_FACES = 1024
 CONVEX_MAX_PLANES = 64
 #: Distance (relative to the diagonal) within which a vertex counts as on a plane (coplanar faces, convexity, clipping).
 CONVEX_PLANE_RELATIVE = 1e-9
+#: Convex many-plane path (fracture.volume): a clipped polygon's point counts as on a cell plane (an
+#: interior face's corner) within this fraction of the diagonal (crossings lie on it to rounding).
+CONVEX_ON_PLANE_RELATIVE = 1e-12

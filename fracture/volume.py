@@ -58,6 +58,23 @@ Algorithm
    for flat Delaunay tetrahedra at a seed (cospherical seeds, e.g. a grid),
    for localised fracture (``radius``), and when the summed volume misses the
    solid's by more than ``10 * VOLUME_RELATIVE``.
+
+   **Convex many-plane path.** A convex solid the few-plane path does not
+   take (more planes or faces; convexity from a local test at every edge of
+   the one-body mesh, cached) is fractured without booleans as well
+   (:func:`_fracture_convex_many`): a triangle whose corners all lie in one
+   cell (nearest seed) is kept whole; every other triangle is clipped by the
+   planes of each cell it can reach (Sutherland-Hodgman, vectorised over
+   (triangle, cell) pairs, crossings computed from the lexicographically
+   smaller end so triangles sharing an edge share the crossing's bits). The
+   exterior faces are therefore pieces of the input triangles themselves
+   (exact area, exact ``source_faces``, UVs by barycentric interpolation in
+   their triangle). Each interior face (cell face ∩ solid, convex) is the
+   clipped polygons' crossing points on that bisector plus the cell corners
+   inside the solid on it, ordered by angle. Every fragment is checked to be
+   closed by index (each directed edge has its reverse once) and the volumes
+   to sum to the solid's; otherwise the manifold path runs. Same declines as
+   the few-plane path (``radius``, ``convex_path=False``).
 5. Faces whose ``run_original_id`` is the solid's are exterior (input
    normals, interpolated input UVs, ``face_id`` gives ``source_faces``);
    all others come from cell planes and are flagged ``interior`` with planar
@@ -249,6 +266,16 @@ class _Solid:
         if self._convex is None:
             self._convex = _convex_solid(self.prep) or False
         return self._convex or None
+
+    _convex_many: bool | None = None
+    _support_ids: np.ndarray | None = None
+
+    @property
+    def convex_many(self) -> bool:
+        """Whether the solid is convex with more planes than the few-plane path takes (cached)."""
+        if self._convex_many is None:
+            self._convex_many = self.convex is None and _convex_many(self.prep)
+        return self._convex_many
 
     @property
     def mesh(self) -> trimesh.Trimesh:
@@ -1275,6 +1302,335 @@ def _fracture_convex(solid: _Solid, cs: _ConvexSolid, cells: VoronoiCells):
     return frags, cell_of
 
 
+# --------------------------------------------------------------------------- convex many-plane path
+
+
+def _convex_many(prep: PreparedMesh) -> bool:
+    """Whether a prepared mesh is convex (any plane count), by a local test at every edge.
+
+    Every edge's neighbouring face has its far vertex on the inner side of the
+    face's plane (within ``CONVEX_PLANE_RELATIVE``), the mesh is one body and
+    outward wound: a closed, connected, locally convex surface bounds a convex solid.
+    """
+    v, f = prep.vertices, prep.faces
+    if len(f) < 4 or prep.volume <= 0 or _n_bodies(prep) != 1:
+        return False
+    t = v[f]
+    cr = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
+    area2 = np.linalg.norm(cr, axis=1)
+    if not (area2 > 0).all():
+        return False
+    nrm = cr / area2[:, None]
+    off = np.einsum("ij,ij->i", nrm, t[:, 0])
+    g = prep.edge_neighbour // 3                      # (3F,) neighbour face across each edge
+    far = v[f[g]]                                      # (3F, 3, 3): every vertex of the neighbour
+    own = np.repeat(np.arange(len(f)), 3)
+    d = np.einsum("kmj,kj->km", far, nrm[own]) - off[own, None]
+    return bool(d.max() <= tol.CONVEX_PLANE_RELATIVE * prep.diagonal)
+
+
+def _lerp_canonical(a, b, da, db):
+    """Crossing of segments ``a``-``b`` (K, 3) with a plane (signed distances ``da``, ``db``),
+    computed from the lexicographically smaller end, so a segment gives the same
+    bits whichever way it is traversed."""
+    lt = (a[:, 0] < b[:, 0]) | ((a[:, 0] == b[:, 0]) & ((a[:, 1] < b[:, 1]) | ((a[:, 1] == b[:, 1]) & (a[:, 2] < b[:, 2]))))
+    p_lo = np.where(lt[:, None], a, b)
+    p_hi = np.where(lt[:, None], b, a)
+    d_lo = np.where(lt, da, db)
+    d_hi = np.where(lt, db, da)
+    t = d_lo / (d_lo - d_hi)
+    return p_lo + t[:, None] * (p_hi - p_lo)
+
+
+def _plane_dist(p, n, o):
+    """Signed distances, elementwise (same bits for the same point and plane everywhere)."""
+    return p[..., 0] * n[..., 0] + p[..., 1] * n[..., 1] + p[..., 2] * n[..., 2] - o
+
+
+def _fracture_convex_many(solid: _Solid, cells: VoronoiCells):
+    """Every cell ∩ convex solid (any number of face planes), no booleans.
+
+    Exterior faces are the input triangles clipped by the cell's bisector
+    planes (triangles with all corners in one cell are kept whole; the others
+    are clipped, vectorised over (triangle, cell) pairs, Sutherland-Hodgman
+    by each plane the triangle violates, crossings computed canonically so
+    triangles sharing an edge share the crossing's bits). Each interior face
+    (cell ∩ solid on one bisector) is convex: the clipped polygons' points on
+    that plane plus the cell corners inside the solid on it, ordered by angle.
+    Returns (fragments, cell per fragment), or None (degenerate: not closed by
+    index, or the volume check fails) so the caller uses manifold3d.
+    """
+    from scipy.spatial import cKDTree
+
+    from .finish import fibonacci_directions, support_points_batch
+
+    prep = solid.prep
+    V, F = prep.vertices, prep.faces
+    n = len(cells.seeds)
+    seeds = cells.seeds
+    diag = prep.diagonal
+    eps_on = tol.CONVEX_ON_PLANE_RELATIVE * diag
+    eps_corner = tol.CONVEX_PLANE_RELATIVE * diag
+    pn_all, po_all = cells.all_planes()
+    indptr, indices = cells.indptr, cells.indices
+    npl = np.diff(indptr)
+    owner = cKDTree(seeds).query(V)[1].astype(np.int64)
+    fo = owner[F]                                                  # (F, 3)
+    whole = (fo[:, 0] == fo[:, 1]) & (fo[:, 1] == fo[:, 2])
+    mixed = np.flatnonzero(~whole)
+    # candidate (triangle, cell) pairs: the corners' owners and their neighbours
+    # (a neighbour k of owner o only where some corner lies on k's side of their bisector)
+    cand_t, cand_c = [mixed, mixed, mixed], [fo[mixed, 0], fo[mixed, 1], fo[mixed, 2]]
+    mt = V[F[mixed]]
+    for k in range(3):
+        first = np.flatnonzero(fo[mixed, k] != fo[mixed, (k + 2) % 3]) if k else np.arange(len(mixed))
+        if k == 2:
+            first = first[fo[mixed[first], 2] != fo[mixed[first], 0]]
+        o = fo[mixed[first], k]
+        cnt = npl[o]
+        rr = np.repeat(first, cnt)
+        pl = np.repeat(indptr[o], cnt) + np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+        tv = mt[rr]
+        dmax = np.maximum(np.maximum(_plane_dist(tv[:, 0], pn_all[pl], po_all[pl]),
+                                     _plane_dist(tv[:, 1], pn_all[pl], po_all[pl])),
+                          _plane_dist(tv[:, 2], pn_all[pl], po_all[pl]))
+        hit = dmax >= -eps_corner
+        cand_t.append(mixed[rr[hit]])
+        cand_c.append(indices[pl[hit]])
+    key = np.unique(np.concatenate(cand_c) * np.int64(len(F)) + np.concatenate(cand_t))
+    pc, pt = key // len(F), key % len(F)                         # sorted by cell, then triangle
+    # signed distances of the triangle corners to every plane of the pair's cell
+    cnt = npl[pc]
+    prow = np.repeat(np.arange(len(pc)), cnt)
+    pidx = np.repeat(indptr[pc], cnt) + np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+    tri = V[F[pt[prow]]]                                           # (R, 3, 3)
+    d = _plane_dist(tri, pn_all[pidx][:, None, :], po_all[pidx][:, None])
+    allout = (d > 0).all(axis=1)
+    miss = np.zeros(len(pc), bool)
+    np.logical_or.at(miss, prow, allout)
+    viol = (d > 0).any(axis=1) & ~miss[prow]
+    keep = ~miss
+    # pairs kept; their violated planes in plane order
+    vrow, vplane = prow[viol], pidx[viol]
+    remap = np.cumsum(keep) - 1
+    pc, pt = pc[keep], pt[keep]
+    vrow = remap[vrow]
+    nv = np.bincount(vrow, minlength=len(pc))
+    K = len(pc)
+    W = 3 + (int(nv.max()) if K else 0)
+    poly = np.zeros((K, W, 3))
+    pid = np.full((K, W), -1, np.int64)
+    poly[:, :3] = V[F[pt]]
+    pid[:, :3] = F[pt]
+    pcnt = np.full(K, 3, np.int64)
+    vstart = np.cumsum(nv) - nv
+    cols = np.arange(W)
+    for r in range(int(nv.max()) if K else 0):
+        sel = np.flatnonzero(nv > r)
+        g = vplane[vstart[sel] + r]
+        P = poly[sel]
+        I = pid[sel]
+        c = pcnt[sel]
+        dd = _plane_dist(P, pn_all[g][:, None, :], po_all[g][:, None])
+        valid = cols[None, :] < c[:, None]
+        nj = np.where(cols[None, :] + 1 < c[:, None], cols[None, :] + 1, 0)
+        dn = np.take_along_axis(dd, nj, axis=1)
+        inn = valid & (dd <= 0)
+        crs = valid & (((dd < 0) & (dn > 0)) | ((dd > 0) & (dn < 0)))
+        flags = np.stack([inn, crs], axis=2).reshape(len(sel), 2 * W)
+        posn = np.cumsum(flags, axis=1) - 1
+        newc = flags.sum(axis=1)
+        outP = np.zeros_like(P)
+        outI = np.full_like(I, -1)
+        rs, js = np.nonzero(inn)
+        outP[rs, posn[rs, 2 * js]] = P[rs, js]
+        outI[rs, posn[rs, 2 * js]] = I[rs, js]
+        rs, js = np.nonzero(crs)
+        jn = nj[rs, js]
+        outP[rs, posn[rs, 2 * js + 1]] = _lerp_canonical(P[rs, js], P[rs, jn], dd[rs, js], dd[rs, jn])
+        poly[sel], pid[sel], pcnt[sel] = outP, outI, newc
+    ok = pcnt >= 3
+    pc, pt, poly, pid, pcnt = pc[ok], pt[ok], poly[ok], pid[ok], pcnt[ok]
+    # ---- vertex ids: input vertices by index, new points by (cell, exact coordinates)
+    nV = np.int64(len(V))
+    valid = cols[None, :] < pcnt[:, None]
+    cell_c = np.broadcast_to(pc[:, None], pid.shape)[valid]
+    pid_c = pid[valid]
+    pts_c = poly[valid]
+    new = pid_c < 0
+    nk = np.concatenate([cell_c[new, None].astype(np.float64), pts_c[new]], axis=1)
+    nk = np.ascontiguousarray(nk).view(np.dtype((np.void, 32))).reshape(-1)
+    ukey, uinv = np.unique(nk, return_inverse=True)
+    uinv = uinv.reshape(-1)
+    newpts = np.ascontiguousarray(ukey).view(np.float64).reshape(-1, 4)
+    gid = np.empty(len(pid_c), np.int64)                           # global point id: V + new index
+    gid[~new] = pid_c[~new]
+    gid[new] = nV + uinv
+    allP = np.vstack([V, newpts[:, 1:]])
+    # cell corners inside the solid
+    cvert = cells.vertices
+    ccell = np.repeat(np.arange(n), [len(cvert[i]) for i in range(n)])
+    cpts = np.vstack([cvert[i] for i in range(n)])
+    fin = np.isfinite(cpts).all(axis=1)
+    cin = np.zeros(len(cpts), bool)
+    cin[fin] = solid.grid.contains(cpts[fin])
+    ccell, cpts = ccell[cin], cpts[cin]
+    corner_id = len(allP) + np.arange(len(cpts))
+    allP = np.vstack([allP, cpts])
+    # ---- interior faces: points on each bisector of each cell
+    # candidates: new points (with their cell) and corners; an input vertex lies on a bisector
+    # only by coincidence (the closure check below then fails and the manifold path runs)
+    ecell = np.concatenate([cell_c[new], ccell])
+    eid = np.concatenate([gid[new], corner_id])
+    u = np.unique(ecell * np.int64(len(allP)) + eid)
+    ecell, eid = u // len(allP), u % len(allP)
+    iscorner = eid >= corner_id[0] if len(corner_id) else np.zeros(len(eid), bool)
+    cnt = npl[ecell]
+    erow = np.repeat(np.arange(len(eid)), cnt)
+    eplane = np.repeat(indptr[ecell], cnt) + np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+    de = np.abs(_plane_dist(allP[eid[erow]], pn_all[eplane], po_all[eplane]))
+    on = de <= np.where(iscorner[erow], eps_corner, eps_on)
+    erow, eplane = erow[on], eplane[on]
+    # order the points of each (cell, plane) group by angle around their mean
+    o = np.argsort(eplane, kind="stable")
+    erow, eplane = erow[o], eplane[o]
+    gstart = np.flatnonzero(np.r_[True, eplane[1:] != eplane[:-1]])
+    gsize = np.diff(np.r_[gstart, len(eplane)])
+    grp = np.repeat(np.arange(len(gstart)), gsize)
+    pts = allP[eid[erow]]
+    cen = np.zeros((len(gstart), 3))
+    np.add.at(cen, grp, pts)
+    cen /= gsize[:, None]
+    nrm = pn_all[eplane[gstart]]
+    helper = np.where(np.abs(nrm[:, :1]) < 0.9, np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]]))
+    ua = np.cross(nrm, helper)
+    ua /= np.linalg.norm(ua, axis=1, keepdims=True)
+    wa = np.cross(nrm, ua)
+    rel = pts - cen[grp]
+    ang = np.arctan2(np.einsum("ij,ij->i", rel, wa[grp]), np.einsum("ij,ij->i", rel, ua[grp]))
+    o = np.lexsort((ang, grp))
+    erow, grp = erow[o], grp[o]
+    big = gsize >= 3
+    sel = big[grp]
+    ring = eid[erow[sel]]
+    rsize = gsize[big]
+    rcell = ecell[erow[gstart[big]]]                               # groups keep their positions after the sort
+    rplane = eplane[gstart[big]]
+    # ---- triangles: interior fans, exterior fans, whole triangles
+    rst = np.cumsum(rsize) - rsize
+    ntri = rsize - 2
+    tf = np.repeat(np.arange(len(rsize)), ntri)
+    j = np.arange(int(ntri.sum())) - np.repeat(np.cumsum(ntri) - ntri, ntri) + 1
+    b0 = rst[tf]
+    it = np.stack([ring[b0], ring[b0 + j], ring[b0 + j + 1]], axis=1)
+    it_cell = rcell[tf]
+    it_plane = rplane[tf]
+    gidm = np.full(pid.shape, -1, np.int64)
+    gidm[valid] = gid
+    ntri = pcnt - 2
+    tf = np.repeat(np.arange(len(pcnt)), ntri)
+    j = np.arange(int(ntri.sum())) - np.repeat(np.cumsum(ntri) - ntri, ntri) + 1
+    et = np.stack([gidm[tf, 0], gidm[tf, j], gidm[tf, j + 1]], axis=1)
+    et_cell, et_src = pc[tf], pt[tf]
+    wt = np.flatnonzero(whole)
+    tri_all = np.concatenate([it, et, F[wt]])
+    tcell = np.concatenate([it_cell, et_cell, fo[wt, 0]])
+    tsrc = np.concatenate([np.full(len(it), -1, np.int64), et_src, wt])
+    tplane = np.concatenate([it_plane, np.full(len(et) + len(wt), -1, np.int64)])
+    o = np.argsort(tcell, kind="stable")
+    tri_all, tcell, tsrc, tplane = tri_all[o], tcell[o], tsrc[o], tplane[o]
+    exterior = tsrc >= 0
+    # closed by index: every directed edge has its reverse, once
+    NP = np.int64(len(allP))
+    ea = tri_all.reshape(-1)
+    eb = tri_all[:, [1, 2, 0]].reshape(-1)
+    ec = np.repeat(tcell, 3)
+    fwd = (ec * NP + ea) * NP + eb
+    rev = (ec * NP + eb) * NP + ea
+    fs = np.sort(fwd)
+    if len(fs) == 0 or (fs[1:] == fs[:-1]).any() or (ea == eb).any() or not np.array_equal(fs, np.sort(rev)):
+        return None
+    # per-cell vertices
+    key = tcell[:, None] * NP + tri_all
+    ukey, inv = np.unique(key.reshape(-1), return_inverse=True)
+    inv = inv.reshape(-1, 3)
+    vcell = ukey // NP
+    verts = allP[ukey % NP]
+    cells_out, vst = np.unique(vcell, return_index=True)
+    vcount = np.diff(np.r_[vst, len(ukey)])
+    tst = np.searchsorted(tcell, cells_out)
+    tcount = np.diff(np.r_[tst, len(tcell)])
+    rank = np.repeat(np.arange(len(cells_out)), tcount)
+    ref = verts[vst]
+    tv = verts[inv] - ref[rank][:, None, :]
+    det = np.einsum("ij,ij->i", tv[:, 0], np.cross(tv[:, 1], tv[:, 2]))
+    vol6 = np.bincount(rank, weights=det, minlength=len(cells_out))
+    mom = np.stack([np.bincount(rank, weights=det * tv[:, :, a].sum(axis=1), minlength=len(cells_out)) for a in range(3)], axis=1)
+    volume = vol6 / 6.0
+    if abs(volume.sum() - prep.volume) > 10 * tol.VOLUME_RELATIVE * prep.volume or (volume < 0).any():
+        return None
+    com = ref + mom / (4.0 * np.where(vol6 == 0, 1.0, vol6))[:, None]
+    # source faces (input face index) per fragment
+    sp = np.stack([rank[exterior], prep.face_index[tsrc[exterior]]], axis=1)
+    sp = sp[sp[:, 1] >= 0]
+    sp = sp[np.unique(sp[:, 0] * (len(F) + 1) + sp[:, 1], return_index=True)[1]]
+    sst = np.searchsorted(sp[:, 0], np.arange(len(cells_out) + 1))
+    uv_all = None
+    if solid.has_uv:
+        uv_all = np.zeros((len(verts), 2))
+        itr = np.flatnonzero(~exterior)
+        if len(itr):
+            corner = inv[itr].reshape(-1)
+            uv_all[corner] = planar_uv(verts[corner], np.repeat(pn_all[tplane[itr]], 3, axis=0))
+        etr = np.flatnonzero(exterior)
+        if len(etr):
+            corner = inv[etr].reshape(-1)
+            src = np.repeat(tsrc[etr], 3)
+            a, b, c = (V[F[src, k]] for k in range(3))
+            p = verts[corner]
+            v0, v1, v2 = b - a, c - a, p - a
+            d00, d01, d11 = (v0 * v0).sum(1), (v0 * v1).sum(1), (v1 * v1).sum(1)
+            d20, d21 = (v2 * v0).sum(1), (v2 * v1).sum(1)
+            den = d00 * d11 - d01 * d01
+            bv = (d11 * d20 - d01 * d21) / den
+            bw = (d00 * d21 - d01 * d20) / den
+            uvt = prep.uv[F[src]]
+            uv_all[corner] = (1 - bv - bw)[:, None] * uvt[:, 0] + bv[:, None] * uvt[:, 1] + bw[:, None] * uvt[:, 2]
+    # collider points: support points along the Fibonacci directions. An input vertex none of whose
+    # triangles was clipped has the solid's own neighbourhood in the fragment, so (convex solid) it
+    # is extreme in a direction only if it is the whole solid's support point there: the search
+    # skips the other such vertices (same maxima, far fewer points)
+    if solid._support_ids is None:
+        proj = np.einsum("ij,jk->ik", V, fibonacci_directions(tol.MAX_HULL_VERTICES))
+        solid._support_ids = np.unique(np.flatnonzero((proj >= proj.max(axis=0)).any(axis=1)))
+    gp = ukey % NP
+    keepv = gp >= nV
+    near = np.zeros(len(V) + 1, bool)
+    near[F[mixed].reshape(-1)] = True
+    near[solid._support_ids] = True
+    keepv[~keepv] = near[gp[~keepv]]
+    ccount = np.bincount(np.repeat(np.arange(len(cells_out)), vcount)[keepv], minlength=len(cells_out))
+    if (ccount == 0).any():
+        hulls = support_points_batch(verts, np.r_[vst, len(verts)])
+    else:
+        hulls = support_points_batch(verts[keepv], np.r_[0, np.cumsum(ccount)])
+    dust = tol.MIN_FRAGMENT_VOLUME_RELATIVE * prep.volume
+    frags, cell_of = [], []
+    for k, c in enumerate(cells_out.tolist()):
+        if not volume[k] > dust:
+            continue
+        v0_, v1_ = vst[k], vst[k] + vcount[k]
+        t0, t1 = tst[k], tst[k] + tcount[k]
+        frags.append(make_fragment(
+            verts[v0_:v1_], inv[t0:t1] - v0_, ~exterior[t0:t1],
+            uv=None if uv_all is None else uv_all[v0_:v1_],
+            source_faces=sp[sst[k]:sst[k + 1], 1],
+            volume=volume[k], center_mass=com[k], hull=hulls[k], convex=True,
+        ))
+        cell_of.append(c)
+    return frags, cell_of
+
+
 def fracture_volume_detailed(
     mesh: trimesh.Trimesh,
     n: int,
@@ -1351,6 +1707,11 @@ def fracture_volume_detailed(
         if got is not None:
             return VolumeFracture(got[0], np.asarray(got[1], np.int64), seeds, cells, c, radius,
                                   {"free_cells": 0, "booleans": 0, "boolean_triangles": 0, "convex": True})
+    elif radius is None and convex_path and solid.convex_many:
+        got = _fracture_convex_many(solid, cells)
+        if got is not None:
+            return VolumeFracture(got[0], np.asarray(got[1], np.int64), seeds, cells, c, radius,
+                                  {"free_cells": 0, "booleans": 0, "boolean_triangles": 0, "convex_many": True})
     which = np.arange(len(seeds))
     seed_inside = np.ones(len(seeds), bool) if points is None else solid.grid.contains(seeds)
     pieces, hulls, stats = _clip_cells(solid, cells, which, seed_inside)

@@ -481,3 +481,106 @@ def test_convex_fast_path_deterministic_order():
         np.testing.assert_array_equal(x._geom[0], y._geom[0])
         np.testing.assert_array_equal(x._geom[1], y._geom[1])
         np.testing.assert_array_equal(x.interior, y.interior)
+
+
+# --------------------------------------------------------------------------- convex many-plane path
+
+
+def _support_max(p):
+    from fracture.finish import fibonacci_directions
+
+    return (np.asarray(p) @ fibonacci_directions(tol.MAX_HULL_VERTICES)).max(axis=0)
+
+
+@pytest.mark.parametrize("subdivisions", [3, 5])
+@pytest.mark.parametrize("n", [2, 10, 100])
+def test_convex_many_path_equals_manifold_path(subdivisions, n):
+    """Convex solids with many face planes (icospheres) are fractured by clipping
+    their triangles to the cells (no booleans): the same fragments as the
+    manifold3d path, cell by cell, to rounding."""
+    m = shapes.icosphere(0.5, subdivisions)
+    solid = solid_for(m)
+    assert solid.convex is None and solid.convex_many
+    pts = fracture.volume.sample_seeds(solid, n, np.random.default_rng(7 + n))
+    fast = fracture_volume_detailed(m, 0, None, points=pts)
+    slow = fracture_volume_detailed(m, 0, None, points=pts, convex_path=False)
+    assert fast.stats.get("convex_many") and not slow.stats.get("convex_many")
+    assert not fast.stats.get("convex") and fast.stats["booleans"] == 0 and slow.stats["booleans"] > 0
+    np.testing.assert_array_equal(fast.cell, slow.cell)
+    assert len(fast.fragments) == n
+    scale = solid.prep.volume
+    total = 0.0
+    for a, b in zip(fast.fragments, slow.fragments):
+        assert abs(a.volume - b.volume) <= 1e-9 * scale
+        np.testing.assert_allclose(a.center_mass, b.center_mass, atol=1e-9 * solid.prep.diagonal)
+        ta, tb = _tri_area(a), _tri_area(b)
+        ea, eb = ta[~a.interior].sum(), tb[~b.interior].sum()
+        ia, ib = ta[a.interior].sum(), tb[b.interior].sum()
+        assert abs(ea - eb) <= 1e-6 * eb
+        assert abs(ia - ib) <= 1e-6 * max(ib, 1e-300)
+        np.testing.assert_array_equal(a.source_faces, b.source_faces)
+        assert a.convex is True
+        assert a.mesh.is_watertight and a.mesh.is_winding_consistent
+        total += a.volume
+        # collider points: fragment vertices with the same support maxima as all of them
+        v = a._geom[0]
+        assert len(a.hull_vertices) <= tol.MAX_HULL_VERTICES
+        assert np.isin(a.hull_vertices.view([("", float)] * 3), v.view([("", float)] * 3)).all()
+        np.testing.assert_allclose(_support_max(a.hull_vertices), _support_max(v), atol=1e-12)
+    assert abs(total - scale) <= 1e-9 * scale
+
+
+def test_convex_many_path_used_only_where_it_applies():
+    assert _fracture("icosphere20k", 100).stats.get("convex_many")
+    assert _fracture("icosphere20k", 10).stats.get("convex_many")
+    for name in ("cube", "cylinder"):  # few planes: the half-space path
+        assert not solid_for(_mesh(name)).convex_many
+        assert _fracture(name, 10).stats.get("convex") and not _fracture(name, 10).stats.get("convex_many")
+    if _PB is not None:
+        assert not solid_for(_mesh("bunny.obj")).convex_many  # not convex
+        assert not _fracture("bunny.obj", 10).stats.get("convex_many")
+    # localised fracture and convex_path=False keep the manifold path
+    assert not _localised("icosphere20k", 40, 0.25).stats.get("convex_many")
+    m = _mesh("icosphere20k")
+    assert not fracture_volume_detailed(m, 10, np.random.default_rng(0), convex_path=False).stats.get("convex_many")
+    # a dent makes the sphere non-convex
+    dent = shapes.icosphere(0.5, 3)
+    v = np.asarray(dent.vertices).copy()
+    v[0] *= 0.9
+    dent = trimesh.Trimesh(v, dent.faces, process=False)
+    assert not solid_for(dent).convex_many
+    assert not fracture_volume_detailed(dent, 10, np.random.default_rng(0)).stats.get("convex_many")
+
+
+def test_convex_many_path_uv_and_fallback(monkeypatch):
+    """Exterior UVs are the input's, interpolated in their source triangle; a
+    fragment that is not closed by index makes the manifold path run."""
+    m = shapes.icosphere(0.5, 3)
+    v = np.asarray(m.vertices)
+    m.visual = trimesh.visual.TextureVisuals(uv=v[:, [0, 2]] * 0.7 + 0.5)
+    res = fracture_volume_detailed(m, 20, np.random.default_rng(3))
+    assert res.stats.get("convex_many")
+    for fr in res.fragments:
+        fv, ff = fr._geom
+        ext_v = np.unique(ff[~fr.interior])
+        # UVs linear in position on every input face: interpolation reproduces the map
+        np.testing.assert_allclose(fr.uv[ext_v], fv[ext_v][:, [0, 2]] * 0.7 + 0.5, atol=1e-9)
+        assert np.isfinite(fr.uv).all()
+    real = fracture.volume._fracture_convex_many
+    monkeypatch.setattr(fracture.volume, "_fracture_convex_many", lambda s, c: None)
+    res2 = fracture_volume_detailed(m, 20, np.random.default_rng(3))
+    assert not res2.stats.get("convex_many") and res2.stats["booleans"] > 0
+    assert len(res2.fragments) == len(res.fragments)
+    monkeypatch.setattr(fracture.volume, "_fracture_convex_many", real)
+
+
+def test_convex_many_path_deterministic():
+    m = shapes.icosphere(0.5, 4)
+    a = fracture.fracture_mesh(m, 30, method="volume", seed=5)
+    b = fracture.fracture_mesh(m, 30, method="volume", seed=5)
+    assert fracture_volume_detailed(m, 30, np.random.default_rng(5)).stats.get("convex_many")
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x._geom[0], y._geom[0])
+        np.testing.assert_array_equal(x._geom[1], y._geom[1])
+        np.testing.assert_array_equal(x.interior, y.interior)
+        np.testing.assert_array_equal(x.hull_vertices, y.hull_vertices)

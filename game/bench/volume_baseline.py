@@ -19,7 +19,8 @@ islands split with ``decompose`` and returned as trimesh meshes.
 * ``game_ms``: warm, plus every fragment's vertex/face arrays and collider
   points (what a game pays in the break frame; ``fracture_bench``'s ``ms_game``);
 * ``path``: ``convex`` when the convex fast path (half-space clipping, no
-  booleans) ran, else ``manifold``;
+  booleans) ran, ``convex_many`` when the convex many-plane path (input
+  triangles clipped to the cells, no booleans) ran, else ``manifold``;
 * ``fresh_ms``: prepared mesh but new seed points on every run (the cached
   tree of solid pieces may still have to grow for them).
 
@@ -142,7 +143,8 @@ def compare(shapes=("cylinder", "icosphere20k"), seeds=(10, 50, 100), repeat: in
             warm_ms = _time(ours, repeat)
             warm_mesh_ms = _time(lambda: [f.mesh for f in ours()], repeat)
             game_ms = _time(lambda: [(fragment_arrays(f), f.hull_vertices) for f in ours()], repeat)
-            path = "convex" if vol.fracture_volume_detailed(mesh, 0, None, points=pts).stats.get("convex") else "manifold"
+            st = vol.fracture_volume_detailed(mesh, 0, None, points=pts).stats
+            path = "convex" if st.get("convex") else "convex_many" if st.get("convex_many") else "manifold"
             fresh = []  # prepared mesh, but new seeds every time (pieces tree still growing)
             for k in range(repeat):
                 p2 = vol.sample_seeds(solid, n, np.random.default_rng(1000 * n + k))
