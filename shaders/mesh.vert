@@ -18,6 +18,8 @@ out float v_interior;
 out vec3 v_color;              // linear
 out vec4 v_light;
 
+invariant gl_Position;           // same depth as the pre-pass (shadow.vert), which runs first
+
 void main() {
     int b = int(in_body + 0.5);
     vec4 p = body_texel(b, 0);

@@ -85,8 +85,8 @@ def test_batches_do_not_grow_with_bodies(gl_ctx):
             seen[n] = s
         finally:
             r.release()
-    assert seen[10].batches == seen[100].batches == seen[1000].batches == 4
-    assert seen[1000].triangles == 1000 * 12 * 2 + 4
+    assert seen[10].batches == seen[100].batches == seen[1000].batches == 5   # + depth pre-pass (one add_meshes group)
+    assert seen[1000].triangles == 1000 * 12 * 3 + 4
     assert [seen[n].shadow_casters for n in (10, 100, 1000)] == [10, 100, 1000]
 
 
@@ -312,7 +312,8 @@ def test_render_system_interpolates_and_records_stats(renderer):
 
     world.resources["frame_stats"] = rec = Record()
     render_system.run(world, Frame())
-    assert rec.batches == 4 and rec.triangles == 12 * 2 + 4 and hasattr(rec, "gpu_ms")
+    # same poses again: the shadow map is kept (no shadow pass)
+    assert rec.batches == 3 and rec.triangles == 12 + 4 and hasattr(rec, "gpu_ms")
 
 
 def test_interpolate_takes_shortest_arc():
@@ -348,3 +349,47 @@ def test_renderer_release_returns_context_to_start(gl_ctx):
         r.release()
         assert sum(r.resource_counts().values()) == 0
     assert sum(len(v) for v in _QUERY_POOL.get(gl_ctx, {}).values()) == pooled
+
+
+def test_shadow_map_redrawn_only_when_a_caster_moves(renderer):
+    r = renderer
+    cam = Camera(eye=(0.0, 3.5, 9.0), target=(0.0, 0.8, 0.0), aspect=W / H)
+    h = add_cube(r, (0.0, 1.5, 0.0), 1.0)
+    first = r.render(cam)
+    img1 = r.read_pixels()
+    again = r.render(cam)                       # nothing moved: the shadow map is kept
+    assert first.batches == 4 and again.batches == 3
+    assert np.array_equal(img1, r.read_pixels())
+    r.set_transforms([h], [(0.0, 1.5, 0.0)], [(0, 0, 0, 1)])   # same pose: still kept
+    assert r.render(cam).batches == 3
+    r.set_transforms([h], [(0.5, 1.5, 0.0)], [(0, 0, 0, 1)])   # moved: redrawn
+    assert r.render(cam).batches == 4
+    r.set_transforms([h], [(0.0, 1.5, 0.0)], [(0, 0, 0, 1)])
+    r.render(cam)
+    assert np.array_equal(img1, r.read_pixels())
+
+
+def test_depth_prepass_keeps_the_image(renderer):
+    """A group of overlapping meshes (like a break's fragments) gets the depth pre-pass:
+    one more draw, the same pixels as drawing without it."""
+    r = renderer
+    cam = Camera(eye=(0.0, 2.0, 5.0), target=(0.0, 0.6, 0.0), aspect=W / H)
+    m = cube(0.6)
+    n = 27
+    handles = r.add_meshes([dict(vertices=m.vertices, faces=m.faces, interior=np.arange(12) % 2 == 0, uv=None,
+                                 color=(0.7, 0.6, 0.5)) for _ in range(n)])
+    rng = np.random.default_rng(3)
+    q = rng.normal(size=(n, 4))
+    r.set_transforms(handles, rng.uniform(-0.4, 0.4, (n, 3)) + [0, 0.8, 0], q / np.linalg.norm(q, axis=1, keepdims=True))
+    s = r.render(cam)
+    with_pre = r.read_pixels().astype(int)
+    r.depth_prepass = False
+    s2 = r.render(cam)
+    without = r.read_pixels().astype(int)
+    assert s.batches == 5 and s2.batches == 3     # (shadow map kept in the second frame)
+    differ = (np.abs(with_pre - without).max(axis=2) > 8).sum()
+    assert differ <= 5, differ                   # at most a few edge pixels
+    single = add_cube(r, (2.0, 0.5, 0.0), 0.5)   # one mesh alone: no pre-pass of its own
+    r.depth_prepass = True
+    r.remove_meshes(handles)
+    assert r.render(cam).batches == 4 and r.has_mesh(single)

@@ -11,13 +11,18 @@ Design
   mirror; ``render`` uploads the used rows once per frame.
 * Each pass draws all bodies with ONE call (``vao.render`` over the used vertex
   range): the shadow pass (depth only), the main pass, then the ground in two
-  quads (the shadow map's footprint with PCF lookups, the rest of the square
-  without). Draw calls per frame: 4 whatever the number of bodies (1 for an
-  empty scene: the ground alone).
+  quads (where the casters' shadow can fall, with PCF lookups; the rest of the
+  square without). Draw calls per frame: 4 whatever the number of bodies (1 for
+  an empty scene: the ground alone), plus one depth pre-pass over the vertex
+  span of fracture debris while there is any (meshes added as a group by
+  ``add_meshes``: a break's fragments overlap heavily on screen, and llvmpipe
+  shades every fragment that passes the depth test in draw order), minus the
+  shadow pass in frames where no caster moved (the map is kept).
 * Shadows: the light's orthographic frustum is fitted every frame to the
   bounding box of the shadow casters (clipped to ``max_shadow_radius`` around
   the camera target), its size quantised and its centre snapped to whole
-  texels so edges do not shimmer. The depth pass draws light-facing faces
+  texels so edges do not shimmer. The map is redrawn only when a caster moved,
+  was added or removed, or the light's frustum changed. The depth pass draws light-facing faces
   (culling front faces instead leaks light along contacts with the ground),
   with a slope-scaled polygon offset, and lookups are offset 1.5 texels along
   the normal: no acne on lit faces, shadows meet bodies at contacts.
@@ -276,6 +281,8 @@ class Renderer:
         self._frame = 0
         #: set the camera's aspect from the target size on every render (resizes just work)
         self.auto_aspect = True
+        #: lay the bodies' depth before shading them (one more draw; each body pixel shaded once)
+        self.depth_prepass = True
 
         # programs
         # PCF taps on the ground (where shadows are big and seen) and on bodies (small,
@@ -328,6 +335,10 @@ class Renderer:
         self._ranges: dict[int, tuple[int, int]] = {}  # handle -> (first vertex, count)
         self.compactions = 0
         self.grows = 0
+        self._shadow_stale = True         # a caster may have moved since the shadow map was drawn
+        self._shadow_vp = None            # the light matrix the shadow map was drawn with
+        self._prepass: set[int] = set()   # handles drawn in the depth pre-pass (fracture debris)
+        self._prepass_span = False        # cached (first, count) or None; False: recompute
 
         # render target
         self._own_fbo = fbo is None
@@ -468,6 +479,7 @@ class Renderer:
         self._free = []
         self._garbage = 0
         self.compactions += 1
+        self._prepass_span = False
 
     # -- public mesh API (used by the scene code) -------------------------------------------
     def add_mesh(self, vertices, faces, interior=None, uv=None, color=(0.75, 0.72, 0.68),
@@ -476,8 +488,12 @@ class Renderer:
         return self.add_meshes([dict(vertices=vertices, faces=faces, interior=interior, uv=uv,
                                      color=color, casts_shadow=casts_shadow)])[0]
 
-    def add_meshes(self, meshes) -> list[int]:
+    def add_meshes(self, meshes, depth_prepass: bool | None = None) -> list[int]:
         """Upload many meshes with a single buffer write (one contiguous range); returns their handles.
+
+        ``depth_prepass``: draw these meshes in the depth pre-pass (worth it where they
+        overlap on screen, as a break's fragments do); None: when there are several
+        (a break hands its fragments over in one call).
 
         All meshes are packed in one pass (:func:`pack_meshes`); body slots, colours and
         bounding radii are set with array writes."""
@@ -515,6 +531,10 @@ class Renderer:
         if total:
             self._cpu[start:start + total] = block
             self._vbo.write(block.tobytes(), offset=start * VERTEX_BYTES)
+        self._shadow_stale = True
+        if (m > 1) if depth_prepass is None else depth_prepass:
+            self._prepass.update(handles)
+            self._prepass_span = False
         return handles
 
     def remove_mesh(self, handle: int) -> None:
@@ -525,6 +545,10 @@ class Renderer:
         self._radius[handle] = 0.0
         self._free_slots.append(int(handle))
         self._body_dirty = True
+        self._shadow_stale = True
+        if handle in self._prepass:
+            self._prepass.discard(handle)
+            self._prepass_span = False
         self._free_vertices(*rng)
 
     def remove_meshes(self, handles) -> None:
@@ -536,9 +560,12 @@ class Renderer:
         h = np.asarray(handles, dtype=np.intp)
         if h.size == 0:
             return
+        before = self._body[h, :2].copy()
         self._body[h, 0, :3] = positions
         self._body[h, 1, :] = quats_xyzw
-        self._body_dirty = True
+        if not np.array_equal(before, self._body[h, :2]):   # a resting scene leaves the shadow map as it is
+            self._body_dirty = True
+            self._shadow_stale = True
 
     def set_color(self, handle: int, color) -> None:
         self._body[handle, 2, :3] = color
@@ -547,6 +574,7 @@ class Renderer:
     def set_casts_shadow(self, handle: int, flag: bool) -> None:
         self._body[handle, 2, 3] = 1.0 if flag else 0.0
         self._body_dirty = True
+        self._shadow_stale = True
 
     @property
     def mesh_count(self) -> int:
@@ -615,17 +643,29 @@ class Renderer:
         # the view has its eye at the centre; ortho near/far are distances from it
         self._light_vp = (proj @ view).astype(np.float32)
         self._normal_bias = 1.5 * texel
-        # where the light-space square meets the ground (a parallelogram), slightly grown
-        right, upv = view[0, :3], view[1, :3]
-        grow = radius * 1.02
-        corners = []
-        for u, v in ((-1, -1), (1, -1), (-1, 1), (1, 1)):
-            p0 = center + right * (u * grow + dx) + upv * (v * grow + dy)
-            t = (p0[1] - self.ground_y) / max(L[1], 1e-3)
-            p = p0 - L * t
-            corners.append((p[0], p[2]))
-        self._footprint = np.asarray(corners, dtype=np.float32)
+        # where a shadow can fall on the ground: the casters' box projected along the
+        # light onto the ground, as an (x, z) rectangle, slightly grown (PCF reach).
+        # Tighter than the light square's whole footprint: llvmpipe pays for every
+        # shadow lookup, and outside this rectangle the ground is lit for certain.
+        box = np.array([[(lo, hi)[i][0], (lo, hi)[j][1], (lo, hi)[k][2]]
+                        for i in (0, 1) for j in (0, 1) for k in (0, 1)])
+        t = (box[:, 1] - self.ground_y) / max(L[1], 1e-3)
+        proj = box - L[None, :] * t[:, None]
+        pad = 4.0 * texel + 0.02
+        x0, z0 = proj[:, 0].min() - pad, proj[:, 2].min() - pad
+        x1, z1 = proj[:, 0].max() + pad, proj[:, 2].max() + pad
+        self._footprint = np.array([(x0, z0), (x1, z0), (x0, z1), (x1, z1)], dtype=np.float32)
         return casters
+
+    def _prepass_range(self):
+        """(first, count): the vertex span of the meshes marked for the depth pre-pass, or None."""
+        if self._prepass_span is False:
+            rs = [self._ranges[h] for h in self._prepass if h in self._ranges]
+            self._prepass_span = (min(s for s, _ in rs), max(s + c for s, c in rs)) if rs else None
+            if self._prepass_span is not None:
+                s, e = self._prepass_span
+                self._prepass_span = (s, e - s)
+        return self._prepass_span
 
     def _draw(self, vao, mode, vertices: int, triangles: int, first: int = 0):
         vao.render(mode, vertices=vertices, first=first)
@@ -672,13 +712,19 @@ class Renderer:
             # 1. shadow pass: faces towards the light (back faces culled: culling front
             #    faces instead leaks light where a body's bottom touches the ground);
             #    slope-scaled polygon offset + the normal offset on lookup against acne
-            self._shadow_fbo.use()
-            self._shadow_fbo.clear(depth=1.0)
-            if casters:
+            #    Drawn only when a caster moved (or was added, removed) or the light's
+            #    frustum changed: a resting scene keeps last frame's map.
+            redraw = self._shadow_stale or self._shadow_vp != light_vp
+            if redraw:
+                self._shadow_fbo.use()
+                self._shadow_fbo.clear(depth=1.0)
+                self._shadow_stale = False
+                self._shadow_vp = light_vp
+            if casters and redraw:
                 ctx.cull_face = "back"
                 ctx.polygon_offset = (2.0, 4.0)
                 self._body_tex.use(0)
-                self._set_uniforms(self.prog_shadow, {"u_bodies": 0, "u_light_vp": light_vp})
+                self._set_uniforms(self.prog_shadow, {"u_bodies": 0, "u_light_vp": light_vp, "u_all_bodies": 0.0})
                 self._draw(self._vao_shadow, ctx.TRIANGLES, self._hw, self._hw // 3)
                 ctx.polygon_offset = (0.0, 0.0)
 
@@ -690,11 +736,25 @@ class Renderer:
             self._body_tex.use(0)
             self._shadow_tex.use(1)
             common = self._common_uniforms(camera, casters)
+            span = self._prepass_range() if self._hw and self.depth_prepass else None
+            if span is not None:
+                # 2a. depth pre-pass over the fracture debris (the depth-only program, camera
+                #     matrix): a break's fragments overlap a lot (interior faces behind each
+                #     other) and llvmpipe shades every fragment that passes the depth test in
+                #     draw order; with their depth laid first, 2b shades each pixel once.
+                #     Only the debris span: for many separate bodies the extra vertex pass
+                #     (single-threaded on llvmpipe) costs more than the overdraw it saves.
+                first, count = span
+                self._set_uniforms(self.prog_shadow, {"u_light_vp": view_proj, "u_all_bodies": 1.0})
+                self._draw(self._vao_shadow, ctx.TRIANGLES, count, count // 3, first=first)
+                # 2b. shading; depth equal to the pre-pass passes (invariant gl_Position)
+                ctx.depth_func = "<="
             if self._hw:
                 p = self.prog_mesh
                 self._set_uniforms(p, common)
                 self._set_uniforms(p, {"u_bodies": 0, "u_view_proj": view_proj, "u_light_vp": light_vp})
                 self._draw(self._vao_mesh, ctx.TRIANGLES, self._hw, self._hw // 3)
+                ctx.depth_func = "<"
             if self.ground:
                 self._draw_ground(camera, common, view_proj, light_vp, casters)
             ctx.disable(ctx.DEPTH_TEST | ctx.CULL_FACE)
@@ -781,6 +841,8 @@ class Renderer:
         """Free every GPU object this renderer created (a framebuffer passed in is not ours)."""
         self.gpu.release_all()
         self._ranges.clear()
+        self._prepass.clear()
+        self._prepass_span = False
         self._queries = []
         self._query_used = []
 
