@@ -269,6 +269,7 @@ class _Solid:
 
     _convex_many: bool | None = None
     _support_ids: np.ndarray | None = None
+    _edge_max: float | None = None
 
     @property
     def convex_many(self) -> bool:
@@ -1329,6 +1330,11 @@ def _convex_many(prep: PreparedMesh) -> bool:
     return bool(d.max() <= tol.CONVEX_PLANE_RELATIVE * prep.diagonal)
 
 
+def _ramp(cnt: np.ndarray) -> np.ndarray:
+    """0, 1, ..., cnt[0] - 1, 0, 1, ..., cnt[1] - 1, ... (int64)."""
+    return np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+
+
 def _lerp_canonical(a, b, da, db):
     """Crossing of segments ``a``-``b`` (K, 3) with a plane (signed distances ``da``, ``db``),
     computed from the lexicographically smaller end, so a segment gives the same
@@ -1378,37 +1384,52 @@ def _fracture_convex_many(solid: _Solid, cells: VoronoiCells):
     fo = owner[F]                                                  # (F, 3)
     whole = (fo[:, 0] == fo[:, 1]) & (fo[:, 1] == fo[:, 2])
     mixed = np.flatnonzero(~whole)
-    # candidate (triangle, cell) pairs: the corners' owners and their neighbours
-    # (a neighbour k of owner o only where some corner lies on k's side of their bisector)
-    cand_t, cand_c = [mixed, mixed, mixed], [fo[mixed, 0], fo[mixed, 1], fo[mixed, 2]]
-    mt = V[F[mixed]]
+    # candidate (triangle, cell) pairs. Per vertex of a mixed triangle: its owner, and each
+    # neighbour k of the owner whose side of their bisector comes within the longest edge of
+    # the mesh of the vertex (every point of a triangle at the vertex is that close)
+    if solid._edge_max is None:
+        tt = V[F]
+        solid._edge_max = float(np.sqrt(max(((tt[:, 1] - tt[:, 0]) ** 2).sum(1).max(), ((tt[:, 2] - tt[:, 1]) ** 2).sum(1).max(),
+                                            ((tt[:, 0] - tt[:, 2]) ** 2).sum(1).max())))
+    reach = solid._edge_max + eps_corner
+    tm = F[mixed]
+    mv = np.unique(tm)
+    o = owner[mv]
+    cnt = npl[o]
+    rr = np.repeat(np.arange(len(mv)), cnt)
+    pl = np.repeat(indptr[o], cnt) + _ramp(cnt)
+    hit = _plane_dist(V[mv[rr]], pn_all[pl], po_all[pl]) >= -reach
+    vc_v = np.concatenate([np.arange(len(mv)), rr[hit]])
+    vc_c = np.concatenate([o, indices[pl[hit]]])
+    so = np.argsort(vc_v, kind="stable")
+    vc_c = vc_c[so]
+    vptr = np.searchsorted(vc_v[so], np.arange(len(mv) + 1))
+    loc = np.searchsorted(mv, tm)
+    keys = []
     for k in range(3):
-        first = np.flatnonzero(fo[mixed, k] != fo[mixed, (k + 2) % 3]) if k else np.arange(len(mixed))
-        if k == 2:
-            first = first[fo[mixed[first], 2] != fo[mixed[first], 0]]
-        o = fo[mixed[first], k]
-        cnt = npl[o]
-        rr = np.repeat(first, cnt)
-        pl = np.repeat(indptr[o], cnt) + np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-        tv = mt[rr]
-        dmax = np.maximum(np.maximum(_plane_dist(tv[:, 0], pn_all[pl], po_all[pl]),
-                                     _plane_dist(tv[:, 1], pn_all[pl], po_all[pl])),
-                          _plane_dist(tv[:, 2], pn_all[pl], po_all[pl]))
-        hit = dmax >= -eps_corner
-        cand_t.append(mixed[rr[hit]])
-        cand_c.append(indices[pl[hit]])
-    key = np.unique(np.concatenate(cand_c) * np.int64(len(F)) + np.concatenate(cand_t))
+        cnt = vptr[loc[:, k] + 1] - vptr[loc[:, k]]
+        keys.append(vc_c[np.repeat(vptr[loc[:, k]], cnt) + _ramp(cnt)] * np.int64(len(F)) + np.repeat(mixed, cnt))
+    key = np.unique(np.concatenate(keys))
     pc, pt = key // len(F), key % len(F)                         # sorted by cell, then triangle
-    # signed distances of the triangle corners to every plane of the pair's cell
+    # which corners are outside which plane of the pair's cell: one table per (cell, vertex)
+    nV = np.int64(len(V))
+    cvk = pc[:, None] * nV + F[pt]
+    ucv, inv3 = np.unique(cvk, return_inverse=True)
+    inv3 = inv3.reshape(-1, 3)
+    ucell, uvert = ucv // nV, ucv % nV
+    cnt = npl[ucell]
+    rstart = np.cumsum(cnt) - cnt
+    ur = np.repeat(np.arange(len(ucv)), cnt)
+    upl = np.repeat(indptr[ucell], cnt) + _ramp(cnt)
+    outside = _plane_dist(V[uvert[ur]], pn_all[upl], po_all[upl]) > 0
     cnt = npl[pc]
     prow = np.repeat(np.arange(len(pc)), cnt)
-    pidx = np.repeat(indptr[pc], cnt) + np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-    tri = V[F[pt[prow]]]                                           # (R, 3, 3)
-    d = _plane_dist(tri, pn_all[pidx][:, None, :], po_all[pidx][:, None])
-    allout = (d > 0).all(axis=1)
+    j = _ramp(cnt)
+    pidx = indptr[pc][prow] + j
+    o0, o1, o2 = (outside[rstart[inv3[prow, k]] + j] for k in range(3))
     miss = np.zeros(len(pc), bool)
-    np.logical_or.at(miss, prow, allout)
-    viol = (d > 0).any(axis=1) & ~miss[prow]
+    miss[prow[o0 & o1 & o2]] = True
+    viol = (o0 | o1 | o2) & ~miss[prow]
     keep = ~miss
     # pairs kept; their violated planes in plane order
     vrow, vplane = prow[viol], pidx[viol]
@@ -1452,7 +1473,6 @@ def _fracture_convex_many(solid: _Solid, cells: VoronoiCells):
     ok = pcnt >= 3
     pc, pt, poly, pid, pcnt = pc[ok], pt[ok], poly[ok], pid[ok], pcnt[ok]
     # ---- vertex ids: input vertices by index, new points by (cell, exact coordinates)
-    nV = np.int64(len(V))
     valid = cols[None, :] < pcnt[:, None]
     cell_c = np.broadcast_to(pc[:, None], pid.shape)[valid]
     pid_c = pid[valid]
@@ -1468,13 +1488,14 @@ def _fracture_convex_many(solid: _Solid, cells: VoronoiCells):
     gid[new] = nV + uinv
     allP = np.vstack([V, newpts[:, 1:]])
     # cell corners inside the solid
-    cvert = cells.vertices
-    ccell = np.repeat(np.arange(n), [len(cvert[i]) for i in range(n)])
-    cpts = np.vstack([cvert[i] for i in range(n)])
-    fin = np.isfinite(cpts).all(axis=1)
-    cin = np.zeros(len(cpts), bool)
-    cin[fin] = solid.grid.contains(cpts[fin])
-    ccell, cpts = ccell[cin], cpts[cin]
+    tets, cc = cells.tets[cells.tet_ok], cells.centres[cells.tet_ok]
+    inb = np.isfinite(cc).all(axis=1) & (tets < n).any(axis=1) & (cc > solid.lo).all(axis=1) & (cc < solid.hi).all(axis=1)
+    tin = np.flatnonzero(inb)
+    tin = tin[solid.grid.contains(cc[tin])]
+    tv4 = tets[tin].reshape(-1)
+    real = tv4 < n
+    ccell = tv4[real]
+    cpts = cc[np.repeat(tin, 4)[real]]
     corner_id = len(allP) + np.arange(len(cpts))
     allP = np.vstack([allP, cpts])
     # ---- interior faces: points on each bisector of each cell

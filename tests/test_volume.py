@@ -584,3 +584,37 @@ def test_convex_many_path_deterministic():
         np.testing.assert_array_equal(x._geom[1], y._geom[1])
         np.testing.assert_array_equal(x.interior, y.interior)
         np.testing.assert_array_equal(x.hull_vertices, y.hull_vertices)
+
+
+@pytest.mark.parametrize("kind", ["grid", "near_surface"])
+def test_convex_many_path_degenerate_seeds(kind):
+    """Cospherical (grid) seeds, seeds on and outside the surface: the result is
+    closed and exact whichever path produced it."""
+    m = shapes.icosphere(0.5, 3)
+    g = np.linspace(-0.24, 0.24, 4)
+    if kind == "grid":
+        pts = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
+    else:
+        rng = np.random.default_rng(5)
+        d = rng.normal(size=(30, 3))
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        pts = d * np.r_[rng.uniform(0.5, 0.52, 10), rng.uniform(0.47, 0.49, 10), rng.uniform(0.0, 0.4, 10)][:, None]
+    res = fracture_volume_detailed(m, 0, None, points=pts)
+    ref = fracture_volume_detailed(m, 0, None, points=pts, convex_path=False)
+    assert bool(res.stats.get("convex_many")) == (kind == "near_surface")
+    solid = solid_for(m)
+    assert abs(sum(f.volume for f in res.fragments) - solid.prep.volume) <= 1e-9 * solid.prep.volume
+    assert len(res.fragments) == len(ref.fragments)
+    eps = 1e-7 * solid.prep.diagonal
+    for fr, i in zip(res.fragments, res.cell):
+        assert fr.mesh.is_watertight and fr.mesh.is_winding_consistent
+        v, f = _frag_arrays(fr)
+        nrm, off = res.cells.planes(int(i))
+        d = v @ nrm.T - off
+        assert (d <= eps).all()
+        assert (np.abs(d[f[fr.interior]]) <= eps).all(axis=1).any(axis=1).all()
+    for a, b in zip(res.fragments, ref.fragments):
+        assert abs(a.volume - b.volume) <= 1e-9 * solid.prep.volume
+    area_in = _area(solid.prep.vertices, solid.prep.faces).sum()
+    area = sum(_area(*_frag_arrays(fr))[~fr.interior].sum() for fr in res.fragments)
+    assert abs(area - area_in) <= 1e-9 * area_in
