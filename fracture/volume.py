@@ -64,7 +64,9 @@ Algorithm
    the one-body mesh, cached) is fractured without booleans as well
    (:func:`_fracture_convex_many`): a triangle whose corners all lie in one
    cell (nearest seed) is kept whole; every other triangle is clipped by the
-   planes of each cell it can reach (Sutherland-Hodgman, vectorised over
+   planes of each cell it can reach (its corners' cells, their neighbours
+   within the longest edge, then the cell across every plane such a pair
+   violates, until no pair is new; Sutherland-Hodgman, vectorised over
    (triangle, cell) pairs, crossings computed from the lexicographically
    smaller end so triangles sharing an edge share the crossing's bits). The
    exterior faces are therefore pieces of the input triangles themselves
@@ -1410,32 +1412,56 @@ def _fracture_convex_many(solid: _Solid, cells: VoronoiCells):
         cnt = vptr[loc[:, k] + 1] - vptr[loc[:, k]]
         keys.append(vc_c[np.repeat(vptr[loc[:, k]], cnt) + _ramp(cnt)] * np.int64(len(F)) + np.repeat(mixed, cnt))
     key = np.unique(np.concatenate(keys))
-    pc, pt = key // len(F), key % len(F)                         # sorted by cell, then triangle
-    # which corners are outside which plane of the pair's cell: one table per (cell, vertex)
+    nF = np.int64(len(F))
     nV = np.int64(len(V))
-    cvk = pc[:, None] * nV + F[pt]
-    ucv, inv3 = np.unique(cvk, return_inverse=True)
-    inv3 = inv3.reshape(-1, 3)
-    ucell, uvert = ucv // nV, ucv % nV
-    cnt = npl[ucell]
-    rstart = np.cumsum(cnt) - cnt
-    ur = np.repeat(np.arange(len(ucv)), cnt)
-    upl = np.repeat(indptr[ucell], cnt) + _ramp(cnt)
-    outside = _plane_dist(V[uvert[ur]], pn_all[upl], po_all[upl]) > 0
-    cnt = npl[pc]
-    prow = np.repeat(np.arange(len(pc)), cnt)
-    j = _ramp(cnt)
-    pidx = indptr[pc][prow] + j
-    o0, o1, o2 = (outside[rstart[inv3[prow, k]] + j] for k in range(3))
-    miss = np.zeros(len(pc), bool)
-    miss[prow[o0 & o1 & o2]] = True
-    viol = (o0 | o1 | o2) & ~miss[prow]
-    keep = ~miss
-    # pairs kept; their violated planes in plane order
-    vrow, vplane = prow[viol], pidx[viol]
-    remap = np.cumsum(keep) - 1
-    pc, pt = pc[keep], pt[keep]
-    vrow = remap[vrow]
+
+    def sides(pc, pt):
+        """Pairs that surely miss (all corners outside one plane) and the planes each pair violates."""
+        cvk = pc[:, None] * nV + F[pt]
+        ucv, inv3 = np.unique(cvk, return_inverse=True)
+        inv3 = inv3.reshape(-1, 3)
+        ucell, uvert = ucv // nV, ucv % nV
+        cnt = npl[ucell]
+        rstart = np.cumsum(cnt) - cnt
+        ur = np.repeat(np.arange(len(ucv)), cnt)
+        upl = np.repeat(indptr[ucell], cnt) + _ramp(cnt)
+        outside = _plane_dist(V[uvert[ur]], pn_all[upl], po_all[upl]) > 0
+        cnt = npl[pc]
+        prow = np.repeat(np.arange(len(pc)), cnt)
+        j = _ramp(cnt)
+        pidx = indptr[pc][prow] + j
+        o0, o1, o2 = (outside[rstart[inv3[prow, k]] + j] for k in range(3))
+        miss = np.zeros(len(pc), bool)
+        miss[prow[o0 & o1 & o2]] = True
+        viol = (o0 | o1 | o2) & ~miss[prow]
+        return ~miss, prow[viol], pidx[viol]
+
+    # a triangle that meets cell k and crosses its plane towards site j may meet cell j too:
+    # add such pairs until none is new (big triangles span cells that own none of their corners)
+    seen, batch = key, key
+    got_p, got_vk, got_vp = [], [], []
+    for _ in range(n + 1):
+        bc, bt = batch // nF, batch % nF
+        kb, vrow, vplane = sides(bc, bt)
+        got_p.append(batch[kb])
+        got_vk.append(batch[vrow])
+        got_vp.append(vplane)
+        nb = np.unique(indices[vplane] * nF + bt[vrow])
+        nb = nb[~np.isin(nb, seen)]
+        if len(nb) == 0:
+            break
+        seen = np.union1d(seen, nb)
+        batch = nb
+    else:
+        return None
+    keys = np.concatenate(got_p)
+    ko = np.argsort(keys, kind="stable")
+    keys = keys[ko]
+    pc, pt = keys // nF, keys % nF                                # sorted by cell, then triangle
+    vk, vplane = np.concatenate(got_vk), np.concatenate(got_vp)
+    vrow = np.searchsorted(keys, vk)
+    vo = np.lexsort((vplane, vrow))
+    vrow, vplane = vrow[vo], vplane[vo]
     nv = np.bincount(vrow, minlength=len(pc))
     K = len(pc)
     W = 3 + (int(nv.max()) if K else 0)

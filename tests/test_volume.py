@@ -618,3 +618,40 @@ def test_convex_many_path_degenerate_seeds(kind):
     area_in = _area(solid.prep.vertices, solid.prep.faces).sum()
     area = sum(_area(*_frag_arrays(fr))[~fr.interior].sum() for fr in res.fragments)
     assert abs(area - area_in) <= 1e-9 * area_in
+
+
+@pytest.mark.parametrize("n", [3, 30])
+def test_convex_many_path_big_triangles_and_seam_free_uvs(n):
+    """A convex solid with big triangles (each spans many cells, some owning none
+    of its corners) and UVs that are no affine map per plane: the few-plane path
+    declines, the many-plane path matches the manifold path, UVs included."""
+    from scipy.spatial import cKDTree
+
+    cyl = shapes.cylinder()
+    cyl.visual = trimesh.visual.TextureVisuals(uv=np.random.default_rng(0).uniform(0, 1, (len(cyl.vertices), 2)))
+    solid = solid_for(cyl)
+    assert solid.convex is None and solid.convex_many
+    pts = fracture.volume.sample_seeds(solid, n, np.random.default_rng(n))
+    fast = fracture_volume_detailed(cyl, 0, None, points=pts)
+    slow = fracture_volume_detailed(cyl, 0, None, points=pts, convex_path=False)
+    assert fast.stats.get("convex_many") and not slow.stats.get("convex_many")
+    np.testing.assert_array_equal(fast.cell, slow.cell)
+    area_scale = _area(solid.prep.vertices, solid.prep.faces).sum()
+    for a, b in zip(fast.fragments, slow.fragments):
+        assert a.mesh.is_watertight and a.mesh.is_winding_consistent
+        assert abs(a.volume - b.volume) <= 1e-9 * solid.prep.volume
+        ta, tb = _tri_area(a), _tri_area(b)
+        assert abs(ta[~a.interior].sum() - tb[~b.interior].sum()) <= 1e-9 * area_scale
+        assert abs(ta[a.interior].sum() - tb[b.interior].sum()) <= 1e-9 * area_scale
+        np.testing.assert_array_equal(a.source_faces, b.source_faces)
+        # exterior vertices: the manifold path's UV at the same point
+        (va, fa), (vb, fb) = a._geom, b._geom
+        ea = np.unique(fa[~a.interior])
+        eb = np.unique(fb[~b.interior])
+        if len(ea) == 0:  # a cell wholly inside the solid
+            assert len(eb) == 0 and b.interior.all()
+            continue
+        d, j = cKDTree(vb[eb]).query(va[ea])
+        close = d <= 1e-9
+        assert close.mean() > 0.9
+        np.testing.assert_allclose(a.uv[ea][close], b.uv[eb[j[close]]], atol=1e-7)
