@@ -90,7 +90,10 @@ def run_row(ctx, shape: str, method: str, seeds: int, size, out: Path, shots: bo
         else:
             b, impact_idx = None, int(np.searchsorted(times_a, IMPACT_TIME))
         after = ms_a[impact_idx + 1: impact_idx + 61]
-        last = stats[-1]
+        # The renderer skips the shadow pass while nothing moves, so the draw-call
+        # count varies by a pass from frame to frame: report the fullest frame of
+        # the last second (every pass drawn), the cost a moving scene pays.
+        last = max(stats[-60:], key=lambda s: (s.batches, s.triangles))
         below = sum(1 for _, tr, _f in world.query(Transform, FragmentOf) if tr.position[1] < 0.0)
         row = {
             "shape": shape,
