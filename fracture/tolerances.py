@@ -62,3 +62,7 @@ CONVEX_PLANE_RELATIVE = 1e-9
 #: Convex many-plane path (fracture.volume): a clipped polygon's point counts as on a cell plane (an
 #: interior face's corner) within this fraction of the diagonal (crossings lie on it to rounding).
 CONVEX_ON_PLANE_RELATIVE = 1e-12
+#: An impact point this close outside the solid (relative to the diagonal) is moved to
+#: the surface silently: physics contact points sit on the collision margin, a few mm out.
+#: Farther out, the move comes with a FractureWarning.
+IMPACT_SNAP_RELATIVE = 1e-2

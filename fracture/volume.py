@@ -1712,7 +1712,7 @@ def fracture_volume_detailed(
             raise FractureError(f"impact must be a finite (3,) point, got {impact!r}")
         if not solid.grid.contains(c[None])[0]:
             cp, dist, _ = trimesh.proximity.closest_point(solid.mesh, c[None])
-            if dist[0] > tol.CUT_PLANE_RELATIVE * diag:
+            if dist[0] > tol.IMPACT_SNAP_RELATIVE * diag:
                 warnings.warn(
                     f"impact point {c.tolist()} is outside the solid; using the nearest surface point "
                     f"{cp[0].tolist()} ({dist[0]:.3g} m away)",
