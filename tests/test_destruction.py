@@ -207,7 +207,9 @@ def test_fracture_budget_reduces_the_seed_count(world, caplog):
     m = COST_MODEL["surface"]
     tris = len(cylinder().faces)
     # room for about 5 seeds
-    world.resources["settings"]["fracture_budget_ms"] = m["base"] + m["per_ktri"] * tris / 1000 + 5.5 * m["per_seed"]
+    k = tris / 1000
+    world.resources["settings"]["fracture_budget_ms"] = (m["base"] + m["per_ktri"] * k
+                                                         + 5.5 * (m["per_seed"] + m["per_seed_ktri"] * k))
     e = _cylinder_on_ground(world, seeds=100)
     with caplog.at_level(logging.WARNING):
         frags = break_entity(world, e)
@@ -215,6 +217,18 @@ def test_fracture_budget_reduces_the_seed_count(world, caplog):
     assert len(frags) <= 12  # 5 seeds on the cylinder (a seed's caps may split), not ~60 fragments
     warns = [r for r in caplog.records if r.levelno >= logging.WARNING]
     assert len(warns) == 1 and "reduced from 100 to 5 seeds" in warns[0].getMessage()
+
+
+def test_cost_model_tells_convex_from_non_convex_volume_meshes():
+    import pybullet_data
+    import trimesh
+
+    from game.systems.destruction import estimate_fracture_ms
+
+    bunny = trimesh.load(f"{pybullet_data.getDataPath()}/bunny.obj", force="mesh")
+    cyl = cylinder()
+    assert estimate_fracture_ms(len(cyl.faces), 100, "volume", cyl) < 16.7
+    assert estimate_fracture_ms(len(bunny.faces), 100, "volume", bunny) > 50.0
 
 
 def test_spawn_prepares_the_mesh_at_load(world):

@@ -515,20 +515,30 @@ def _nearly_convex(hull: np.ndarray, volume: float, tolerance: float) -> bool:
 
 # -- fracture budget -----------------------------------------------------------------
 #: Cost model of ``fracture_mesh`` + building every fragment's arrays and collider points (ms), from a
-#: mesh prepared at load: ``base + per_ktri * triangles / 1000 + per_seed * seeds``. Calibrated on
-#: ``shatter bench --fracture-only`` (2-core llvmpipe box: cylinder 80 tris x 100 seeds ~1.2 ms,
-#: 20k-triangle icosphere x 100 seeds ~11 ms for the surface method); deliberately pessimistic
-#: (about 1.5x) for the volume method, which clips a 3D cell per seed.
+#: mesh prepared at load: ``base + per_ktri * k + (per_seed + per_seed_ktri * k) * seeds`` with
+#: ``k = triangles / 1000``. Calibrated on ``shatter bench --fracture-only`` (2-core box, llvmpipe,
+#: load ~1): surface: cylinder (80 tris) x 100 seeds 1.2-2.1 ms, 20k icosphere x 100 seeds 12-16 ms;
+#: volume on convex solids (vectorised clipping): cylinder x 100 seeds 11 ms, 20k icosphere x 100
+#: seeds 79 ms; volume on non-convex solids (a manifold3d boolean per cell): bunny (902 tris) x 25
+#: seeds ~33 ms, about 1.3 ms per seed.
 COST_MODEL = {
-    "surface": {"base": 0.6, "per_ktri": 0.45, "per_seed": 0.01},
-    "volume": {"base": 2.0, "per_ktri": 0.5, "per_seed": 0.6},
+    "surface": {"base": 0.6, "per_ktri": 0.6, "per_seed": 0.01, "per_seed_ktri": 0.0},
+    "volume": {"base": 5.0, "per_ktri": 1.0, "per_seed": 0.06, "per_seed_ktri": 0.025},
+    "volume_nonconvex": {"base": 5.0, "per_ktri": 1.0, "per_seed": 1.2, "per_seed_ktri": 0.05},
 }
 
 
-def estimate_fracture_ms(triangles: int, seeds: int, method: str = "surface") -> float:
-    """Predicted fracture cost in ms (see :data:`COST_MODEL`)."""
-    m = COST_MODEL.get(method, COST_MODEL["volume"])
-    return m["base"] + m["per_ktri"] * triangles / 1000.0 + m["per_seed"] * seeds
+def _cost_key(method: str, mesh=None) -> str:
+    if method == "volume" and mesh is not None and not mesh.is_convex:  # trimesh caches is_convex
+        return "volume_nonconvex"
+    return method if method in COST_MODEL else "volume_nonconvex"
+
+
+def estimate_fracture_ms(triangles: int, seeds: int, method: str = "surface", mesh=None) -> float:
+    """Predicted fracture cost in ms (see :data:`COST_MODEL`); ``mesh`` tells convex from not."""
+    m = COST_MODEL[_cost_key(method, mesh)]
+    k = triangles / 1000.0
+    return m["base"] + m["per_ktri"] * k + (m["per_seed"] + m["per_seed_ktri"] * k) * seeds
 
 
 def budget_seeds(world, eid: int, name: str, mesh, seeds: int, method: str) -> int | None:
@@ -542,11 +552,13 @@ def budget_seeds(world, eid: int, name: str, mesh, seeds: int, method: str) -> i
     if budget is None or budget <= 0:
         return seeds
     tris = len(mesh.faces)
-    est = estimate_fracture_ms(tris, seeds, method)
+    est = estimate_fracture_ms(tris, seeds, method, mesh)
     if est <= budget:
         return seeds
-    m = COST_MODEL.get(method, COST_MODEL["volume"])
-    fit = int((budget - m["base"] - m["per_ktri"] * tris / 1000.0) // m["per_seed"]) if m["per_seed"] > 0 else seeds
+    m = COST_MODEL[_cost_key(method, mesh)]
+    k = tris / 1000.0
+    slope = m["per_seed"] + m["per_seed_ktri"] * k
+    fit = int((budget - m["base"] - m["per_ktri"] * k) // slope) if slope > 0 else seeds
     warned = world.resources.setdefault("fracture_budget_warned", set())
     if fit < 1:
         if eid not in warned:
