@@ -220,6 +220,7 @@ class Physics:
                  sleep_threshold: float | None = SLEEP_THRESHOLD, maximal: bool = True):
         self.step_size = float(step)
         self.client = _connect_quietly()
+        self._row_pools: dict[int, list] = {}
         self._tmpdir = None
         self._names = itertools.count()
         self.gravity = GRAVITY if gravity else (0.0, 0.0, 0.0)
@@ -303,7 +304,7 @@ class Physics:
                 pieces = [h @ Rp for h in pieces]  # body -> principal: R^T v, as rows v R
         path = None
         if len(pieces) == 1:
-            shape = self.client.createCollisionShape(p.GEOM_MESH, vertices=pieces[0].tolist())
+            shape = self.client.createCollisionShape(p.GEOM_MESH, vertices=self._vertex_rows(pieces[0]))
         else:
             shape, path = self._compound_shape(pieces)
         orn = np.asarray(orientation, dtype=np.float64)
@@ -396,7 +397,7 @@ class Physics:
             plist = per_body[i]
             path = None
             if single[i]:
-                shape = c.createCollisionShape(p.GEOM_MESH, vertices=plist[0].tolist())
+                shape = c.createCollisionShape(p.GEOM_MESH, vertices=self._vertex_rows(plist[0]))
             else:
                 shape, path = self._compound_shape(plist)
             mass = mass_l[i]
@@ -468,6 +469,22 @@ class Physics:
 
     def set_filter(self, body: int, group: int, mask: int) -> None:
         self.client.setCollisionFilterGroupMask(int(body), -1, int(group), int(mask))
+
+    def _vertex_rows(self, points) -> list:
+        """``points`` (H, 3) as the list of [x, y, z] rows pybullet wants, in reused list objects.
+
+        Why: pybullet's createCollisionShape(vertices=...) keeps a reference to every
+        row sequence it is given and never releases it (about 4.9 KB of Python objects
+        per collider of 30 points, measured). Rows that are the same objects every
+        call, refilled in place, turn that leak into a refcount that costs nothing.
+        """
+        pts = np.asarray(points, dtype=np.float64).tolist()
+        rows = self._row_pools.get(len(pts))
+        if rows is None:
+            rows = self._row_pools[len(pts)] = [[0.0, 0.0, 0.0] for _ in pts]
+        for row, v in zip(rows, pts):
+            row[:] = v
+        return rows
 
     def body_count(self) -> int:
         """All pybullet bodies, the ground plane included."""
