@@ -81,8 +81,10 @@ def support_points(points: np.ndarray, cap: int | None = None) -> np.ndarray:
     """
     cap = tol.MAX_HULL_VERTICES if cap is None else int(cap)
     p = np.asarray(points, dtype=np.float64)
-    idx = np.unique(np.argmax(p @ fibonacci_directions(cap), axis=0))
-    return p[idx]
+    idx = np.argmax(p @ fibonacci_directions(cap), axis=0)
+    keep = np.zeros(len(p), dtype=bool)  # same rows as p[np.unique(idx)], without the sort
+    keep[idx] = True
+    return p[keep]
 
 
 def support_points_batch(points: np.ndarray, starts: np.ndarray, cap: int | None = None) -> list[np.ndarray]:
@@ -304,4 +306,20 @@ def make_fragment(
     if not lazy:
         frag.mesh  # noqa: B018 - force construction
         frag.hull_vertices  # noqa: B018
+    return frag
+
+
+def _trusted_fragment(v, f, interior, uv, apex, source_faces, volume, center_mass, hull, convex) -> Fragment:
+    """:func:`make_fragment` (lazy) for arguments already in its output form, without its checks.
+
+    For batch builders (the surface method's assembly) that hand over C-contiguous float64
+    ``v`` / ``uv`` / ``apex`` / ``center_mass`` / ``hull`` (or None), int64 ``f`` / ``source_faces``,
+    a bool ``interior`` of one entry per face, a Python float ``volume`` and a bool ``convex``: the
+    fragment is the one :func:`make_fragment` returns for them (same attributes, same objects).
+    """
+    frag = _LazyFragment.__new__(_LazyFragment)
+    frag.__dict__.update(
+        _mesh=None, interior=interior, volume=volume, center_mass=center_mass, _hull=hull, uv=uv,
+        apex=apex, source_faces=source_faces, _geom=(v, f), convex=convex,
+    )
     return frag

@@ -10,7 +10,9 @@ Pipeline
 2. **Seeds** (5.1): ``n`` points uniform over the bounding box projected on
    XZ, drawn from the caller's generator; or explicit points.
 3. **Grouping** (5.2): every triangle goes to the seed nearest its centroid in
-   XZ (``scipy.spatial.cKDTree``). Empty groups give no fragment.
+   XZ (exact; brute force, a uniform grid of candidate seeds per cell, or
+   ``scipy.spatial.cKDTree`` for many seeds, see :func:`_group`). Empty groups
+   give no fragment.
 4. **Patches**: a group whose triangles form several edge-disconnected patches
    (e.g. top-cap and bottom-cap triangles of a cylinder) gives one fragment
    per patch (``scipy.sparse.csgraph.connected_components`` on the face
@@ -69,7 +71,7 @@ from scipy.spatial import cKDTree
 
 from . import tolerances as tol
 from .errors import FractureError, FractureWarning
-from .finish import make_fragment
+from .finish import _trusted_fragment
 from .fragment import Fragment
 from .prepare import PreparedMesh, prepare_mesh
 
@@ -122,12 +124,15 @@ class SurfaceData:
         xz = v[:, [0, 2]]
         self.lo, self.hi = xz.min(axis=0), xz.max(axis=0)
         self.cxz = np.ascontiguousarray(self.centroids[:, [0, 2]])
+        self.cx = np.ascontiguousarray(self.cxz[:, 0])
+        self.cz = np.ascontiguousarray(self.cxz[:, 1])
         self.clo, self.chi = self.cxz.min(axis=0), self.cxz.max(axis=0)
         self.indptr = np.arange(0, 3 * self.F + 1, 3, dtype=np.int32)
         self.self3 = np.repeat(np.arange(self.F, dtype=np.int32), 3)
         self.nbf32 = self.nbf.astype(np.int32)
         self.start_vertex = f.reshape(-1)
         self.end_vertex = f[:, [1, 2, 0]].reshape(-1)
+        self.corners_by_vertex = np.argsort(self.start_vertex, kind="stable")
         self.face_index = prep.face_index
         self.added = prep.face_index < 0
         self.any_added = bool(self.added.any())
@@ -184,16 +189,96 @@ def _seeds_xz(sd: SurfaceData, n: int, rng: np.random.Generator, points) -> np.n
 
 
 def _group(sd: SurfaceData, seeds: np.ndarray) -> np.ndarray:
-    """(F,) index of the seed nearest each triangle centroid in XZ (``cKDTree``)."""
-    if len(seeds) == 1:
+    """(F,) index of the seed nearest each triangle centroid in XZ (exact; ties to the lowest seed index).
+
+    Few (faces x seeds): all squared distances at once. Otherwise a uniform grid of about
+    ``_GRID_CELLS_PER_SEED`` cells per seed over the centroids' XZ box: a cell's candidates are the
+    seeds whose distance to the cell box is at most the smallest farthest-distance of any seed to the
+    box (every point of the cell has its nearest seed among them; the boxes are widened by a guard
+    against rounding), and each centroid takes the nearest of its cell's candidates. Distances are
+    ``dx**2 + dz**2`` in float64 everywhere. Many seeds use ``scipy.spatial.cKDTree``.
+    """
+    n = len(seeds)
+    if n == 1:
         return np.zeros(sd.F, dtype=np.int64)
-    return cKDTree(seeds).query(sd.cxz, k=1)[1]
+    seeds = np.ascontiguousarray(seeds, dtype=np.float64)
+    s0, s1 = seeds[:, 0], seeds[:, 1]
+    cx, cz = sd.cx, sd.cz
+    if sd.F * n <= _BRUTE_PAIRS:
+        d = (cx[:, None] - s0) ** 2
+        d += (cz[:, None] - s1) ** 2
+        return d.argmin(axis=1)
+    if n > _GRID_MAX_SEEDS:
+        return cKDTree(seeds).query(sd.cxz, k=1)[1]
+    lo = sd.clo
+    ext = np.maximum(sd.chi - lo, 1e-12 * (1.0 + np.abs(lo).max()))
+    h = np.sqrt(ext[0] * ext[1] / (_GRID_CELLS_PER_SEED * n))
+    g = np.clip(np.ceil(ext / h), 1, 256).astype(np.int64)
+    i0 = ((cx - lo[0]) * (g[0] / ext[0])).astype(np.int32)
+    i1 = ((cz - lo[1]) * (g[1] / ext[1])).astype(np.int32)
+    np.clip(i0, 0, g[0] - 1, out=i0)
+    np.clip(i1, 0, g[1] - 1, out=i1)
+    cell = i0 * np.int32(g[1]) + i1
+    guard = 1e-9 * ext + 1e-12
+    e0 = lo[0] + np.arange(g[0] + 1) * (ext[0] / g[0])
+    e1 = lo[1] + np.arange(g[1] + 1) * (ext[1] / g[1])
+    # per axis squared distances of every seed to every cell interval: (g, n)
+    a0, b0 = (e0[:-1] - guard[0])[:, None], (e0[1:] + guard[0])[:, None]
+    a1, b1 = (e1[:-1] - guard[1])[:, None], (e1[1:] + guard[1])[:, None]
+    mn0 = np.maximum(np.maximum(a0 - s0, s0 - b0), 0.0) ** 2
+    mx0 = np.maximum(s0 - a0, b0 - s0) ** 2
+    mn1 = np.maximum(np.maximum(a1 - s1, s1 - b1), 0.0) ** 2
+    mx1 = np.maximum(s1 - a1, b1 - s1) ** 2
+    mind = (mn0[:, None, :] + mn1[None, :, :]).reshape(-1, n)  # (cells, n)
+    maxd = (mx0[:, None, :] + mx1[None, :, :]).reshape(-1, n)
+    cand = mind <= maxd.min(axis=1)[:, None] * (1.0 + 1e-9)
+    ccell, cseed = np.nonzero(cand)  # row-major: by cell, then ascending seed
+    k = np.bincount(ccell, minlength=len(cand))
+    kstart = np.cumsum(k) - k
+    # (centroid, candidate) pairs, grouped by centroid
+    reps = k[cell]
+    tot = int(reps.sum())
+    pstart = np.cumsum(reps) - reps
+    owner = np.repeat(np.arange(sd.F, dtype=np.int32), reps)
+    within = np.arange(tot, dtype=np.int64) - np.repeat(pstart, reps)
+    ps = cseed[kstart[cell][owner] + within]
+    d = (cx[owner] - s0[ps]) ** 2
+    d += (cz[owner] - s1[ps]) ** 2
+    dmin = np.minimum.reduceat(d, pstart)
+    # first candidate reaching the minimum (candidates ascend in seed index)
+    hit = np.flatnonzero(d == dmin[owner])
+    first = np.ones(len(hit), dtype=bool)
+    np.not_equal(owner[hit[1:]], owner[hit[:-1]], out=first[1:])
+    return ps[hit[first]].astype(np.int64)
+
+
+#: :func:`_patch_labels`: label propagation rounds before falling back to scipy
+_PROPAGATION_ROUNDS = 48
+_PROPAGATION_MAX_FACES = 1024
+
+#: :func:`_group`: brute force up to this many (face, seed) pairs; grid cells per seed; KD-tree above
+_BRUTE_PAIRS = 250_000
+_GRID_CELLS_PER_SEED = 4
+_GRID_MAX_SEEDS = 512
 
 
 def _patch_labels(sd: SurfaceData, group: np.ndarray) -> tuple[int, np.ndarray]:
     """Edge-connected components of same-group faces: (n_patches, (F,) labels)."""
     same = group[sd.self3] == group[sd.nbf]
     indices = np.where(same, sd.nbf32, sd.self3)
+    # small meshes (where scipy's set-up dominates): min-label propagation with pointer jumping;
+    # every face ends with the lowest face index of its component (the adjacency is symmetric),
+    # components are numbered in the order of that index, as scipy numbers them
+    lab = np.arange(sd.F, dtype=np.int32)
+    nb = indices.reshape(-1, 3)
+    for _ in range(_PROPAGATION_ROUNDS if sd.F <= _PROPAGATION_MAX_FACES else 0):
+        new = np.minimum(np.minimum(lab[nb[:, 0]], lab[nb[:, 1]]), np.minimum(lab[nb[:, 2]], lab))
+        new = new[new]
+        if np.array_equal(new, lab):
+            roots = lab == np.arange(sd.F, dtype=np.int32)
+            rank = np.cumsum(roots, dtype=np.int32) - 1
+            return int(rank[-1]) + 1, rank[lab]
+        lab = new
     g = csr_matrix((np.ones(3 * sd.F, dtype=np.int8), indices, sd.indptr), shape=(sd.F, sd.F))
     return connected_components(g, directed=True, connection="weak")
 
@@ -394,7 +479,12 @@ def _assemble(sd: SurfaceData, label: np.ndarray, apex: np.ndarray) -> list[Frag
     # local vertex numbering per patch: unique (patch, vertex) keys
     kdt = np.int32 if P * V < 2**31 - 1 else np.int64
     ckey = (lf.astype(kdt) * kdt(V)) + sd.start_vertex.astype(kdt)  # (3F,) corner keys, original order
-    corder = np.argsort(ckey)
+    if small:
+        # corners sorted by vertex at load, then stably by patch (int16 radix sort): sorted by key
+        cv = sd.corners_by_vertex
+        corder = cv[np.argsort(lf[cv].astype(np.int16), kind="stable")]
+    else:
+        corder = np.argsort(ckey)
     sk = ckey[corder]
     first = np.empty(len(sk), dtype=bool)
     first[0] = True
@@ -498,25 +588,27 @@ def _assemble(sd: SurfaceData, label: np.ndarray, apex: np.ndarray) -> list[Frag
     small_frag = (apex_pos + (bcount > 0) - vstart) <= tol.MAX_HULL_VERTICES
 
     src = sd.face_index[order]
+    # plain Python values for the per-fragment loop (numpy scalar indexing is slow there)
+    vs_l = vstart.tolist()
+    ve_l = (apex_pos + (bcount > 0)).tolist()  # no boundary: whole body, no apex vertex
+    fo_l = fo.tolist()
+    fst_l = fstart.tolist()
+    vol_l = vol.tolist()
+    small_l = small_frag.tolist()
+    convex_l = (~reflex).tolist()
+    apex = np.ascontiguousarray(apex, dtype=np.float64)
     frags = []
     for p in range(P):
-        vs, ve = vstart[p], apex_pos[p] + (1 if bcount[p] else 0)  # no boundary: whole body, no apex vertex
-        fs, fe = fo[p], fo[p + 1]
-        sf = src[fstart[p] : fstart[p + 1]]
+        vs, ve = vs_l[p], ve_l[p]
+        fs, fe = fo_l[p], fo_l[p + 1]
+        sf = src[fst_l[p] : fst_l[p + 1]]
         if sd.any_added:
             sf = sf[sf >= 0]
+        v = VV[vs:ve]
         frags.append(
-            make_fragment(
-                VV[vs:ve],
-                FF[fs:fe],
-                interior[fs:fe],
-                uv=UV[vs:ve],
-                apex=apex[p],
-                source_faces=sf,
-                volume=vol[p],
-                center_mass=com[p],
-                hull=VV[vs:ve] if small_frag[p] else None,
-                convex=not reflex[p],
+            _trusted_fragment(
+                v, FF[fs:fe], interior[fs:fe], UV[vs:ve], apex[p], sf, vol_l[p], com[p],
+                v if small_l[p] else None, convex_l[p],
             )
         )
     return frags

@@ -272,3 +272,79 @@ def test_convex_flag_is_never_wrong_when_true(meshes, name):
             assert p.convex in (True, False)
             if p.convex:
                 assert ConvexHull(p.mesh.vertices).volume == pytest.approx(p.volume, rel=1e-6)
+
+
+@pytest.mark.parametrize("subdivisions", [2, 5])
+def test_grouping_exact_nearest_lowest_index_on_ties(subdivisions):
+    # _group picks brute force, the seed grid or the KD-tree by size; every path gives the exact
+    # nearest seed (float64 dx**2 + dz**2); grid and brute force break ties to the lowest seed index
+    from scipy.spatial import cKDTree
+
+    sd = surface.surface_data(shapes.icosphere(subdivisions=subdivisions))
+    rng = np.random.default_rng(3)
+    for n in (2, 7, 40, 100, 300, 600):
+        for spread in (0.0, 0.5):
+            seeds = rng.uniform(sd.lo - spread, sd.hi + spread, size=(n, 2))
+            g = surface._group(sd, seeds)
+            d = (sd.cx[:, None] - seeds[:, 0]) ** 2 + (sd.cz[:, None] - seeds[:, 1]) ** 2
+            np.testing.assert_array_equal(d[np.arange(sd.F), g], d.min(axis=1))
+            if n <= surface._GRID_MAX_SEEDS:
+                np.testing.assert_array_equal(g, d.argmin(axis=1))
+            np.testing.assert_array_equal(g, cKDTree(seeds).query(sd.cxz)[1])
+    # exact ties: duplicated seeds and seeds on a lattice (equidistant centroids)
+    base = rng.uniform(sd.lo, sd.hi, size=(30, 2))
+    seeds = np.concatenate([base, base[::-1]])
+    gx, gz = np.meshgrid(np.linspace(sd.lo[0], sd.hi[0], 9), np.linspace(sd.lo[1], sd.hi[1], 9))
+    lat = np.stack([gx.ravel(), gz.ravel()], axis=1)
+    for s in (seeds, lat, np.round(rng.uniform(sd.lo, sd.hi, size=(200, 2)), 1)):
+        d = (sd.cx[:, None] - s[:, 0]) ** 2 + (sd.cz[:, None] - s[:, 1]) ** 2
+        np.testing.assert_array_equal(surface._group(sd, s), d.argmin(axis=1))
+
+
+def test_patch_labels_match_scipy():
+    from scipy.sparse.csgraph import connected_components
+
+    for m in (shapes.cylinder(), shapes.icosphere(subdivisions=3), trimesh.creation.torus(1.0, 0.3)):
+        sd = surface.surface_data(m)
+        rng = np.random.default_rng(0)
+        for n in (1, 2, 10, 100, 1000):
+            group = surface._group(sd, rng.uniform(sd.lo, sd.hi, size=(n, 2)))
+            k, lab = surface._patch_labels(sd, group)
+            same = group[sd.self3] == group[sd.nbf]
+            idx = np.where(same, sd.nbf32, sd.self3)
+            g = csr_matrix((np.ones(3 * sd.F, dtype=np.int8), idx, sd.indptr), shape=(sd.F, sd.F))
+            k0, lab0 = connected_components(g, directed=True, connection="weak")
+            assert k == k0
+            np.testing.assert_array_equal(lab, lab0)
+
+
+def test_support_points_and_trusted_fragments_unchanged():
+    from fracture import finish
+
+    rng = np.random.default_rng(1)
+    for t in range(300):
+        p = rng.normal(size=(int(rng.integers(1, 400)), 3))
+        if t % 2:
+            p = np.round(p, 1)  # ties along some directions
+        for cap in (8, 64):
+            ref = p[np.unique(np.argmax(p @ finish.fibonacci_directions(cap), axis=0))]
+            np.testing.assert_array_equal(finish.support_points(p, cap), ref)
+    # the assembly's fast constructor gives what make_fragment gives for the same arrays
+    for a in fracture.fracture_mesh(shapes.cylinder(), 20, seed=4):
+        v, f = finish.fragment_arrays(a)
+        b = finish.make_fragment(v, f, a.interior, uv=a.uv, apex=a.apex, source_faces=a.source_faces,
+                                 volume=a.volume, center_mass=a.center_mass,
+                                 hull=a.__dict__["_hull"], convex=a.convex)
+        assert type(a) is type(b) and set(a.__dict__) == set(b.__dict__)
+        for key, x in a.__dict__.items():
+            y = b.__dict__[key]
+            if key == "_geom":
+                for xi, yi in zip(x, y):
+                    assert xi.dtype == yi.dtype and xi.flags.c_contiguous
+                    np.testing.assert_array_equal(xi, yi)
+            elif isinstance(x, np.ndarray):
+                assert x.dtype == y.dtype
+                np.testing.assert_array_equal(x, y)
+            else:
+                assert x == y and type(x) is type(y), key
+        np.testing.assert_array_equal(a.hull_vertices, b.hull_vertices)
