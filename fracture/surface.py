@@ -232,24 +232,25 @@ def _group(sd: SurfaceData, seeds: np.ndarray) -> np.ndarray:
     mind = (mn0[:, None, :] + mn1[None, :, :]).reshape(-1, n)  # (cells, n)
     maxd = (mx0[:, None, :] + mx1[None, :, :]).reshape(-1, n)
     cand = mind <= maxd.min(axis=1)[:, None] * (1.0 + 1e-9)
-    ccell, cseed = np.nonzero(cand)  # row-major: by cell, then ascending seed
-    k = np.bincount(ccell, minlength=len(cand))
-    kstart = np.cumsum(k) - k
-    # (centroid, candidate) pairs, grouped by centroid
-    reps = k[cell]
-    tot = int(reps.sum())
-    pstart = np.cumsum(reps) - reps
-    owner = np.repeat(np.arange(sd.F, dtype=np.int32), reps)
-    within = np.arange(tot, dtype=np.int64) - np.repeat(pstart, reps)
-    ps = cseed[kstart[cell][owner] + within]
-    d = (cx[owner] - s0[ps]) ** 2
-    d += (cz[owner] - s1[ps]) ** 2
-    dmin = np.minimum.reduceat(d, pstart)
-    # first candidate reaching the minimum (candidates ascend in seed index)
-    hit = np.flatnonzero(d == dmin[owner])
-    first = np.ones(len(hit), dtype=bool)
-    np.not_equal(owner[hit[1:]], owner[hit[:-1]], out=first[1:])
-    return ps[hit[first]].astype(np.int64)
+    k = cand.sum(axis=1)
+    kmax = int(k.max())
+    table = np.argsort(~cand, axis=1, kind="stable")[:, :kmax]  # candidates first, ascending seed index
+    # slot by slot: slot j only for the centroids whose cell has more than j candidates; a strictly
+    # smaller distance replaces the best so far, so ties keep the lowest seed index
+    best = table[cell, 0]
+    bd = (cx - s0[best]) ** 2
+    bd += (cz - s1[best]) ** 2
+    kc = k[cell]
+    for j in range(1, kmax):
+        idx = np.flatnonzero(kc > j)
+        sj = table[cell[idx], j]
+        d = (cx[idx] - s0[sj]) ** 2
+        d += (cz[idx] - s1[sj]) ** 2
+        better = d < bd[idx]
+        upd = idx[better]
+        best[upd] = sj[better]
+        bd[upd] = d[better]
+    return best.astype(np.int64)
 
 
 #: :func:`_patch_labels`: label propagation rounds before falling back to scipy
@@ -447,6 +448,25 @@ def _resolve(sd: SurfaceData, S: np.ndarray, owner: np.ndarray, counter: list) -
 # -------------------------------------------------------------------- assembly
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of (N, 3) arrays: ``np.cross``'s arithmetic without its set-up."""
+    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
+    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
+    out = np.empty(a.shape)
+    np.subtract(a1 * b2, a2 * b1, out=out[:, 0])
+    np.subtract(a2 * b0, a0 * b2, out=out[:, 1])
+    np.subtract(a0 * b1, a1 * b0, out=out[:, 2])
+    return out
+
+
+def _norm(a: np.ndarray) -> np.ndarray:
+    """Row norms of an (N, 3) array, summed in ``np.linalg.norm(a, axis=1)``'s order."""
+    s = a[:, 0] * a[:, 0]
+    s += a[:, 1] * a[:, 1]
+    s += a[:, 2] * a[:, 2]
+    return np.sqrt(s)
+
+
 def _assemble(sd: SurfaceData, label: np.ndarray, apex: np.ndarray) -> list[Fragment]:
     """Build one fragment per patch label: original faces + fan of boundary edges to its apex.
 
@@ -554,8 +574,8 @@ def _assemble(sd: SurfaceData, label: np.ndarray, apex: np.ndarray) -> list[Frag
         c = sd.vertices[sd.end_vertex[bnd[succ]]]
         X = apex[blab]
         ab, xb, cb = a - b, X - b, c - b
-        det = np.einsum("ij,ij->i", np.cross(ab, xb), cb)
-        scale = np.linalg.norm(ab, axis=1) * np.linalg.norm(xb, axis=1) * np.linalg.norm(cb, axis=1)
+        det = np.einsum("ij,ij->i", _cross(ab, xb), cb)
+        scale = _norm(ab) * _norm(xb) * _norm(cb)
         bad = (succ < 0) | (det > tol.APEX_VISIBILITY_RELATIVE * scale)
         reflex |= np.bincount(blab[bad], minlength=P) > 0
 
@@ -570,18 +590,25 @@ def _assemble(sd: SurfaceData, label: np.ndarray, apex: np.ndarray) -> list[Frag
         pairs = vcount * fcount_p
         big = pairs > _CONVEX_CHECK_PAIRS
         reflex[cand[big]] = True
-        cand, vcount, pairs = cand[~big], vcount[~big], pairs[~big]
+        cand, vcount, pairs, fcount_p = cand[~big], vcount[~big], pairs[~big], fcount_p[~big]
     if len(cand):
+        # plane of every face of the candidates once, then every (vertex, face) pair of each
+        fsum = int(fcount_p.sum())
+        fcs = np.cumsum(fcount_p) - fcount_p
+        face_owner = np.repeat(np.arange(len(cand)), fcount_p)
+        fsel = fo[cand][face_owner] + (np.arange(fsum) - fcs[face_owner])
+        tri = VV[FF[fsel] + vstart[cand][face_owner][:, None]]
+        p0 = tri[:, 0]
+        nrm = _cross(tri[:, 1] - p0, tri[:, 2] - p0)
+        lim = tol.APEX_VISIBILITY_RELATIVE * sd.prep.diagonal * _norm(nrm)
         tot = int(pairs.sum())
         pair_owner = np.repeat(np.arange(len(cand)), pairs)
         within = np.arange(tot) - np.repeat(np.cumsum(pairs) - pairs, pairs)
-        fi = fo[cand][pair_owner] + within // vcount[pair_owner]
-        vi = vstart[cand][pair_owner] + within % vcount[pair_owner]
-        tri = VV[FF[fi] + vstart[cand][pair_owner][:, None]]
-        nrm = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-        dist = np.einsum("ij,ij->i", nrm, VV[vi] - tri[:, 0])
-        lim = tol.APEX_VISIBILITY_RELATIVE * sd.prep.diagonal * np.linalg.norm(nrm, axis=1)
-        reflex[cand[np.unique(pair_owner[dist > lim])]] = True
+        vc = vcount[pair_owner]
+        pf = fcs[pair_owner] + within // vc
+        vi = vstart[cand][pair_owner] + within % vc
+        dist = np.einsum("ij,ij->i", nrm[pf], VV[vi] - p0[pf])
+        reflex[cand[np.unique(pair_owner[dist > lim[pf]])]] = True
 
     # collider points: a fragment with at most MAX_HULL_VERTICES vertices is its own point set (its
     # hull is the fragment's hull, exactly; no qhull); larger ones get support points on first access.
