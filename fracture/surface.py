@@ -280,7 +280,13 @@ def _patch_labels(sd: SurfaceData, group: np.ndarray) -> tuple[int, np.ndarray]:
             rank = np.cumsum(roots, dtype=np.int32) - 1
             return int(rank[-1]) + 1, rank[lab]
         lab = new
-    g = csr_matrix((np.ones(3 * sd.F, dtype=np.int8), indices, sd.indptr), shape=(sd.F, sd.F))
+    # rows sorted (min, middle, max of the three) so that scipy skips sorting the indices
+    a, b, c = nb[:, 0], nb[:, 1], nb[:, 2]
+    srt = np.empty((sd.F, 3), dtype=np.int32)
+    np.minimum(np.minimum(a, b), c, out=srt[:, 0])
+    np.maximum(np.maximum(a, b), c, out=srt[:, 2])
+    np.subtract(a + b + c - srt[:, 0], srt[:, 2], out=srt[:, 1])
+    g = csr_matrix((np.ones(3 * sd.F, dtype=np.int8), srt.reshape(-1), sd.indptr), shape=(sd.F, sd.F))
     return connected_components(g, directed=True, connection="weak")
 
 
