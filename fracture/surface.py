@@ -551,7 +551,8 @@ def _assemble(sd: SurfaceData, label: np.ndarray, apex: np.ndarray) -> list[Frag
 
     # mass properties about each apex (fan faces contribute zero); per-face data is relative to C
     A = apex - sd.center
-    det = sd.det0 - np.einsum("ij,ij->i", sd.cross, A[label])
+    # every apex the shared centre (star-shaped input): the per-face data is already about it
+    det = sd.det0 if not A.any() else sd.det0 - np.einsum("ij,ij->i", sd.cross, A[label])
     vol6 = np.bincount(label, weights=det, minlength=P)
     mom = np.stack([np.bincount(label, weights=det * sd.csum[:, k], minlength=P) for k in range(3)], axis=1)
     com = apex + (mom - 3.0 * A * vol6[:, None]) / (4.0 * vol6[:, None])
@@ -561,7 +562,7 @@ def _assemble(sd: SurfaceData, label: np.ndarray, apex: np.ndarray) -> list[Frag
     nsum = np.stack([np.bincount(label, weights=sd.cross[:, k], minlength=P) for k in range(3)], axis=1)
     pa = _PLANAR_AXES[np.argmax(np.abs(nsum), axis=1)]  # (P, 2) coordinates kept
     vlab = np.repeat(np.arange(P), nloc + 1)
-    UV = np.take_along_axis(VV, pa[vlab], axis=1)
+    UV = VV.reshape(-1)[(3 * np.arange(len(VV)))[:, None] + pa[vlab]]  # take_along_axis(VV, pa[vlab], 1)
     if sd.prep.uv is not None:
         UV[upos] = sd.prep.uv[uvert]
 
