@@ -259,7 +259,7 @@ _PROPAGATION_MAX_FACES = 1024
 
 #: :func:`_group`: brute force up to this many (face, seed) pairs; grid cells per seed; KD-tree above
 _BRUTE_PAIRS = 250_000
-_GRID_CELLS_PER_SEED = 4
+_GRID_CELLS_PER_SEED = 6
 _GRID_MAX_SEEDS = 512
 
 
