@@ -41,7 +41,7 @@ def main(seeds, methods, repeat: int = 20, out: str = "out/bench-fracture") -> i
     seeds : list of int
         Seed counts.
     methods : list of str
-        ``"surface"`` and/or ``"volume"`` (skipped with a note if unavailable).
+        ``"surface"`` and/or ``"volume"``.
     repeat : int
         Runs per timing (median reported).
     out : str
@@ -72,27 +72,21 @@ def main(seeds, methods, repeat: int = 20, out: str = "out/bench-fracture") -> i
         for method in methods:
             for n in seeds:
                 row = {"shape": shape, "method": method, "seeds": int(n), "triangles": int(len(base.faces)), "repeat": repeat}
-                try:
-                    mesh = base.copy()
-                    fracture.precompute(mesh, method)  # load time
-                    pieces = fracture.fracture_mesh(mesh, n_seeds=n, method=method, seed=0)  # warm-up
-                    row["fragments"] = len(pieces)
-                    row["ms_game"] = _time(lambda i: game_cost(fracture.fracture_mesh(mesh, n_seeds=n, method=method, seed=i)), repeat)
-                    row["ms_lazy"] = _time(lambda i: fracture.fracture_mesh(mesh, n_seeds=n, method=method, seed=i), repeat)
-                    row["ms"] = row["ms_game"]
+                mesh = base.copy()
+                fracture.precompute(mesh, method)  # load time
+                pieces = fracture.fracture_mesh(mesh, n_seeds=n, method=method, seed=0)  # warm-up
+                row["fragments"] = len(pieces)
+                row["ms_game"] = _time(lambda i: game_cost(fracture.fracture_mesh(mesh, n_seeds=n, method=method, seed=i)), repeat)
+                row["ms_lazy"] = _time(lambda i: fracture.fracture_mesh(mesh, n_seeds=n, method=method, seed=i), repeat)
+                row["ms"] = row["ms_game"]
 
-                    def full(i):
-                        for p in fracture.fracture_mesh(mesh, n_seeds=n, method=method, seed=i):
-                            fragment_arrays(p), p.hull_vertices, p.mesh  # noqa: B018
+                def full(i):
+                    for p in fracture.fracture_mesh(mesh, n_seeds=n, method=method, seed=i):
+                        fragment_arrays(p), p.hull_vertices, p.mesh  # noqa: B018
 
-                    row["ms_full"] = _time(full, repeat)
-                    copies = [base.copy() for _ in range(repeat)]
-                    row["ms_cold"] = _time(lambda i: game_cost(fracture.fracture_mesh(copies[i], n_seeds=n, method=method, seed=i)), repeat)
-                except (ImportError, NotImplementedError) as exc:
-                    row["skipped"] = f"{type(exc).__name__}: {exc}"
-                    print(f"{shape:14s} {method:8s} {n:6d}  skipped ({row['skipped']})")
-                    rows.append(row)
-                    continue
+                row["ms_full"] = _time(full, repeat)
+                copies = [base.copy() for _ in range(repeat)]
+                row["ms_cold"] = _time(lambda i: game_cost(fracture.fracture_mesh(copies[i], n_seeds=n, method=method, seed=i)), repeat)
                 rows.append(row)
                 print(
                     f"{shape:14s} {method:8s} {n:6d} {row['fragments']:6d} {row['ms_game']:9.3f} {row['ms_lazy']:9.3f} "

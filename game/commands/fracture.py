@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import os
+import sys
 import time
 import warnings
 
@@ -85,14 +86,11 @@ def run(args) -> int:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", fracture.FractureWarning)
         t0 = time.perf_counter()
-        try:
-            pieces = fracture.fracture_mesh(mesh, n_seeds=args.seeds, method=args.method, seed=args.seed)
-        except (ImportError, NotImplementedError) as exc:
-            raise UsageError(f"method {args.method!r} is not available: {exc}") from None
+        pieces = fracture.fracture_mesh(mesh, n_seeds=args.seeds, method=args.method, seed=args.seed)
         ms = (time.perf_counter() - t0) * 1e3
     for w in caught:
         if issubclass(w.category, fracture.FractureWarning):
-            print(f"warning: {w.message}", file=__import__("sys").stderr)
+            print(f"warning: {w.message}", file=sys.stderr)
     if not pieces:
         raise UsageError("fracturing produced no fragments")
     scene = fragment_scene(pieces)
