@@ -98,6 +98,8 @@ with a FractureWarning.
 """
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import warnings
 from collections import OrderedDict
 from dataclasses import dataclass, field
@@ -1191,6 +1193,42 @@ def _overlap_2d(a: np.ndarray, b: np.ndarray, eps: float) -> np.ndarray:
     return ~sep
 
 
+class _PerCell(NamedTuple):
+    ukey: np.ndarray     # (U,) cell * len(points) + point index, sorted
+    inv: np.ndarray      # (T, 3) triangle corners into verts
+    verts: np.ndarray    # (U, 3) vertices, grouped by cell
+    cells: np.ndarray    # (C,) cell ids that own triangles, sorted
+    vstart: np.ndarray   # (C,) first vertex of each cell
+    vcount: np.ndarray   # (C,)
+    tstart: np.ndarray   # (C,) first triangle of each cell
+    tcount: np.ndarray   # (C,)
+    rank: np.ndarray     # (T,) position of each triangle's cell in ``cells``
+    volume: np.ndarray   # (C,) signed volume per cell
+    com: np.ndarray      # (C, 3) centre of mass per cell
+
+
+def _per_cell(points: np.ndarray, tri: np.ndarray, tcell: np.ndarray) -> _PerCell:
+    """Split triangles (T, 3) into ``points`` (sorted by their cell ``tcell`` (T,)) into per-cell
+    vertex sets, and the volume and centre of mass of every cell in one vectorised pass."""
+    n = np.int64(len(points))
+    ukey, inv = np.unique((tcell[:, None] * n + tri).reshape(-1), return_inverse=True)
+    inv = inv.reshape(-1, 3)
+    verts = points[ukey % n]
+    cells, vstart = np.unique(ukey // n, return_index=True)
+    vcount = np.diff(np.r_[vstart, len(ukey)])
+    tstart = np.searchsorted(tcell, cells)
+    tcount = np.diff(np.r_[tstart, len(tcell)])
+    rank = np.repeat(np.arange(len(cells)), tcount)
+    ref = verts[vstart]
+    tv = verts[inv] - ref[rank][:, None, :]
+    det = np.einsum("ij,ij->i", tv[:, 0], np.cross(tv[:, 1], tv[:, 2]))
+    vol6 = np.bincount(rank, weights=det, minlength=len(cells))
+    mom = np.stack([np.bincount(rank, weights=det * tv[:, :, a].sum(axis=1), minlength=len(cells)) for a in range(3)],
+                   axis=1)
+    com = ref + mom / (4.0 * np.where(vol6 == 0, 1.0, vol6))[:, None]
+    return _PerCell(ukey, inv, verts, cells, vstart, vcount, tstart, tcount, rank, vol6 / 6.0, com)
+
+
 def _fracture_convex(solid: _Solid, cs: _ConvexSolid, cells: VoronoiCells):
     """Every cell ∩ convex solid by half-space clipping (no booleans).
 
@@ -1216,29 +1254,11 @@ def _fracture_convex(solid: _Solid, cs: _ConvexSolid, cells: VoronoiCells):
     tri_g = np.stack([cv[base], cv[base + j], cv[base + j + 1]], axis=1)
     tcell = fcell[tface]
     tlab = flabel[tface]
-    # per-cell vertices
-    nv = np.int64(len(P))
-    key = tcell[:, None] * nv + tri_g
-    ukey, inv = np.unique(key.reshape(-1), return_inverse=True)
-    inv = inv.reshape(-1, 3)
-    vcell = ukey // nv
-    verts = P[ukey % nv]
-    cells_out, vstart = np.unique(vcell, return_index=True)
-    vcount = np.diff(np.r_[vstart, len(ukey)])
-    tstart = np.searchsorted(tcell, cells_out)
-    tcount = np.diff(np.r_[tstart, len(tcell)])
-    # mass properties, one pass
-    rank = np.repeat(np.arange(len(cells_out)), tcount)
-    ref = verts[vstart]
-    tv = verts[inv] - ref[rank][:, None, :]
-    det = np.einsum("ij,ij->i", tv[:, 0], np.cross(tv[:, 1], tv[:, 2]))
-    vol6 = np.bincount(rank, weights=det, minlength=len(cells_out))
-    mom = np.stack([np.bincount(rank, weights=det * tv[:, :, a].sum(axis=1), minlength=len(cells_out)) for a in range(3)], axis=1)
-    volume = vol6 / 6.0
-    total = volume.sum()
-    if abs(total - solid.prep.volume) > 10 * tol.VOLUME_RELATIVE * solid.prep.volume:
+    cellv = _per_cell(P, tri_g, tcell)
+    if abs(cellv.volume.sum() - solid.prep.volume) > 10 * tol.VOLUME_RELATIVE * solid.prep.volume:
         return None
-    com = ref + mom / (4.0 * np.where(vol6 == 0, 1.0, vol6))[:, None]
+    ukey, inv, verts, cells_out, vstart, vcount = cellv.ukey, cellv.inv, cellv.verts, cellv.cells, cellv.vstart, cellv.vcount
+    tstart, tcount, rank, volume, com = cellv.tstart, cellv.tcount, cellv.rank, cellv.volume, cellv.com
     exterior = tlab < 0
     # source faces: input triangles of the plane that an exterior triangle overlaps
     ext_t = np.flatnonzero(exterior)
@@ -1597,26 +1617,11 @@ def _fracture_convex_many(solid: _Solid, cells: VoronoiCells):
     fs = np.sort(fwd)
     if len(fs) == 0 or (fs[1:] == fs[:-1]).any() or (ea == eb).any() or not np.array_equal(fs, np.sort(rev)):
         return None
-    # per-cell vertices
-    key = tcell[:, None] * NP + tri_all
-    ukey, inv = np.unique(key.reshape(-1), return_inverse=True)
-    inv = inv.reshape(-1, 3)
-    vcell = ukey // NP
-    verts = allP[ukey % NP]
-    cells_out, vst = np.unique(vcell, return_index=True)
-    vcount = np.diff(np.r_[vst, len(ukey)])
-    tst = np.searchsorted(tcell, cells_out)
-    tcount = np.diff(np.r_[tst, len(tcell)])
-    rank = np.repeat(np.arange(len(cells_out)), tcount)
-    ref = verts[vst]
-    tv = verts[inv] - ref[rank][:, None, :]
-    det = np.einsum("ij,ij->i", tv[:, 0], np.cross(tv[:, 1], tv[:, 2]))
-    vol6 = np.bincount(rank, weights=det, minlength=len(cells_out))
-    mom = np.stack([np.bincount(rank, weights=det * tv[:, :, a].sum(axis=1), minlength=len(cells_out)) for a in range(3)], axis=1)
-    volume = vol6 / 6.0
-    if abs(volume.sum() - prep.volume) > 10 * tol.VOLUME_RELATIVE * prep.volume or (volume < 0).any():
+    cellv = _per_cell(allP, tri_all, tcell)
+    if abs(cellv.volume.sum() - prep.volume) > 10 * tol.VOLUME_RELATIVE * prep.volume or (cellv.volume < 0).any():
         return None
-    com = ref + mom / (4.0 * np.where(vol6 == 0, 1.0, vol6))[:, None]
+    ukey, inv, verts, cells_out, vst, vcount = cellv.ukey, cellv.inv, cellv.verts, cellv.cells, cellv.vstart, cellv.vcount
+    tst, tcount, rank, volume, com = cellv.tstart, cellv.tcount, cellv.rank, cellv.volume, cellv.com
     # source faces (input face index) per fragment
     sp = np.stack([rank[exterior], prep.face_index[tsrc[exterior]]], axis=1)
     sp = sp[sp[:, 1] >= 0]
