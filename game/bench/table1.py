@@ -130,8 +130,11 @@ def write_report(rows: list[dict], curves: list[tuple[str, list]], out: Path, si
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(11, 5.5), dpi=110)
-    for label, ms in curves:
-        ax.plot(np.arange(len(ms)), ms, lw=1.0, label=label)
+    colours = plt.get_cmap("tab20").colors
+    for k, (label, ms) in enumerate(curves):
+        # more rows than a palette has colours: the volume method's rows are dashed
+        ax.plot(np.arange(len(ms)), ms, lw=1.0, label=label, color=colours[k % len(colours)],
+                ls="--" if " volume " in f" {label} " else "-")
     impact_frame = int(round(IMPACT_TIME / FRAME_DELTA)) - 1
     ax.axvline(impact_frame, color="k", ls="--", lw=0.8, label=f"impact (t = {IMPACT_TIME:.1f} s)")
     ax.axhline(1000 / 60, color="r", ls=":", lw=0.8, label="16.7 ms (60 FPS)")
