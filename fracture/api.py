@@ -12,7 +12,7 @@ import numpy as np
 import trimesh
 
 from . import tolerances as tol
-from .errors import FractureError, FractureWarning
+from .errors import FractureError
 from .fragment import Fragment
 
 METHODS = ("surface", "volume")

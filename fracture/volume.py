@@ -1257,8 +1257,7 @@ def _fracture_convex(solid: _Solid, cs: _ConvexSolid, cells: VoronoiCells):
     cellv = _per_cell(P, tri_g, tcell)
     if abs(cellv.volume.sum() - solid.prep.volume) > 10 * tol.VOLUME_RELATIVE * solid.prep.volume:
         return None
-    ukey, inv, verts, cells_out, vstart, vcount = cellv.ukey, cellv.inv, cellv.verts, cellv.cells, cellv.vstart, cellv.vcount
-    tstart, tcount, rank, volume, com = cellv.tstart, cellv.tcount, cellv.rank, cellv.volume, cellv.com
+    inv, verts, cells_out, vstart, rank = cellv.inv, cellv.verts, cellv.cells, cellv.vstart, cellv.rank
     exterior = tlab < 0
     # source faces: input triangles of the plane that an exterior triangle overlaps
     ext_t = np.flatnonzero(exterior)
@@ -1308,18 +1307,23 @@ def _fracture_convex(solid: _Solid, cs: _ConvexSolid, cells: VoronoiCells):
     from .finish import support_points_batch
 
     hulls = support_points_batch(verts, np.r_[vstart, len(verts)])
-    dust = tol.MIN_FRAGMENT_VOLUME_RELATIVE * solid.prep.volume
+    return _convex_fragments(cellv, exterior, uv_all, src_pairs, sstart, hulls, solid.prep.volume)
+
+
+def _convex_fragments(cellv: "_PerCell", exterior, uv_all, src_pairs, sstart, hulls, solid_volume):
+    """One convex Fragment per cell of ``cellv`` (dust dropped); returns (fragments, cell ids)."""
+    dust = tol.MIN_FRAGMENT_VOLUME_RELATIVE * solid_volume
     frags, cell_of = [], []
-    for k, c in enumerate(cells_out.tolist()):
-        if not volume[k] > dust:
+    for k, c in enumerate(cellv.cells.tolist()):
+        if not cellv.volume[k] > dust:
             continue
-        v0, v1 = vstart[k], vstart[k] + vcount[k]
-        t0, t1 = tstart[k], tstart[k] + tcount[k]
+        v0, v1 = cellv.vstart[k], cellv.vstart[k] + cellv.vcount[k]
+        t0, t1 = cellv.tstart[k], cellv.tstart[k] + cellv.tcount[k]
         frags.append(make_fragment(
-            verts[v0:v1], inv[t0:t1] - v0, ~exterior[t0:t1],
+            cellv.verts[v0:v1], cellv.inv[t0:t1] - v0, ~exterior[t0:t1],
             uv=None if uv_all is None else uv_all[v0:v1],
             source_faces=src_pairs[sstart[k]:sstart[k + 1], 1],
-            volume=volume[k], center_mass=com[k], hull=hulls[k], convex=True,
+            volume=cellv.volume[k], center_mass=cellv.com[k], hull=hulls[k], convex=True,
         ))
         cell_of.append(c)
     return frags, cell_of
@@ -1621,7 +1625,7 @@ def _fracture_convex_many(solid: _Solid, cells: VoronoiCells):
     if abs(cellv.volume.sum() - prep.volume) > 10 * tol.VOLUME_RELATIVE * prep.volume or (cellv.volume < 0).any():
         return None
     ukey, inv, verts, cells_out, vst, vcount = cellv.ukey, cellv.inv, cellv.verts, cellv.cells, cellv.vstart, cellv.vcount
-    tst, tcount, rank, volume, com = cellv.tstart, cellv.tcount, cellv.rank, cellv.volume, cellv.com
+    rank = cellv.rank
     # source faces (input face index) per fragment
     sp = np.stack([rank[exterior], prep.face_index[tsrc[exterior]]], axis=1)
     sp = sp[sp[:, 1] >= 0]
@@ -1666,21 +1670,7 @@ def _fracture_convex_many(solid: _Solid, cells: VoronoiCells):
         hulls = support_points_batch(verts, np.r_[vst, len(verts)])
     else:
         hulls = support_points_batch(verts[keepv], np.r_[0, np.cumsum(ccount)])
-    dust = tol.MIN_FRAGMENT_VOLUME_RELATIVE * prep.volume
-    frags, cell_of = [], []
-    for k, c in enumerate(cells_out.tolist()):
-        if not volume[k] > dust:
-            continue
-        v0_, v1_ = vst[k], vst[k] + vcount[k]
-        t0, t1 = tst[k], tst[k] + tcount[k]
-        frags.append(make_fragment(
-            verts[v0_:v1_], inv[t0:t1] - v0_, ~exterior[t0:t1],
-            uv=None if uv_all is None else uv_all[v0_:v1_],
-            source_faces=sp[sst[k]:sst[k + 1], 1],
-            volume=volume[k], center_mass=com[k], hull=hulls[k], convex=True,
-        ))
-        cell_of.append(c)
-    return frags, cell_of
+    return _convex_fragments(cellv, exterior, uv_all, sp, sst, hulls, prep.volume)
 
 
 def fracture_volume_detailed(

@@ -23,7 +23,7 @@ from fracture import FractureError, FractureWarning, shapes
 from fracture import tolerances as tol
 from game import scenario
 from game.cli import main
-from game.errors import ScenarioError, UsageError
+from game.errors import ScenarioError
 
 ROOT = Path(__file__).resolve().parents[1]
 BAD = ROOT / "tests" / "data" / "bad"

@@ -31,7 +31,6 @@ def test_sphere_rolls_off_a_slope(world):
     slope = trimesh.creation.box(extents=(4.0, 0.2, 2.0))
     spawn_body(world, slope, (0.0, 1.0, 0.0), orientation=q, static=True)
     e = spawn_projectile(world, (1.0, 1.0 + np.tan(angle) * 1.0 + 0.25, 0.0), (0, 0, 0), radius=0.1, mass=1.0)
-    start = world.get(e, Transform).position.copy()
     Game(world).run_for(2.5)
     end = world.get(e, Transform).position
     assert end[0] < -2.0, "rolled down the slope toward -X and off its end"
@@ -43,7 +42,8 @@ def test_bodies_are_removed_cleanly(world):
     ph = world.resources["physics"]
     start = ph.body_count()
     es = [spawn_body(world, cube(0.3), (i, 1.0, 0.0)) for i in range(5)]
-    ps = [spawn_projectile(world, (i, 3.0, 0.0), (0, 0, 1)) for i in range(3)]
+    for i in range(3):
+        spawn_projectile(world, (i, 3.0, 0.0), (0, 0, 1))
     Game(world).run(5)
     assert ph.body_count() == start + 8
     for e in es[:2]:

@@ -1,5 +1,4 @@
 """Surface method invariants (thesis 3.2, 3.3, 5.1-5.3) on primitives and real meshes."""
-import glob
 import os
 import warnings
 

@@ -2,10 +2,7 @@
 import logging
 from dataclasses import dataclass
 
-import numpy as np
-
-from game.components import Name, RigidBody, Transform
-from game.events import BreakRequest
+from game.components import Name, Transform
 from game.loop import ORDER, Game
 from game.scene import make_world, release
 from game.world import World
