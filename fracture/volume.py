@@ -1193,6 +1193,15 @@ def _overlap_2d(a: np.ndarray, b: np.ndarray, eps: float) -> np.ndarray:
     return ~sep
 
 
+def _fan(size: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Fan triangulation of polygons with ``size`` (P,) corners: for every triangle, its
+    polygon (T,) and the corner offset ``j`` (T,) of the triangle (0, j, j + 1)."""
+    ntri = size - 2
+    poly = np.repeat(np.arange(len(size)), ntri)
+    j = np.arange(int(ntri.sum())) - np.repeat(np.cumsum(ntri) - ntri, ntri) + 1
+    return poly, j
+
+
 class _PerCell(NamedTuple):
     ukey: np.ndarray     # (U,) cell * len(points) + point index, sorted
     inv: np.ndarray      # (T, 3) triangle corners into verts
@@ -1247,9 +1256,7 @@ def _fracture_convex(solid: _Solid, cs: _ConvexSolid, cells: VoronoiCells):
         return None
     # fan triangles
     fstart = np.cumsum(size) - size
-    ntri = size - 2
-    tface = np.repeat(np.arange(len(size)), ntri)
-    j = np.arange(int(ntri.sum())) - np.repeat(np.cumsum(ntri) - ntri, ntri) + 1
+    tface, j = _fan(size)
     base = fstart[tface]
     tri_g = np.stack([cv[base], cv[base + j], cv[base + j + 1]], axis=1)
     tcell = fcell[tface]
@@ -1589,18 +1596,14 @@ def _fracture_convex_many(solid: _Solid, cells: VoronoiCells):
     rplane = eplane[gstart[big]]
     # ---- triangles: interior fans, exterior fans, whole triangles
     rst = np.cumsum(rsize) - rsize
-    ntri = rsize - 2
-    tf = np.repeat(np.arange(len(rsize)), ntri)
-    j = np.arange(int(ntri.sum())) - np.repeat(np.cumsum(ntri) - ntri, ntri) + 1
+    tf, j = _fan(rsize)
     b0 = rst[tf]
     it = np.stack([ring[b0], ring[b0 + j], ring[b0 + j + 1]], axis=1)
     it_cell = rcell[tf]
     it_plane = rplane[tf]
     gidm = np.full(pid.shape, -1, np.int64)
     gidm[valid] = gid
-    ntri = pcnt - 2
-    tf = np.repeat(np.arange(len(pcnt)), ntri)
-    j = np.arange(int(ntri.sum())) - np.repeat(np.cumsum(ntri) - ntri, ntri) + 1
+    tf, j = _fan(pcnt)
     et = np.stack([gidm[tf, 0], gidm[tf, j], gidm[tf, j + 1]], axis=1)
     et_cell, et_src = pc[tf], pt[tf]
     wt = np.flatnonzero(whole)
