@@ -286,41 +286,16 @@ class Physics:
 
         ``hull_vertices`` may also be a list of (H_i, 3) arrays: the collider is
         then the compound of their convex hulls (for non-convex fragments).
-        ``inertia`` is the (3, 3) tensor about the COM in the body frame (kg m^2);
-        ``mass`` 0 makes a static body. ``group``/``mask`` are set before any step,
-        so the broadphase never pairs the body under another filter.
+        ``inertia`` is the (3, 3) tensor about the COM in the body frame (kg m^2;
+        None: pybullet's own estimate from the hull's box); ``mass`` 0 makes a
+        static body. ``group``/``mask`` are set before any step, so the
+        broadphase never pairs the body under another filter. One body of
+        :meth:`add_hulls`, so every body, fragment or not, is created the same
+        way (``useMaximalCoordinates`` = :attr:`maximal`).
         """
-        if isinstance(hull_vertices, (list, tuple)):
-            pieces = [np.asarray(h, dtype=np.float64).reshape(-1, 3) for h in hull_vertices]
-        else:
-            pieces = [np.asarray(hull_vertices, dtype=np.float64).reshape(-1, 3)]
-        q_p = None
-        diag = None
-        if mass > 0 and inertia is not None:
-            diag, q = principal_frame(np.asarray(inertia, dtype=np.float64))
-            if abs(q[3]) < 1.0 - 1e-15:
-                q_p = q
-                Rp = quat_to_matrix(q_p)
-                pieces = [h @ Rp for h in pieces]  # body -> principal: R^T v, as rows v R
-        path = None
-        if len(pieces) == 1:
-            shape = self.client.createCollisionShape(p.GEOM_MESH, vertices=self._vertex_rows(pieces[0]))
-        else:
-            shape, path = self._compound_shape(pieces)
-        orn = np.asarray(orientation, dtype=np.float64)
-        if q_p is not None:
-            orn = quat_mul(orn, q_p)
-        try:
-            body = self.client.createMultiBody(float(mass), shape, basePosition=[float(x) for x in position],
-                                               baseOrientation=[float(x) for x in orn])
-        finally:
-            if path is not None:  # pybullet reads the file again for its internal visual shape
-                os.remove(path)
-        self._bodies[body] = (q_p, shape)
-        self._finish(body, mass, friction, restitution, diag, group, mask)
-        if mass > 0:
-            self.client.resetBaseVelocity(body, [float(x) for x in linear_velocity], [float(x) for x in angular_velocity])
-        return body
+        pieces = list(hull_vertices) if isinstance(hull_vertices, (list, tuple)) else hull_vertices
+        return self.add_hulls([pieces], [mass], None if inertia is None else [inertia], [position], orientation,
+                              [linear_velocity], angular_velocity, friction, restitution, group, mask)[0]
 
     def add_hulls(self, pieces, masses, inertias, positions, orientation=(0, 0, 0, 1), linear_velocities=None,
                   angular_velocity=(0, 0, 0), friction: float = 0.6, restitution: float = 0.05,
@@ -328,7 +303,8 @@ class Physics:
         """Many bodies at once (the fragments of one break): :meth:`add_hull` semantics per body.
 
         ``pieces[i]``: an (H, 3) array (one convex hull) or a list of them (a
-        compound), body frame. ``masses`` (M,), ``inertias`` (M, 3, 3),
+        compound), body frame. ``masses`` (M,), ``inertias`` (M, 3, 3) (or None:
+        pybullet's estimate from each collider's bounding box),
         ``positions`` (M, 3); one ``orientation`` and ``angular_velocity`` for
         all, ``linear_velocities`` (M, 3). Principal frames, their quaternions,
         the bodies' orientations and the rotated hull points are computed for
@@ -341,7 +317,8 @@ class Physics:
         if m == 0:
             return []
         masses = np.asarray(masses, dtype=np.float64).reshape(m)
-        inertias = np.asarray(inertias, dtype=np.float64).reshape(m, 3, 3)
+        estimate = inertias is None
+        inertias = np.tile(np.eye(3), (m, 1, 1)) if estimate else np.asarray(inertias, np.float64).reshape(m, 3, 3)
         positions = np.asarray(positions, dtype=np.float64).reshape(m, 3)
         lin = np.zeros((m, 3)) if linear_velocities is None else np.asarray(linear_velocities, np.float64).reshape(m, 3)
         ang = [float(x) for x in np.asarray(angular_velocity, dtype=np.float64).reshape(3)]
@@ -388,6 +365,8 @@ class Physics:
         pos_l = positions.tolist()
         orn_l = orns.tolist()
         lin_l = lin.tolist()
+        moving = np.any(lin != 0.0, axis=1).tolist()
+        spin = any(x != 0.0 for x in ang)
         diag_l = diags.tolist()
         mass_l = masses.tolist()
         grp = None if group is None else (int(group), int(ALL_MASK if mask is None else mask))
@@ -408,14 +387,14 @@ class Physics:
                 if path is not None:
                     os.remove(path)
             self._bodies[body] = (quats[i] if rotate[i] else None, shape)
-            if mass > 0:
+            if mass > 0 and not estimate:
                 # mass again: for a maximal-coordinates body, localInertiaDiagonal alone resets its mass to 0
                 c.changeDynamics(body, -1, mass=mass, localInertiaDiagonal=diag_l[i], **kw_dyn)
             else:
                 c.changeDynamics(body, -1, **kw_dyn)
             if grp is not None:
                 c.setCollisionFilterGroupMask(body, -1, grp[0], grp[1])
-            if mass > 0:
+            if mass > 0 and (moving[i] or spin):   # a new body is at rest: skip the call when it stays so
                 c.resetBaseVelocity(body, lin_l[i], ang)
             out.append(body)
         return out

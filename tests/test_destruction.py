@@ -321,3 +321,40 @@ def test_fragments_collide_with_each_other_once_separated(world):
     from game.components import Transform
 
     assert all(tr.position[1] > 0.0 for _, tr, _f in world.query(Transform, FragmentOf))
+
+
+def test_ghost_filter_only_where_colliders_may_overlap():
+    """Colliders that lie inside their own fragments of a tiling need no ghost filter; hulls of a
+    non-convex fragment, or surface fragments with their own apexes (which may overlap), do."""
+    import trimesh
+    import pybullet_data
+
+    from game.systems.destruction import _prepare, collider_pieces_batch, colliders_disjoint
+
+    def paths_for(mesh, method, seeds):
+        fr = fracture.fracture_mesh(mesh, seeds, method=method, seed=3)
+        keep, verts, faces, vols, coms, _ = _prepare(fr, mesh)
+        hulls = [np.asarray(f.hull_vertices) - coms[i] for i, f in enumerate(keep)]
+        _, paths = collider_pieces_batch(keep, verts, faces, vols, coms, hulls, with_paths=True)
+        return keep, paths
+
+    keep, paths = paths_for(cylinder(), "surface", 50)
+    assert colliders_disjoint(keep, "surface", paths)          # one shared centre, convex or pyramids
+    keep, paths = paths_for(cube(1.0), "volume", 20)
+    assert colliders_disjoint(keep, "volume", paths)           # convex cells of a convex solid
+    bunny = trimesh.load(f"{pybullet_data.getDataPath()}/bunny.obj", force="mesh")
+    keep, paths = paths_for(bunny, "surface", 30)
+    assert len({tuple(np.round(f.apex, 9)) for f in keep}) > 1
+    assert not colliders_disjoint(keep, "surface", paths)      # per-patch apexes: fragments may overlap
+    # a hull-path collider anywhere in the break turns the filter on
+    assert not colliders_disjoint(keep[:2], "volume", ["convex", "general"])
+
+
+def test_a_break_without_overlap_starts_no_ghost_group(world):
+    e = spawn_body(world, cylinder(), (0.0, 1.0, 0.0), density=500, name="cyl", destructible=Destructible(seeds=30))
+    out = break_entity(world, e)
+    assert out and not world.resources.get("ghosts")
+    ph = world.resources["physics"]
+    ids = [rb.body_id for _, rb, _f in world.query(RigidBody, FragmentOf)]
+    # no sibling pair starts within the 1 mm margins: nothing to push apart
+    assert min((ph.closest_distance(a, b, 0.01) or 1.0) for k, a in enumerate(ids) for b in ids[k + 1:]) > 0.0

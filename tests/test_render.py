@@ -393,3 +393,27 @@ def test_depth_prepass_keeps_the_image(renderer):
     r.depth_prepass = True
     r.remove_meshes(handles)
     assert r.render(cam).batches == 4 and r.has_mesh(single)
+
+
+def test_warm_up_leaves_no_trace(renderer):
+    """The first frame into a target draws every pass variant once with throw-away meshes;
+    buffers, slots, counts and the picture are as if it had not happened."""
+    r = renderer
+    h = add_cube(r, (0, 0.5, 0))
+    start = (r.resource_counts(), r.buffer_info, r.mesh_count, r._slot_hw, list(r._free_slots))
+    cam = Camera(aspect=W / H)
+    s = r.render(cam)                                  # warms up first
+    assert r._warmed and (r.resource_counts(), r.buffer_info, r.mesh_count, r._slot_hw,
+                          list(r._free_slots)) == start
+    assert s.batches == 4 and s.triangles == 12 + 12 + 2 + 2      # shadow, mesh, two ground quads: one cube
+    img = r.read_pixels().copy()
+    fresh = Renderer(r.ctx, (W, H), shadow_size=1024)
+    try:
+        fresh.warm = False
+        hf = add_cube(fresh, (0, 0.5, 0))
+        fresh.render(cam)
+        assert np.array_equal(fresh.read_pixels(), img)
+        assert fresh.add_mesh(cube(1.0).vertices, cube(1.0).faces) == hf + 1
+    finally:
+        fresh.release()
+    assert r.add_mesh(cube(1.0).vertices, cube(1.0).faces) == h + 1   # slots continue where they were

@@ -339,6 +339,9 @@ class Renderer:
         self._shadow_vp = None            # the light matrix the shadow map was drawn with
         self._prepass: set[int] = set()   # handles drawn in the depth pre-pass (fracture debris)
         self._prepass_span = False        # cached (first, count) or None; False: recompute
+        #: run :meth:`warm_up` before the first frame into each target
+        self.warm = True
+        self._warmed: list = []
 
         # render target
         self._own_fbo = fbo is None
@@ -360,6 +363,7 @@ class Renderer:
         return self.gpu.framebuffer([color], depth)
 
     def _release_fbo(self, fbo):
+        self._warmed = [t for t in getattr(self, "_warmed", []) if t is not fbo]
         attachments = list(fbo.color_attachments) + [fbo.depth_attachment]
         self.gpu.release(fbo)
         for a in attachments:
@@ -675,10 +679,60 @@ class Renderer:
         s.triangles += triangles
 
     def render(self, camera: Camera, fbo=None) -> RenderStats:
-        """Draw the frame into ``fbo`` (default: the renderer's target) and return its stats."""
+        """Draw the frame into ``fbo`` (default: the renderer's target) and return its stats.
+
+        The first frame into a target first runs :meth:`warm_up` on it."""
+        target = fbo if fbo is not None else self.fbo
+        if self.warm and not any(t is target for t in self._warmed):
+            self.warm_up(camera, target)
+        return self._render(camera, target)
+
+    def warm_up(self, camera: Camera, fbo=None) -> None:
+        """Draw every pass variant once, with two throw-away meshes, then leave no trace.
+
+        Why: llvmpipe (like GPU drivers with pipeline caches) compiles a shader
+        variant per render state the first time it is used. The depth pre-pass
+        and the ``<=`` shading pass only appear once fracture debris exists, so
+        without this the first break's frame paid ~4 ms of LLVM compilation on
+        top of the break itself. Two frames are drawn: one with a lone mesh
+        (shading with ``<``) and one with a debris group (pre-pass, ``<=``).
+        Buffers, body slots and stats are restored exactly as they were; the
+        vertex range used is cleared on the GPU.
+        """
+        target = fbo if fbo is not None else self.fbo
+        self._warmed.append(target)
+        saved = (self._slot_hw, list(self._free_slots), self._hw, [list(r) for r in self._free], self._garbage,
+                 self._queries, self._frame, self.stats, self._shadow_vp)
+        self._queries = []
+        box = np.array([[x, y, z] for x in (-0.1, 0.1) for y in (-0.1, 0.1) for z in (-0.1, 0.1)])
+        faces = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
+                          [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
+        t = np.asarray(camera.target, dtype=np.float32).reshape(3)
+        made = []
+        try:
+            for group in (1, 2):
+                hs = self.add_meshes([dict(vertices=box, faces=faces, interior=np.arange(12) % 2 == 0)] * group)
+                made += hs
+                self.set_transforms(hs, np.tile(t, (len(hs), 1)), np.tile([0, 0, 0, 1.0], (len(hs), 1)))
+                self._render(camera, target)
+            self.ctx.finish()
+        finally:
+            spans = [self._ranges.pop(h) for h in made if h in self._ranges]
+            for h in made:
+                self._body[h] = 0.0
+                self._radius[h] = 0.0
+                self._prepass.discard(h)
+            for s, c in spans:
+                self._cpu[s:s + c] = 0.0
+                self._vbo.clear(size=c * VERTEX_BYTES, offset=s * VERTEX_BYTES)
+            (self._slot_hw, self._free_slots, self._hw, self._free, self._garbage,
+             self._queries, self._frame, self.stats, self._shadow_vp) = saved
+            self._prepass_span = False
+            self._body_dirty = self._shadow_stale = True
+
+    def _render(self, camera: Camera, target) -> RenderStats:
         t0 = time.perf_counter()
         ctx = self.ctx
-        target = fbo if fbo is not None else self.fbo
         stats = self.stats = RenderStats(gpu_ms=None)
         width, height = self.size
         if self.auto_aspect:

@@ -36,7 +36,10 @@ No explosion at release (thesis 6.3/6.4)
        pyramids ``(apex, surface triangle)`` (:func:`collider_pieces`); every
        piece is inset by ``hull_shrink_m`` (:func:`shrink_piece`), so pieces
        that shared a face are a few mm apart, margins included;
-    2. the fragments of one break share a *ghost* collision-filter bit (group =
+    2. where a collider may still reach outside its fragment (a hull of a
+       non-convex piece, fragments with their own apex that overlap;
+       :func:`colliders_disjoint` says when not), the fragments of that break
+       share a *ghost* collision-filter bit (group =
        bit, mask = all but bit; set before the first step): siblings ignore each
        other while they still collide with everything else. Every
        ``ghost_check_s`` the siblings are re-tested (AABB prefilter, then
@@ -258,11 +261,6 @@ def break_entity(world, eid: int, impact=None, reason: str = "script", frame=Non
     world.remove_component(eid, RenderMesh)
     world.despawn(eid)
 
-    ghosts = world.resources.setdefault("ghosts", {})
-    use_ghosts = bool(settings.get("ghost_siblings", True))
-    bit = _ghost_bit(ghosts)
-    group_bits = (1 << bit) if use_ghosts else None
-    mask = (ALL_MASK ^ group_bits) if use_ghosts else None
     break_id = world.resources.get("break_count", 0) + 1
     world.resources["break_count"] = break_id
     child_depth = d.depth + 1
@@ -271,8 +269,13 @@ def break_entity(world, eid: int, impact=None, reason: str = "script", frame=Non
     max_pieces = int(settings.get("collider_pieces", 32))
     convex_tol = float(settings.get("collider_convex_tolerance", 0.0))
     hulls = [np.asarray(f.hull_vertices, dtype=np.float64) - coms[i] for i, f in enumerate(frags)]
-    pieces = collider_pieces_batch(frags, verts, faces, vols, coms, hulls, max_pieces, shrink_m, min_scale,
-                                   convex_tol)
+    pieces, paths = collider_pieces_batch(frags, verts, faces, vols, coms, hulls, max_pieces, shrink_m, min_scale,
+                                          convex_tol, with_paths=True)
+    ghosts = world.resources.setdefault("ghosts", {})
+    use_ghosts = bool(settings.get("ghost_siblings", True)) and not colliders_disjoint(frags, d.method, paths)
+    bit = _ghost_bit(ghosts)
+    group_bits = (1 << bit) if use_ghosts else None
+    mask = (ALL_MASK ^ group_bits) if use_ghosts else None
     bodies = ph.add_hulls(pieces, masses, inertia * density, pos, tr.orientation, lin, w0, rb.friction,
                           rb.restitution, group=group_bits, mask=mask)
     t2 = time.perf_counter()
@@ -406,7 +409,7 @@ def _shrink_scale(dmin: np.ndarray, inset: float, min_scale: float) -> np.ndarra
 
 
 def collider_pieces_batch(frags, verts, faces, vols, coms, hulls, max_pieces: int = 32, inset: float = 0.003,
-                          min_scale: float = 0.25, convex_tolerance: float = 0.0) -> list:
+                          min_scale: float = 0.25, convex_tolerance: float = 0.0, with_paths: bool = False):
     """Shrunk convex collider pieces (body frame) of every fragment, mostly in one numpy pass.
 
     Same colliders as :func:`collider_pieces` followed by :func:`shrink_piece`,
@@ -433,7 +436,9 @@ def collider_pieces_batch(frags, verts, faces, vols, coms, hulls, max_pieces: in
       groups of angularly adjacent pyramids, at most ``max_pieces`` of them.
 
     Returns a list with, per fragment, an (H, 3) array (one convex piece) or a
-    list of them (a compound).
+    list of them (a compound); with ``with_paths``, also a list of the path each
+    fragment took: ``"convex"`` and ``"pyramids"`` colliders lie inside their
+    own fragment, ``"hull"`` and ``"general"`` ones may reach outside it.
     """
     n = len(frags)
     out: list = [None] * n
@@ -500,7 +505,37 @@ def collider_pieces_batch(frags, verts, faces, vols, coms, hulls, max_pieces: in
         pcs = collider_pieces(frags[i], verts[i], faces[i], vols[i], coms[i], max_pieces)
         pcs = [shrink_piece(pc, inset, min_scale) for pc in pcs]
         out[i] = pcs[0] if len(pcs) == 1 else pcs
-    return out
+    if not with_paths:
+        return out
+    paths = [""] * n
+    # max_pieces <= 1 puts every fragment on the "convex" list, but its single hull may reach outside it
+    for ids, name in ((convex_ids, "convex" if max_pieces > 1 else "hull"), (pyr_ids, "pyramids"),
+                      (hull_ids, "hull"), (slow_ids, "general")):
+        for i in ids:
+            paths[i] = name
+    return out, paths
+
+
+def colliders_disjoint(frags, method: str, paths) -> bool:
+    """Whether the colliders of one break provably do not touch each other at release.
+
+    True when the fragments tile the solid without overlap (every volume-method
+    cell; surface-method fragments when all share one apex, the thesis's centre
+    C: those with their own apex on a non-star input may overlap) and every
+    collider lies inside its own fragment, inset (``paths`` from
+    :func:`collider_pieces_batch`: "convex" or "pyramids"). Then no sibling
+    pair starts in contact and the ghost filter, with its pairwise overlap
+    tests in the frames after the break, is not needed.
+    """
+    if any(p not in ("convex", "pyramids") for p in paths):
+        return False
+    if method == "volume":
+        return True
+    apexes = [getattr(f, "apex", None) for f in frags]
+    if any(a is None for a in apexes):
+        return False
+    a = np.asarray(apexes, dtype=np.float64)
+    return bool(np.all(a == a[0]))
 
 
 def _nearly_convex(hull: np.ndarray, volume: float, tolerance: float) -> bool:
