@@ -44,6 +44,8 @@ CONTACT_BREAKING_THRESHOLD = 0.005
 #: it, and only with its whole contact island). Measured on the 100-seed cylinder pile: 0.05 or 0.5 change
 #: nothing in the 3 s after the break (one sliding fragment keeps the island awake), so it is left alone.
 SLEEP_THRESHOLD = None
+#: m; bodies whose boxes come this close to a removed body are woken (they may have rested on it)
+WAKE_MARGIN = 0.02
 
 
 # -- small vectorised quaternion / inertia helpers (x, y, z, w) -------------
@@ -255,7 +257,10 @@ class Physics:
         self.ground_id = -1
         if self.ground:
             shape = self.client.createCollisionShape(p.GEOM_PLANE, planeNormal=[0.0, 1.0, 0.0])
-            self.ground_id = self.client.createMultiBody(0.0, shape, basePosition=[0.0, 0.0, 0.0])
+            # maximal coordinates (a btRigidBody) like every other body: contacts between a rigid body
+            # and a link-less btMultiBody take the multibody solver path, about 1.3x the cost at 1000 bodies
+            self.ground_id = self.client.createMultiBody(0.0, shape, basePosition=[0.0, 0.0, 0.0],
+                                                         useMaximalCoordinates=1)
             self.client.changeDynamics(self.ground_id, -1, lateralFriction=self.ground_friction, restitution=0.0)
 
     def reset(self) -> None:
@@ -437,11 +442,22 @@ class Physics:
             self.client.resetBaseVelocity(body, [float(x) for x in velocity], [float(x) for x in angular_velocity])
         return body
 
-    def remove(self, body: int) -> None:
-        """Remove a body (unknown ids are ignored)."""
+    def remove(self, body: int, wake: bool = True) -> None:
+        """Remove a body (unknown ids are ignored).
+
+        ``wake``: first wake every body whose bounding box touches this one's
+        (grown by :data:`WAKE_MARGIN`). Bullet does not do it: a sleeping body
+        resting on a removed one would otherwise stay where it was, in the air.
+        """
         rec = self._bodies.pop(int(body), None)
         if rec is None:
             return
+        if wake:
+            lo, hi = self.client.getAABB(int(body))
+            near = self.client.getOverlappingObjects([x - WAKE_MARGIN for x in lo], [x + WAKE_MARGIN for x in hi])
+            for other, _link in near or ():
+                if other != body and other in self._bodies:
+                    self.client.changeDynamics(other, -1, activationState=p.ACTIVATION_STATE_WAKE_UP)
         # pybullet frees the body's collision shape with it (removeCollisionShape
         # afterwards only warns "it is used"; bullet3 issue #4326).
         self.client.removeBody(int(body))

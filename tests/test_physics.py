@@ -177,3 +177,23 @@ def test_matrices_to_quats_matches_matrix_to_quat():
     M = np.concatenate([quat_to_matrix(q), np.array([np.eye(3), np.diag([1.0, -1, -1]), np.diag([-1.0, 1, -1]),
                                                      np.diag([-1.0, -1, 1])])])
     assert np.allclose(matrices_to_quats(M), np.array([matrix_to_quat(x) for x in M]), atol=1e-12)
+
+
+def test_removing_a_support_wakes_what_slept_on_it():
+    """Bullet leaves a sleeping body where it is when the body under it goes; remove() wakes it."""
+    ph = Physics()
+    try:
+        m = cube(0.5)
+        under = ph.add_hull(m.vertices, 1.0, None, (0.0, 0.25, 0.0))
+        top = ph.add_hull(m.vertices, 1.0, None, (0.0, 0.75, 0.0))
+        far = ph.add_hull(m.vertices, 1.0, None, (3.0, 0.25, 0.0))
+        for _ in range(240 * 4):                  # 4 s: both stacks fall asleep (2 s below threshold)
+            ph.step()
+        y_far = ph.client.getBasePositionAndOrientation(far)[0][1]
+        ph.remove(under)
+        for _ in range(240):
+            ph.step()
+        assert abs(ph.client.getBasePositionAndOrientation(top)[0][1] - 0.25) < 0.01   # it fell onto the ground
+        assert ph.client.getBasePositionAndOrientation(far)[0][1] == y_far             # untouched, still asleep
+    finally:
+        ph.release()
