@@ -44,13 +44,18 @@ Algorithm
    ``CONVEX_MAX_PLANES`` distinct planes among at most ``CONVEX_MAX_FACES``
    triangles, UVs one affine map per plane; detected once and cached with the
    solid) is the intersection of its face half-spaces, so every fragment is
-   one convex polytope: cell ∩ half-spaces. No boolean runs. The cells' exact
-   polygon faces come from :func:`fracture.voronoi.cell_faces` (rings of
-   Delaunay tetrahedra ordered by orientation, not by angle), and all cells
-   are clipped together, one vectorised Sutherland-Hodgman round per step,
-   each unfinished cell by its most violated plane (crossing points shared
-   by edge key, so every polytope stays closed by index; the cap is one
-   polygon per cell). Faces on a solid plane are exterior (``source_faces``:
+   one convex polytope: cell ∩ half-spaces. No boolean runs. All cells are
+   intersected with the solid at once by vertex enumeration
+   (:func:`_convex_enumerate`: cell corners inside the solid, Voronoi edges
+   clipped to the solid, solid edges walked through the cells, solid corners
+   by nearest seed; each vertex knows the planes it lies on, a face is the
+   vertices of one plane ordered by angle), with no per-plane rounds. Where a
+   vertex comes within tolerance of another plane (touching configurations)
+   or a polytope is not closed by index, the cells' exact polygon faces from
+   :func:`fracture.voronoi.cell_faces` are clipped instead, one vectorised
+   Sutherland-Hodgman round per step, each unfinished cell by its most
+   violated plane (crossing points shared by edge key; the cap is one polygon
+   per cell). Faces on a solid plane are exterior (``source_faces``:
    the plane's input triangles they overlap, by a separating-axis test; UVs
    from the plane's affine map), the rest interior. Mass properties, hull
    points (a convex fragment's vertices) and per-fragment arrays are computed
@@ -113,7 +118,7 @@ from .errors import FractureError, FractureWarning
 from .finish import make_fragment, planar_uv
 from .fragment import Fragment
 from .prepare import PreparedMesh, edge_topology, prepare_mesh
-from .voronoi import ParityGrid, VoronoiCells, cell_faces, dedupe_seeds, voronoi_cells
+from .voronoi import ParityGrid, VoronoiCells, cell_faces, cross3, dedupe_seeds, voronoi_cells
 
 __all__ = ["fracture_volume", "fracture_volume_detailed", "VolumeFracture", "solid_for", "sample_seeds"]
 
@@ -952,6 +957,14 @@ class _ConvexSolid:
     frames: np.ndarray
     uv_map: np.ndarray | None
     tri2d: np.ndarray
+    #: boundary structure for :func:`_convex_enumerate`: points of the mesh on two or more planes
+    #: (polytope corners and points on its edges) ``vert`` (W, 3), their planes as pairs
+    #: ``vert_plane`` (Q, 2) (point, plane), and the mesh edges between faces of two planes
+    #: ``edge`` (E, 2) (points) with those planes ``edge_plane`` (E, 2)
+    vert: np.ndarray | None = None
+    vert_plane: np.ndarray | None = None
+    edge: np.ndarray | None = None
+    edge_plane: np.ndarray | None = None
 
 
 def _convex_solid(prep: PreparedMesh) -> _ConvexSolid | None:
@@ -1009,7 +1022,20 @@ def _convex_solid(prep: PreparedMesh) -> _ConvexSolid | None:
             if np.abs(a @ m - b).max() > 1e-9 * scale:
                 return None  # UVs not one affine map per plane (seams): use the general path
             uv_map[k] = m.T
-    return _ConvexSolid(n, d, group, frames, uv_map, tri2d)
+    # boundary structure: mesh vertices on >= 2 planes, mesh edges between two planes
+    nv = len(v)
+    vg = np.unique(f.reshape(-1) * g + np.repeat(group, 3))
+    vid, vgrp = vg // g, vg % g
+    multi = np.bincount(vid, minlength=nv) >= 2
+    local = np.full(nv, -1, np.int64)
+    local[multi] = np.arange(int(multi.sum()))
+    keep = multi[vid]
+    nbr = prep.edge_neighbour
+    a, b = f.reshape(-1), f[:, [1, 2, 0]].reshape(-1)
+    ga, gb = np.repeat(group, 3), group[nbr // 3]
+    e = (ga != gb) & (a < b)
+    return _ConvexSolid(n, d, group, frames, uv_map, tri2d, v[multi], np.stack([local[vid[keep]], vgrp[keep]], axis=1),
+                        np.stack([local[a[e]], local[b[e]]], axis=1), np.stack([ga[e], gb[e]], axis=1))
 
 
 def _reorder_faces(size: np.ndarray, perm: np.ndarray) -> np.ndarray:
@@ -1175,22 +1201,248 @@ def _clip_polytopes(P, cv, size, fcell, flabel, normals, offsets, eps):
     return P, cv[_reorder_faces(size, perm)], size[perm], fcell[perm], flabel[perm]
 
 
+#: corners of a tetrahedron other than corner k (the face opposite k), k = 0..3
+_OTHER3 = np.array([[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]])
+
+
+def _bisector_dist(x: np.ndarray, cell: np.ndarray, sites: np.ndarray) -> np.ndarray:
+    """(K, NS) signed distances of points ``x`` (K, 3) to the bisector planes of their cell's site
+    ``sites[cell]`` and every site (positive on the other site's side; the own column is NaN)."""
+    sc = sites[cell]
+    d = sites[None, :, :] - sc[:, None, :]                                  # (K, NS, 3)
+    mid = 0.5 * (sites[None, :, :] + sc[:, None, :])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.einsum("kij,kij->ki", d, x[:, None, :] - mid) / np.sqrt(np.einsum("kij,kij->ki", d, d))
+
+
+def _convex_enumerate(cells: VoronoiCells, cs: _ConvexSolid, eps: float):
+    """Every cell ∩ convex solid at once, by vertex enumeration (no clipping rounds).
+
+    The vertices of ``R = cell ∩ solid`` (both convex) are (a) cell corners (circumcentres)
+    inside the solid, (b) crossings of cell edges (Voronoi edges: Delaunay triangles between two
+    tetrahedra) with solid planes, inside the other solid planes, (c) crossings of solid edges with
+    the cell's bisector planes, inside the cell, (d) solid boundary points (``cs.vert``) inside the
+    cell. Each is one record with the planes it lies on (known by construction, not measured);
+    a face of R is the records on one plane, ordered by angle about their mean (CCW about the
+    outward normal). Same polygon layout as :func:`_clip_polytopes`.
+
+    Returns
+    -------
+    (P (K, 3), cv (C,), size (F,), fcell (F,), flabel (F,)) or None
+        ``flabel`` is the site across a bisector face, ``-1 - g`` on solid plane ``g``. None when
+        a record lies within ``eps`` of a plane it is not built on (touching configurations), a
+        face has fewer than three records, or some polyhedron is not closed by index: callers then
+        clip with :func:`_clip_polytopes`.
+    """
+    n = len(cells.seeds)
+    T, cc, nbt, sites = cells.tets, cells.centres, cells.neighbors, cells.sites
+    if T is None or nbt is None:
+        return None
+    NS, G = len(sites), len(cs.offsets)
+    W = NS + G                                                     # plane codes: sites, then solid planes
+    realt = (T < n).any(axis=1)
+    if not cells.tet_ok[realt].all():
+        return None
+    tid = np.flatnonzero(realt)
+    row = np.full(len(T), -1, np.int64)
+    row[tid] = np.arange(len(tid))
+    DP = _dots(cc[tid], cs.normals) - cs.offsets                   # (Tr, G)
+    if (np.abs(DP) <= eps).any():
+        return None
+    Tr = T[tid]
+    xs, cl, codes = [], [], []                                     # records: point, cell, (K, 3) plane codes
+    # (a) cell corners inside the solid: one record per real corner of the tetrahedron
+    ins = DP.max(axis=1) < 0
+    ti, k = np.nonzero((Tr < n) & ins[:, None])
+    xs.append(cc[tid[ti]])
+    cl.append(Tr[ti, k])
+    codes.append(np.take_along_axis(Tr[ti], _OTHER3[k], axis=1))
+    # (b) cell edges: the Delaunay triangle opposite corner i of tetrahedron t, shared with t2 > t
+    t2 = nbt[tid]
+    ti, i = np.nonzero(t2 > tid[:, None])
+    t2 = t2[ti, i]
+    tri = np.take_along_axis(Tr[ti], _OTHER3[i], axis=1)          # (E0, 3) sites of the triangle
+    ei, m = np.nonzero(tri < n)                                    # one edge per real site of it
+    e1, e2 = ti[ei], row[t2[ei]]
+    ecell = tri[ei, m]
+    ecode = np.take_along_axis(tri[ei], np.array([[1, 2], [0, 2], [0, 1]])[m], axis=1)
+    # the part of each edge inside the solid (Cyrus-Beck): it enters at the last entering plane
+    # and leaves at the first leaving one; those two crossings are its records
+    # Cohen-Sutherland: edges with both ends inside, or both outside one plane, have no records
+    outb = (DP > 0).astype(np.uint64) @ (np.uint64(1) << np.arange(G, dtype=np.uint64))
+    o1, o2 = outb[e1], outb[e2]
+    cut = ((o1 | o2) != 0) & ((o1 & o2) == 0)
+    e1, e2, ecell, ecode = e1[cut], e2[cut], ecell[cut], ecode[cut]
+    d1, d2 = DP[e1], DP[e2]                                        # (E, G)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tg = d1 / (d1 - d2)
+    t_in = np.where((d1 > 0) & (d2 < 0), tg, -np.inf)
+    t_out = np.where((d1 < 0) & (d2 > 0), tg, np.inf)
+    t_out[((d1 > 0) & (d2 > 0)).any(axis=1)] = -np.inf             # wholly outside some plane
+    g_in, g_out = t_in.argmax(axis=1), t_out.argmin(axis=1)
+    ar = np.arange(len(e1))
+    lo_t, hi_t = t_in[ar, g_in], t_out[ar, g_out]
+    hit = lo_t < hi_t
+    if hit.any():
+        p1, p2 = cc[tid[e1]], cc[tid[e2]]
+        span = np.sqrt(np.einsum("ij,ij->i", p2 - p1, p2 - p1))
+        tol_t = eps / np.where(span > 0, span, 1.0)
+        # two planes entered (or left) at one point, or entering where leaving: the edge passes
+        # (nearly) through an edge or corner of the solid
+        t_in[ar, g_in] = -np.inf
+        t_out[ar, g_out] = np.inf
+        fin_lo, fin_hi = np.isfinite(lo_t), np.isfinite(hi_t)
+        both = fin_lo & fin_hi
+        with np.errstate(invalid="ignore"):
+            near = both & (np.abs(np.where(both, hi_t - lo_t, 1.0)) <= tol_t)
+        near |= hit & fin_lo & (t_in.max(axis=1) >= lo_t - tol_t)
+        near |= hit & fin_hi & (t_out.min(axis=1) <= hi_t + tol_t)
+        if near.any():
+            return None
+        for tt, gg in ((lo_t, g_in), (hi_t, g_out)):
+            ok = hit & np.isfinite(tt)
+            x = p1[ok] + tt[ok, None] * (p2[ok] - p1[ok])
+            xs.append(x)
+            cl.append(ecell[ok])
+            codes.append(np.c_[ecode[ok], NS + gg[ok]])
+    # (c) solid edges crossing from one cell into another: along edge p + t (q - p) the squared
+    # distance to site s is |d|^2 t^2 + B_s t + A_s, so the nearest site is the lower envelope of
+    # the lines A_s + B_s t; walk it from t = 0, all edges together, one crossing per round
+    p, q = cs.vert[cs.edge[:, 0]], cs.vert[cs.edge[:, 1]]
+    rp = p[:, None, :] - sites[None]                               # (E, NS, 3)
+    A = np.einsum("eij,eij->ei", rp, rp)
+    B = 2.0 * np.einsum("eij,ej->ei", rp, q - p)
+    ar = np.arange(len(p))
+    cur = A.argmin(axis=1)
+    tnow = np.zeros(len(p))
+    tol_t = eps / np.sqrt(np.einsum("ij,ij->i", q - p, q - p))
+    live = ar
+    rec_e, rec_t, rec_a, rec_b = [], [], [], []
+    for _ in range(NS):
+        if len(live) == 0:
+            break
+        ac, bc = A[live, cur[live]], B[live, cur[live]]
+        db = bc[:, None] - B[live]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            tc = np.where(db > 0, (A[live] - ac[:, None]) / db, np.inf)
+        tc[tc <= tnow[live, None] + tol_t[live, None]] = np.inf
+        nxt = tc.argmin(axis=1)
+        tn = tc[np.arange(len(live)), nxt]
+        go = tn < 1.0
+        # a second site (nearly) as near at the crossing: it lies on a cell edge
+        tc[np.arange(len(live)), nxt] = np.inf
+        if (go & (tc.min(axis=1) <= tn + tol_t[live])).any() or (np.abs(tn - 1.0) <= tol_t[live]).any():
+            return None
+        live, nxt, tn = live[go], nxt[go], tn[go]
+        rec_e.append(live)
+        rec_t.append(tn)
+        rec_a.append(cur[live])
+        rec_b.append(nxt)
+        cur[live] = nxt
+        tnow[live] = tn
+    if len(live):  # pragma: no cover - at most one crossing per site
+        return None
+    if rec_e:
+        re, rt = np.concatenate(rec_e), np.concatenate(rec_t)
+        ra, rb = np.concatenate(rec_a), np.concatenate(rec_b)
+        x = p[re] + rt[:, None] * (q[re] - p[re])
+        gp = NS + cs.edge_plane[re]
+        for c, o in ((ra, rb), (rb, ra)):                      # the crossing is a corner of both cells
+            ok = c < n
+            xs.append(x[ok])
+            cl.append(c[ok])
+            codes.append(np.c_[o[ok], gp[ok]])
+    # (d) solid boundary points inside a seed's cell (the nearest site)
+    d2s = np.einsum("kij,kij->ki", cs.vert[:, None, :] - sites[None], cs.vert[:, None, :] - sites[None])
+    c = d2s.argmin(axis=1)
+    dx = _bisector_dist(cs.vert, c, sites)
+    dx[np.arange(len(c)), c] = -np.inf
+    mx = dx.max(axis=1)
+    if (np.abs(mx) <= eps).any():
+        return None
+    okv = (mx < 0) & (c < n)
+    # records so far have three planes each; (d) records have two or more
+    K3 = sum(len(x) for x in xs)
+    X = np.concatenate(xs + [cs.vert[okv]])
+    rcell = np.concatenate(cl + [c[okv]])
+    newid = np.full(len(okv), -1, np.int64)
+    newid[okv] = K3 + np.arange(int(okv.sum()))
+    vp = cs.vert_plane[okv[cs.vert_plane[:, 0]]]
+    inc_r = np.concatenate([np.repeat(np.arange(K3), 3), newid[vp[:, 0]]])
+    inc_c = np.concatenate([np.concatenate(codes).reshape(-1), NS + vp[:, 1]])
+    if len(inc_r) == 0:
+        return None
+    key = rcell[inc_r] * W + inc_c
+    ukey, face = np.unique(key, return_inverse=True)
+    face = face.reshape(-1)
+    size = np.bincount(face, minlength=len(ukey))
+    if (size < 3).any():
+        return None
+    # face frames: outward normal n, (u, w) with u x w = n; angle about the face's mean point
+    ucell, ucode = ukey // W, ukey % W
+    bis = ucode < NS
+    nrm = np.empty((len(ukey), 3))
+    if bis.any():
+        d = sites[ucode[bis]] - sites[ucell[bis]]
+        nrm[bis] = d / np.sqrt(np.einsum("ij,ij->i", d, d))[:, None]
+    nrm[~bis] = cs.normals[ucode[~bis] - NS]
+    helper = np.where(np.abs(nrm[:, :1]) < 0.9, np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]]))
+    u = cross3(nrm, helper)
+    u /= np.sqrt(np.einsum("ij,ij->i", u, u))[:, None]
+    w = cross3(nrm, u)
+    xi = X[inc_r]
+    ctr = np.stack([np.bincount(face, weights=xi[:, k], minlength=len(ukey)) for k in range(3)], axis=1) / size[:, None]
+    rel = xi - ctr[face]
+    ang = np.arctan2(np.einsum("ij,ij->i", rel, w[face]), np.einsum("ij,ij->i", rel, u[face]))
+    order = np.argsort(face * 8.0 + ang)                          # by face, then angle (|ang| <= pi < 4)
+    cv = inc_r[order]
+    # closed by index: every edge of a face appears in exactly two faces, in opposite directions
+    start = np.cumsum(size) - size
+    nxt = np.arange(1, len(cv) + 1)
+    nxt[start + size - 1] = start
+    K = np.int64(len(X))
+    a, b = cv, cv[nxt]
+    ek = np.sort(2 * (np.minimum(a, b) * K + np.maximum(a, b)) + (a < b))
+    if len(ek) % 2 or not ((ek[0::2] >> 1 == ek[1::2] >> 1).all() and (ek[0::2] & 1 == 0).all()
+                           and (ek[1::2] & 1 == 1).all() and (ek[2::2] >> 1 != ek[1:-1:2] >> 1).all()):
+        return None
+    flabel = np.where(bis, ucode, -1 - (ucode - NS))
+    # records grouped by cell (each belongs to one cell: :func:`_per_cell` keeps them as they are)
+    perm = np.argsort(rcell, kind="stable")
+    back = np.empty(len(perm), np.int64)
+    back[perm] = np.arange(len(perm))
+    return X[perm], back[cv], size, ucell, flabel, rcell[perm]
+
+
 def _overlap_2d(a: np.ndarray, b: np.ndarray, eps: float) -> np.ndarray:
-    """(K,) bool: triangles ``a`` and ``b`` (K, 3, 2) overlap with positive area (separating axes)."""
-    ax_, ay_ = [np.ascontiguousarray(a[:, k, 0]) for k in range(3)], [np.ascontiguousarray(a[:, k, 1]) for k in range(3)]
-    bx_, by_ = [np.ascontiguousarray(b[:, k, 0]) for k in range(3)], [np.ascontiguousarray(b[:, k, 1]) for k in range(3)]
-    sep = np.zeros(len(a), bool)
-    for tx, ty in ((ax_, ay_), (bx_, by_)):
-        for k in range(3):
-            nx = ty[k] - ty[(k + 1) % 3]
-            ny = tx[(k + 1) % 3] - tx[k]
-            pa = [ax_[m] * nx + ay_[m] * ny for m in range(3)]
-            pb = [bx_[m] * nx + by_[m] * ny for m in range(3)]
-            t = eps * (np.abs(nx) + np.abs(ny))
-            amax, amin = np.maximum(np.maximum(pa[0], pa[1]), pa[2]), np.minimum(np.minimum(pa[0], pa[1]), pa[2])
-            bmax, bmin = np.maximum(np.maximum(pb[0], pb[1]), pb[2]), np.minimum(np.minimum(pb[0], pb[1]), pb[2])
-            sep |= (amax <= bmin + t) | (bmax <= amin + t)
-    return ~sep
+    """(K,) bool: triangles ``a`` and ``b`` (K, 3, 2) overlap with positive area (separating axes).
+
+    Pairs whose bounding boxes are disjoint are rejected first (disjoint convex sets have a
+    separating edge normal, so the full test would reject them too); the rest get the full test.
+    """
+    # three-way minimum / maximum: reductions over a length-3 middle axis are slow in numpy
+    amin, amax = np.minimum(np.minimum(a[:, 0], a[:, 1]), a[:, 2]), np.maximum(np.maximum(a[:, 0], a[:, 1]), a[:, 2])
+    bmin, bmax = np.minimum(np.minimum(b[:, 0], b[:, 1]), b[:, 2]), np.maximum(np.maximum(b[:, 0], b[:, 1]), b[:, 2])
+    out = ~((amax < bmin) | (bmax < amin)).any(axis=1)
+    k = np.flatnonzero(out)
+    if len(k) < len(a):
+        if len(k):
+            out[k] = _overlap_2d_sat(a[k], b[k], eps)
+        return out
+    return _overlap_2d_sat(a, b, eps)
+
+
+def _overlap_2d_sat(a: np.ndarray, b: np.ndarray, eps: float) -> np.ndarray:
+    """:func:`_overlap_2d` by the separating-axis test on the six edge normals (all axes at once)."""
+    c = np.concatenate([a, b], axis=1).transpose(2, 1, 0).copy()    # (2, 6, K): x / y of the six corners
+    x, y = c[0], c[1]
+    r = [1, 2, 0, 4, 5, 3]                                          # next corner of the same triangle
+    nx, ny = y - y[r], x[r] - x                                     # (6, K) edge normals
+    t = eps * (np.abs(nx) + np.abs(ny))
+    p = x[:, None, :] * nx[None] + y[:, None, :] * ny[None]         # (6 corners, 6 axes, K) projections
+    amax, amin = np.maximum(np.maximum(p[0], p[1]), p[2]), np.minimum(np.minimum(p[0], p[1]), p[2])
+    bmax, bmin = np.maximum(np.maximum(p[3], p[4]), p[5]), np.minimum(np.minimum(p[3], p[4]), p[5])
+    return ~((amax <= bmin + t) | (bmax <= amin + t)).any(axis=0)
 
 
 def _fan(size: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -1216,21 +1468,30 @@ class _PerCell(NamedTuple):
     com: np.ndarray      # (C, 3) centre of mass per cell
 
 
-def _per_cell(points: np.ndarray, tri: np.ndarray, tcell: np.ndarray) -> _PerCell:
+def _per_cell(points: np.ndarray, tri: np.ndarray, tcell: np.ndarray, owner: np.ndarray | None = None) -> _PerCell:
     """Split triangles (T, 3) into ``points`` (sorted by their cell ``tcell`` (T,)) into per-cell
-    vertex sets, and the volume and centre of mass of every cell in one vectorised pass."""
+    vertex sets, and the volume and centre of mass of every cell in one vectorised pass.
+
+    ``owner`` (N,), when given: the points are already per cell (point ``i`` is used by cell
+    ``owner[i]`` only, every point is used, ``owner`` is sorted), so they are kept as they are.
+    """
     n = np.int64(len(points))
-    ukey, inv = np.unique((tcell[:, None] * n + tri).reshape(-1), return_inverse=True)
-    inv = inv.reshape(-1, 3)
-    verts = points[ukey % n]
-    cells, vstart = np.unique(ukey // n, return_index=True)
+    if owner is None:
+        ukey, inv = np.unique((tcell[:, None] * n + tri).reshape(-1), return_inverse=True)
+        inv = inv.reshape(-1, 3)
+        verts = points[ukey % n]
+        cells, vstart = np.unique(ukey // n, return_index=True)
+    else:
+        ukey, inv, verts = owner * n + np.arange(n), tri, points
+        vstart = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])
+        cells = owner[vstart]
     vcount = np.diff(np.r_[vstart, len(ukey)])
     tstart = np.searchsorted(tcell, cells)
     tcount = np.diff(np.r_[tstart, len(tcell)])
     rank = np.repeat(np.arange(len(cells)), tcount)
     ref = verts[vstart]
     tv = verts[inv] - ref[rank][:, None, :]
-    det = np.einsum("ij,ij->i", tv[:, 0], np.cross(tv[:, 1], tv[:, 2]))
+    det = np.einsum("ij,ij->i", tv[:, 0], cross3(tv[:, 1], tv[:, 2]))
     vol6 = np.bincount(rank, weights=det, minlength=len(cells))
     mom = np.stack([np.bincount(rank, weights=det * tv[:, :, a].sum(axis=1), minlength=len(cells)) for a in range(3)],
                    axis=1)
@@ -1246,12 +1507,16 @@ def _fracture_convex(solid: _Solid, cs: _ConvexSolid, cells: VoronoiCells):
     (fragments, cell index per fragment) or None when the cell complex is
     degenerate or the result fails the volume check (callers use manifold3d).
     """
-    cf = cell_faces(cells)
-    if cf is None:
-        return None
-    cv, size, fcell, fsite = cf
     eps = tol.CONVEX_PLANE_RELATIVE * solid.prep.diagonal
-    P, cv, size, fcell, flabel = _clip_polytopes(cells.centres, cv, size, fcell, fsite, cs.normals, cs.offsets, eps)
+    got = _convex_enumerate(cells, cs, eps)
+    if got is None:  # touching configurations: clip round by round (exact there)
+        cf = cell_faces(cells)
+        if cf is None:
+            return None
+        cv, size, fcell, fsite = cf
+        got = _clip_polytopes(cells.centres, cv, size, fcell, fsite, cs.normals, cs.offsets, eps)
+    P, cv, size, fcell, flabel = got[:5]
+    owner = got[5] if len(got) > 5 else None
     if len(size) == 0:
         return None
     # fan triangles
@@ -1261,7 +1526,7 @@ def _fracture_convex(solid: _Solid, cs: _ConvexSolid, cells: VoronoiCells):
     tri_g = np.stack([cv[base], cv[base + j], cv[base + j + 1]], axis=1)
     tcell = fcell[tface]
     tlab = flabel[tface]
-    cellv = _per_cell(P, tri_g, tcell)
+    cellv = _per_cell(P, tri_g, tcell, owner)
     if abs(cellv.volume.sum() - solid.prep.volume) > 10 * tol.VOLUME_RELATIVE * solid.prep.volume:
         return None
     inv, verts, cells_out, vstart, rank = cellv.inv, cellv.verts, cellv.cells, cellv.vstart, cellv.rank
@@ -1269,30 +1534,7 @@ def _fracture_convex(solid: _Solid, cs: _ConvexSolid, cells: VoronoiCells):
     # source faces: input triangles of the plane that an exterior triangle overlaps
     ext_t = np.flatnonzero(exterior)
     gp = -1 - tlab[ext_t]
-    src_pairs = np.zeros((0, 2), np.int64)
-    if len(ext_t):
-        order_f = np.argsort(cs.group, kind="stable")
-        gcount = np.bincount(cs.group, minlength=len(cs.offsets))
-        gstart = np.cumsum(gcount) - gcount
-        reps = gcount[gp]
-        pe = np.repeat(ext_t, reps)
-        pf = order_f[np.repeat(gstart[gp] - (np.cumsum(reps) - reps), reps) + np.arange(int(reps.sum()))]
-        pe_rank = np.repeat(np.arange(len(ext_t)), reps)
-        hit = reps[pe_rank] == 1                      # the plane's only input triangle
-        multi = np.flatnonzero(~hit)
-        if len(multi):
-            em = np.flatnonzero(reps > 1)             # exterior triangles on planes of several input triangles
-            fr = cs.frames[gp[em]]
-            rel = verts[inv[ext_t[em]]] - fr[:, None, 0]
-            a2 = np.empty((len(em), 3, 2))
-            a2[:, :, 0] = np.einsum("kmj,kj->km", rel, fr[:, 1])
-            a2[:, :, 1] = np.einsum("kmj,kj->km", rel, fr[:, 2])
-            where = np.full(len(ext_t), -1, np.int64)
-            where[em] = np.arange(len(em))
-            hit[multi] = _overlap_2d(a2[where[pe_rank[multi]]], cs.tri2d[pf[multi]], eps)
-        src_pairs = np.stack([rank[pe[hit]], solid.prep.face_index[pf[hit]]], axis=1)
-        src_pairs = src_pairs[src_pairs[:, 1] >= 0]
-        src_pairs = src_pairs[np.unique(src_pairs[:, 0] * (len(cs.group) + 1) + src_pairs[:, 1], return_index=True)[1]]
+    src_pairs = _source_pairs(cs, solid.prep.face_index, verts, inv, rank, ext_t, gp, eps)
     sstart = np.searchsorted(src_pairs[:, 0], np.arange(len(cells_out) + 1))
     # UVs: interior vertices planar UVs of their bisector, exterior ones the input's affine map
     uv_all = None
@@ -1315,6 +1557,36 @@ def _fracture_convex(solid: _Solid, cs: _ConvexSolid, cells: VoronoiCells):
 
     hulls = support_points_batch(verts, np.r_[vstart, len(verts)])
     return _convex_fragments(cellv, exterior, uv_all, src_pairs, sstart, hulls, solid.prep.volume)
+
+
+def _source_pairs(cs: _ConvexSolid, face_index, verts, inv, rank, ext_t, gp, eps):
+    """(K, 2) sorted unique (fragment rank, input face) pairs: exterior triangles ``ext_t`` (on solid
+    planes ``gp``) and the input triangles of their plane they overlap with positive area."""
+    src_pairs = np.zeros((0, 2), np.int64)
+    if len(ext_t):
+        order_f = np.argsort(cs.group, kind="stable")
+        gcount = np.bincount(cs.group, minlength=len(cs.offsets))
+        gstart = np.cumsum(gcount) - gcount
+        reps = gcount[gp]
+        pe = np.repeat(ext_t, reps)
+        pf = order_f[np.repeat(gstart[gp] - (np.cumsum(reps) - reps), reps) + np.arange(int(reps.sum()))]
+        pe_rank = np.repeat(np.arange(len(ext_t)), reps)
+        hit = reps[pe_rank] == 1                      # the plane's only input triangle
+        multi = np.flatnonzero(~hit)
+        if len(multi):
+            em = np.flatnonzero(reps > 1)             # exterior triangles on planes of several input triangles
+            fr = cs.frames[gp[em]]
+            rel = verts[inv[ext_t[em]]] - fr[:, None, 0]
+            a2 = np.empty((len(em), 3, 2))
+            a2[:, :, 0] = np.einsum("kmj,kj->km", rel, fr[:, 1])
+            a2[:, :, 1] = np.einsum("kmj,kj->km", rel, fr[:, 2])
+            where = np.full(len(ext_t), -1, np.int64)
+            where[em] = np.arange(len(em))
+            hit[multi] = _overlap_2d(a2[where[pe_rank[multi]]], cs.tri2d[pf[multi]], eps)
+        src_pairs = np.stack([rank[pe[hit]], face_index[pf[hit]]], axis=1)
+        src_pairs = src_pairs[src_pairs[:, 1] >= 0]
+        src_pairs = src_pairs[np.unique(src_pairs[:, 0] * (len(cs.group) + 1) + src_pairs[:, 1], return_index=True)[1]]
+    return src_pairs
 
 
 def _convex_fragments(cellv: "_PerCell", exterior, uv_all, src_pairs, sstart, hulls, solid_volume):
@@ -1581,9 +1853,9 @@ def _fracture_convex_many(solid: _Solid, cells: VoronoiCells):
     cen /= gsize[:, None]
     nrm = pn_all[eplane[gstart]]
     helper = np.where(np.abs(nrm[:, :1]) < 0.9, np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]]))
-    ua = np.cross(nrm, helper)
+    ua = cross3(nrm, helper)
     ua /= np.linalg.norm(ua, axis=1, keepdims=True)
-    wa = np.cross(nrm, ua)
+    wa = cross3(nrm, ua)
     rel = pts - cen[grp]
     ang = np.arctan2(np.einsum("ij,ij->i", rel, wa[grp]), np.einsum("ij,ij->i", rel, ua[grp]))
     o = np.lexsort((ang, grp))

@@ -58,6 +58,8 @@ class VoronoiCells:
     centres: np.ndarray | None = None
     #: (T,) bool: tetrahedra that are not flat (only those have a circumcentre)
     tet_ok: np.ndarray | None = None
+    #: (T, 4) int64: tetrahedron across the face opposite each corner (-1 on the hull), qhull's ``neighbors``
+    neighbors: np.ndarray | None = None
 
     # vertices and adjacency are derived on first use (the convex fast path needs neither)
     @property
@@ -141,9 +143,29 @@ def dedupe_seeds(seeds: np.ndarray, scale: float) -> np.ndarray:
     (S', 3) float64, first occurrences in input order.
     """
     s = np.asarray(seeds, dtype=np.float64)
+    if len(s) < 2:
+        return s
     q = np.floor(s / (tol.SEED_MERGE_RELATIVE * scale)).astype(np.int64)
-    _, first = np.unique(q, axis=0, return_index=True)
-    return s[np.sort(first)]
+    # rows sorted by (x, y, z) cell, stably: the first of each run of equal cells is its earliest seed
+    # (np.unique(axis=0) does the same through a slower structured sort)
+    o = np.lexsort((q[:, 2], q[:, 1], q[:, 0]))
+    qs = q[o]
+    first = np.r_[True, (qs[1:] != qs[:-1]).any(axis=1)]
+    if first.all():
+        return s.copy()
+    return s[np.sort(o[first])]
+
+
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of (N, 3) arrays: ``np.cross``'s arithmetic without its set-up cost
+    (which dominates for the small arrays of one fracture)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    np.subtract(a1 * b2, a2 * b1, out=out[..., 0])
+    np.subtract(a2 * b0, a0 * b2, out=out[..., 1])
+    np.subtract(a0 * b1, a1 * b0, out=out[..., 2])
+    return out
 
 
 def _circumcentres(p: np.ndarray, tets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -152,7 +174,7 @@ def _circumcentres(p: np.ndarray, tets: np.ndarray) -> tuple[np.ndarray, np.ndar
     u = p[tets[:, 1]] - a
     v = p[tets[:, 2]] - a
     w = p[tets[:, 3]] - a
-    vw, wu, uv = np.cross(v, w), np.cross(w, u), np.cross(u, v)
+    vw, wu, uv = cross3(v, w), cross3(w, u), cross3(u, v)
     det = np.einsum("ij,ij->i", u, vw)
     uu, vv, ww = (u * u).sum(1), (v * v).sum(1), (w * w).sum(1)
     scale = np.maximum(np.maximum(uu, vv), ww) ** 1.5 + 1e-300
@@ -229,7 +251,8 @@ def voronoi_cells(
         raise FractureError(f"qhull could not build the Voronoi diagram of {n} seeds: {exc}") from exc
     all_tets = dt.simplices.astype(np.int64)
     all_cc, all_ok = _circumcentres(pts, all_tets)
-    return VoronoiCells(seeds=s, sites=pts, tets=all_tets, centres=all_cc, tet_ok=all_ok)
+    return VoronoiCells(seeds=s, sites=pts, tets=all_tets, centres=all_cc, tet_ok=all_ok,
+                        neighbors=dt.neighbors.astype(np.int64))
 
 
 # the 12 even permutations (x, y, k, l) of a tetrahedron's corners: for a
@@ -269,7 +292,7 @@ def cell_faces(cells: VoronoiCells):
     tt = t[tid]
     p = cells.sites
     a = p[tt[:, 0]]
-    sign = np.einsum("ij,ij->i", p[tt[:, 1]] - a, np.cross(p[tt[:, 2]] - a, p[tt[:, 3]] - a)) > 0
+    sign = np.einsum("ij,ij->i", p[tt[:, 1]] - a, cross3(p[tt[:, 2]] - a, p[tt[:, 3]] - a)) > 0
     q = tt[:, _EVEN]                                      # (T, 12, 4)
     neg = ~sign
     q[neg, :, 2], q[neg, :, 3] = q[neg, :, 3], q[neg, :, 2].copy()

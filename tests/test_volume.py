@@ -454,6 +454,8 @@ def test_convex_fast_path_degenerate_seeds(kind, monkeypatch):
         pts = np.random.default_rng(1).uniform(-0.5, 0.5, (30, 3))
         pts[:10, 0] = 0.5 - 1e-9
     else:
+        # neither the vertex enumeration nor the round-by-round clipping can take the cells
+        monkeypatch.setattr(fracture.volume, "_convex_enumerate", lambda cells, cs, eps: None)
         monkeypatch.setattr(fracture.volume, "cell_faces", lambda cells: None)
         pts = np.random.default_rng(2).uniform(-0.5, 0.5, (30, 3))
     res = fracture_volume_detailed(cube, 0, None, points=pts)
