@@ -72,6 +72,17 @@ def fibonacci_directions(k: int) -> np.ndarray:
     return d
 
 
+_DIRECTIONS_T: dict[int, np.ndarray] = {}
+
+
+def _directions_t(k: int) -> np.ndarray:
+    """(k, 3) C-contiguous transpose of :func:`fibonacci_directions`, cached per ``k``."""
+    d = _DIRECTIONS_T.get(k)
+    if d is None:
+        d = _DIRECTIONS_T[k] = np.ascontiguousarray(fibonacci_directions(k).T)
+    return d
+
+
 def support_points(points: np.ndarray, cap: int | None = None) -> np.ndarray:
     """At most ``cap`` extreme points of ``points``: the argmax along ``cap`` Fibonacci directions.
 
@@ -81,7 +92,8 @@ def support_points(points: np.ndarray, cap: int | None = None) -> np.ndarray:
     """
     cap = tol.MAX_HULL_VERTICES if cap is None else int(cap)
     p = np.asarray(points, dtype=np.float64)
-    idx = np.argmax(p @ fibonacci_directions(cap), axis=0)
+    # (cap, N) with the argmax along rows: about twice as fast as argmax down the columns of (N, cap)
+    idx = np.argmax(_directions_t(cap) @ p.T, axis=1)
     keep = np.zeros(len(p), dtype=bool)  # same rows as p[np.unique(idx)], without the sort
     keep[idx] = True
     return p[keep]

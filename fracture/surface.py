@@ -142,11 +142,21 @@ class SurfaceData:
         self.cross = np.cross(r[:, 1] - r[:, 0], r[:, 2] - r[:, 0])  # (F, 3) = 2 * area * normal
         self.det0 = np.einsum("ij,ij->i", r[:, 0], np.cross(r[:, 1], r[:, 2]))  # (F,) 6 * tetra(C, tri)
         self.csum = r.sum(axis=1)  # (F, 3) a + b + c - 3C
+        # (F, 7) per-face sums of a patch fanned to C: 6 * volume, its first moments, 2 * area * normal
+        self.mass_c = np.ascontiguousarray(np.c_[self.det0, self.det0[:, None] * self.csum, self.cross])
         # convex edges: across half-edge 3f + k the neighbour's far vertex is on or behind f's plane
         partner = prep.edge_neighbour
         opp = f.reshape(-1)[3 * (partner // 3) + (partner % 3 + 2) % 3]
         rel = v[opp] - np.repeat(t[:, 0], 3, axis=0)
         self.edge_convex = np.einsum("ij,ij->i", np.repeat(self.normals, 3, axis=0), rel) <= self.margin
+        # fan-edge convexity about C (see _assemble): per half-edge a -> b, ab = a - b, the normal
+        # (ab x (C - b)) of its fan face and |ab| * |C - b|
+        b = v[self.end_vertex]
+        self.he_ab = v[self.start_vertex] - b
+        xb = self.center - b
+        self.he_fan_normal = _cross(self.he_ab, xb)
+        self.he_ab_len = _norm(self.he_ab)
+        self.he_scale = self.he_ab_len * _norm(xb)
 
 
 def surface_data(mesh) -> SurfaceData:
@@ -265,7 +275,7 @@ _GRID_MAX_SEEDS = 512
 
 def _patch_labels(sd: SurfaceData, group: np.ndarray) -> tuple[int, np.ndarray]:
     """Edge-connected components of same-group faces: (n_patches, (F,) labels)."""
-    same = group[sd.self3] == group[sd.nbf]
+    same = np.repeat(group, 3) == np.take(group, sd.nbf)  # group[self3] == group[nbf]
     indices = np.where(same, sd.nbf32, sd.self3)
     # small meshes (where scipy's set-up dominates): min-label propagation with pointer jumping;
     # every face ends with the lowest face index of its component (the adjacency is symmetric),
@@ -290,10 +300,19 @@ def _patch_labels(sd: SurfaceData, group: np.ndarray) -> tuple[int, np.ndarray]:
     return connected_components(g, directed=True, connection="weak")
 
 
-def _pinched(sd: SurfaceData, label: np.ndarray, n_lab: int) -> np.ndarray:
-    """(n_lab,) bool: the patch boundary passes through some vertex more than once."""
-    lf = label[sd.self3]
-    bnd = lf != label[sd.nbf]
+def _boundary(sd: SurfaceData, label: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(3F,) patch of every half-edge (``label[sd.self3]``) and (3F,) bool: its partner is in another patch."""
+    lf = np.repeat(label, 3)
+    return lf, lf != np.take(label, sd.nbf)
+
+
+def _pinched(sd: SurfaceData, label: np.ndarray, n_lab: int, lf=None, bnd=None) -> np.ndarray:
+    """(n_lab,) bool: the patch boundary passes through some vertex more than once.
+
+    ``lf``, ``bnd``: :func:`_boundary` of ``label`` when the caller has it.
+    """
+    if lf is None:
+        lf, bnd = _boundary(sd, label)
     key = lf[bnd].astype(np.int64) * sd.V + sd.start_vertex[bnd]
     if len(key) < 2:
         return np.zeros(n_lab, dtype=bool)
@@ -454,6 +473,12 @@ def _resolve(sd: SurfaceData, S: np.ndarray, owner: np.ndarray, counter: list) -
 # -------------------------------------------------------------------- assembly
 
 
+def _rows(a: np.ndarray) -> np.ndarray:
+    """(N,) void view of a C-contiguous (N, 3) array: row scatters through it move 24-byte items,
+    about twice as fast as numpy's row-wise fancy assignment (gathers use ``np.take(axis=0)``)."""
+    return a.view(np.dtype((np.void, a.dtype.itemsize * a.shape[1]))).reshape(-1)
+
+
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Row-wise cross product of (N, 3) arrays: ``np.cross``'s arithmetic without its set-up."""
     a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
@@ -473,7 +498,7 @@ def _norm(a: np.ndarray) -> np.ndarray:
     return np.sqrt(s)
 
 
-def _assemble(sd: SurfaceData, label: np.ndarray, apex: np.ndarray) -> list[Fragment]:
+def _assemble(sd: SurfaceData, label: np.ndarray, apex: np.ndarray, lf=None, bmask=None) -> list[Fragment]:
     """Build one fragment per patch label: original faces + fan of boundary edges to its apex.
 
     Parameters
@@ -481,6 +506,8 @@ def _assemble(sd: SurfaceData, label: np.ndarray, apex: np.ndarray) -> list[Frag
     label : (F,) int64
         Patch of every prepared face, 0 .. P-1, every value used.
     apex : (P, 3) float64
+    lf, bmask : (3F,) int64, (3F,) bool, optional
+        :func:`_boundary` of ``label``, when the caller has it.
     """
     P = len(apex)
     V, F = sd.V, sd.F
@@ -492,8 +519,8 @@ def _assemble(sd: SurfaceData, label: np.ndarray, apex: np.ndarray) -> list[Frag
     fstart = np.concatenate([[0], np.cumsum(fcount)])
 
     # boundary half-edges, grouped by patch
-    lf = label[sd.self3]
-    bmask = lf != label[sd.nbf]
+    if lf is None:
+        lf, bmask = _boundary(sd, label)
     bnd = np.flatnonzero(bmask)
     blab = lf[bnd]
     border = np.argsort(blab.astype(np.int16) if small else blab, kind="stable")
@@ -527,7 +554,7 @@ def _assemble(sd: SurfaceData, label: np.ndarray, apex: np.ndarray) -> list[Frag
     # global layout: patch p's vertices at [ustart[p] + p, ustart[p+1] + p), apex right after
     VV = np.empty((U + P, 3))
     upos = np.arange(U) + ulab
-    VV[upos] = sd.vertices[uvert]
+    _rows(VV)[upos] = _rows(np.take(sd.vertices, uvert, axis=0))
     apex_pos = ustart[1:] + np.arange(P)
     VV[apex_pos] = apex
     vstart = ustart[:-1] + np.arange(P)
@@ -538,7 +565,7 @@ def _assemble(sd: SurfaceData, label: np.ndarray, apex: np.ndarray) -> list[Frag
     interior = np.zeros(F + nb, dtype=bool)
     dest_o = np.empty(F, dtype=np.int64)
     dest_o[order] = np.arange(F) + bstart[lab_s]
-    FF[dest_o] = corner_local.reshape(-1, 3)
+    _rows(FF)[dest_o] = _rows(corner_local.reshape(-1, 3))
     if sd.any_added:
         interior[dest_o] = sd.added
     # fan face (b, a, apex) for boundary half-edge a -> b
@@ -551,15 +578,20 @@ def _assemble(sd: SurfaceData, label: np.ndarray, apex: np.ndarray) -> list[Frag
 
     # mass properties about each apex (fan faces contribute zero); per-face data is relative to C
     A = apex - sd.center
-    # every apex the shared centre (star-shaped input): the per-face data is already about it
-    det = sd.det0 if not A.any() else sd.det0 - np.einsum("ij,ij->i", sd.cross, A[label])
-    vol6 = np.bincount(label, weights=det, minlength=P)
-    mom = np.stack([np.bincount(label, weights=det * sd.csum[:, k], minlength=P) for k in range(3)], axis=1)
+    if not A.any():
+        # every apex the shared centre (star-shaped input): the per-face sums are about it already,
+        # one segmented sum over the faces in patch order (every patch has faces)
+        sums = np.add.reduceat(np.take(sd.mass_c, order, axis=0), fstart[:-1], axis=0)
+        vol6, mom, nsum = sums[:, 0], sums[:, 1:4], sums[:, 4:7]
+    else:
+        det = sd.det0 - np.einsum("ij,ij->i", sd.cross, A[label])
+        vol6 = np.bincount(label, weights=det, minlength=P)
+        mom = np.stack([np.bincount(label, weights=det * sd.csum[:, k], minlength=P) for k in range(3)], axis=1)
+        nsum = np.stack([np.bincount(label, weights=sd.cross[:, k], minlength=P) for k in range(3)], axis=1)
     com = apex + (mom - 3.0 * A * vol6[:, None]) / (4.0 * vol6[:, None])
     vol = vol6 / 6.0
 
     # UVs: input UVs at original vertices, planar (dominant axis of the patch normal) elsewhere
-    nsum = np.stack([np.bincount(label, weights=sd.cross[:, k], minlength=P) for k in range(3)], axis=1)
     pa = _PLANAR_AXES[np.argmax(np.abs(nsum), axis=1)]  # (P, 2) coordinates kept
     vlab = np.repeat(np.arange(P), nloc + 1)
     UV = VV.reshape(-1)[(3 * np.arange(len(VV)))[:, None] + pa[vlab]]  # take_along_axis(VV, pa[vlab], 1)
@@ -576,13 +608,18 @@ def _assemble(sd: SurfaceData, label: np.ndarray, apex: np.ndarray) -> list[Frag
         pos_of = np.full(U, -1, dtype=np.int64)
         pos_of[uid[bnd]] = np.arange(nb)
         succ = pos_of[uid[sd.next_he[bnd]]]
-        a = sd.vertices[sd.start_vertex[bnd]]
-        b = sd.vertices[sd.end_vertex[bnd]]
-        c = sd.vertices[sd.end_vertex[bnd[succ]]]
-        X = apex[blab]
-        ab, xb, cb = a - b, X - b, c - b
-        det = np.einsum("ij,ij->i", _cross(ab, xb), cb)
-        scale = _norm(ab) * _norm(xb) * _norm(cb)
+        bs = bnd[succ]  # successor b -> c: c - b = -(its a - b)
+        if not A.any():  # fan normals about C precomputed per half-edge (same arithmetic)
+            det = -np.einsum("ij,ij->i", np.take(sd.he_fan_normal, bnd, axis=0), np.take(sd.he_ab, bs, axis=0))
+            scale = sd.he_scale[bnd] * sd.he_ab_len[bs]
+        else:
+            a = sd.vertices[sd.start_vertex[bnd]]
+            b = sd.vertices[sd.end_vertex[bnd]]
+            c = sd.vertices[sd.end_vertex[bs]]
+            X = apex[blab]
+            ab, xb, cb = a - b, X - b, c - b
+            det = np.einsum("ij,ij->i", _cross(ab, xb), cb)
+            scale = _norm(ab) * _norm(xb) * _norm(cb)
         bad = (succ < 0) | (det > tol.APEX_VISIBILITY_RELATIVE * scale)
         reflex |= np.bincount(blab[bad], minlength=P) > 0
 
@@ -604,7 +641,7 @@ def _assemble(sd: SurfaceData, label: np.ndarray, apex: np.ndarray) -> list[Frag
         fcs = np.cumsum(fcount_p) - fcount_p
         face_owner = np.repeat(np.arange(len(cand)), fcount_p)
         fsel = fo[cand][face_owner] + (np.arange(fsum) - fcs[face_owner])
-        tri = VV[FF[fsel] + vstart[cand][face_owner][:, None]]
+        tri = np.take(VV, np.take(FF, fsel, axis=0) + vstart[cand][face_owner][:, None], axis=0)
         p0 = tri[:, 0]
         nrm = _cross(tri[:, 1] - p0, tri[:, 2] - p0)
         lim = tol.APEX_VISIBILITY_RELATIVE * sd.prep.diagonal * _norm(nrm)
@@ -614,7 +651,7 @@ def _assemble(sd: SurfaceData, label: np.ndarray, apex: np.ndarray) -> list[Frag
         vc = vcount[pair_owner]
         pf = fcs[pair_owner] + within // vc
         vi = vstart[cand][pair_owner] + within % vc
-        dist = np.einsum("ij,ij->i", nrm[pf], VV[vi] - p0[pf])
+        dist = np.einsum("ij,ij->i", np.take(nrm, pf, axis=0), np.take(VV, vi, axis=0) - np.take(p0, pf, axis=0))
         reflex[cand[np.unique(pair_owner[dist > lim[pf]])]] = True
 
     # collider points: a fragment with at most MAX_HULL_VERTICES vertices is its own point set (its
@@ -701,10 +738,11 @@ def fracture_groups(sd: SurfaceData, group: np.ndarray) -> list[Fragment]:
     group = np.asarray(group)
     n_lab, label = _patch_labels(sd, group)
     label = label.astype(np.int64)
-    bad = _pinched(sd, label, n_lab)
+    lf, bmask = _boundary(sd, label)
+    bad = _pinched(sd, label, n_lab, lf, bmask)
     if not sd.all_see_center:
         # a patch without boundary is a whole closed body of the input: kept as is
-        has_boundary = np.bincount(label[sd.self3], weights=label[sd.self3] != label[sd.nbf], minlength=n_lab) > 0
+        has_boundary = np.bincount(lf, weights=bmask, minlength=n_lab) > 0
         bad |= has_boundary & (np.bincount(label, weights=~sd.sees_center, minlength=n_lab) > 0)
     apexes = np.broadcast_to(sd.center, (n_lab, 3))
     if bad.any():
@@ -726,9 +764,10 @@ def fracture_groups(sd: SurfaceData, group: np.ndarray) -> list[Fragment]:
                 apex_list.append(np.asarray(A, dtype=np.float64)[None, :])
                 next_id += 1
         label = lab2
+        lf = bmask = None  # labels changed
         apexes = np.concatenate(apex_list, axis=0)
     else:
         apexes = np.ascontiguousarray(apexes)
     if (label < 0).any():  # pragma: no cover - every face is assigned above
         raise FractureError("internal error: a triangle was not assigned to a fragment")
-    return _assemble(sd, label, apexes)
+    return _assemble(sd, label, apexes, lf, bmask)
