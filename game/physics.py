@@ -233,10 +233,10 @@ class Physics:
         self.ground_friction = float(ground_friction)
         self.contact_breaking_threshold = contact_breaking_threshold
         self.sleep_threshold = sleep_threshold
-        #: pybullet useMaximalCoordinates for the bodies of :meth:`add_hulls` (fragments): 1 makes each a
-        #: btRigidBody, whose contacts take the plain sequential-impulse path; a link-less btMultiBody (0,
-        #: what :meth:`add_hull` creates) costs about 4x more in the solver per contact (a 63-fragment pile:
-        #: solver 3.2 -> 0.8 ms per step)
+        #: pybullet useMaximalCoordinates for hull bodies (:meth:`add_hull`, :meth:`add_hulls`): 1 makes each a
+        #: btRigidBody, whose contacts take the plain sequential-impulse path; a link-less btMultiBody (0)
+        #: costs about 4x more in the solver per contact (a 63-fragment pile: solver 3.2 -> 0.8 ms per step),
+        #: though it is about 40 % cheaper to create. Spheres (projectiles) stay multibodies.
         self.maximal = int(bool(maximal))
         self.steps = 0
         #: body id -> (principal rotation xyzw, collision shape id)

@@ -30,6 +30,9 @@ Design
   :meth:`Renderer.render` (submission; on llvmpipe it includes vertex shading
   and the wait for the shadow pass, which the main pass samples); ``gpu_ms``
   is a GL timer query read three frames later (None where unsupported).
+* Warm-up: the first frame into a target first draws every pass state once
+  with throw-away meshes (:meth:`Renderer.warm_up`), so llvmpipe compiles its
+  shader variants before a break needs them, not in the break's frame.
 * Vertex ranges: appended into a capacity-doubling buffer; removed ranges are
   zeroed (degenerate triangles) and kept in a free list for reuse (first fit);
   when more than half of the used range is garbage the buffer is compacted.
