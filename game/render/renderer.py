@@ -288,6 +288,7 @@ class Renderer:
         self.depth_prepass = True
 
         # programs
+        self._uniform_names: dict[int, frozenset] = {}
         # PCF taps on the ground (where shadows are big and seen) and on bodies (small,
         # busy surfaces: one bilinear 2x2 comparison is enough and saves llvmpipe time).
         mesh_pcf_taps = pcf_taps if mesh_pcf_taps is None else mesh_pcf_taps
@@ -852,11 +853,11 @@ class Renderer:
     def _common_uniforms(self, camera, casters) -> dict:
         li = tuple(c * self.light_intensity for c in self.light_color)
         return {
-            "u_light_dir": tuple(float(v) for v in self.light_dir),
+            "u_light_dir": tuple(np.asarray(self.light_dir, dtype=np.float64).tolist()),
             "u_light_color": li,
             "u_ambient_sky": self.ambient_sky,
             "u_ambient_ground": self.ambient_ground,
-            "u_eye": tuple(float(v) for v in camera.eye),
+            "u_eye": tuple(np.asarray(camera.eye, dtype=np.float64).reshape(3).tolist()),
             "u_sky_linear": _srgb_to_linear(self.sky),
             "u_fog_density": self.fog_density,
             "u_shadow": 1,
@@ -865,10 +866,14 @@ class Renderer:
             "u_normal_bias": self._normal_bias,
         }
 
-    @staticmethod
-    def _set_uniforms(prog, values: dict):
+    def _set_uniforms(self, prog, values: dict):
+        # Why the cached name set: ``name in program`` walks every member of a moderngl Program
+        # (no __contains__), ~0.4 ms a frame over the 7 uniform writes.
+        names = self._uniform_names.get(id(prog))
+        if names is None:
+            names = self._uniform_names[id(prog)] = frozenset(prog)
         for k, v in values.items():
-            if k in prog:
+            if k in names:
                 if isinstance(v, bytes):
                     prog[k].write(v)
                 else:
