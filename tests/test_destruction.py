@@ -358,3 +358,17 @@ def test_a_break_without_overlap_starts_no_ghost_group(world):
     ids = [rb.body_id for _, rb, _f in world.query(RigidBody, FragmentOf)]
     # no sibling pair starts within the 1 mm margins: nothing to push apart
     assert min((ph.closest_distance(a, b, 0.01) or 1.0) for k, a in enumerate(ids) for b in ids[k + 1:]) > 0.0
+
+
+def test_a_contact_point_outside_the_mesh_is_logged_not_warned(world, caplog):
+    """Contact points sit on inset colliders or inside the projectile: the library's snap onto the
+    surface is routine in the game, so it goes to the log (debug), not out as a Python warning."""
+    import warnings
+
+    e = spawn_body(world, cube(1.0), (0.0, 0.5, 0.0), density=500, name="box",
+                   destructible=Destructible(seeds=10, method="volume"))
+    with warnings.catch_warnings(record=True) as caught, caplog.at_level(logging.DEBUG, "game.systems.destruction"):
+        warnings.simplefilter("always")
+        out = break_entity(world, e, impact=(0.0, 0.5, 0.53))          # 3 cm in front of the +z face
+    assert out and not [w for w in caught if issubclass(w.category, fracture.FractureWarning)]
+    assert any("impact point" in r.getMessage() and r.levelno == logging.DEBUG for r in caplog.records)

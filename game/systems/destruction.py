@@ -61,6 +61,7 @@ from __future__ import annotations
 
 import logging
 import time
+import warnings
 from collections import defaultdict
 
 import numpy as np
@@ -169,6 +170,28 @@ def _impact_excess(world, contacts, grace) -> dict[int, tuple[float, np.ndarray]
     return best
 
 
+def _fracture_logged(mesh, seeds, method, rng, kw, name):
+    """``fracture.fracture_mesh`` with its FractureWarnings turned into this module's log records.
+
+    In the game they are not the caller's mistakes: an impact point is a contact
+    point, which lies on the inset collider or inside the projectile's
+    penetration, so a few centimetres outside the mesh is normal (the library
+    moves it onto the surface; logged at debug level). Anything else it repairs
+    is logged as a warning naming the object, instead of a Python warning
+    printed in the middle of the frame's output.
+    """
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", fracture.FractureWarning)
+        frags = fracture.fracture_mesh(mesh, seeds, method=method, seed=rng, **kw)
+    for w in caught:
+        if not issubclass(w.category, fracture.FractureWarning):
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+            continue
+        text = str(w.message)
+        log.log(logging.DEBUG if text.startswith("impact point") else logging.WARNING, "fracture of %s: %s", name, text)
+    return frags
+
+
 def _body_frame(tr: Transform, point):
     if point is None:
         return None
@@ -235,7 +258,7 @@ def break_entity(world, eid: int, impact=None, reason: str = "script", frame=Non
         kw = {}
         if d.method == "volume":
             kw = {"impact": _body_frame(tr, impact), "radius": d.radius}
-        frags = fracture.fracture_mesh(shape.mesh, seeds, method=d.method, seed=rng, **kw)
+        frags = _fracture_logged(shape.mesh, seeds, d.method, rng, kw, name)
         geo = _prepare(frags, shape.mesh)
     except Exception as exc:
         log.warning("fracture of %s failed (%s: %s); it stays intact", name, type(exc).__name__, exc)
