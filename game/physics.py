@@ -376,31 +376,34 @@ class Physics:
         mass_l = masses.tolist()
         grp = None if group is None else (int(group), int(ALL_MASK if mask is None else mask))
         maximal = self.maximal
+        # bound once: every attribute access on a BulletClient builds a new functools.partial
+        create_shape, create_body = c.createCollisionShape, c.createMultiBody
+        change, set_filter, set_velocity = c.changeDynamics, c.setCollisionFilterGroupMask, c.resetBaseVelocity
         out = []
         for i in range(m):
             plist = per_body[i]
             path = None
             if single[i]:
-                shape = c.createCollisionShape(p.GEOM_MESH, vertices=self._vertex_rows(plist[0]))
+                shape = create_shape(p.GEOM_MESH, vertices=self._vertex_rows(plist[0]))
             else:
                 shape, path = self._compound_shape(plist)
             mass = mass_l[i]
             try:
-                body = c.createMultiBody(mass, shape, basePosition=pos_l[i], baseOrientation=orn_l[i],
-                                         useMaximalCoordinates=maximal)
+                body = create_body(mass, shape, basePosition=pos_l[i], baseOrientation=orn_l[i],
+                                   useMaximalCoordinates=maximal)
             finally:
                 if path is not None:
                     os.remove(path)
             self._bodies[body] = (quats[i] if rotate[i] else None, shape)
             if mass > 0 and not estimate:
                 # mass again: for a maximal-coordinates body, localInertiaDiagonal alone resets its mass to 0
-                c.changeDynamics(body, -1, mass=mass, localInertiaDiagonal=diag_l[i], **kw_dyn)
+                change(body, -1, mass=mass, localInertiaDiagonal=diag_l[i], **kw_dyn)
             else:
-                c.changeDynamics(body, -1, **kw_dyn)
+                change(body, -1, **kw_dyn)
             if grp is not None:
-                c.setCollisionFilterGroupMask(body, -1, grp[0], grp[1])
+                set_filter(body, -1, grp[0], grp[1])
             if mass > 0 and (moving[i] or spin):   # a new body is at rest: skip the call when it stays so
-                c.resetBaseVelocity(body, lin_l[i], ang)
+                set_velocity(body, lin_l[i], ang)
             out.append(body)
         return out
 
