@@ -503,21 +503,19 @@ class Physics:
         """
         ids = list(body_ids)
         k = len(ids)
-        pos = np.empty((k, 3))
-        orn = np.empty((k, 4))
-        lin = np.empty((k, 3))
-        ang = np.empty((k, 3))
-        getpo = self.client.getBasePositionAndOrientation
-        getv = self.client.getBaseVelocity
-        fix_rows, fix_q = [], []
-        bodies = self._bodies
-        for i, b in enumerate(ids):
-            pos[i], orn[i] = getpo(b)
-            lin[i], ang[i] = getv(b)
-            rec = bodies.get(b)
-            if rec is not None and rec[0] is not None:
-                fix_rows.append(i)
-                fix_q.append(rec[0])
+        if k == 0:
+            return np.empty((0, 3)), np.empty((0, 4)), np.empty((0, 3)), np.empty((0, 3))
+        # two pybullet calls per body are the floor (no batch query exists, ~1.2 us each); the
+        # tuples are gathered first and converted with one numpy call per array
+        po = list(map(self.client.getBasePositionAndOrientation, ids))
+        vv = list(map(self.client.getBaseVelocity, ids))
+        pos = np.array([t[0] for t in po], dtype=np.float64)
+        orn = np.array([t[1] for t in po], dtype=np.float64)
+        lin = np.array([t[0] for t in vv], dtype=np.float64)
+        ang = np.array([t[1] for t in vv], dtype=np.float64)
+        recs = list(map(self._bodies.get, ids))
+        fix_rows = [i for i, r in enumerate(recs) if r is not None and r[0] is not None]
+        fix_q = [recs[i][0] for i in fix_rows]
         if fix_rows:
             rows = np.array(fix_rows)
             orn[rows] = quat_mul(orn[rows], quat_conj(np.array(fix_q)))
