@@ -1,7 +1,7 @@
 """Components: plain dataclasses, data only, no logic.
 
 Frames: ``Transform`` is the pose of the body's centre of mass in world space
-(metres, Y up); ``Shape.mesh`` is expressed in that same body frame.
+(metres, Y up); ``Shape`` geometry is expressed in that same body frame.
 Quaternions are (x, y, z, w), as pybullet uses them.
 """
 from __future__ import annotations
@@ -37,14 +37,22 @@ class Velocity:
 
 @dataclass
 class Shape:
-    """Geometry of an entity in its body frame (centre of mass at the origin)."""
+    """Geometry of an entity in its body frame (centre of mass at the origin).
 
-    mesh: trimesh.Trimesh
+    ``vertices``/``faces`` are the geometry; ``mesh`` is the same as a
+    trimesh object, built on first use by :func:`game.scene.shape_mesh`
+    (a break's fragments are spawned without one: 50 us a trimesh, 5 ms for
+    100 fragments, for an object only a second break reads).
+    """
+
+    vertices: np.ndarray                     # (V, 3) float64
+    faces: np.ndarray                        # (F, 3) int64, outward winding
     interior: np.ndarray | None = None      # (F,) bool per face, None = all exterior
     uv: np.ndarray | None = None            # (V, 2)
     hull_vertices: np.ndarray | None = None  # (H, 3) collider hull in the body frame
     kind: str = "mesh"                       # cube | cylinder | sphere | mesh | fragment
     color: tuple = (0.75, 0.72, 0.68)
+    mesh: trimesh.Trimesh | None = None      # cache of vertices/faces as a trimesh (see above)
 
 
 @dataclass

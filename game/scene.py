@@ -114,6 +114,14 @@ def reset(world: World) -> None:
         ph.reset()  # frees the collision shapes pybullet keeps after removeBody (no growth over many resets)
 
 
+def shape_mesh(shape: Shape) -> trimesh.Trimesh:
+    """The entity's geometry as a trimesh (body frame), built from ``shape.vertices``/``faces`` on
+    first use and kept in ``shape.mesh``."""
+    if shape.mesh is None:
+        shape.mesh = trimesh.Trimesh(shape.vertices, shape.faces, process=False, validate=False)
+    return shape.mesh
+
+
 def _as_quat(orientation) -> np.ndarray:
     if orientation is None:
         return np.array([0.0, 0.0, 0.0, 1.0])
@@ -136,6 +144,8 @@ def _precompute(mesh, method: str, name: str) -> None:
 
     try:
         fracture.precompute(mesh, method)
+        if method == "volume":
+            mesh.is_convex  # noqa: B018 - trimesh caches it; the break's cost model reads it (~1 ms)
     except Exception as exc:  # noqa: BLE001 - reported at break time again
         logging.getLogger("game.scene").debug("precompute of %s failed: %s", name, exc)
 
@@ -168,7 +178,8 @@ def spawn_body(world: World, mesh: trimesh.Trimesh, position, orientation=None, 
     comps = [
         Transform(pos.copy(), q.copy(), pos.copy(), q.copy()),
         Velocity(np.asarray(velocity, dtype=np.float64).copy(), np.asarray(angular_velocity, dtype=np.float64).copy()),
-        Shape(local, None if interior is None else np.asarray(interior, bool), uv, hull, kind, tuple(color)),
+        Shape(np.asarray(local.vertices), np.asarray(local.faces), None if interior is None else np.asarray(interior, bool),
+              uv, hull, kind, tuple(color), mesh=local),
         RigidBody(body, mass, density, friction, restitution),
         Name(name),
     ]
@@ -213,7 +224,7 @@ def spawn_projectile(world: World, position, velocity, radius: float = 0.1, mass
     comps = [
         Transform(pos.copy(), q.copy(), pos.copy(), q.copy()),
         Velocity(vel.copy(), np.zeros(3)),
-        Shape(mesh, None, None, None, "sphere", tuple(color)),
+        Shape(np.asarray(mesh.vertices), np.asarray(mesh.faces), None, None, None, "sphere", tuple(color), mesh=mesh),
         RigidBody(body, float(mass), float(mass) / (4.0 / 3.0 * np.pi * r ** 3), 0.6, 0.1),
         Projectile(r, float(mass), clock.time if clock else 0.0),
         Name(name),

@@ -9,7 +9,8 @@ from fracture.shapes import cube, cylinder
 from game.components import Destructible, FragmentOf, RigidBody, Shape, Velocity
 from game.events import BreakRequest
 from game.loop import ORDER, Game
-from game.scene import find_entity, make_world, release, release_max_speed, reset, spawn_body, spawn_projectile
+from game.scene import (find_entity, make_world, release, release_max_speed, reset, shape_mesh, spawn_body,
+                        spawn_projectile)
 from game.systems.destruction import break_entity
 from conftest import FakeRenderer
 
@@ -235,7 +236,7 @@ def test_spawn_prepares_the_mesh_at_load(world):
     from fracture import surface
 
     e = _cylinder_on_ground(world)
-    mesh = world.get(e, __import__("game.components", fromlist=["Shape"]).Shape).mesh
+    mesh = shape_mesh(world.get(e, Shape))
     assert surface._CACHE_KEY in mesh._cache.cache  # prepared before any break
 
 
@@ -273,14 +274,14 @@ def test_volume_fragment_breaks_again_at_the_impact(world):
     e = spawn_body(world, cube(), (0.0, 3.0, 0.0),
                    destructible=Destructible(seeds=8, method="volume", rebreak=True, max_depth=2, min_volume=1e-3))
     frags = break_entity(world, e, impact=np.array([0.4, 3.4, 0.4]))
-    vols = {f: world.get(f, Shape).mesh.volume for f in frags}
+    vols = {f: shape_mesh(world.get(f, Shape)).volume for f in frags}
     breakable = [f for f in frags if world.get(f, Destructible) is not None]
     assert breakable and all(vols[f] >= 1e-3 for f in breakable)
     assert all(world.get(f, Destructible) is None for f in frags if vols[f] < 1e-3)
     target = max(breakable, key=vols.get)
     grand = break_entity(world, target)
     assert grand and len(grand) > 1
-    assert sum(world.get(f, Shape).mesh.volume for f in grand) == pytest.approx(vols[target], rel=1e-4)
+    assert sum(shape_mesh(world.get(f, Shape)).volume for f in grand) == pytest.approx(vols[target], rel=1e-4)
     assert all(world.get(f, Destructible) is None for f in grand)
 
 

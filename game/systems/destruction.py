@@ -65,7 +65,6 @@ import warnings
 from collections import defaultdict
 
 import numpy as np
-import trimesh
 
 import fracture
 from fracture.finish import fragment_arrays
@@ -73,6 +72,7 @@ from fracture.finish import fragment_arrays
 from ..components import (Destructible, FragmentOf, Name, RenderMesh, RigidBody, Shape, Transform, Velocity)
 from ..events import BreakRequest, Contact
 from ..physics import ALL_MASK, DEFAULT_GROUP, GHOST_BITS, mass_properties_batch, quat_to_matrix
+from ..scene import shape_mesh
 from ..stats import BreakRecord
 
 log = logging.getLogger("game.systems.destruction")
@@ -251,15 +251,16 @@ def break_entity(world, eid: int, impact=None, reason: str = "script", frame=Non
 
     # -- fracture --------------------------------------------------------------
     t0 = time.perf_counter()
-    seeds = budget_seeds(world, eid, name, shape.mesh, d.seeds, d.method)
+    mesh = shape_mesh(shape)
+    seeds = budget_seeds(world, eid, name, mesh, d.seeds, d.method)
     if seeds is None:
         return None
     try:
         kw = {}
         if d.method == "volume":
             kw = {"impact": _body_frame(tr, impact), "radius": d.radius}
-        frags = _fracture_logged(shape.mesh, seeds, d.method, rng, kw, name)
-        geo = _prepare(frags, shape.mesh)
+        frags = _fracture_logged(mesh, seeds, d.method, rng, kw, name)
+        geo = _prepare(frags, mesh)
     except Exception as exc:
         log.warning("fracture of %s failed (%s: %s); it stays intact", name, type(exc).__name__, exc)
         return None
@@ -322,11 +323,10 @@ def break_entity(world, eid: int, impact=None, reason: str = "script", frame=Non
     orn = np.asarray(tr.orientation, dtype=np.float64)
     out = []
     for i in range(n):
-        mesh = trimesh.Trimesh(local_verts[i], faces[i], process=False, validate=False)
         comps = [
             Transform(pos[i].copy(), orn.copy(), pos[i].copy(), orn.copy()),
             Velocity(lin[i].copy(), np.array(w0, dtype=np.float64)),
-            Shape(mesh, interiors[i], uvs[i], hulls[i], "fragment", shape.color),
+            Shape(local_verts[i], faces[i], interiors[i], uvs[i], hulls[i], "fragment", shape.color),
             RigidBody(bodies[i], float(masses[i]), density, rb.friction, rb.restitution),
             FragmentOf(eid, break_id, now),
             Name(f"{name}/{i}"),
