@@ -633,38 +633,46 @@ def budget_seeds(world, eid: int, name: str, mesh, seeds: int, method: str) -> i
 
 
 def _prepare(frags, parent_mesh):
-    """Validate a fracture result; returns the kept fragments and their geometry or raises ValueError."""
+    """Validate a fracture result; returns the kept fragments and their geometry or raises ValueError.
+
+    The checks run on all fragments at once (one concatenation, no per-fragment numpy calls
+    but the flat-hull SVD, which only tiny fragments get)."""
     if frags is None or len(frags) == 0:
         raise ValueError("the fracture produced no fragments")
     parent_volume = float(abs(parent_mesh.volume))
-    verts, faces, vols, coms, keep = [], [], [], [], []
-    for f in frags:
-        v, fc = fragment_arrays(f)
-        v = np.asarray(v, dtype=np.float64)
-        fc = np.asarray(fc, dtype=np.int64)
-        vol = float(f.volume)
-        c = np.asarray(f.center_mass, dtype=np.float64)
-        if not (np.isfinite(v).all() and np.isfinite(vol) and np.isfinite(c).all()) or len(fc) < 4:
-            raise ValueError("a fragment has non-finite geometry or fewer than 4 faces")
-        if vol <= 0:
-            raise ValueError(f"a fragment has non-positive volume {vol}")
-        if vol < DUST_RELATIVE * parent_volume:
-            continue  # dust: too small to simulate
-        h = np.asarray(f.hull_vertices, dtype=np.float64)
+    arrays = [fragment_arrays(f) for f in frags]
+    verts = [np.asarray(v, dtype=np.float64) for v, _ in arrays]
+    faces = [np.asarray(fc, dtype=np.int64) for _, fc in arrays]
+    vols = np.array([float(f.volume) for f in frags])
+    coms = np.array([np.asarray(f.center_mass, dtype=np.float64).reshape(3) for f in frags])
+    nv = np.array([len(v) for v in verts])
+    finite = np.ones(len(frags), bool)
+    allv = np.concatenate(verts) if nv.sum() else np.zeros((0, 3))
+    bad_rows = ~np.isfinite(allv).all(axis=1)
+    if bad_rows.any():
+        finite &= np.add.reduceat(bad_rows, np.concatenate([[0], np.cumsum(nv)[:-1]])) == 0
+    finite &= np.isfinite(vols) & np.isfinite(coms).all(axis=1)
+    if not finite.all() or min(len(fc) for fc in faces) < 4:
+        raise ValueError("a fragment has non-finite geometry or fewer than 4 faces")
+    if (vols <= 0).any():
+        raise ValueError(f"a fragment has non-positive volume {vols[vols <= 0][0]}")
+    keep_mask = vols >= DUST_RELATIVE * parent_volume       # below: dust, too small to simulate
+    hulls = [np.asarray(f.hull_vertices, dtype=np.float64) for f in frags]
+    for i in np.nonzero(keep_mask)[0]:
+        h = hulls[i]
         # flat hull (rank < 3): only possible for a tiny volume, so the SVD runs only there
-        if len(h) < 4 or (vol < _FLAT_CHECK_RELATIVE * parent_volume and np.linalg.matrix_rank(h - h.mean(0), 1e-9) < 3):
-            continue
-        keep.append(f)
-        verts.append(v)
-        faces.append(fc)
-        vols.append(vol)
-        coms.append(c)
-    if not keep:
+        if len(h) < 4 or (vols[i] < _FLAT_CHECK_RELATIVE * parent_volume
+                          and np.linalg.matrix_rank(h - h.mean(0), 1e-9) < 3):
+            keep_mask[i] = False
+    idx = np.nonzero(keep_mask)[0]
+    if len(idx) == 0:
         raise ValueError("every fragment was degenerate")
-    vols = np.array(vols)
+    keep = [frags[i] for i in idx]
+    verts = [verts[i] for i in idx]
+    faces = [faces[i] for i in idx]
+    vols, coms = vols[idx], coms[idx]
     if parent_volume > 0 and abs(vols.sum() - parent_volume) > VOLUME_SUM_TOLERANCE * parent_volume:
         raise ValueError(f"fragment volumes sum to {vols.sum():.6g}, the object has {parent_volume:.6g}")
-    coms = np.array(coms)
     _, _, inertia = mass_properties_batch(verts, faces, refs=coms)
     return keep, verts, faces, vols, coms, inertia
 
