@@ -493,7 +493,10 @@ def collider_pieces_batch(frags, verts, faces, vols, coms, hulls, max_pieces: in
             for i in convex_ids:
                 out[i] = shrink_piece(hulls[i], inset, min_scale)
         else:
-            cents = np.array([hulls[i].mean(axis=0) for i in convex_ids])
+            hc = np.array([len(hulls[i]) for i in convex_ids])
+            hstart = np.concatenate([[0], np.cumsum(hc)[:-1]])
+            hpts = np.concatenate([hulls[i] for i in convex_ids])
+            cents = np.add.reduceat(hpts, hstart, axis=0) / hc[:, None]
             counts = np.array([len(faces[i]) for i in convex_ids])
             tris = np.concatenate([verts[i][faces[i]] - coms[i] for i in convex_ids])
             owner = np.repeat(np.arange(len(convex_ids)), counts)
@@ -504,8 +507,10 @@ def collider_pieces_batch(frags, verts, faces, vols, coms, hulls, max_pieces: in
             dist[ok] = np.einsum("ij,ij->i", nrm[ok], tris[ok, 0] - cents[owner[ok]]) / ln[ok]
             dmin = np.minimum.reduceat(dist, np.concatenate([[0], np.cumsum(counts)[:-1]]))
             scale = _shrink_scale(dmin, inset, min_scale)
-            for k, i in enumerate(convex_ids):
-                out[i] = cents[k] + (hulls[i] - cents[k]) * scale[k]
+            own = np.repeat(np.arange(len(convex_ids)), hc)
+            shrunk = cents[own] + (hpts - cents[own]) * scale[own, None]
+            for i, piece in zip(convex_ids, np.split(shrunk, np.cumsum(hc)[:-1])):
+                out[i] = piece
     if pyr_ids:
         tet = np.concatenate(pyr_tris)                      # (T, 4, 3): apex, a, b, c (body frame)
         counts = [len(t) for t in pyr_tris]
