@@ -115,7 +115,7 @@ import trimesh
 
 from . import tolerances as tol
 from .errors import FractureError, FractureWarning
-from .finish import make_fragment, planar_uv
+from .finish import make_fragment, planar_uv, support_points_batch
 from .fragment import Fragment
 from .prepare import PreparedMesh, edge_topology, prepare_mesh
 from .voronoi import ParityGrid, VoronoiCells, cell_faces, cross3, dedupe_seeds, voronoi_cells
@@ -965,6 +965,14 @@ class _ConvexSolid:
     vert_plane: np.ndarray | None = None
     edge: np.ndarray | None = None
     edge_plane: np.ndarray | None = None
+    #: faces per plane: (count (G,), first position (G,), faces sorted by plane (F,))
+    plane_faces: tuple | None = None
+    #: 2D bounding boxes of ``tri2d``: (lo (F, 2), hi (F, 2))
+    tri_box: tuple | None = None
+    #: (F, 3, 3) per edge of ``tri2d``: outward normal x, y (edge length) and offset
+    tri_axes: np.ndarray | None = None
+    #: (F,) the one edge of a face shared with a face of its plane, -1 for none or several
+    tri_one: np.ndarray | None = None
 
 
 def _convex_solid(prep: PreparedMesh) -> _ConvexSolid | None:
@@ -1034,8 +1042,17 @@ def _convex_solid(prep: PreparedMesh) -> _ConvexSolid | None:
     a, b = f.reshape(-1), f[:, [1, 2, 0]].reshape(-1)
     ga, gb = np.repeat(group, 3), group[nbr // 3]
     e = (ga != gb) & (a < b)
+    order_f = np.argsort(group, kind="stable")
+    # outward normals (unnormalised) and offsets of the triangles' edges in their plane frame
+    # (triangles are counter-clockwise there: u x w is the outward normal)
+    nxt2 = tri2d[:, [1, 2, 0]]
+    tnx, tny = nxt2[:, :, 1] - tri2d[:, :, 1], tri2d[:, :, 0] - nxt2[:, :, 0]
+    tri_axes = np.stack([tnx, tny, tnx * tri2d[:, :, 0] + tny * tri2d[:, :, 1]], axis=2)
+    inner = (gb == ga).reshape(-1, 3)                                # edge k of face f: (f[k], f[k + 1])
     return _ConvexSolid(n, d, group, frames, uv_map, tri2d, v[multi], np.stack([local[vid[keep]], vgrp[keep]], axis=1),
-                        np.stack([local[a[e]], local[b[e]]], axis=1), np.stack([ga[e], gb[e]], axis=1))
+                        np.stack([local[a[e]], local[b[e]]], axis=1), np.stack([ga[e], gb[e]], axis=1),
+                        (cnt, np.cumsum(cnt) - cnt, order_f), (tri2d.min(axis=1), tri2d.max(axis=1)), tri_axes,
+                        np.where(inner.sum(axis=1) == 1, inner.argmax(axis=1), -1))
 
 
 def _reorder_faces(size: np.ndarray, perm: np.ndarray) -> np.ndarray:
@@ -1203,16 +1220,58 @@ def _clip_polytopes(P, cv, size, fcell, flabel, normals, offsets, eps):
 
 #: corners of a tetrahedron other than corner k (the face opposite k), k = 0..3
 _OTHER3 = np.array([[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]])
+#: (k + 1) % 3 for k = 0..3 (axis after k, cyclically; index k + 1 gives the one after that)
+_NEXT3 = np.array([1, 2, 0, 1])
+#: corners of a triangle other than corner k, k = 0..2
+_OTHER2 = np.array([[1, 2], [0, 2], [0, 1]])
 
 
-def _bisector_dist(x: np.ndarray, cell: np.ndarray, sites: np.ndarray) -> np.ndarray:
-    """(K, NS) signed distances of points ``x`` (K, 3) to the bisector planes of their cell's site
-    ``sites[cell]`` and every site (positive on the other site's side; the own column is NaN)."""
-    sc = sites[cell]
-    d = sites[None, :, :] - sc[:, None, :]                                  # (K, NS, 3)
-    mid = 0.5 * (sites[None, :, :] + sc[:, None, :])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.einsum("kij,kij->ki", d, x[:, None, :] - mid) / np.sqrt(np.einsum("kij,kij->ki", d, d))
+def _walk_rounds(A: np.ndarray, B: np.ndarray, tol_t: np.ndarray):
+    """Lower envelopes of the lines ``A[e, s] + B[e, s] t`` on ``0 <= t <= 1``, walked from t = 0,
+    all rows together, one crossing per round.
+
+    Parameters
+    ----------
+    A, B : (E, S) float
+    tol_t : (E,) float
+        Crossings closer than this (in t) to another crossing or to t = 1 are degenerate.
+
+    Returns
+    -------
+    (edge (R,), t (R,), from site (R,), to site (R,)) or None when degenerate.
+    """
+    idx = np.arange(len(A))                                       # rows still walking, compacted
+    cur = A.argmin(axis=1)
+    thr = tol_t.copy()                                              # crossings must come after this t
+    At, Bt, tl = A, B, tol_t
+    rec_e, rec_t, rec_a, rec_b = [], [], [], []
+    for _ in range(A.shape[1]):
+        if len(idx) == 0:
+            break
+        ar = np.arange(len(idx))
+        db = Bt[ar, cur][:, None] - Bt
+        tc = (At - At[ar, cur][:, None]) / db
+        tc = np.where((db > 0) & (tc > thr[:, None]), tc, np.inf)
+        nxt = tc.argmin(axis=1)
+        tn = tc[ar, nxt]
+        go = tn < 1.0
+        # a second site (nearly) as near at the crossing: it lies on a cell edge
+        tc[ar, nxt] = np.inf
+        if (go & (tc.min(axis=1) <= tn + tl)).any() or (np.abs(tn - 1.0) <= tl).any():
+            return None
+        idx, nxt, tn = idx[go], nxt[go], tn[go]
+        rec_e.append(idx)
+        rec_t.append(tn)
+        rec_a.append(cur[go])
+        rec_b.append(nxt)
+        At, Bt, tl = At[go], Bt[go], tl[go]
+        cur, thr = nxt, tn + tl
+    if len(idx):  # pragma: no cover - at most one crossing per site
+        return None
+    if not rec_e:
+        z = np.zeros(0, np.int64)
+        return z, np.zeros(0), z, z
+    return np.concatenate(rec_e), np.concatenate(rec_t), np.concatenate(rec_a), np.concatenate(rec_b)
 
 
 def _convex_enumerate(cells: VoronoiCells, cs: _ConvexSolid, eps: float):
@@ -1256,16 +1315,16 @@ def _convex_enumerate(cells: VoronoiCells, cs: _ConvexSolid, eps: float):
     ti, k = np.nonzero((Tr < n) & ins[:, None])
     xs.append(cc[tid[ti]])
     cl.append(Tr[ti, k])
-    codes.append(np.take_along_axis(Tr[ti], _OTHER3[k], axis=1))
+    codes.append(Tr[ti[:, None], _OTHER3[k]])
     # (b) cell edges: the Delaunay triangle opposite corner i of tetrahedron t, shared with t2 > t
     t2 = nbt[tid]
     ti, i = np.nonzero(t2 > tid[:, None])
     t2 = t2[ti, i]
-    tri = np.take_along_axis(Tr[ti], _OTHER3[i], axis=1)          # (E0, 3) sites of the triangle
+    tri = Tr[ti[:, None], _OTHER3[i]]                             # (E0, 3) sites of the triangle
     ei, m = np.nonzero(tri < n)                                    # one edge per real site of it
     e1, e2 = ti[ei], row[t2[ei]]
     ecell = tri[ei, m]
-    ecode = np.take_along_axis(tri[ei], np.array([[1, 2], [0, 2], [0, 1]])[m], axis=1)
+    ecode = tri[ei[:, None], _OTHER2[m]]
     # the part of each edge inside the solid (Cyrus-Beck): it enters at the last entering plane
     # and leaves at the first leaving one; those two crossings are its records
     # Cohen-Sutherland: edges with both ends inside, or both outside one plane, have no records
@@ -1274,8 +1333,7 @@ def _convex_enumerate(cells: VoronoiCells, cs: _ConvexSolid, eps: float):
     cut = ((o1 | o2) != 0) & ((o1 & o2) == 0)
     e1, e2, ecell, ecode = e1[cut], e2[cut], ecell[cut], ecode[cut]
     d1, d2 = DP[e1], DP[e2]                                        # (E, G)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        tg = d1 / (d1 - d2)
+    tg = d1 / (d1 - d2)
     t_in = np.where((d1 > 0) & (d2 < 0), tg, -np.inf)
     t_out = np.where((d1 < 0) & (d2 > 0), tg, np.inf)
     t_out[((d1 > 0) & (d2 > 0)).any(axis=1)] = -np.inf             # wholly outside some plane
@@ -1293,8 +1351,7 @@ def _convex_enumerate(cells: VoronoiCells, cs: _ConvexSolid, eps: float):
         t_out[ar, g_out] = np.inf
         fin_lo, fin_hi = np.isfinite(lo_t), np.isfinite(hi_t)
         both = fin_lo & fin_hi
-        with np.errstate(invalid="ignore"):
-            near = both & (np.abs(np.where(both, hi_t - lo_t, 1.0)) <= tol_t)
+        near = both & (np.abs(np.where(both, hi_t - lo_t, 1.0)) <= tol_t)
         near |= hit & fin_lo & (t_in.max(axis=1) >= lo_t - tol_t)
         near |= hit & fin_hi & (t_out.min(axis=1) <= hi_t + tol_t)
         if near.any():
@@ -1304,63 +1361,48 @@ def _convex_enumerate(cells: VoronoiCells, cs: _ConvexSolid, eps: float):
             x = p1[ok] + tt[ok, None] * (p2[ok] - p1[ok])
             xs.append(x)
             cl.append(ecell[ok])
-            codes.append(np.c_[ecode[ok], NS + gg[ok]])
+            codes.append(np.concatenate([ecode[ok], NS + gg[ok, None]], axis=1))
     # (c) solid edges crossing from one cell into another: along edge p + t (q - p) the squared
     # distance to site s is |d|^2 t^2 + B_s t + A_s, so the nearest site is the lower envelope of
-    # the lines A_s + B_s t; walk it from t = 0, all edges together, one crossing per round
+    # the lines A_s + B_s t; walk it from t = 0, all edges together, one crossing per round.
+    # Only the seeds compete: every point of the sites' box is nearer to a seed than to any far
+    # guard (several box diagonals away) or mirror image (across a padded box face), and the
+    # convex path has no other extra sites
+    seeds = sites[:n]
     p, q = cs.vert[cs.edge[:, 0]], cs.vert[cs.edge[:, 1]]
-    rp = p[:, None, :] - sites[None]                               # (E, NS, 3)
+    rp = p[:, None, :] - seeds[None]                               # (E, n, 3)
     A = np.einsum("eij,eij->ei", rp, rp)
     B = 2.0 * np.einsum("eij,ej->ei", rp, q - p)
-    ar = np.arange(len(p))
-    cur = A.argmin(axis=1)
-    tnow = np.zeros(len(p))
-    tol_t = eps / np.sqrt(np.einsum("ij,ij->i", q - p, q - p))
-    live = ar
-    rec_e, rec_t, rec_a, rec_b = [], [], [], []
-    for _ in range(NS):
-        if len(live) == 0:
-            break
-        ac, bc = A[live, cur[live]], B[live, cur[live]]
-        db = bc[:, None] - B[live]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            tc = np.where(db > 0, (A[live] - ac[:, None]) / db, np.inf)
-        tc[tc <= tnow[live, None] + tol_t[live, None]] = np.inf
-        nxt = tc.argmin(axis=1)
-        tn = tc[np.arange(len(live)), nxt]
-        go = tn < 1.0
-        # a second site (nearly) as near at the crossing: it lies on a cell edge
-        tc[np.arange(len(live)), nxt] = np.inf
-        if (go & (tc.min(axis=1) <= tn + tol_t[live])).any() or (np.abs(tn - 1.0) <= tol_t[live]).any():
-            return None
-        live, nxt, tn = live[go], nxt[go], tn[go]
-        rec_e.append(live)
-        rec_t.append(tn)
-        rec_a.append(cur[live])
-        rec_b.append(nxt)
-        cur[live] = nxt
-        tnow[live] = tn
-    if len(live):  # pragma: no cover - at most one crossing per site
+    # an edge whose ends have one nearest site lies in that (convex) cell: no crossing
+    cross = np.flatnonzero(A.argmin(axis=1) != (A + B).argmin(axis=1))
+    tol_t = eps / np.sqrt(np.einsum("ij,ij->i", q[cross] - p[cross], q[cross] - p[cross]))
+    got = _walk_rounds(A[cross], B[cross], tol_t)
+    if got is None:
         return None
-    if rec_e:
-        re, rt = np.concatenate(rec_e), np.concatenate(rec_t)
-        ra, rb = np.concatenate(rec_a), np.concatenate(rec_b)
+    re, rt, ra, rb = got
+    re = cross[re]
+    if len(re):
         x = p[re] + rt[:, None] * (q[re] - p[re])
         gp = NS + cs.edge_plane[re]
         for c, o in ((ra, rb), (rb, ra)):                      # the crossing is a corner of both cells
-            ok = c < n
-            xs.append(x[ok])
-            cl.append(c[ok])
-            codes.append(np.c_[o[ok], gp[ok]])
+            xs.append(x)
+            cl.append(c)
+            codes.append(np.concatenate([o[:, None], gp], axis=1))
     # (d) solid boundary points inside a seed's cell (the nearest site)
-    d2s = np.einsum("kij,kij->ki", cs.vert[:, None, :] - sites[None], cs.vert[:, None, :] - sites[None])
+    rv = cs.vert[:, None, :] - seeds[None]
+    d2s = np.einsum("kij,kij->ki", rv, rv)                         # (W, n)
     c = d2s.argmin(axis=1)
-    dx = _bisector_dist(cs.vert, c, sites)
-    dx[np.arange(len(c)), c] = -np.inf
+    # signed distance to the bisector of the own seed c and seed s: (|x-c|^2 - |x-s|^2) / (2 |s-c|)
+    ss = seeds[:, None, :] - seeds[None]
+    sd = 2.0 * np.sqrt(np.einsum("ijk,ijk->ij", ss, ss))
+    sd[np.arange(n), np.arange(n)] = np.inf                        # own column: -0 / inf, replaced below
+    ar = np.arange(len(c))
+    dx = (d2s[ar, c][:, None] - d2s) / sd[c]
+    dx[ar, c] = -np.inf
     mx = dx.max(axis=1)
     if (np.abs(mx) <= eps).any():
         return None
-    okv = (mx < 0) & (c < n)
+    okv = mx < 0
     # records so far have three planes each; (d) records have two or more
     K3 = sum(len(x) for x in xs)
     X = np.concatenate(xs + [cs.vert[okv]])
@@ -1373,29 +1415,33 @@ def _convex_enumerate(cells: VoronoiCells, cs: _ConvexSolid, eps: float):
     if len(inc_r) == 0:
         return None
     key = rcell[inc_r] * W + inc_c
-    ukey, face = np.unique(key, return_inverse=True)
-    face = face.reshape(-1)
-    size = np.bincount(face, minlength=len(ukey))
+    ko = np.argsort(key, kind="stable")                            # records grouped by face
+    ks = key[ko]
+    newf = np.empty(len(ks), bool)
+    newf[0] = True
+    np.not_equal(ks[1:], ks[:-1], out=newf[1:])
+    fst = np.flatnonzero(newf)
+    ukey = ks[fst]
+    size = np.diff(np.append(fst, len(ks)))
     if (size < 3).any():
         return None
-    # face frames: outward normal n, (u, w) with u x w = n; angle about the face's mean point
+    fid = np.cumsum(newf) - 1                                      # face of each grouped record
+    # ordering about the face's mean point, in the coordinate plane across the normal's largest
+    # component (a linear map of the face plane: it keeps the cyclic order; the second axis is
+    # flipped where that component is negative, so the order is counter-clockwise about n)
     ucell, ucode = ukey // W, ukey % W
     bis = ucode < NS
-    nrm = np.empty((len(ukey), 3))
-    if bis.any():
-        d = sites[ucode[bis]] - sites[ucell[bis]]
-        nrm[bis] = d / np.sqrt(np.einsum("ij,ij->i", d, d))[:, None]
-    nrm[~bis] = cs.normals[ucode[~bis] - NS]
-    helper = np.where(np.abs(nrm[:, :1]) < 0.9, np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]]))
-    u = cross3(nrm, helper)
-    u /= np.sqrt(np.einsum("ij,ij->i", u, u))[:, None]
-    w = cross3(nrm, u)
-    xi = X[inc_r]
-    ctr = np.stack([np.bincount(face, weights=xi[:, k], minlength=len(ukey)) for k in range(3)], axis=1) / size[:, None]
-    rel = xi - ctr[face]
-    ang = np.arctan2(np.einsum("ij,ij->i", rel, w[face]), np.einsum("ij,ij->i", rel, u[face]))
-    order = np.argsort(face * 8.0 + ang)                          # by face, then angle (|ang| <= pi < 4)
-    cv = inc_r[order]
+    nrm = np.where(bis[:, None], sites[np.minimum(ucode, NS - 1)] - sites[ucell], cs.normals[np.maximum(ucode - NS, 0)])
+    ax = np.abs(nrm).argmax(axis=1)
+    flip = np.where(nrm[np.arange(len(ax)), ax] < 0, -1.0, 1.0)
+    rg = inc_r[ko]
+    xi = X[rg]
+    rel = xi - (np.add.reduceat(xi, fst, axis=0) / size[:, None])[fid]
+    ar = np.arange(len(rg))
+    a_f = ax[fid]
+    ang = np.arctan2(rel[ar, _NEXT3[a_f + 1]] * flip[fid], rel[ar, _NEXT3[a_f]])
+    order = np.argsort(fid * 8.0 + ang)                            # by face, then angle (|ang| <= pi < 4)
+    cv = rg[order]
     # closed by index: every edge of a face appears in exactly two faces, in opposite directions
     start = np.cumsum(size) - size
     nxt = np.arange(1, len(cv) + 1)
@@ -1412,37 +1458,6 @@ def _convex_enumerate(cells: VoronoiCells, cs: _ConvexSolid, eps: float):
     back = np.empty(len(perm), np.int64)
     back[perm] = np.arange(len(perm))
     return X[perm], back[cv], size, ucell, flabel, rcell[perm]
-
-
-def _overlap_2d(a: np.ndarray, b: np.ndarray, eps: float) -> np.ndarray:
-    """(K,) bool: triangles ``a`` and ``b`` (K, 3, 2) overlap with positive area (separating axes).
-
-    Pairs whose bounding boxes are disjoint are rejected first (disjoint convex sets have a
-    separating edge normal, so the full test would reject them too); the rest get the full test.
-    """
-    # three-way minimum / maximum: reductions over a length-3 middle axis are slow in numpy
-    amin, amax = np.minimum(np.minimum(a[:, 0], a[:, 1]), a[:, 2]), np.maximum(np.maximum(a[:, 0], a[:, 1]), a[:, 2])
-    bmin, bmax = np.minimum(np.minimum(b[:, 0], b[:, 1]), b[:, 2]), np.maximum(np.maximum(b[:, 0], b[:, 1]), b[:, 2])
-    out = ~((amax < bmin) | (bmax < amin)).any(axis=1)
-    k = np.flatnonzero(out)
-    if len(k) < len(a):
-        if len(k):
-            out[k] = _overlap_2d_sat(a[k], b[k], eps)
-        return out
-    return _overlap_2d_sat(a, b, eps)
-
-
-def _overlap_2d_sat(a: np.ndarray, b: np.ndarray, eps: float) -> np.ndarray:
-    """:func:`_overlap_2d` by the separating-axis test on the six edge normals (all axes at once)."""
-    c = np.concatenate([a, b], axis=1).transpose(2, 1, 0).copy()    # (2, 6, K): x / y of the six corners
-    x, y = c[0], c[1]
-    r = [1, 2, 0, 4, 5, 3]                                          # next corner of the same triangle
-    nx, ny = y - y[r], x[r] - x                                     # (6, K) edge normals
-    t = eps * (np.abs(nx) + np.abs(ny))
-    p = x[:, None, :] * nx[None] + y[:, None, :] * ny[None]         # (6 corners, 6 axes, K) projections
-    amax, amin = np.maximum(np.maximum(p[0], p[1]), p[2]), np.minimum(np.minimum(p[0], p[1]), p[2])
-    bmax, bmin = np.maximum(np.maximum(p[3], p[4]), p[5]), np.minimum(np.minimum(p[3], p[4]), p[5])
-    return ~((amax <= bmin + t) | (bmax <= amin + t)).any(axis=0)
 
 
 def _fan(size: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -1483,18 +1498,25 @@ def _per_cell(points: np.ndarray, tri: np.ndarray, tcell: np.ndarray, owner: np.
         cells, vstart = np.unique(ukey // n, return_index=True)
     else:
         ukey, inv, verts = owner * n + np.arange(n), tri, points
-        vstart = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])
+        first = np.ones(len(owner), bool)
+        np.not_equal(owner[1:], owner[:-1], out=first[1:])
+        vstart = np.flatnonzero(first)
         cells = owner[vstart]
-    vcount = np.diff(np.r_[vstart, len(ukey)])
+    vcount = np.diff(np.append(vstart, len(ukey)))
     tstart = np.searchsorted(tcell, cells)
-    tcount = np.diff(np.r_[tstart, len(tcell)])
+    tcount = np.diff(np.append(tstart, len(tcell)))
     rank = np.repeat(np.arange(len(cells)), tcount)
     ref = verts[vstart]
     tv = verts[inv] - ref[rank][:, None, :]
     det = np.einsum("ij,ij->i", tv[:, 0], cross3(tv[:, 1], tv[:, 2]))
-    vol6 = np.bincount(rank, weights=det, minlength=len(cells))
-    mom = np.stack([np.bincount(rank, weights=det * tv[:, :, a].sum(axis=1), minlength=len(cells)) for a in range(3)],
-                   axis=1)
+    wsum = det[:, None] * (tv[:, 0] + tv[:, 1] + tv[:, 2])       # (T, 3) moment terms
+    if len(cells) and (tcount > 0).all():
+        # triangles are grouped by cell: one segmented sum each
+        vol6 = np.add.reduceat(det, tstart)
+        mom = np.add.reduceat(wsum, tstart, axis=0)
+    else:
+        vol6 = np.bincount(rank, weights=det, minlength=len(cells))
+        mom = np.stack([np.bincount(rank, weights=wsum[:, a], minlength=len(cells)) for a in range(3)], axis=1)
     com = ref + mom / (4.0 * np.where(vol6 == 0, 1.0, vol6))[:, None]
     return _PerCell(ukey, inv, verts, cells, vstart, vcount, tstart, tcount, rank, vol6 / 6.0, com)
 
@@ -1508,7 +1530,10 @@ def _fracture_convex(solid: _Solid, cs: _ConvexSolid, cells: VoronoiCells):
     degenerate or the result fails the volume check (callers use manifold3d).
     """
     eps = tol.CONVEX_PLANE_RELATIVE * solid.prep.diagonal
-    got = _convex_enumerate(cells, cs, eps)
+    # one floating-point context for the enumeration's guarded divisions (entering one costs
+    # microseconds, and it would run once per edge-walk round)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        got = _convex_enumerate(cells, cs, eps)
     if got is None:  # touching configurations: clip round by round (exact there)
         cf = cell_faces(cells)
         if cf is None:
@@ -1534,7 +1559,7 @@ def _fracture_convex(solid: _Solid, cs: _ConvexSolid, cells: VoronoiCells):
     # source faces: input triangles of the plane that an exterior triangle overlaps
     ext_t = np.flatnonzero(exterior)
     gp = -1 - tlab[ext_t]
-    src_pairs = _source_pairs(cs, solid.prep.face_index, verts, inv, rank, ext_t, gp, eps)
+    src_pairs = _source_pairs_faces(cs, solid.prep.face_index, P, cv, size, fcell, flabel, cells_out, eps)
     sstart = np.searchsorted(src_pairs[:, 0], np.arange(len(cells_out) + 1))
     # UVs: interior vertices planar UVs of their bisector, exterior ones the input's affine map
     uv_all = None
@@ -1553,40 +1578,99 @@ def _fracture_convex(solid: _Solid, cs: _ConvexSolid, cells: VoronoiCells):
             rel = verts[corner] - fr[:, 0]
             uw1 = np.stack([np.einsum("kj,kj->k", rel, fr[:, 1]), np.einsum("kj,kj->k", rel, fr[:, 2]), np.ones(len(corner))], axis=1)
             uv_all[corner] = np.einsum("kij,kj->ki", cs.uv_map[g3], uw1)
-    from .finish import support_points_batch
-
-    hulls = support_points_batch(verts, np.r_[vstart, len(verts)])
+    hulls = support_points_batch(verts, np.append(vstart, len(verts)))
     return _convex_fragments(cellv, exterior, uv_all, src_pairs, sstart, hulls, solid.prep.volume)
 
 
-def _source_pairs(cs: _ConvexSolid, face_index, verts, inv, rank, ext_t, gp, eps):
-    """(K, 2) sorted unique (fragment rank, input face) pairs: exterior triangles ``ext_t`` (on solid
-    planes ``gp``) and the input triangles of their plane they overlap with positive area."""
-    src_pairs = np.zeros((0, 2), np.int64)
-    if len(ext_t):
-        order_f = np.argsort(cs.group, kind="stable")
-        gcount = np.bincount(cs.group, minlength=len(cs.offsets))
-        gstart = np.cumsum(gcount) - gcount
-        reps = gcount[gp]
-        pe = np.repeat(ext_t, reps)
-        pf = order_f[np.repeat(gstart[gp] - (np.cumsum(reps) - reps), reps) + np.arange(int(reps.sum()))]
-        pe_rank = np.repeat(np.arange(len(ext_t)), reps)
-        hit = reps[pe_rank] == 1                      # the plane's only input triangle
-        multi = np.flatnonzero(~hit)
-        if len(multi):
-            em = np.flatnonzero(reps > 1)             # exterior triangles on planes of several input triangles
-            fr = cs.frames[gp[em]]
-            rel = verts[inv[ext_t[em]]] - fr[:, None, 0]
-            a2 = np.empty((len(em), 3, 2))
-            a2[:, :, 0] = np.einsum("kmj,kj->km", rel, fr[:, 1])
-            a2[:, :, 1] = np.einsum("kmj,kj->km", rel, fr[:, 2])
-            where = np.full(len(ext_t), -1, np.int64)
-            where[em] = np.arange(len(em))
-            hit[multi] = _overlap_2d(a2[where[pe_rank[multi]]], cs.tri2d[pf[multi]], eps)
-        src_pairs = np.stack([rank[pe[hit]], face_index[pf[hit]]], axis=1)
-        src_pairs = src_pairs[src_pairs[:, 1] >= 0]
-        src_pairs = src_pairs[np.unique(src_pairs[:, 0] * (len(cs.group) + 1) + src_pairs[:, 1], return_index=True)[1]]
-    return src_pairs
+def _source_pairs_faces(cs: _ConvexSolid, face_index, P, cv, size, fcell, flabel, cells_out, eps):
+    """(K, 2) sorted unique (fragment rank, input face) pairs from the polytope faces.
+
+    Every exterior face (``flabel < 0``: on solid plane ``-1 - flabel``) is a convex polygon;
+    an input triangle of its plane is a source face of the fragment when the two overlap with
+    positive area (separating axes: the polygon's edge normals and the triangle's). Testing
+    whole faces rather than their fan triangles needs several times fewer pairs.
+
+    Parameters
+    ----------
+    P : (K, 3) float
+        Polytope points; faces are runs of ``size`` (F,) corners ``cv`` into ``P``, of cells
+        ``fcell`` (F,), labels ``flabel`` (F,).
+    cells_out : (C,) int
+        Sorted cell ids; the rank in it is the fragment rank.
+
+    Returns
+    -------
+    (K, 2) int64, sorted by rank then face.
+    """
+    ext = np.flatnonzero(flabel < 0)
+    if len(ext) == 0:
+        return np.zeros((0, 2), np.int64)
+    gp = -1 - flabel[ext]
+    sz = size[ext]
+    # polygons padded to a common corner count by repeating their last corner: the padding
+    # adds zero-length edges (masked) and keeps the closing edge last -> first
+    kmax = int(sz.max())
+    # plane-frame coordinates of the faces' corners (flat), then padded (E, kmax)
+    zst = np.cumsum(sz) - sz
+    face_of = np.repeat(gp, sz)
+    fr = cs.frames[face_of]                                          # (L, 3, 3)
+    rel = P[cv[np.repeat((np.cumsum(size) - size)[ext] - zst, sz) + np.arange(len(face_of))]] - fr[:, 0]
+    idx = zst[:, None] + np.minimum(np.arange(kmax)[None, :], sz[:, None] - 1)
+    px = np.einsum("kj,kj->k", rel, fr[:, 1])[idx]                  # (E, kmax)
+    py = np.einsum("kj,kj->k", rel, fr[:, 2])[idx]
+    # pairs (exterior face, input triangle of its plane)
+    gcount, gstart, order_f = cs.plane_faces
+    reps = gcount[gp]
+    pe = np.repeat(np.arange(len(ext)), reps)
+    pf = order_f[np.repeat(gstart[gp] - (np.cumsum(reps) - reps), reps) + np.arange(int(reps.sum()))]
+    hit = reps[pe] == 1                                              # the plane's only input triangle
+    m = np.flatnonzero(~hit)
+    if len(m):
+        e, f = pe[m], pf[m]
+        # a triangle with one edge inside its plane's polygon (the others on the polygon's
+        # boundary, which the face cannot cross) is that polygon cut by the edge's line: the face
+        # overlaps it unless wholly outside that line (no other axis can separate them)
+        k1 = cs.tri_one[f]
+        one = k1 >= 0
+        if one.any():
+            ax = cs.tri_axes[f[one], k1[one]]                          # (M1, 3): nx, ny, offset
+            d = (ax[:, :1] * px[e[one]] + ax[:, 1:2] * py[e[one]]).min(axis=1) - ax[:, 2]
+            hit[m[one]] = d < -eps * (np.abs(ax[:, 0]) + np.abs(ax[:, 1]))
+            m, e, f = m[~one], e[~one], f[~one]
+    if len(m):
+        # bounding boxes first (disjoint boxes: some edge separates anyway)
+        blo, bhi = cs.tri_box
+        box = ((px.min(axis=1)[e] <= bhi[f, 0]) & (px.max(axis=1)[e] >= blo[f, 0])
+               & (py.min(axis=1)[e] <= bhi[f, 1]) & (py.max(axis=1)[e] >= blo[f, 1]))
+        m, e, f = m[box], e[box], f[box]
+        if len(m):
+            # both shapes are convex and counter-clockwise in the plane frame, so (separating
+            # axes) they are apart when the other shape lies wholly outside one edge's line
+            # (within eps, scaled like the unnormalised edge normal)
+            nxt = np.arange(1, kmax + 1)
+            nxt[-1] = 0
+            enx, eny = py[:, nxt] - py, px - px[:, nxt]                # (E, kmax) outward edge normals
+            eo = enx * px + eny * py
+            et = np.where((enx != 0) | (eny != 0), -eps * (np.abs(enx) + np.abs(eny)), np.inf)
+            enx, eny, eo, et = enx[e], eny[e], eo[e], et[e]            # (M, kmax)
+            tri = cs.tri2d[f]                                          # (M, 3, 2)
+            dmin = np.minimum(np.minimum(enx * tri[:, 0, :1] + eny * tri[:, 0, 1:],
+                                         enx * tri[:, 1, :1] + eny * tri[:, 1, 1:]),
+                              enx * tri[:, 2, :1] + eny * tri[:, 2, 1:]) - eo
+            sep = (dmin >= et).any(axis=1)
+            tax = cs.tri_axes[f]                                       # (M, 3, 3): nx, ny, offset per edge
+            qx, qy = px[e], py[e]
+            for k in range(3):
+                d = (tax[:, k, :1] * qx + tax[:, k, 1:2] * qy).min(axis=1) - tax[:, k, 2]
+                sep |= d >= -eps * (np.abs(tax[:, k, 0]) + np.abs(tax[:, k, 1]))
+            hit[m] = ~sep
+    rk = np.searchsorted(cells_out, fcell[ext])
+    src = face_index[pf[hit]]
+    nf = np.int64(len(cs.group) + 1)
+    key = np.sort(rk[pe[hit]][src >= 0] * nf + src[src >= 0])
+    if len(key) > 1:
+        key = key[np.concatenate([[True], key[1:] != key[:-1]])]
+    return np.stack([key // nf, key % nf], axis=1)
 
 
 def _convex_fragments(cellv: "_PerCell", exterior, uv_all, src_pairs, sstart, hulls, solid_volume):

@@ -185,6 +185,10 @@ def _circumcentres(p: np.ndarray, tets: np.ndarray) -> tuple[np.ndarray, np.ndar
     return cc, ok
 
 
+#: far guard directions: the cube's corners, slightly irregular so the guards are never cospherical
+_GUARD_CORNERS = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], np.float64) * np.array([1.0, 1.013, 0.987])
+
+
 def voronoi_cells(
     seeds: np.ndarray, lo: np.ndarray, hi: np.ndarray, extra: np.ndarray | None = None, mirror: bool = True
 ) -> VoronoiCells:
@@ -223,20 +227,19 @@ def voronoi_cells(
         lo = np.minimum(lo, np.asarray(extra).min(axis=0))
         hi = np.maximum(hi, np.asarray(extra).max(axis=0))
     centre = 0.5 * (lo + hi)
-    diag = max(float(np.linalg.norm(hi - lo)), 1e-12)
-    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], np.float64)
-    # slightly irregular so the guards are never cospherical with each other
-    corners *= np.array([1.0, 1.013, 0.987])
-    guards = centre + tol.GUARD_DISTANCE * diag * corners
+    ext = hi - lo
+    diag = max(float(np.sqrt(ext @ ext)), 1e-12)
+    guards = centre + (tol.GUARD_DISTANCE * diag) * _GUARD_CORNERS
     parts = [s] if extra is None or len(extra) == 0 else [s, np.asarray(extra, np.float64)]
     # mirror images of the seeds across the six faces of the (padded) box: every
     # cell is then bounded by the box, so its hull stays small (cheaper booleans);
     # the box faces lie outside the solid and never become fragment faces
     # (a mirror never owns a point inside the box, so any subset is exact; only
     # seeds near a face have cells that reach it)
-    pad = tol.CELL_BOX_PAD * diag
-    blo, bhi = lo - pad, hi + pad
-    reach = tol.MIRROR_REACH * float(np.prod(np.maximum(bhi - blo, 1e-300)) / max(n, 1)) ** (1.0 / 3.0)
+    if mirror:
+        pad = tol.CELL_BOX_PAD * diag
+        blo, bhi = lo - pad, hi + pad
+        reach = tol.MIRROR_REACH * float(np.prod(np.maximum(bhi - blo, 1e-300)) / max(n, 1)) ** (1.0 / 3.0)
     for ax in range(3 if mirror else 0):
         for plane in (blo[ax], bhi[ax]):
             near = np.abs(s[:, ax] - plane) < reach
