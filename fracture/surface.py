@@ -133,6 +133,10 @@ class SurfaceData:
         self.start_vertex = f.reshape(-1)
         self.end_vertex = f[:, [1, 2, 0]].reshape(-1)
         self.corners_by_vertex = np.argsort(self.start_vertex, kind="stable")
+        # first corner of every vertex (None if some vertex is unused) and 0..V-1, for _assemble
+        counts = np.bincount(self.start_vertex, minlength=self.V)
+        self.vfirst = self.corners_by_vertex[np.cumsum(counts) - counts] if (counts > 0).all() else None
+        self.vrange = np.arange(self.V, dtype=np.int64)
         self.face_index = prep.face_index
         self.added = prep.face_index < 0
         self.any_added = bool(self.added.any())
@@ -205,7 +209,9 @@ def _group(sd: SurfaceData, seeds: np.ndarray) -> np.ndarray:
     ``_GRID_CELLS_PER_SEED`` cells per seed over the centroids' XZ box: a cell's candidates are the
     seeds whose distance to the cell box is at most the smallest farthest-distance of any seed to the
     box (every point of the cell has its nearest seed among them; the boxes are widened by a guard
-    against rounding), and each centroid takes the nearest of its cell's candidates. Distances are
+    against rounding) and that beat that seed somewhere in the box (the box meets their bisector
+    half-plane, with a slack above rounding); each centroid takes the nearest of its cell's
+    candidates (a cell with one candidate decides its centroids without distances). Distances are
     ``dx**2 + dz**2`` in float64 everywhere. Many seeds use ``scipy.spatial.cKDTree``.
     """
     n = len(seeds)
@@ -241,26 +247,51 @@ def _group(sd: SurfaceData, seeds: np.ndarray) -> np.ndarray:
     mx1 = np.maximum(s1 - a1, b1 - s1) ** 2
     mind = (mn0[:, None, :] + mn1[None, :, :]).reshape(-1, n)  # (cells, n)
     maxd = (mx0[:, None, :] + mx1[None, :, :]).reshape(-1, n)
-    cand = mind <= maxd.min(axis=1)[:, None] * (1.0 + 1e-9)
-    k = cand.sum(axis=1)
+    top = maxd.argmin(axis=1)  # per cell, the seed with the smallest farthest distance
+    thr = maxd[np.arange(len(top)), top] * (1.0 + 1e-9)
+    flat = np.flatnonzero(mind <= thr[:, None])
+    rc = flat // n
+    sc = flat - rc * n
+    # tighter: a candidate must beat that seed somewhere in the (guarded) cell box, i.e. the box
+    # meets the half-plane |x - s|^2 <= |x - t|^2, x . (t - s) <= (|t|^2 - |s|^2) / 2 (the box's
+    # minimum of the linear form is at the corner picked by the signs of t - s)
+    t = top[rc]
+    d0, d1 = s0[t] - s0[sc], s1[t] - s1[sc]
+    r0, r1 = rc // g[1], rc % g[1]
+    lin = np.minimum(a0[r0, 0] * d0, b0[r0, 0] * d0) + np.minimum(a1[r1, 0] * d1, b1[r1, 0] * d1)
+    rhs = 0.5 * ((s0[t] * s0[t] + s1[t] * s1[t]) - (s0[sc] * s0[sc] + s1[sc] * s1[sc]))
+    # slack far above the rounding of both sides (a looser test only adds candidates)
+    R = np.abs(np.concatenate([e0, e1])).max() + np.abs(seeds).max()
+    keep = lin <= rhs + 1e-9 * (np.abs(rhs) + R * (np.abs(d0) + np.abs(d1))) + 1e-15 * R * R
+    rc, sc = rc[keep], sc[keep]                                # row-major: by cell, then seed index
+    ncell = len(mind)
+    k = np.bincount(rc, minlength=ncell)
     kmax = int(k.max())
-    table = np.argsort(~cand, axis=1, kind="stable")[:, :kmax]  # candidates first, ascending seed index
-    # slot by slot: slot j only for the centroids whose cell has more than j candidates; a strictly
-    # smaller distance replaces the best so far, so ties keep the lowest seed index
+    table = np.zeros((ncell, kmax), dtype=np.int64)            # candidates first, ascending seed index
+    table[rc, np.arange(len(rc)) - (np.cumsum(k) - k)[rc]] = sc
     best = table[cell, 0]
-    bd = (cx - s0[best]) ** 2
-    bd += (cz - s1[best]) ** 2
     kc = k[cell]
+    if kmax == 1:
+        return best
+    # slot by slot, only for centroids whose cell has several candidates: slot j for those with
+    # more than j; a strictly smaller distance replaces the best so far (ties keep the lower index)
+    multi = np.flatnonzero(kc > 1)
+    cm, xm, zm = cell[multi], cx[multi], cz[multi]
+    bm = best[multi]
+    bd = (xm - s0[bm]) ** 2
+    bd += (zm - s1[bm]) ** 2
+    kcm = kc[multi]
     for j in range(1, kmax):
-        idx = np.flatnonzero(kc > j)
-        sj = table[cell[idx], j]
-        d = (cx[idx] - s0[sj]) ** 2
-        d += (cz[idx] - s1[sj]) ** 2
+        idx = np.flatnonzero(kcm > j) if j > 1 else np.arange(len(multi))
+        sj = table[cm[idx], j]
+        d = (xm[idx] - s0[sj]) ** 2
+        d += (zm[idx] - s1[sj]) ** 2
         better = d < bd[idx]
         upd = idx[better]
-        best[upd] = sj[better]
+        bm[upd] = sj[better]
         bd[upd] = d[better]
-    return best.astype(np.int64)
+    best[multi] = bm
+    return best
 
 
 #: :func:`_patch_labels`: label propagation rounds before falling back to scipy
@@ -529,25 +560,47 @@ def _assemble(sd: SurfaceData, label: np.ndarray, apex: np.ndarray, lf=None, bma
     bcount = np.bincount(blab, minlength=P)
     bstart = np.concatenate([[0], np.cumsum(bcount)])
 
-    # local vertex numbering per patch: unique (patch, vertex) keys
-    kdt = np.int32 if P * V < 2**31 - 1 else np.int64
-    ckey = (lf.astype(kdt) * kdt(V)) + sd.start_vertex.astype(kdt)  # (3F,) corner keys, original order
-    if small:
-        # corners sorted by vertex at load, then stably by patch (int16 radix sort): sorted by key
-        cv = sd.corners_by_vertex
-        corder = cv[np.argsort(lf[cv].astype(np.int16), kind="stable")]
+    # local vertex numbering per patch: unique (patch, vertex) keys, grouped by patch
+    if small and sd.vfirst is not None:
+        # most corners of a vertex lie in one patch: the patch of the vertex's first corner gives
+        # every vertex one key (V of them, no sort); the few corners in another patch (along patch
+        # boundaries) add their sorted, deduplicated keys; all keys are then grouped by patch with
+        # a stable int16 radix sort of the ~V keys instead of a sort of all 3F corners
+        prim = np.take(lf, sd.vfirst)                                # (V,) primary patch per vertex
+        sec = np.flatnonzero(lf != np.take(prim, sd.start_vertex))  # corners off their primary patch
+        skey = (lf[sec] * V + sd.start_vertex[sec]).astype(np.int32 if P * V < 2**31 - 1 else np.int64)
+        so = np.argsort(skey)
+        ss = skey[so]
+        sfirst = np.empty(len(ss), dtype=bool)
+        sfirst[:1] = True
+        np.not_equal(ss[1:], ss[:-1], out=sfirst[1:])
+        skey_u = ss[sfirst].astype(np.int64)
+        srank = np.empty(len(ss), dtype=np.int64)
+        srank[so] = np.cumsum(sfirst) - 1                            # unique secondary key of each
+        klab = np.concatenate([prim, skey_u // V])                   # (U,) patch of every key
+        kvert = np.concatenate([sd.vrange, skey_u % V])
+        korder = np.argsort(klab.astype(np.int16), kind="stable")
+        U = len(klab)
+        pos = np.empty(U, dtype=np.int64)
+        pos[korder] = np.arange(U)
+        uid = np.take(pos, sd.start_vertex)                           # primary corners: key = vertex
+        uid[sec] = pos[V + srank]
+        ulab = klab[korder].astype(np.int64)
+        uvert = kvert[korder]
     else:
+        kdt = np.int32 if P * V < 2**31 - 1 else np.int64
+        ckey = (lf.astype(kdt) * kdt(V)) + sd.start_vertex.astype(kdt)  # (3F,) corner keys, original order
         corder = np.argsort(ckey)
-    sk = ckey[corder]
-    first = np.empty(len(sk), dtype=bool)
-    first[0] = True
-    np.not_equal(sk[1:], sk[:-1], out=first[1:])
-    ukey = sk[first]
-    uid = np.empty(len(sk), dtype=np.int64)
-    uid[corder] = np.cumsum(first) - 1  # unique index of every corner
-    U = len(ukey)
-    ulab = (ukey // V).astype(np.int64)
-    uvert = ukey - ulab * V
+        sk = ckey[corder]
+        first = np.empty(len(sk), dtype=bool)
+        first[0] = True
+        np.not_equal(sk[1:], sk[:-1], out=first[1:])
+        ukey = sk[first]
+        uid = np.empty(len(sk), dtype=np.int64)
+        uid[corder] = np.cumsum(first) - 1  # unique index of every corner
+        U = len(ukey)
+        ulab = (ukey // V).astype(np.int64)
+        uvert = ukey - ulab * V
     ustart = np.searchsorted(ulab, np.arange(P + 1))  # first unique index of each patch
     nloc = np.diff(ustart)  # vertices per patch without apex
     corner_local = uid - ustart[lf]  # (3F,)

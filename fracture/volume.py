@@ -115,7 +115,7 @@ import trimesh
 
 from . import tolerances as tol
 from .errors import FractureError, FractureWarning
-from .finish import make_fragment, planar_uv, support_points_batch
+from .finish import _trusted_fragment, make_fragment, planar_uv, support_points_batch
 from .fragment import Fragment
 from .prepare import PreparedMesh, edge_topology, prepare_mesh
 from .voronoi import ParityGrid, VoronoiCells, cell_faces, cross3, dedupe_seeds, voronoi_cells
@@ -1674,21 +1674,32 @@ def _source_pairs_faces(cs: _ConvexSolid, face_index, P, cv, size, fcell, flabel
 
 
 def _convex_fragments(cellv: "_PerCell", exterior, uv_all, src_pairs, sstart, hulls, solid_volume):
-    """One convex Fragment per cell of ``cellv`` (dust dropped); returns (fragments, cell ids)."""
+    """One convex Fragment per cell of ``cellv`` (dust dropped); returns (fragments, cell ids).
+
+    The arrays are built here in the form :func:`fracture.finish.make_fragment` would convert
+    them to (C-contiguous float64 / int64 / bool slices, Python floats), so the fragments are
+    made without its per-fragment conversions and checks.
+    """
     dust = tol.MIN_FRAGMENT_VOLUME_RELATIVE * solid_volume
     frags, cell_of = [], []
-    for k, c in enumerate(cellv.cells.tolist()):
-        if not cellv.volume[k] > dust:
-            continue
-        v0, v1 = cellv.vstart[k], cellv.vstart[k] + cellv.vcount[k]
-        t0, t1 = cellv.tstart[k], cellv.tstart[k] + cellv.tcount[k]
-        frags.append(make_fragment(
-            cellv.verts[v0:v1], cellv.inv[t0:t1] - v0, ~exterior[t0:t1],
-            uv=None if uv_all is None else uv_all[v0:v1],
-            source_faces=src_pairs[sstart[k]:sstart[k + 1], 1],
-            volume=cellv.volume[k], center_mass=cellv.com[k], hull=hulls[k], convex=True,
+    keep = np.flatnonzero(cellv.volume > dust)
+    if len(keep) == 0:
+        return frags, cell_of
+    verts, inv = cellv.verts, cellv.inv
+    interior = ~exterior
+    src = np.ascontiguousarray(src_pairs[:, 1], dtype=np.int64)
+    vol = cellv.volume.tolist()
+    v0s, v1s = cellv.vstart.tolist(), (cellv.vstart + cellv.vcount).tolist()
+    t0s, t1s = cellv.tstart.tolist(), (cellv.tstart + cellv.tcount).tolist()
+    s0s, s1s = sstart[:-1].tolist(), sstart[1:].tolist()
+    cells = cellv.cells.tolist()
+    for k in keep.tolist():
+        v0, v1, t0, t1 = v0s[k], v1s[k], t0s[k], t1s[k]
+        frags.append(_trusted_fragment(
+            verts[v0:v1], inv[t0:t1] - v0, interior[t0:t1], None if uv_all is None else uv_all[v0:v1], None,
+            src[s0s[k]:s1s[k]], vol[k], cellv.com[k], np.asarray(hulls[k], dtype=np.float64), True,
         ))
-        cell_of.append(c)
+        cell_of.append(cells[k])
     return frags, cell_of
 
 
