@@ -123,7 +123,8 @@ def fracture_mesh(
             f"mesh has {n_tri} triangles; at most {tol.MAX_TRIANGLES} (tolerances.MAX_TRIANGLES) are accepted, "
             "simplify it first"
         )
-    rng = _rng(seed)
+    # explicit points without a seed need no generator (seeding one from OS entropy costs ~15 us)
+    rng = None if seed is None and points is not None else _rng(seed)
     if points is not None:
         try:
             pts = np.asarray(points, dtype=np.float64)

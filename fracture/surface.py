@@ -754,8 +754,8 @@ def fracture_surface(mesh, n: int, rng: np.random.Generator, points=None) -> lis
         Closed solid (repaired with a FractureWarning if open / inverted).
     n : int
         Number of seeds (ignored when ``points`` is given).
-    rng : numpy.random.Generator
-        Source of the seed positions.
+    rng : numpy.random.Generator or None
+        Source of the seed positions (unused, may be None, when ``points`` are given).
     points : (S, 2) or (S, 3) float, optional
         Explicit seeds; (S, 2) are (x, z), (S, 3) points are projected on XZ.
 

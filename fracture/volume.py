@@ -1220,6 +1220,8 @@ def _clip_polytopes(P, cv, size, fcell, flabel, normals, offsets, eps):
 
 #: corners of a tetrahedron other than corner k (the face opposite k), k = 0..3
 _OTHER3 = np.array([[1, 2, 3], [0, 2, 3], [0, 1, 3], [0, 1, 2]])
+#: :func:`_convex_enumerate` numbers faces through a dense (cell, plane) table up to this many keys
+_DENSE_KEYS = 1 << 16
 #: (k + 1) % 3 for k = 0..3 (axis after k, cyclically; index k + 1 gives the one after that)
 _NEXT3 = np.array([1, 2, 0, 1])
 #: corners of a triangle other than corner k, k = 0..2
@@ -1415,17 +1417,27 @@ def _convex_enumerate(cells: VoronoiCells, cs: _ConvexSolid, eps: float):
     if len(inc_r) == 0:
         return None
     key = rcell[inc_r] * W + inc_c
-    ko = np.argsort(key, kind="stable")                            # records grouped by face
-    ks = key[ko]
-    newf = np.empty(len(ks), bool)
-    newf[0] = True
-    np.not_equal(ks[1:], ks[:-1], out=newf[1:])
-    fst = np.flatnonzero(newf)
-    ukey = ks[fst]
-    size = np.diff(np.append(fst, len(ks)))
+    if n * W <= max(_DENSE_KEYS, 4 * len(key)):
+        # few possible (cell, plane) keys: number the faces through a dense table (no sort)
+        cnt = np.bincount(key, minlength=n * W)
+        ukey = np.flatnonzero(cnt)
+        size = cnt[ukey]
+        fmap = np.cumsum(cnt > 0) - 1
+        rg = inc_r
+        fid = fmap[key]                                            # face of each record
+    else:
+        ko = np.argsort(key, kind="stable")                        # records grouped by face
+        ks = key[ko]
+        newf = np.empty(len(ks), bool)
+        newf[0] = True
+        np.not_equal(ks[1:], ks[:-1], out=newf[1:])
+        fst = np.flatnonzero(newf)
+        ukey = ks[fst]
+        size = np.diff(np.append(fst, len(ks)))
+        rg = inc_r[ko]
+        fid = np.cumsum(newf) - 1
     if (size < 3).any():
         return None
-    fid = np.cumsum(newf) - 1                                      # face of each grouped record
     # ordering about the face's mean point, in the coordinate plane across the normal's largest
     # component (a linear map of the face plane: it keeps the cyclic order; the second axis is
     # flipped where that component is negative, so the order is counter-clockwise about n)
@@ -1434,9 +1446,9 @@ def _convex_enumerate(cells: VoronoiCells, cs: _ConvexSolid, eps: float):
     nrm = np.where(bis[:, None], sites[np.minimum(ucode, NS - 1)] - sites[ucell], cs.normals[np.maximum(ucode - NS, 0)])
     ax = np.abs(nrm).argmax(axis=1)
     flip = np.where(nrm[np.arange(len(ax)), ax] < 0, -1.0, 1.0)
-    rg = inc_r[ko]
     xi = X[rg]
-    rel = xi - (np.add.reduceat(xi, fst, axis=0) / size[:, None])[fid]
+    ctr = np.stack([np.bincount(fid, weights=xi[:, k], minlength=len(ukey)) for k in range(3)], axis=1)
+    rel = xi - (ctr / size[:, None])[fid]
     ar = np.arange(len(rg))
     a_f = ax[fid]
     ang = np.arctan2(rel[ar, _NEXT3[a_f + 1]] * flip[fid], rel[ar, _NEXT3[a_f]])
@@ -2169,8 +2181,9 @@ def fracture_volume(
         the surface method is used instead, with a FractureWarning).
     n : int
         Seed count (ignored when ``points`` is given).
-    rng : numpy.random.Generator
-        Seed placement randomness (determinism: same generator state, same result).
+    rng : numpy.random.Generator or None
+        Seed placement randomness (determinism: same generator state, same result); unused,
+        may be None, when ``points`` are given.
     points : (S, 3) float, optional
         Explicit seeds; seeds outside the solid give no fragment.
     impact : (3,) float, optional
