@@ -344,7 +344,9 @@ def _pinched(sd: SurfaceData, label: np.ndarray, n_lab: int, lf=None, bnd=None) 
     """
     if lf is None:
         lf, bnd = _boundary(sd, label)
-    key = lf[bnd].astype(np.int64) * sd.V + sd.start_vertex[bnd]
+    bi = np.flatnonzero(bnd)  # index gathers: cheaper than two boolean-mask gathers over 3F
+    kdt = np.int32 if n_lab * sd.V < 2**31 - 1 else np.int64  # smaller keys sort faster
+    key = np.take(lf, bi).astype(kdt) * kdt(sd.V) + np.take(sd.start_vertex, bi).astype(kdt)
     if len(key) < 2:
         return np.zeros(n_lab, dtype=bool)
     key.sort()

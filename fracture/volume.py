@@ -967,8 +967,6 @@ class _ConvexSolid:
     edge_plane: np.ndarray | None = None
     #: faces per plane: (count (G,), first position (G,), faces sorted by plane (F,))
     plane_faces: tuple | None = None
-    #: 2D bounding boxes of ``tri2d``: (lo (F, 2), hi (F, 2))
-    tri_box: tuple | None = None
     #: (F, 3, 3) per edge of ``tri2d``: outward normal x, y (edge length) and offset
     tri_axes: np.ndarray | None = None
     #: (F,) the one edge of a face shared with a face of its plane, -1 for none or several
@@ -1051,7 +1049,7 @@ def _convex_solid(prep: PreparedMesh) -> _ConvexSolid | None:
     inner = (gb == ga).reshape(-1, 3)                                # edge k of face f: (f[k], f[k + 1])
     return _ConvexSolid(n, d, group, frames, uv_map, tri2d, v[multi], np.stack([local[vid[keep]], vgrp[keep]], axis=1),
                         np.stack([local[a[e]], local[b[e]]], axis=1), np.stack([ga[e], gb[e]], axis=1),
-                        (cnt, np.cumsum(cnt) - cnt, order_f), (tri2d.min(axis=1), tri2d.max(axis=1)), tri_axes,
+                        (cnt, np.cumsum(cnt) - cnt, order_f), tri_axes,
                         np.where(inner.sum(axis=1) == 1, inner.argmax(axis=1), -1))
 
 
@@ -1650,32 +1648,26 @@ def _source_pairs_faces(cs: _ConvexSolid, face_index, P, cv, size, fcell, flabel
             hit[m[one]] = d < -eps * (np.abs(ax[:, 0]) + np.abs(ax[:, 1]))
             m, e, f = m[~one], e[~one], f[~one]
     if len(m):
-        # bounding boxes first (disjoint boxes: some edge separates anyway)
-        blo, bhi = cs.tri_box
-        box = ((px.min(axis=1)[e] <= bhi[f, 0]) & (px.max(axis=1)[e] >= blo[f, 0])
-               & (py.min(axis=1)[e] <= bhi[f, 1]) & (py.max(axis=1)[e] >= blo[f, 1]))
-        m, e, f = m[box], e[box], f[box]
-        if len(m):
-            # both shapes are convex and counter-clockwise in the plane frame, so (separating
-            # axes) they are apart when the other shape lies wholly outside one edge's line
-            # (within eps, scaled like the unnormalised edge normal)
-            nxt = np.arange(1, kmax + 1)
-            nxt[-1] = 0
-            enx, eny = py[:, nxt] - py, px - px[:, nxt]                # (E, kmax) outward edge normals
-            eo = enx * px + eny * py
-            et = np.where((enx != 0) | (eny != 0), -eps * (np.abs(enx) + np.abs(eny)), np.inf)
-            enx, eny, eo, et = enx[e], eny[e], eo[e], et[e]            # (M, kmax)
-            tri = cs.tri2d[f]                                          # (M, 3, 2)
-            dmin = np.minimum(np.minimum(enx * tri[:, 0, :1] + eny * tri[:, 0, 1:],
-                                         enx * tri[:, 1, :1] + eny * tri[:, 1, 1:]),
-                              enx * tri[:, 2, :1] + eny * tri[:, 2, 1:]) - eo
-            sep = (dmin >= et).any(axis=1)
-            tax = cs.tri_axes[f]                                       # (M, 3, 3): nx, ny, offset per edge
-            qx, qy = px[e], py[e]
-            for k in range(3):
-                d = (tax[:, k, :1] * qx + tax[:, k, 1:2] * qy).min(axis=1) - tax[:, k, 2]
-                sep |= d >= -eps * (np.abs(tax[:, k, 0]) + np.abs(tax[:, k, 1]))
-            hit[m] = ~sep
+        # both shapes are convex and counter-clockwise in the plane frame, so (separating
+        # axes) they are apart when the other shape lies wholly outside one edge's line
+        # (within eps, scaled like the unnormalised edge normal)
+        nxt = np.arange(1, kmax + 1)
+        nxt[-1] = 0
+        enx, eny = py[:, nxt] - py, px - px[:, nxt]                # (E, kmax) outward edge normals
+        eo = enx * px + eny * py
+        et = np.where((enx != 0) | (eny != 0), -eps * (np.abs(enx) + np.abs(eny)), np.inf)
+        enx, eny, eo, et = enx[e], eny[e], eo[e], et[e]            # (M, kmax)
+        tri = cs.tri2d[f]                                          # (M, 3, 2)
+        dmin = np.minimum(np.minimum(enx * tri[:, 0, :1] + eny * tri[:, 0, 1:],
+                                     enx * tri[:, 1, :1] + eny * tri[:, 1, 1:]),
+                          enx * tri[:, 2, :1] + eny * tri[:, 2, 1:]) - eo
+        sep = (dmin >= et).any(axis=1)
+        tax = cs.tri_axes[f]                                       # (M, 3, 3): nx, ny, offset per edge
+        qx, qy = px[e], py[e]
+        for k in range(3):
+            d = (tax[:, k, :1] * qx + tax[:, k, 1:2] * qy).min(axis=1) - tax[:, k, 2]
+            sep |= d >= -eps * (np.abs(tax[:, k, 0]) + np.abs(tax[:, k, 1]))
+        hit[m] = ~sep
     rk = np.searchsorted(cells_out, fcell[ext])
     src = face_index[pf[hit]]
     nf = np.int64(len(cs.group) + 1)
