@@ -298,6 +298,10 @@ def _group(sd: SurfaceData, seeds: np.ndarray) -> np.ndarray:
 _PROPAGATION_ROUNDS = 48
 _PROPAGATION_MAX_FACES = 1024
 
+#: :func:`_assemble` / :func:`_pinched`: meshes from this many faces number corners by primary
+#: patch and gather boundary half-edges by index (below, fewer numpy calls win)
+_PRIMARY_MIN_FACES = 1024
+
 #: :func:`_group`: brute force up to this many (face, seed) pairs; grid cells per seed; KD-tree above
 _BRUTE_PAIRS = 250_000
 _GRID_CELLS_PER_SEED = 6
@@ -344,9 +348,12 @@ def _pinched(sd: SurfaceData, label: np.ndarray, n_lab: int, lf=None, bnd=None) 
     """
     if lf is None:
         lf, bnd = _boundary(sd, label)
-    bi = np.flatnonzero(bnd)  # index gathers: cheaper than two boolean-mask gathers over 3F
-    kdt = np.int32 if n_lab * sd.V < 2**31 - 1 else np.int64  # smaller keys sort faster
-    key = np.take(lf, bi).astype(kdt) * kdt(sd.V) + np.take(sd.start_vertex, bi).astype(kdt)
+    if sd.F >= _PRIMARY_MIN_FACES:
+        bi = np.flatnonzero(bnd)  # index gathers: cheaper than two boolean-mask gathers over 3F
+        kdt = np.int32 if n_lab * sd.V < 2**31 - 1 else np.int64  # smaller keys sort faster
+        key = np.take(lf, bi).astype(kdt) * kdt(sd.V) + np.take(sd.start_vertex, bi).astype(kdt)
+    else:  # small meshes: fewer calls
+        key = lf[bnd].astype(np.int64) * sd.V + sd.start_vertex[bnd]
     if len(key) < 2:
         return np.zeros(n_lab, dtype=bool)
     key.sort()
@@ -563,7 +570,7 @@ def _assemble(sd: SurfaceData, label: np.ndarray, apex: np.ndarray, lf=None, bma
     bstart = np.concatenate([[0], np.cumsum(bcount)])
 
     # local vertex numbering per patch: unique (patch, vertex) keys, grouped by patch
-    if small and sd.vfirst is not None:
+    if small and sd.vfirst is not None and F >= _PRIMARY_MIN_FACES:
         # most corners of a vertex lie in one patch: the patch of the vertex's first corner gives
         # every vertex one key (V of them, no sort); the few corners in another patch (along patch
         # boundaries) add their sorted, deduplicated keys; all keys are then grouped by patch with
@@ -592,7 +599,12 @@ def _assemble(sd: SurfaceData, label: np.ndarray, apex: np.ndarray, lf=None, bma
     else:
         kdt = np.int32 if P * V < 2**31 - 1 else np.int64
         ckey = (lf.astype(kdt) * kdt(V)) + sd.start_vertex.astype(kdt)  # (3F,) corner keys, original order
-        corder = np.argsort(ckey)
+        if small:
+            # corners sorted by vertex at load, then stably by patch (int16 radix sort): sorted by key
+            cv = sd.corners_by_vertex
+            corder = cv[np.argsort(lf[cv].astype(np.int16), kind="stable")]
+        else:
+            corder = np.argsort(ckey)
         sk = ckey[corder]
         first = np.empty(len(sk), dtype=bool)
         first[0] = True
