@@ -287,6 +287,20 @@ class _Solid:
             self._convex_many = self.convex is None and _convex_many(self.prep)
         return self._convex_many
 
+    def contains(self, points: np.ndarray) -> np.ndarray:
+        """(Q,) bool: which of ``points`` (Q, 3) lie strictly inside the solid.
+
+        A convex solid with few planes is tested against its planes (one
+        (Q, G) product); anything else goes to the ray-parity grid. Why: the
+        impact-weighted seed sampling tests thousands of candidates, and on
+        the thesis cylinder the grid spent ~3.5 ms on them, the planes ~0.1 ms.
+        """
+        cs = self.convex
+        if cs is None:
+            return self.grid.contains(points)
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        return (p @ cs.normals.T < cs.offsets).all(axis=1)
+
     @property
     def mesh(self) -> trimesh.Trimesh:
         if self._trimesh is None:
@@ -553,7 +567,7 @@ def _rejection(solid: _Solid, need: int, rng: np.random.Generator, draw, frac: f
     for _ in range(tol.SEED_SAMPLING_ROUNDS):
         k = int(np.ceil((need - have) / frac * 1.25)) + 8
         c = draw(k)
-        inside = c[solid.grid.contains(c)]
+        inside = c[solid.contains(c)]
         if len(inside):
             got.append(inside)
             have += len(inside)
@@ -2079,7 +2093,7 @@ def fracture_volume_detailed(
         c = np.asarray(impact, dtype=np.float64).reshape(-1)
         if c.shape != (3,) or not np.isfinite(c).all():
             raise FractureError(f"impact must be a finite (3,) point, got {impact!r}")
-        if not solid.grid.contains(c[None])[0]:
+        if not solid.contains(c[None])[0]:
             cp, dist, _ = trimesh.proximity.closest_point(solid.mesh, c[None])
             if dist[0] > tol.IMPACT_SNAP_RELATIVE * diag:
                 warnings.warn(
