@@ -23,6 +23,7 @@ the frame goes on with the next system.
 """
 from __future__ import annotations
 
+import gc
 import importlib
 import logging
 import time
@@ -139,6 +140,23 @@ class Game:
         while clock.time < end:
             out.append(self.frame(delta))
         return out
+
+
+def freeze_heap() -> bool:
+    """Once per process, after loading: collect, then move every live object into the
+    permanent generation (``gc.freeze``). Returns whether it did (False once frozen).
+
+    Why: Python's full (generation 2) collection walks every tracked object; with
+    numpy, scipy, trimesh and a loaded scene that is ~75,000 objects and 13-20 ms,
+    a frame hitch whenever it falls inside a frame. Frozen objects are skipped, so
+    later full collections only walk what the game made since (fragments). Only
+    once: objects frozen on a second call could never be reclaimed from a cycle.
+    """
+    if gc.get_freeze_count():
+        return False
+    gc.collect()
+    gc.freeze()
+    return True
 
 
 def game_for(world) -> Game:

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from .components import FragmentOf, Name, Projectile, RigidBody, Shape, Transform
-from .loop import Game
+from .loop import Game, freeze_heap
 from .errors import ScenarioError, UsageError
 from .populate import schedule_scenario, spawn_object
 from .scenario import Scenario
@@ -115,6 +115,7 @@ def run_scenario(sc: Scenario, out: str | Path | None = None, shots=(), render: 
     try:
         _populate_checked(world, sc)
         game = Game(world)
+        freeze_heap()
         clock = world.resources["clock"]
         n_frames = int(np.ceil(duration / FRAME_DELTA - 1e-9))
         frames_iter = range(n_frames)

@@ -115,3 +115,21 @@ def test_removing_entities_frees_bodies_and_gpu_meshes():
         assert ph.body_count() == start and not r.live and w.entity_count == 0
     finally:
         release(w)
+
+
+def test_freeze_heap_once_per_process():
+    """The first call freezes the live heap (later full collections skip it); later calls do nothing."""
+    import gc
+    import subprocess
+    import sys
+
+    from game.loop import freeze_heap
+
+    # in a fresh interpreter, so this test process's heap is left as it is
+    code = ("import gc; from game.loop import freeze_heap; "
+            "a = freeze_heap(); n = gc.get_freeze_count(); b = freeze_heap(); "
+            "print(a, b, n > 1000, gc.get_freeze_count() == n)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    assert out == ["True", "False", "True", "True"]
+    if gc.get_freeze_count():                 # frozen here already (a runner or bench test ran first)
+        assert freeze_heap() is False

@@ -53,7 +53,7 @@ def _camera_for(extent: float, size):
 
 
 def run_one(n: int, size, ctx, fbo, frames: int = FRAMES, screenshot: str | None = None) -> dict:
-    from game.loop import Game
+    from game.loop import Game, freeze_heap
     from game.render import Renderer
     from game.scene import make_world, release, spawn_body
 
@@ -72,6 +72,7 @@ def run_one(n: int, size, ctx, fbo, frames: int = FRAMES, screenshot: str | None
                    color=tuple(palette[i % len(palette)]), name=f"body{i}")
     world.resources["camera"] = _camera_for(side * spacing, size)
     game = Game(world)
+    freeze_heap()
     rows = []
     try:
         for f in range(frames + WARMUP):

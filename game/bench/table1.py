@@ -47,7 +47,7 @@ def run_row(ctx, shape: str, method: str, seeds: int, size, out: Path, shots: bo
     from fracture import shapes
 
     from game.components import Destructible, FragmentOf, Transform
-    from game.loop import Game
+    from game.loop import Game, freeze_heap
     from game.render.camera import Camera
     from game.render.renderer import Renderer
     from game.scene import make_world, release, release_max_speed, spawn_body, spawn_projectile
@@ -65,6 +65,7 @@ def run_row(ctx, shape: str, method: str, seeds: int, size, out: Path, shots: bo
         world.resources["schedule"].append(
             (launch, lambda w: spawn_projectile(w, (0.0, hit_y, z0), (0.0, 0.0, -PROJECTILE_SPEED), 0.1, 2.0)))
         game = Game(world)
+        freeze_heap()
         clock = world.resources["clock"]
         ms, times, stats = [], [], []
         n = int(round(END_TIME / FRAME_DELTA))

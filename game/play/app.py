@@ -260,7 +260,10 @@ class PlayApp:
     def run(self) -> dict:
         import glfw
 
+        from game.loop import freeze_heap
+
         cfg = self.cfg
+        freeze_heap()
         t0 = glfw.get_time()
         prev = t0
         last_broke = False
