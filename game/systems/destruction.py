@@ -579,14 +579,15 @@ def _nearly_convex(hull: np.ndarray, volume: float, tolerance: float) -> bool:
 # -- fracture budget -----------------------------------------------------------------
 #: Cost model of ``fracture_mesh`` + building every fragment's arrays and collider points (ms), from a
 #: mesh prepared at load: ``base + per_ktri * k + (per_seed + per_seed_ktri * k) * seeds`` with
-#: ``k = triangles / 1000``. Calibrated on ``shatter bench --fracture-only`` (2-core box, llvmpipe,
-#: load ~1): surface: cylinder (80 tris) x 100 seeds 1.2-2.1 ms, 20k icosphere x 100 seeds 12-16 ms;
-#: volume on convex solids (vectorised clipping): cylinder x 100 seeds 11 ms, 20k icosphere x 100
-#: seeds 79 ms; volume on non-convex solids (a manifold3d boolean per cell): bunny (902 tris) x 25
+#: ``k = triangles / 1000``. Calibrated on ``shatter bench --fracture-only`` (2-core box, load ~1,
+#: 2026-12-13, session 2), with some room: surface: cylinder (80 tris) x 100 seeds 0.5-0.7 ms, 20k
+#: icosphere x 100 seeds 7.3-7.9 ms; volume on convex solids (vectorised clipping): cylinder x 100
+#: seeds 6.1-6.5 ms (8-10 ms in the game, where seeds crowd an impact point), 20k icosphere x 10 / 100
+#: seeds 23 / 67 ms; volume on non-convex solids (a manifold3d boolean per cell): bunny (902 tris) x 25
 #: seeds ~33 ms, about 1.3 ms per seed.
 COST_MODEL = {
-    "surface": {"base": 0.6, "per_ktri": 0.6, "per_seed": 0.01, "per_seed_ktri": 0.0},
-    "volume": {"base": 5.0, "per_ktri": 1.0, "per_seed": 0.06, "per_seed_ktri": 0.025},
+    "surface": {"base": 0.6, "per_ktri": 0.35, "per_seed": 0.01, "per_seed_ktri": 0.0},
+    "volume": {"base": 3.0, "per_ktri": 1.0, "per_seed": 0.05, "per_seed_ktri": 0.02},
     "volume_nonconvex": {"base": 5.0, "per_ktri": 1.0, "per_seed": 1.2, "per_seed_ktri": 0.05},
 }
 
