@@ -324,6 +324,22 @@ def test_cli_bad_parameters(args, expected, capsys, tmp_path):
     assert expected in _one_error_line(err)
 
 
+@pytest.mark.parametrize(
+    "args, expected",
+    [
+        (["--seeds", "0"], "--seeds: expected positive integers such as 10,50,100, got '0'"),
+        (["--seeds", "10,x"], "--seeds: expected a comma-separated list of integers"),
+        (["--scene", "bodies", "--bodies", ""], "--bodies: expected positive integers"),
+        (["--size", "big"], "big"),
+    ],
+)
+def test_cli_bench_bad_parameters(args, expected, capsys):
+    """Bad bench options are one line naming the option, before any GL or timing work."""
+    rc, _, err = _run_cli(["bench", *args], capsys)
+    assert rc == 2
+    assert expected in _one_error_line(err)
+
+
 def test_cli_unwritable_output_is_one_line(capsys, tmp_path, monkeypatch):
     def denied(*a, **k):
         raise PermissionError(13, "Permission denied", str(tmp_path / "o.glb"))

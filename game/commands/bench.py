@@ -11,13 +11,14 @@ DESCRIPTION = (
 )
 
 
-def _int_list(text: str) -> list[int]:
+def _int_list(text: str, option: str) -> list[int]:
     try:
         vals = [int(v) for v in text.split(",") if v.strip()]
     except ValueError:
-        raise UsageError(f"expected a comma-separated list of integers, got {text!r}") from None
+        raise UsageError(f"{option}: expected a comma-separated list of integers such as 10,50,100, "
+                         f"got {text!r}") from None
     if not vals or min(vals) < 1:
-        raise UsageError(f"expected positive integers, got {text!r}")
+        raise UsageError(f"{option}: expected positive integers such as 10,50,100, got {text!r}")
     return vals
 
 
@@ -34,7 +35,7 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    seeds = _int_list(args.seeds)
+    seeds = _int_list(args.seeds, "--seeds")
     methods = ["surface", "volume"] if args.method == "both" else [args.method]
     if args.fracture_only:
         from game.bench.fracture_bench import main as bench_main
@@ -44,7 +45,7 @@ def run(args) -> int:
     if args.scene == "bodies":
         from game.bench.bodies import main as bench_main
 
-        return bench_main(counts=_int_list(args.bodies), size=size, out=args.out or "out/bench-bodies")
+        return bench_main(counts=_int_list(args.bodies, "--bodies"), size=size, out=args.out or "out/bench-bodies")
     from game.bench.table1 import main as bench_main
 
     shapes = [s.strip() for s in args.shapes.split(",") if s.strip()]
