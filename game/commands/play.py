@@ -118,9 +118,9 @@ def config(args):
 def run(args) -> int:
     from game.backends import NoDisplayError, _display_available
 
+    cfg = config(args)                   # bad options first: they are wrong with or without a display
     if not _display_available():
         raise UsageError(NO_DISPLAY)
-    cfg = config(args)
     from game import scenario
 
     scenario.load(cfg.scenario)          # a bad file is an error line before any window opens
