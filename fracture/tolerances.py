@@ -59,6 +59,12 @@ CONVEX_MAX_FACES = 1024
 CONVEX_MAX_PLANES = 64
 #: Distance (relative to the diagonal) within which a vertex counts as on a plane (coplanar faces, convexity, clipping).
 CONVEX_PLANE_RELATIVE = 1e-9
+#: Convex fast path: cell vertices come from all seed triples (no Delaunay triangulation) while
+#: C(seeds, 3) * (seeds + planes) stays below this (its cost; measured on the 22-plane thesis
+#: cylinder the Delaunay route is faster from ~15 seeds, where this bound lies).
+CONVEX_FEW_SEEDS_WORK = 16_000
+#: ... where a Voronoi edge counts as parallel to a solid plane when the sine of their angle is below this.
+EDGE_PARALLEL_SINE = 1e-12
 #: Convex many-plane path (fracture.volume): a clipped polygon's point counts as on a cell plane (an
 #: interior face's corner) within this fraction of the diagonal (crossings lie on it to rounding).
 CONVEX_ON_PLANE_RELATIVE = 1e-12

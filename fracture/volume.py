@@ -49,7 +49,11 @@ Algorithm
    (:func:`_convex_enumerate`: cell corners inside the solid, Voronoi edges
    clipped to the solid, solid edges walked through the cells, solid corners
    by nearest seed; each vertex knows the planes it lies on, a face is the
-   vertices of one plane ordered by angle), with no per-plane rounds. Where a
+   vertices of one plane ordered by angle), with no per-plane rounds. With few
+   seeds (``CONVEX_FEW_SEEDS_WORK``) the cell corners and edges come from all
+   seed triples instead (:func:`_convex_enumerate_seeds`: each triple's
+   equidistant line clipped by the other seeds' bisectors and the solid's
+   planes), and qhull never runs. Where a
    vertex comes within tolerance of another plane (touching configurations)
    or a polytope is not closed by index, the cells' exact polygon faces from
    :func:`fracture.voronoi.cell_faces` are clipped instead, one vectorised
@@ -1311,8 +1315,7 @@ def _convex_enumerate(cells: VoronoiCells, cs: _ConvexSolid, eps: float):
     T, cc, nbt, sites = cells.tets, cells.centres, cells.neighbors, cells.sites
     if T is None or nbt is None:
         return None
-    NS, G = len(sites), len(cs.offsets)
-    W = NS + G                                                     # plane codes: sites, then solid planes
+    NS, G = len(sites), len(cs.offsets)                            # plane codes: sites, then solid planes
     realt = (T < n).any(axis=1)
     if not cells.tet_ok[realt].all():
         return None
@@ -1376,6 +1379,148 @@ def _convex_enumerate(cells: VoronoiCells, cs: _ConvexSolid, eps: float):
             xs.append(x)
             cl.append(ecell[ok])
             codes.append(np.concatenate([ecode[ok], NS + gg[ok, None]], axis=1))
+    return _enumerate_tail(xs, cl, codes, sites, n, cs, eps)
+
+
+_COMBOS: dict = {}
+
+
+def _combos(n: int, k: int) -> np.ndarray:
+    """(C(n, k), k) int64: the k-subsets of range(n), increasing (a constant table per (n, k))."""
+    got = _COMBOS.get((n, k))
+    if got is None:
+        from itertools import combinations
+
+        got = np.array(list(combinations(range(n), k)), np.int64).reshape(-1, k)
+        _COMBOS[(n, k)] = got
+    return got
+
+
+def _few_seeds(n: int, cs: _ConvexSolid) -> bool:
+    """Whether :func:`_convex_enumerate_seeds` (work ~ C(n, 3) * (n + planes)) is the cheaper route."""
+    return n * (n - 1) * (n - 2) // 6 * (n + len(cs.offsets)) <= tol.CONVEX_FEW_SEEDS_WORK
+
+
+def _convex_enumerate_seeds(seeds: np.ndarray, cs: _ConvexSolid, eps: float):
+    """:func:`_convex_enumerate` for few seeds, from the seeds alone (no Delaunay triangulation).
+
+    Every 3 seeds ``(i, j, k)`` (not collinear) have an equidistant line ``c + t u`` (``c``
+    their circumcentre, ``u`` the unit normal of their plane). Its part in cells ``i, j, k``
+    and in the solid is an interval of ``t`` cut out by one linear constraint per other seed
+    (its bisector with ``i``) and per solid plane (Cyrus-Beck), all rows at once. A non-empty
+    interval is an edge of the three cells inside the solid; each end is (a) a cell corner
+    where another seed's bisector bounds it (records for the four cells, from one of its four
+    edges, so they share their bits) or (b) a crossing with a solid plane (a record for each of
+    the three cells). (c) and (d) are as in
+    :func:`_convex_enumerate`. The solid's planes bound every interval, so no guard or mirror
+    site is needed; bisector codes are seed indices.
+
+    Parameters
+    ----------
+    seeds : (n, 3) float64
+        Distinct seeds, n >= 2.
+    cs : _ConvexSolid
+    eps : float
+        Length tolerance (touching configurations).
+
+    Returns
+    -------
+    As :func:`_convex_enumerate`; None when an interval end lies within ``eps`` of a constraint
+    it is not built on (touching configurations, cospherical seeds) or the faces do not close.
+    """
+    n = len(seeds)
+    nrm, off = cs.normals, cs.offsets
+    xs, cl, codes = [], [], []
+    if n >= 3:
+        tri = _combos(n, 3)
+        t0 = tri[:, 0]
+        si = seeds[t0]
+        a, b = seeds[tri[:, 1]] - si, seeds[tri[:, 2]] - si
+        axb = cross3(a, b)
+        aa, bb, l2 = np.einsum("ij,ij->i", a, a), np.einsum("ij,ij->i", b, b), np.einsum("ij,ij->i", axb, axb)
+        ok = l2 > tol.EDGE_PARALLEL_SINE * aa * bb                   # collinear seeds have no such line
+        if not ok.all():
+            tri, t0, si, a, b, axb, aa, bb, l2 = tri[ok], t0[ok], si[ok], a[ok], b[ok], axb[ok], aa[ok], bb[ok], l2[ok]
+        c = si + cross3(aa[:, None] * b - bb[:, None] * a, axb) / (2.0 * l2[:, None])
+        u = axb / np.sqrt(l2)[:, None]
+        # constraints alpha + beta t <= 0 (signed distances, length units): the bisector of seed i
+        # and each seed s, (s - i).(x - (s + i) / 2) / |s - i|, then the solid planes
+        sq = np.einsum("ij,ij->i", seeds, seeds)
+        dn = np.sqrt(np.maximum(sq[:, None] + sq[None] - 2.0 * (seeds @ seeds.T), 0.0))[t0]
+        dn[dn == 0] = 1.0                                            # seed i itself (masked below)
+        sn = np.concatenate([seeds, nrm])                            # (n + G, 3)
+        alpha = c @ sn.T                                             # (T, n + G)
+        beta = u @ sn.T
+        alpha[:, :n] -= (np.einsum("ij,ij->i", si, c) - 0.5 * sq[t0])[:, None] + 0.5 * sq[None]
+        alpha[:, :n] /= dn
+        beta[:, :n] -= np.einsum("ij,ij->i", si, u)[:, None]
+        beta[:, :n] /= dn
+        alpha[:, n:] -= off
+        rows = np.arange(len(tri))[:, None]
+        alpha[rows, tri] = -np.inf                                   # the three seeds themselves
+        beta[rows, tri] = 0.0
+        tb = -alpha / beta                                           # (the caller ignores division warnings)
+        lower = np.where(beta < -tol.EDGE_PARALLEL_SINE, tb, -np.inf)
+        upper = np.where(beta > tol.EDGE_PARALLEL_SINE, tb, np.inf)
+        par = np.abs(beta) <= tol.EDGE_PARALLEL_SINE
+        ilo, ihi = lower.argmax(1), upper.argmin(1)
+        ar = np.arange(len(tri))
+        lo, hi = lower[ar, ilo], upper[ar, ihi]
+        # rows that are an edge, or miss being one by at most eps: their ends must be clear of
+        # every other constraint by more than eps
+        live = (beta[ar, ihi] * (lo - hi) <= eps) & ~(par & (alpha > eps)).any(1)
+        rl = np.flatnonzero(live)
+        if len(rl):
+            t2 = np.concatenate([lo[rl], hi[rl]])
+            it = np.concatenate([ilo[rl], ihi[rl]])
+            r2 = np.concatenate([rl, rl])
+            h = alpha[r2] + beta[r2] * t2[:, None]
+            h[np.arange(len(r2)), it] = -np.inf
+            if (np.abs(h) <= eps).any():
+                return None
+            e = np.flatnonzero(lo[r2] < hi[r2])                     # ends of the edges
+            t2, it, r2 = t2[e], it[e], r2[e]
+            # (a) a corner is the end of its four edges; the edge of its three lowest seeds, bounded
+            # by the highest, gives its four records (one point: the cells share its bits)
+            corner = it < n
+            first = corner & (it > tri[r2, 2])
+            if first.any():
+                rf = r2[first]
+                q = np.concatenate([tri[rf], it[first, None]], axis=1)   # (C, 4), increasing
+                x = c[rf] + t2[first, None] * u[rf]
+                for k in range(4):
+                    xs.append(x)
+                    cl.append(q[:, k])
+                    codes.append(q[:, _OTHER3[k]])
+            cut = ~corner                                            # (b) on solid plane it - n
+            if cut.any():
+                rc = r2[cut]
+                x = c[rc] + t2[cut, None] * u[rc]
+                trc = tri[rc]
+                for k in range(3):
+                    xs.append(x)
+                    cl.append(trc[:, k])
+                    codes.append(np.concatenate([trc[:, _OTHER2[k]], it[cut, None]], axis=1))
+    return _enumerate_tail(xs, cl, codes, seeds, n, cs, eps)
+
+
+def _enumerate_tail(xs: list, cl: list, codes: list, sites: np.ndarray, n: int, cs: _ConvexSolid, eps: float):
+    """Records (c) and (d) of :func:`_convex_enumerate`, then the faces from all records.
+
+    Parameters
+    ----------
+    xs, cl, codes : lists of (K, 3) float, (K,) int, (K, 3) int
+        Records (a) and (b) so far: points, their cell, their three plane codes (sites
+        ``< len(sites)``, solid plane ``g`` as ``len(sites) + g``).
+    sites : (NS, 3) float
+        Sites the codes refer to; the first ``n`` are the seeds.
+
+    Returns
+    -------
+    As :func:`_convex_enumerate`.
+    """
+    NS, G = len(sites), len(cs.offsets)
+    W = NS + G
     # (c) solid edges crossing from one cell into another: along edge p + t (q - p) the squared
     # distance to site s is |d|^2 t^2 + B_s t + A_s, so the nearest site is the lower envelope of
     # the lines A_s + B_s t; walk it from t = 0, all edges together, one crossing per round.
@@ -1425,7 +1570,7 @@ def _convex_enumerate(cells: VoronoiCells, cs: _ConvexSolid, eps: float):
     newid[okv] = K3 + np.arange(int(okv.sum()))
     vp = cs.vert_plane[okv[cs.vert_plane[:, 0]]]
     inc_r = np.concatenate([np.repeat(np.arange(K3), 3), newid[vp[:, 0]]])
-    inc_c = np.concatenate([np.concatenate(codes).reshape(-1), NS + vp[:, 1]])
+    inc_c = np.concatenate([np.concatenate(codes).reshape(-1) if codes else np.zeros(0, np.int64), NS + vp[:, 1]])
     if len(inc_r) == 0:
         return None
     key = rcell[inc_r] * W + inc_c
@@ -1556,8 +1701,14 @@ def _fracture_convex(solid: _Solid, cs: _ConvexSolid, cells: VoronoiCells):
     eps = tol.CONVEX_PLANE_RELATIVE * solid.prep.diagonal
     # one floating-point context for the enumeration's guarded divisions (entering one costs
     # microseconds, and it would run once per edge-walk round)
+    # few seeds: every candidate vertex from seed subsets (no qhull call); else from the Delaunay
+    # tetrahedra. A None from the first (near-touching candidates) retries the second, then clipping
+    few = _few_seeds(len(cells.seeds), cs)
     with np.errstate(divide="ignore", invalid="ignore"):
-        got = _convex_enumerate(cells, cs, eps)
+        got = _convex_enumerate_seeds(cells.seeds, cs, eps) if few else None
+        if got is None:
+            few = False
+            got = _convex_enumerate(cells, cs, eps)
     if got is None:  # touching configurations: clip round by round (exact there)
         cf = cell_faces(cells)
         if cf is None:
@@ -1591,7 +1742,7 @@ def _fracture_convex(solid: _Solid, cs: _ConvexSolid, cells: VoronoiCells):
         uv_all = np.zeros((len(verts), 2))
         it = np.flatnonzero(~exterior)
         if len(it):
-            sites = cells.sites
+            sites = cells.seeds if few else cells.sites               # what the labels index
             nrm = sites[tlab[it]] - sites[tcell[it]]
             corner = inv[it].reshape(-1)
             uv_all[corner] = planar_uv(verts[corner], np.repeat(nrm, 3, axis=0))
@@ -2130,8 +2281,10 @@ def fracture_volume_detailed(
     extra = _impact_guards(seeds, c, radius) if radius is not None else None
     # box-bounded cells (smaller hulls) pay off only where booleans are expensive
     big = solid.prep.faces.shape[0] > tol.CHUNK_MIN_TRIANGLES
-    cells = voronoi_cells(seeds, solid.lo, solid.hi, extra=extra, mirror=big)
     cs = solid.convex if radius is None and convex_path else None
+    # the convex few-seed path needs no triangulation: qhull runs only if something reads it
+    lazy = cs is not None and _few_seeds(len(seeds), cs)
+    cells = voronoi_cells(seeds, solid.lo, solid.hi, extra=extra, mirror=big, lazy=lazy)
     if cs is not None:
         got = _fracture_convex(solid, cs, cells)
         if got is not None:

@@ -44,6 +44,10 @@ class VoronoiCells:
         CSR Delaunay adjacency between real seeds: the neighbours of ``i`` are
         ``indices[indptr[i]:indptr[i + 1]]``. Every cell face that can touch
         the solid lies on the bisector of ``i`` and one of these.
+    sites, tets, centres, tet_ok, neighbors
+        The Delaunay triangulation (see below). Built by qhull on first use
+        when the cells were made with ``lazy=True`` (the convex few-seed path
+        never reads them).
     """
 
     seeds: np.ndarray
@@ -52,14 +56,40 @@ class VoronoiCells:
     _indices: np.ndarray | None = None
     _planes: tuple | None = None
     #: all Delaunay sites (seeds first, then extra sites, mirrors, guards), (P, 3)
-    sites: np.ndarray | None = None
+    _sites: np.ndarray | None = None
     #: Delaunay tetrahedra into ``sites`` (T, 4) and their circumcentres (T, 3)
-    tets: np.ndarray | None = None
-    centres: np.ndarray | None = None
+    _tets: np.ndarray | None = None
+    _centres: np.ndarray | None = None
     #: (T,) bool: tetrahedra that are not flat (only those have a circumcentre)
-    tet_ok: np.ndarray | None = None
+    _tet_ok: np.ndarray | None = None
     #: (T, 4) int64: tetrahedron across the face opposite each corner (-1 on the hull), qhull's ``neighbors``
-    neighbors: np.ndarray | None = None
+    _neighbors: np.ndarray | None = None
+    #: ``(lo, hi, extra, mirror)`` of :func:`voronoi_cells` while the triangulation is deferred
+    _pending: tuple | None = None
+
+    def _triangulate(self):
+        args, self._pending = self._pending, None
+        pts = _delaunay_sites(self.seeds, *args)
+        n = len(self.seeds)
+        try:
+            dt = Delaunay(pts, qhull_options="Qbb Qc Qz Q12")
+        except QhullError as exc:  # pragma: no cover - guards span 3D
+            raise FractureError(f"qhull could not build the Voronoi diagram of {n} seeds: {exc}") from exc
+        self._tets = dt.simplices.astype(np.int64)
+        self._centres, self._tet_ok = _circumcentres(pts, self._tets)
+        self._neighbors = dt.neighbors.astype(np.int64)
+        self._sites = pts
+
+    def _get(self, name):
+        if self._pending is not None:
+            self._triangulate()
+        return getattr(self, name)
+
+    sites = property(lambda self: self._get("_sites"))
+    tets = property(lambda self: self._get("_tets"))
+    centres = property(lambda self: self._get("_centres"))
+    tet_ok = property(lambda self: self._get("_tet_ok"))
+    neighbors = property(lambda self: self._get("_neighbors"))
 
     # vertices and adjacency are derived on first use (the convex fast path needs neither)
     @property
@@ -190,7 +220,8 @@ _GUARD_CORNERS = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in 
 
 
 def voronoi_cells(
-    seeds: np.ndarray, lo: np.ndarray, hi: np.ndarray, extra: np.ndarray | None = None, mirror: bool = True
+    seeds: np.ndarray, lo: np.ndarray, hi: np.ndarray, extra: np.ndarray | None = None, mirror: bool = True,
+    lazy: bool = False,
 ) -> VoronoiCells:
     """Bounded 3D Voronoi cells of ``seeds``.
 
@@ -207,6 +238,10 @@ def voronoi_cells(
     mirror : bool
         Bound the cells by the padded box with seed mirror images (smaller
         cells, a larger triangulation); without, cells reach the far guards.
+    lazy : bool
+        Defer the qhull call until the triangulation is first read (callers
+        that may not need it: the convex few-seed path of
+        :mod:`fracture.volume` works from the seeds alone).
 
     Returns
     -------
@@ -217,9 +252,17 @@ def voronoi_cells(
     ------
     FractureError
         When qhull cannot triangulate the sites (it should not: the eight
-        guard points always span 3D).
+        guard points always span 3D); with ``lazy``, on first read.
     """
     s = np.asarray(seeds, dtype=np.float64)
+    cells = VoronoiCells(seeds=s, _pending=(lo, hi, extra, mirror))
+    if not lazy:
+        cells._triangulate()
+    return cells
+
+
+def _delaunay_sites(s: np.ndarray, lo, hi, extra, mirror: bool) -> np.ndarray:
+    """(P, 3) qhull input of :func:`voronoi_cells`: seeds, extra sites, mirrors, guards."""
     n = len(s)
     lo = np.minimum(np.asarray(lo, np.float64), s.min(axis=0))
     hi = np.maximum(np.asarray(hi, np.float64), s.max(axis=0))
@@ -247,15 +290,7 @@ def voronoi_cells(
                 m = s[near].copy()
                 m[:, ax] = 2.0 * plane - m[:, ax]
                 parts.append(m)
-    pts = np.vstack(parts + [guards])
-    try:
-        dt = Delaunay(pts, qhull_options="Qbb Qc Qz Q12")
-    except QhullError as exc:  # pragma: no cover - guards span 3D
-        raise FractureError(f"qhull could not build the Voronoi diagram of {n} seeds: {exc}") from exc
-    all_tets = dt.simplices.astype(np.int64)
-    all_cc, all_ok = _circumcentres(pts, all_tets)
-    return VoronoiCells(seeds=s, sites=pts, tets=all_tets, centres=all_cc, tet_ok=all_ok,
-                        neighbors=dt.neighbors.astype(np.int64))
+    return np.vstack(parts + [guards])
 
 
 # the 12 even permutations (x, y, k, l) of a tetrahedron's corners: for a

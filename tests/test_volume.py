@@ -485,6 +485,62 @@ def test_convex_fast_path_deterministic_order():
         np.testing.assert_array_equal(x.interior, y.interior)
 
 
+@pytest.mark.parametrize("name", ["cube", "cylinder"])
+@pytest.mark.parametrize("n", [2, 3, 4, 7, 10, 14])
+def test_convex_few_seeds_route_equals_delaunay_route(name, n, monkeypatch):
+    """Few seeds: cell vertices from all seed triples, no qhull call; the same fragments
+    as the Delaunay-tetrahedra enumeration (same topology, same source faces, geometry to
+    rounding), in the same order."""
+    m = _mesh(name)
+    solid = solid_for(m)
+    for k in range(3):
+        pts = fracture.volume.sample_seeds(solid, n, np.random.default_rng(7000 + 10 * n + k))
+        few = fracture_volume_detailed(m, 0, None, points=pts)
+        assert few.stats.get("convex")
+        assert few.cells._pending is not None  # the triangulation was never built
+        with monkeypatch.context() as mp:
+            mp.setattr(tol, "CONVEX_FEW_SEEDS_WORK", -1)
+            ref = fracture_volume_detailed(m, 0, None, points=pts)
+        assert ref.stats.get("convex") and ref.cells._pending is None
+        np.testing.assert_array_equal(few.cell, ref.cell)
+        for a, b in zip(few.fragments, ref.fragments):
+            va, fa = _frag_arrays(a)
+            vb, fb = _frag_arrays(b)
+            assert va.shape == vb.shape and fa.shape == fb.shape
+            assert a.interior.sum() == b.interior.sum()
+            np.testing.assert_array_equal(a.source_faces, b.source_faces)
+            assert abs(a.volume - b.volume) <= 1e-12 * solid.prep.volume
+            np.testing.assert_allclose(a.center_mass, b.center_mass, atol=1e-12 * solid.prep.diagonal)
+            np.testing.assert_allclose(np.sort(va, axis=0), np.sort(vb, axis=0), atol=1e-12 * solid.prep.diagonal)
+        # planes of the cells (qhull adjacency, built on demand) still bound the fragments
+        for fr, i in zip(few.fragments, few.cell):
+            nrm, off = few.cells.planes(int(i))
+            assert (_frag_arrays(fr)[0] @ nrm.T - off <= 1e-7 * solid.prep.diagonal).all()
+
+
+@pytest.mark.parametrize("kind", ["cube_corners", "square", "collinear", "on_bisector_edge", "pair"])
+def test_convex_few_seeds_degenerate(kind):
+    """Cospherical, cocircular, collinear seeds and bisectors through solid edges: the
+    few-seed route declines where a candidate touches a constraint (the other routes take
+    over) and every result is a valid partition of the cube."""
+    cube = shapes.cube()
+    c8 = np.array([[x, y, z] for x in (-0.25, 0.25) for y in (-0.25, 0.25) for z in (-0.25, 0.25)])
+    pts = {
+        "cube_corners": c8,
+        "square": np.array([[-0.25, -0.25, 0], [0.25, -0.25, 0], [0.25, 0.25, 0], [-0.25, 0.25, 0]]),
+        "collinear": np.array([[-0.3, 0.01, 0.02], [0.0, 0.01, 0.02], [0.2, 0.01, 0.02]]),
+        "on_bisector_edge": np.array([[0, 0, -0.2], [0, 0, 0.2], [0, 0.2, 0]]),
+        "pair": np.array([[-0.25, 0.1, 0.0], [0.25, 0.0, 0.1]]),
+    }[kind]
+    res = fracture_volume_detailed(cube, 0, None, points=pts)
+    assert len(res.fragments) == len(pts)
+    assert abs(sum(f.volume for f in res.fragments) - 1.0) <= 1e-9
+    area = sum(_area(*_frag_arrays(fr))[~fr.interior].sum() for fr in res.fragments)
+    assert abs(area - 6.0) <= 1e-9 * 6.0
+    for fr in res.fragments:
+        assert fr.mesh.is_watertight and fr.mesh.is_winding_consistent
+
+
 # --------------------------------------------------------------------------- convex many-plane path
 
 
