@@ -295,7 +295,7 @@ class _Solid:
         """(Q,) bool: which of ``points`` (Q, 3) lie strictly inside the solid.
 
         A convex solid with few planes is tested against its planes (one
-        (Q, G) product); anything else goes to the ray-parity grid. Why: the
+        (G, Q) product); anything else goes to the ray-parity grid. Why: the
         impact-weighted seed sampling tests thousands of candidates, and on
         the thesis cylinder the grid spent ~3.5 ms on them, the planes ~0.1 ms.
         """
@@ -303,7 +303,31 @@ class _Solid:
         if cs is None:
             return self.grid.contains(points)
         p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-        return (p @ cs.normals.T < cs.offsets).all(axis=1)
+        # (G, Q) layout: the reduction over planes runs along contiguous rows (~2x faster)
+        return (cs.normals @ p.T < cs.offsets[:, None]).all(axis=0)
+
+    def surface_point(self, p: np.ndarray) -> tuple[np.ndarray, float]:
+        """Nearest surface point to ``p`` (3,) (a point not strictly inside) and its distance.
+
+        On a convex few-plane solid, a point outside exactly one plane whose projection onto it
+        lies inside the others projects there (that plane supports the solid at the projection:
+        the exact nearest point), and a point within ``CONVEX_PLANE_RELATIVE`` of every plane it
+        violates is on the surface already; anything else asks trimesh's closest-point query.
+        """
+        cs = self.convex
+        if cs is not None:
+            eps = tol.CONVEX_PLANE_RELATIVE * self.prep.diagonal
+            d = cs.normals @ p - cs.offsets
+            out = np.flatnonzero(d > 0)
+            if len(out) == 0 or d[out].max() <= eps:
+                return p, max(float(d.max()), 0.0)
+            if len(out) == 1:
+                g = out[0]
+                q = p - d[g] * cs.normals[g]
+                if (cs.normals @ q - cs.offsets).max() <= eps:
+                    return q, float(d[g])
+        cp, dist, _ = trimesh.proximity.closest_point(self.mesh, p[None])
+        return cp[0], float(dist[0])
 
     @property
     def mesh(self) -> trimesh.Trimesh:
@@ -2245,15 +2269,15 @@ def fracture_volume_detailed(
         if c.shape != (3,) or not np.isfinite(c).all():
             raise FractureError(f"impact must be a finite (3,) point, got {impact!r}")
         if not solid.contains(c[None])[0]:
-            cp, dist, _ = trimesh.proximity.closest_point(solid.mesh, c[None])
-            if dist[0] > tol.IMPACT_SNAP_RELATIVE * diag:
+            cp, dist = solid.surface_point(c)
+            if dist > tol.IMPACT_SNAP_RELATIVE * diag:
                 warnings.warn(
                     f"impact point {c.tolist()} is outside the solid; using the nearest surface point "
-                    f"{cp[0].tolist()} ({dist[0]:.3g} m away)",
+                    f"{cp.tolist()} ({dist:.3g} m away)",
                     FractureWarning,
                     stacklevel=3,
                 )
-            c = cp[0]
+            c = cp
 
     if points is not None:
         pts = np.asarray(points, dtype=np.float64)

@@ -270,6 +270,27 @@ def test_localised_via_api_and_impact_outside_is_projected():
         fracture.fracture_mesh(cube, 5, method="volume", radius=0.2)
 
 
+@pytest.mark.parametrize("name", ["cube", "cylinder"])
+def test_surface_point_of_convex_solid_matches_trimesh(name):
+    """Impact points outside a convex few-plane solid snap to the same surface point as
+    trimesh's closest-point query (planes where they decide it, trimesh otherwise)."""
+    solid = solid_for(_mesh(name))
+    pts = np.random.default_rng(3).uniform(-1.3, 1.3, (600, 3)) * (solid.hi - solid.lo)
+    pts = pts[~solid.contains(pts)][:200]
+    ref, dref, _ = trimesh.proximity.closest_point(solid.mesh, pts)
+    for p, r, dr in zip(pts, ref, dref):
+        q, dq = solid.surface_point(p)
+        np.testing.assert_allclose(q, r, atol=1e-12)
+        assert abs(dq - dr) <= 1e-12
+    # a point on the surface (not strictly inside) is its own nearest point, without a warning
+    p = np.array([0.0, 0.2, 0.5]) if name == "cylinder" else np.array([0.5, 0.1, 0.2])
+    assert not solid.contains(p[None])[0]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", FractureWarning)
+        res = fracture_volume_detailed(_mesh(name), 20, np.random.default_rng(0), impact=p)
+    np.testing.assert_array_equal(res.impact, p)
+
+
 def test_localised_non_convex_far_part_islands():
     """On the mug a ball can cut the far part into islands: one fragment each,
     all flagged FAR, volume conserved."""
