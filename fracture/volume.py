@@ -1853,9 +1853,9 @@ def _source_pairs_faces(cs: _ConvexSolid, face_index, P, cv, size, fcell, flabel
         sep = (dmin >= et).any(axis=1)
         tax = cs.tri_axes[f]                                       # (M, 3, 3): nx, ny, offset per edge
         qx, qy = px[e], py[e]
-        for k in range(3):
-            d = (tax[:, k, :1] * qx + tax[:, k, 1:2] * qy).min(axis=1) - tax[:, k, 2]
-            sep |= d >= -eps * (np.abs(tax[:, k, 0]) + np.abs(tax[:, k, 1]))
+        # the triangle's three edge lines in one (M, 3, kmax) pass
+        d = (tax[:, :, :1] * qx[:, None, :] + tax[:, :, 1:2] * qy[:, None, :]).min(axis=2) - tax[:, :, 2]
+        sep |= (d >= -eps * (np.abs(tax[:, :, 0]) + np.abs(tax[:, :, 1]))).any(axis=1)
         hit[m] = ~sep
     rk = np.searchsorted(cells_out, fcell[ext])
     src = face_index[pf[hit]]
