@@ -23,6 +23,7 @@ the frame goes on with the next system.
 """
 from __future__ import annotations
 
+import atexit
 import gc
 import importlib
 import logging
@@ -156,7 +157,15 @@ def freeze_heap() -> bool:
         return False
     gc.collect()
     gc.freeze()
+    # At exit the frozen cycles must still be collected: extension types (manifold3d's nanobind)
+    # report every instance alive at shutdown as a leak, many lines on stderr.
+    atexit.register(_thaw_heap)
     return True
+
+
+def _thaw_heap() -> None:
+    gc.unfreeze()
+    gc.collect()
 
 
 def game_for(world) -> Game:

@@ -129,7 +129,10 @@ def test_freeze_heap_once_per_process():
     code = ("import gc; from game.loop import freeze_heap; "
             "a = freeze_heap(); n = gc.get_freeze_count(); b = freeze_heap(); "
             "print(a, b, n > 1000, gc.get_freeze_count() == n)")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
-    assert out == ["True", "False", "True", "True"]
+    code = "import manifold3d; keep = [manifold3d.Manifold.cube((1, 1, 1))]; keep.append(keep); " + code
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert run.stdout.split() == ["True", "False", "True", "True"]
+    # frozen cycles are still collected at exit: nanobind reports no leaked instances
+    assert "leaked" not in run.stderr
     if gc.get_freeze_count():                 # frozen here already (a runner or bench test ran first)
         assert freeze_heap() is False
