@@ -7,9 +7,9 @@ Pure geometry (numpy, scipy, trimesh, manifold3d); no GL, no physics engine.
 >>> all(p.mesh.is_watertight for p in pieces)
 True
 """
-from .errors import FractureError, FractureWarning
+from .errors import FractureError, FractureWarning, ImpactSnapWarning
 from .fragment import Fragment
 from .api import fracture_mesh, METHODS
 from .prepare import precompute
 
-__all__ = ["fracture_mesh", "precompute", "Fragment", "FractureError", "FractureWarning", "METHODS"]
+__all__ = ["fracture_mesh", "precompute", "Fragment", "FractureError", "FractureWarning", "ImpactSnapWarning", "METHODS"]

@@ -11,3 +11,11 @@ class FractureError(ValueError):
 
 class FractureWarning(UserWarning):
     """Input was repaired or a method fell back; the result is still valid."""
+
+
+class ImpactSnapWarning(FractureWarning):
+    """The ``impact`` point lay outside the solid and was moved to the nearest surface point.
+
+    A class of its own so callers whose impact points are approximate by
+    nature (a physics engine's contact points) can filter exactly this one.
+    """

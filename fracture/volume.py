@@ -103,7 +103,7 @@ connected island of it (exactly one for a solid the ball does not cut
 apart). Without ``radius`` the seeds fill the whole solid with density
 falling off with distance from the impact and every cell is a fragment.
 An impact point outside the solid is moved to the nearest surface point
-with a FractureWarning.
+with an ImpactSnapWarning (a FractureWarning).
 """
 from __future__ import annotations
 
@@ -118,7 +118,7 @@ import numpy as np
 import trimesh
 
 from . import tolerances as tol
-from .errors import FractureError, FractureWarning
+from .errors import FractureError, FractureWarning, ImpactSnapWarning
 from .finish import _trusted_fragment, make_fragment, planar_uv, support_points_batch
 from .fragment import Fragment
 from .prepare import PreparedMesh, edge_topology, prepare_mesh
@@ -2274,7 +2274,7 @@ def fracture_volume_detailed(
                 warnings.warn(
                     f"impact point {c.tolist()} is outside the solid; using the nearest surface point "
                     f"{cp.tolist()} ({dist:.3g} m away)",
-                    FractureWarning,
+                    ImpactSnapWarning,
                     stacklevel=3,
                 )
             c = cp

@@ -260,7 +260,7 @@ def test_localised_near_fragments_smaller_than_outside():
 
 def test_localised_via_api_and_impact_outside_is_projected():
     cube = shapes.cube()
-    with pytest.warns(FractureWarning, match="outside the solid"):
+    with pytest.warns(fracture.ImpactSnapWarning, match="outside the solid"):   # a FractureWarning
         frags = fracture.fracture_mesh(cube, 20, method="volume", seed=0, impact=(3.0, 0.1, 0.0), radius=0.3)
     assert abs(sum(f.volume for f in frags) - 1.0) <= VOL_REL
     assert all(f.mesh.is_watertight for f in frags)

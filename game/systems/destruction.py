@@ -187,8 +187,8 @@ def _fracture_logged(mesh, seeds, method, rng, kw, name):
         if not issubclass(w.category, fracture.FractureWarning):
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
             continue
-        text = str(w.message)
-        log.log(logging.DEBUG if text.startswith("impact point") else logging.WARNING, "fracture of %s: %s", name, text)
+        level = logging.DEBUG if issubclass(w.category, fracture.ImpactSnapWarning) else logging.WARNING
+        log.log(level, "fracture of %s: %s", name, w.message)
     return frags
 
 
