@@ -168,19 +168,6 @@ def mass_properties_batch(vertices: list, faces: list, refs=None):
     return V, centres, inertia
 
 
-def principal_frame(inertia: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Diagonal inertia and the rotation (xyzw) from the principal frame to the body frame."""
-    inertia = 0.5 * (inertia + inertia.T)
-    diag = np.diag(inertia).copy()
-    off = np.abs(inertia - np.diag(diag)).max()
-    if off <= 1e-9 * max(np.abs(diag).max(), 1e-300):
-        return np.maximum(diag, 1e-12), np.array([0.0, 0.0, 0.0, 1.0])
-    vals, vecs = np.linalg.eigh(inertia)
-    if np.linalg.det(vecs) < 0:
-        vecs[:, 2] *= -1.0
-    return np.maximum(vals, 1e-12), matrix_to_quat(vecs)
-
-
 
 def _connect_quietly() -> bullet_client.BulletClient:
     """A DIRECT client, with file descriptor 1 silenced while it connects: pybullet's C

@@ -367,7 +367,7 @@ class Renderer:
         return self.gpu.framebuffer([color], depth)
 
     def _release_fbo(self, fbo):
-        self._warmed = [t for t in getattr(self, "_warmed", []) if t is not fbo]
+        self._warmed = [t for t in self._warmed if t is not fbo]
         attachments = list(fbo.color_attachments) + [fbo.depth_attachment]
         self.gpu.release(fbo)
         for a in attachments:
@@ -708,14 +708,15 @@ class Renderer:
         saved = (self._slot_hw, list(self._free_slots), self._hw, [list(r) for r in self._free], self._garbage,
                  self._queries, self._frame, self.stats, self._shadow_vp)
         self._queries = []
-        box = np.array([[x, y, z] for x in (-0.1, 0.1) for y in (-0.1, 0.1) for z in (-0.1, 0.1)])
-        faces = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
-                          [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
+        from fracture.shapes import cube
+
+        box = cube(0.2)
         t = np.asarray(camera.target, dtype=np.float32).reshape(3)
         made = []
         try:
             for group in (1, 2):
-                hs = self.add_meshes([dict(vertices=box, faces=faces, interior=np.arange(12) % 2 == 0)] * group)
+                hs = self.add_meshes([dict(vertices=box.vertices, faces=box.faces,
+                                           interior=np.arange(len(box.faces)) % 2 == 0)] * group)
                 made += hs
                 self.set_transforms(hs, np.tile(t, (len(hs), 1)), np.tile([0, 0, 0, 1.0], (len(hs), 1)))
                 self._render(camera, target)
