@@ -168,7 +168,6 @@ def mass_properties_batch(vertices: list, faces: list, refs=None):
     return V, centres, inertia
 
 
-
 def _connect_quietly() -> bullet_client.BulletClient:
     """A DIRECT client, with file descriptor 1 silenced while it connects: pybullet's C
     code prints ``argv[0]=`` on stdout, which would pollute the CLI's one-line summaries."""

@@ -651,21 +651,14 @@ def _prepare(frags, parent_mesh):
     faces = [np.asarray(fc, dtype=np.int64) for _, fc in arrays]
     vols = np.array([float(f.volume) for f in frags])
     coms = np.array([np.asarray(f.center_mass, dtype=np.float64).reshape(3) for f in frags])
-    nv = np.array([len(v) for v in verts])
-    finite = np.ones(len(frags), bool)
-    allv = np.concatenate(verts) if nv.sum() else np.zeros((0, 3))
-    bad_rows = ~np.isfinite(allv).all(axis=1)
-    if bad_rows.any():
-        finite &= np.add.reduceat(bad_rows, np.concatenate([[0], np.cumsum(nv)[:-1]])) == 0
-    finite &= np.isfinite(vols) & np.isfinite(coms).all(axis=1)
-    if not finite.all() or min(len(fc) for fc in faces) < 4:
+    finite = np.isfinite(np.concatenate(verts)).all() and np.isfinite(vols).all() and np.isfinite(coms).all()
+    if not finite or min(len(fc) for fc in faces) < 4:
         raise ValueError("a fragment has non-finite geometry or fewer than 4 faces")
     if (vols <= 0).any():
         raise ValueError(f"a fragment has non-positive volume {vols[vols <= 0][0]}")
     keep_mask = vols >= DUST_RELATIVE * parent_volume       # below: dust, too small to simulate
-    hulls = [np.asarray(f.hull_vertices, dtype=np.float64) for f in frags]
     for i in np.nonzero(keep_mask)[0]:
-        h = hulls[i]
+        h = np.asarray(frags[i].hull_vertices, dtype=np.float64)    # collider points: lazy, dust never pays
         # flat hull (rank < 3): only possible for a tiny volume, so the SVD runs only there
         if len(h) < 4 or (vols[i] < _FLAT_CHECK_RELATIVE * parent_volume
                           and np.linalg.matrix_rank(h - h.mean(0), 1e-9) < 3):
