@@ -1753,7 +1753,7 @@ def _fracture_convex(solid: _Solid, cs: _ConvexSolid, cells: VoronoiCells):
     cellv = _per_cell(P, tri_g, tcell, owner)
     if abs(cellv.volume.sum() - solid.prep.volume) > 10 * tol.VOLUME_RELATIVE * solid.prep.volume:
         return None
-    inv, verts, cells_out, vstart, rank = cellv.inv, cellv.verts, cellv.cells, cellv.vstart, cellv.rank
+    inv, verts, cells_out, vstart = cellv.inv, cellv.verts, cellv.cells, cellv.vstart
     exterior = tlab < 0
     # source faces: input triangles of the plane that an exterior triangle overlaps
     ext_t = np.flatnonzero(exterior)
