@@ -174,6 +174,18 @@ def capped_hull_vertices(points: np.ndarray, cap: int | None = None) -> np.ndarr
     return hv if len(hv) <= cap else support_points(hv, cap)
 
 
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of (N, 3) arrays: ``np.cross``'s arithmetic without its set-up cost
+    (which dominates for the small arrays of one fracture)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    np.subtract(a1 * b2, a2 * b1, out=out[..., 0])
+    np.subtract(a2 * b0, a0 * b2, out=out[..., 1])
+    np.subtract(a0 * b1, a1 * b0, out=out[..., 2])
+    return out
+
+
 def fragment_arrays(frag) -> tuple[np.ndarray, np.ndarray]:
     """``(vertices, faces)`` of a fragment without building its trimesh object when it is lazy."""
     geom = getattr(frag, "_geom", None)

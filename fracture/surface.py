@@ -71,7 +71,7 @@ from scipy.spatial import cKDTree
 
 from . import tolerances as tol
 from .errors import FractureError, FractureWarning
-from .finish import _trusted_fragment
+from .finish import _trusted_fragment, cross3
 from .fragment import Fragment
 from .prepare import PreparedMesh, prepare_mesh
 
@@ -158,7 +158,7 @@ class SurfaceData:
         b = v[self.end_vertex]
         self.he_ab = v[self.start_vertex] - b
         xb = self.center - b
-        self.he_fan_normal = _cross(self.he_ab, xb)
+        self.he_fan_normal = cross3(self.he_ab, xb)
         self.he_ab_len = _norm(self.he_ab)
         self.he_scale = self.he_ab_len * _norm(xb)
 
@@ -519,17 +519,6 @@ def _rows(a: np.ndarray) -> np.ndarray:
     return a.view(np.dtype((np.void, a.dtype.itemsize * a.shape[1]))).reshape(-1)
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise cross product of (N, 3) arrays: ``np.cross``'s arithmetic without its set-up."""
-    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
-    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
-    out = np.empty(a.shape)
-    np.subtract(a1 * b2, a2 * b1, out=out[:, 0])
-    np.subtract(a2 * b0, a0 * b2, out=out[:, 1])
-    np.subtract(a0 * b1, a1 * b0, out=out[:, 2])
-    return out
-
-
 def _norm(a: np.ndarray) -> np.ndarray:
     """Row norms of an (N, 3) array, summed in ``np.linalg.norm(a, axis=1)``'s order."""
     s = a[:, 0] * a[:, 0]
@@ -685,7 +674,7 @@ def _assemble(sd: SurfaceData, label: np.ndarray, apex: np.ndarray, lf=None, bma
             c = sd.vertices[sd.end_vertex[bs]]
             X = apex[blab]
             ab, xb, cb = a - b, X - b, c - b
-            det = np.einsum("ij,ij->i", _cross(ab, xb), cb)
+            det = np.einsum("ij,ij->i", cross3(ab, xb), cb)
             scale = _norm(ab) * _norm(xb) * _norm(cb)
         bad = (succ < 0) | (det > tol.APEX_VISIBILITY_RELATIVE * scale)
         reflex |= np.bincount(blab[bad], minlength=P) > 0
@@ -710,7 +699,7 @@ def _assemble(sd: SurfaceData, label: np.ndarray, apex: np.ndarray, lf=None, bma
         fsel = fo[cand][face_owner] + (np.arange(fsum) - fcs[face_owner])
         tri = np.take(VV, np.take(FF, fsel, axis=0) + vstart[cand][face_owner][:, None], axis=0)
         p0 = tri[:, 0]
-        nrm = _cross(tri[:, 1] - p0, tri[:, 2] - p0)
+        nrm = cross3(tri[:, 1] - p0, tri[:, 2] - p0)
         lim = tol.APEX_VISIBILITY_RELATIVE * sd.prep.diagonal * _norm(nrm)
         tot = int(pairs.sum())
         pair_owner = np.repeat(np.arange(len(cand)), pairs)

@@ -119,10 +119,10 @@ import trimesh
 
 from . import tolerances as tol
 from .errors import FractureError, FractureWarning, ImpactSnapWarning
-from .finish import _trusted_fragment, make_fragment, planar_uv, support_points_batch
+from .finish import _trusted_fragment, cross3, make_fragment, planar_uv, support_points_batch
 from .fragment import Fragment
 from .prepare import PreparedMesh, edge_topology, prepare_mesh
-from .voronoi import ParityGrid, VoronoiCells, cell_faces, cross3, dedupe_seeds, voronoi_cells
+from .voronoi import ParityGrid, VoronoiCells, cell_faces, dedupe_seeds, voronoi_cells
 
 __all__ = ["fracture_volume", "fracture_volume_detailed", "VolumeFracture", "solid_for", "sample_seeds"]
 

@@ -26,6 +26,7 @@ from scipy.spatial import Delaunay, QhullError
 
 from . import tolerances as tol
 from .errors import FractureError
+from .finish import cross3
 
 __all__ = ["VoronoiCells", "voronoi_cells", "cell_faces", "ParityGrid", "dedupe_seeds"]
 
@@ -184,18 +185,6 @@ def dedupe_seeds(seeds: np.ndarray, scale: float) -> np.ndarray:
     if first.all():
         return s.copy()
     return s[np.sort(o[first])]
-
-
-def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise cross product of (N, 3) arrays: ``np.cross``'s arithmetic without its set-up cost
-    (which dominates for the small arrays of one fracture)."""
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    np.subtract(a1 * b2, a2 * b1, out=out[..., 0])
-    np.subtract(a2 * b0, a0 * b2, out=out[..., 1])
-    np.subtract(a0 * b1, a1 * b0, out=out[..., 2])
-    return out
 
 
 def _circumcentres(p: np.ndarray, tets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
