@@ -832,6 +832,24 @@ class _Joined:
         self.face_id = np.concatenate(fid)
 
 
+def _compose(parts: list) -> m3.Manifold:
+    """One Manifold of disjoint Manifolds ``parts``, with no boolean.
+
+    manifold3d 4 dropped ``Manifold.compose``; a union (``batch_boolean``)
+    would run a real boolean wherever bounding boxes overlap, so the parts'
+    meshes are concatenated (they do not intersect by construction) and
+    rebuilt, which is what ``compose`` did.
+    """
+    if len(parts) == 1:
+        return parts[0]
+    meshes = [p.to_mesh64() for p in parts]
+    props = [np.asarray(m.vert_properties, dtype=np.float64)[:, :3] for m in meshes]
+    tris = [np.asarray(m.tri_verts, dtype=np.uint64).reshape(-1, 3) for m in meshes]
+    offset = np.cumsum([0] + [len(p) for p in props[:-1]]).astype(np.uint64)
+    tri = np.concatenate([t + o for t, o in zip(tris, offset)])
+    return m3.Manifold(m3.Mesh64(np.ascontiguousarray(np.concatenate(props)), np.ascontiguousarray(tri)))
+
+
 def _islands(man: m3.Manifold) -> list:
     """Connected pieces of ``man`` as meshes (MeshGL64 or :class:`_Joined`).
 
@@ -943,7 +961,7 @@ def _clip_cells(solid: _Solid, cells: VoronoiCells, which: np.ndarray, seed_insi
         sd = cells.seeds[cls]
         redo: set = set()
         got = []
-        for part in _islands(root.piece ^ m3.Manifold.compose([hulls[i] for i in cls])):
+        for part in _islands(root.piece ^ _compose([hulls[i] for i in cls])):
             pv = np.asarray(part.vert_properties)[:, :3]
             d = (pv * pv).sum(axis=1)[:, None] - 2.0 * _dots(pv, sd) + (sd * sd).sum(axis=1)[None, :]
             owner = np.unique(np.argmin(d, axis=1))
@@ -2334,7 +2352,7 @@ def fracture_volume_detailed(
         if len(up) > 1:
             uv = [p.volume() for p in up]
             keep = [p for p, v in zip(up, uv) if v > tol.MIN_FRAGMENT_VOLUME_RELATIVE * sum(uv)]
-            union = m3.Manifold.compose(keep) if keep else union
+            union = _compose(keep) if keep else union
         far = []
         for part in _islands(M - union):
             fr = _piece_fragment(part, solid, None, None)
