@@ -16,6 +16,7 @@ from pathlib import Path
 from fracture.api import METHODS
 from fracture.tolerances import MAX_SEEDS
 
+from . import data
 from .errors import ScenarioError
 
 SHAPES = ("cube", "cylinder", "sphere", "mesh")
@@ -275,12 +276,20 @@ def parse(text: str, source: str = "<scenario>", base_dir: Path | None = None) -
 
 
 def load(path) -> Scenario:
-    """Read and validate a scenario file."""
+    """Read and validate a scenario file.
+
+    ``path`` that names no file but a shipped scenario (``cube``,
+    ``scenarios/cube.toml``) reads the one installed with the package, so the
+    examples run from any folder.
+    """
     p = Path(path)
     if p.is_dir():
         raise ScenarioError(f"{p}: is a folder, not a scenario file")
     if not p.is_file():
-        raise ScenarioError(f"scenario file not found: {p}")
+        shipped = data.shipped_scenario(str(path))
+        if shipped is None:
+            raise ScenarioError(f"scenario file not found: {p} (shipped scenarios: {', '.join(data.shipped_scenarios())})")
+        p = shipped
     try:
         text = p.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:

@@ -344,9 +344,15 @@ def test_cli_unwritable_output_is_one_line(capsys, tmp_path, monkeypatch):
     def denied(*a, **k):
         raise PermissionError(13, "Permission denied", str(tmp_path / "o.glb"))
 
-    monkeypatch.setattr(trimesh.Scene, "export", denied)
+    import game.export
+
+    monkeypatch.setattr(game.export, "write_glb", denied)
     rc, _, err = _run_cli(["fracture", str(BAD / "cube.obj"), "--seeds", "4", "-o", str(tmp_path / "o.glb")], capsys)
     assert rc == 2 and "Permission denied" in _one_error_line(err)
+    (tmp_path / "d.glb").mkdir()                      # and for real: the output path is a folder
+    monkeypatch.undo()
+    rc, _, err = _run_cli(["fracture", str(BAD / "cube.obj"), "--seeds", "4", "-o", str(tmp_path / "d.glb")], capsys)
+    assert rc == 2 and "Is a directory" in _one_error_line(err)
 
 
 def test_cli_internal_error_is_one_line_status_1(capsys, tmp_path, monkeypatch):

@@ -3,6 +3,7 @@ import os
 import subprocess
 import sys
 
+import pygltflib
 import pytest
 import trimesh
 
@@ -35,10 +36,10 @@ def files(tmp_path_factory):
     return out
 
 
-def _count_fragments(scene):
-    names = set(scene.geometry)
-    frags = {n.rsplit("_", 1)[0] for n in names}
-    return len(names), len(frags)
+def _count_fragments(path):
+    """(primitives, nodes) of a written GLB: one node per fragment, one or two primitives each."""
+    doc = pygltflib.GLTF2.load(str(path))
+    return sum(len(m.primitives) for m in doc.meshes), len(doc.nodes)
 
 
 @pytest.mark.parametrize("src", ["bunny", "stl", "ply", "duck"])
@@ -51,10 +52,10 @@ def test_valid_run_writes_glb(files, src, capsys, tmp_path):
     n = int(line.split(": ", 1)[1].split(" fragments")[0])
     assert "triangles" in line and "vertices" in line and "ms" in line
     scene = trimesh.load(out)
-    assert isinstance(scene, trimesh.Scene)
-    n_geom, n_frag = _count_fragments(scene)
+    assert isinstance(scene, trimesh.Scene)            # other tools read it too
+    n_prim, n_frag = _count_fragments(out)
     assert n_frag == n
-    assert n <= n_geom <= 2 * n
+    assert n <= n_prim <= 2 * n
     mats = {g.visual.material.name for g in scene.geometry.values()}
     assert {"outside", "inside"} <= mats or n == 1
 
@@ -64,7 +65,7 @@ def test_glb_input(tmp_path, capsys):
     trimesh.Scene([trimesh.creation.icosphere(subdivisions=2), trimesh.creation.box().apply_translation([3, 0, 0])]).export(src)
     out = tmp_path / "b.glb"
     assert main(["fracture", str(src), "--seeds", "6", "-o", str(out)]) == 0  # scene input is concatenated
-    assert len(trimesh.load(out).geometry) >= 2
+    assert _count_fragments(out)[1] >= 2
 
 
 @pytest.mark.parametrize(

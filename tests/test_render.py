@@ -242,7 +242,7 @@ def _batch_of_meshes():
 
 
 def test_batched_packing_equals_per_mesh_packing():
-    from game.render.renderer import pack_meshes
+    from game.render import pack_meshes
 
     ms = _batch_of_meshes()
     block, counts = pack_meshes(ms)

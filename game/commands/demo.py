@@ -1,14 +1,14 @@
 """`shatter demo` (what `make demo` runs): the playable window where a display exists, else a headless scenario."""
 from __future__ import annotations
 
-from pathlib import Path
+from game.data import scenario_dir
 
 HELP = "the playable window when a display exists; headless: run the demo scenario and write its report"
 DESCRIPTION = (
     "With a display: `shatter play` on the default scene. Without one: runs scenarios/stack.toml headless "
     "and writes out/demo/metrics.json and screenshots before, during and after the impacts."
 )
-DEMO_SCENARIO = Path(__file__).resolve().parents[2] / "scenarios" / "stack.toml"
+DEMO_SCENARIO = scenario_dir() / "stack.toml"
 
 
 def add_arguments(p):

@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 from game.commands.common import parse_size
+from game.data import scenario_dir
 from game.errors import UsageError
 
 HELP = "open the playable window: click to shoot, break things, watch the frame cost"
@@ -16,7 +17,7 @@ DESCRIPTION = (
     "screenshot, F1 toggles the stats overlay, H the help, Esc quits. --frames, --fire-at and --screenshot "
     "play it without a person (tests)."
 )
-DEFAULT_SCENARIO = Path(__file__).resolve().parents[2] / "scenarios" / "playground.toml"
+DEFAULT_SCENARIO = scenario_dir() / "playground.toml"
 NO_DISPLAY = ("no display found ($DISPLAY is not set); run a scenario headless with "
               "'shatter run scenarios/cylinder.toml'")
 

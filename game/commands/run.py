@@ -11,7 +11,10 @@ DESCRIPTION = (
 
 
 def add_arguments(p):
-    p.add_argument("scenario", help="scenario file (TOML), e.g. scenarios/cylinder.toml")
+    from game.data import shipped_scenarios
+
+    p.add_argument("scenario", help="scenario file (TOML), or the name of a shipped one: "
+                   + ", ".join(shipped_scenarios()))
     p.add_argument("--out", default=None, help="output folder (default out/<scenario name>/)")
     p.add_argument("--shots", default="", help="simulated times for screenshots, comma separated, e.g. 0.5,2,4")
     p.add_argument("--duration", type=float, default=None, help="override the scenario's duration (s)")

@@ -1,8 +1,9 @@
 """Rendering: batched forward renderer (moderngl), camera, GPU resource owner, shader loader."""
 from .camera import Camera, gl_bytes, look_at, orthographic, perspective
 from .gpu import GpuResources
-from .renderer import RenderStats, Renderer, pack_mesh
+from .packing import pack_mesh, pack_meshes
+from .renderer import RenderStats, Renderer
 from .shaders import ShaderError, load_program, program_names
 
 __all__ = ["Camera", "GpuResources", "RenderStats", "Renderer", "ShaderError", "gl_bytes", "load_program",
-           "look_at", "orthographic", "pack_mesh", "perspective", "program_names"]
+           "look_at", "orthographic", "pack_mesh", "pack_meshes", "perspective", "program_names"]

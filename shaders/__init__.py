@@ -1,0 +1,1 @@
+"""Package data: the GLSL sources (installed as ``game.shaders``; read through :mod:`game.data`)."""
