@@ -23,7 +23,7 @@ from scipy.spatial import ConvexHull, QhullError
 from . import tolerances as tol
 from .fragment import Fragment
 
-__all__ = ["make_fragment", "mass_properties", "capped_hull_vertices", "support_points", "support_points_batch",
+__all__ = ["make_fragment", "mass_properties", "mass_properties_batch", "capped_hull_vertices", "support_points", "support_points_batch",
            "fibonacci_directions", "fragment_arrays", "planar_uv"]
 
 
@@ -54,6 +54,54 @@ def mass_properties(vertices: np.ndarray, faces: np.ndarray, ref: np.ndarray | N
         return 0.0, v.mean(axis=0)
     com = r + (det[:, None] * t.sum(axis=1)).sum(axis=0) / (4.0 * vol6)
     return float(vol6 / 6.0), com
+
+
+def mass_properties_batch(vertices: list, faces: list, refs=None):
+    """Volume, centre of mass and unit-density inertia tensor of many closed meshes at once.
+
+    One numpy pass over all triangles (tetrahedra against a reference point per
+    mesh), reduced per mesh with ``np.add.reduceat``; no per-triangle Python.
+
+    Parameters
+    ----------
+    vertices : list of (V_i, 3) float
+    faces : list of (F_i, 3) int
+        Closed, outward-wound meshes.
+    refs : (M, 3) float, optional
+        Reference point per mesh (default: its vertex mean).
+
+    Returns
+    -------
+    volumes : (M,) float
+    centres : (M, 3) float
+    inertias : (M, 3, 3) float
+        About each centre, for density 1.
+    """
+    counts = np.array([len(f) for f in faces], dtype=np.int64)
+    if refs is None:
+        refs = np.array([np.asarray(v, dtype=np.float64).mean(axis=0) for v in vertices])
+    refs = np.asarray(refs, dtype=np.float64).reshape(-1, 3)
+    tris = np.concatenate([np.asarray(v, dtype=np.float64)[np.asarray(f)] for v, f in zip(vertices, faces)])
+    owner = np.repeat(np.arange(len(faces)), counts)
+    t = tris - refs[owner][:, None, :]
+    a, b, c = t[:, 0], t[:, 1], t[:, 2]
+    vol = np.einsum("ij,ij->i", a, np.cross(b, c)) / 6.0
+    s = a + b + c
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    V = np.add.reduceat(vol, starts)
+    first = np.add.reduceat(vol[:, None] * s / 4.0, starts)  # integral of x dV
+    # integral of x x^T dV over tetra (0, a, b, c) = V/20 (a a^T + b b^T + c c^T + s s^T)
+    outer = (
+        np.einsum("ni,nj->nij", a, a) + np.einsum("ni,nj->nij", b, b) + np.einsum("ni,nj->nij", c, c) + np.einsum("ni,nj->nij", s, s)
+    )
+    second = np.add.reduceat(vol[:, None, None] * outer / 20.0, starts)
+    safeV = np.where(np.abs(V) > 0, V, 1.0)
+    d = first / safeV[:, None]
+    centres = refs + d
+    cov = second - V[:, None, None] * np.einsum("ni,nj->nij", d, d)
+    inertia = np.trace(cov, axis1=1, axis2=2)[:, None, None] * np.eye(3) - cov
+    return V, centres, inertia
+
 
 
 _DIRECTIONS: dict[int, np.ndarray] = {}

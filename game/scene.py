@@ -21,10 +21,11 @@ from __future__ import annotations
 
 import numpy as np
 import trimesh
+from fracture import mass_properties_batch
 
 from .clock import FixedClock
 from .components import Destructible, Name, Projectile, RenderMesh, RigidBody, Shape, Transform, Velocity
-from .physics import Physics, mass_properties_batch
+from .physics import Physics
 from .stats import StatsLog
 from .world import World
 

@@ -6,7 +6,8 @@ import trimesh
 from fracture.shapes import cube, sphere
 from game.components import Transform, Velocity
 from game.loop import Game
-from game.physics import Physics, mass_properties_batch, quat_mul, quat_to_matrix
+from fracture import mass_properties_batch
+from game.physics import Physics, quat_mul, quat_to_matrix
 from game.scene import make_world, release, reset, spawn_body, spawn_projectile
 
 

@@ -68,10 +68,11 @@ import numpy as np
 
 import fracture
 from fracture.finish import fragment_arrays
+from fracture import mass_properties_batch
 
 from ..components import (Destructible, FragmentOf, Name, RenderMesh, RigidBody, Shape, Transform, Velocity)
 from ..events import BreakRequest, Contact
-from ..physics import ALL_MASK, DEFAULT_GROUP, GHOST_BITS, mass_properties_batch, quat_to_matrix
+from ..physics import ALL_MASK, DEFAULT_GROUP, GHOST_BITS, quat_to_matrix
 from ..scene import shape_mesh
 from ..stats import BreakRecord
 
