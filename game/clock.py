@@ -3,6 +3,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from .settings import PhysicsSettings
+
 
 @dataclass
 class FixedClock:
@@ -19,9 +21,9 @@ class FixedClock:
         frame cannot make the next one slower (no spiral of death).
     """
 
-    step: float = 1.0 / 240.0
-    max_delta: float = 0.25
-    max_steps: int = 8
+    step: float = PhysicsSettings.step
+    max_delta: float = PhysicsSettings.max_delta
+    max_steps: int = PhysicsSettings.max_steps
     accumulator: float = 0.0
     time: float = 0.0          # simulated seconds advanced so far
     steps_total: int = 0

@@ -96,6 +96,13 @@ class FragmentOf:
 
 
 @dataclass
+class BreakGrace:
+    """Contacts before ``until`` (simulated s) never break the entity: its spawn is still settling."""
+
+    until: float
+
+
+@dataclass
 class Projectile:
     radius: float = 0.1
     mass: float = 2.0

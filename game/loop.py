@@ -1,21 +1,11 @@
 """The frame loop: advance the fixed-step clock, run the systems in one explicit order, time them.
 
-Frame order (``ORDER``), one ``run(world, frame)`` per module in game/systems/:
-
-1. ``script``      - scheduled actions due by this frame's simulated time
-                     (scenario projectiles, break requests); they *post* events.
-2. ``physics``     - ``frame.steps`` fixed pybullet steps; after the steps the
-                     transforms/velocities are read in one pass (prev pose kept
-                     for interpolation) and contacts touching destructible bodies
-                     are *posted* as :class:`game.events.Contact`.
-3. ``destruction`` - **the delivery point**: the loop calls
-                     ``world.events.deliver()`` right before it, so contacts and
-                     break requests posted so far this frame become readable here
-                     and nowhere earlier; fractures and fragment spawns happen here.
-4. ``cleanup``     - despawn resting/fallen/far fragments, then ``world.flush()``
-                     (the only point where entities disappear).
-5. ``render``      - game/systems/render.py (a colleague's), imported lazily and
-                     run only when ``world.resources["renderer"]`` is not None.
+The order is :data:`game.systems.ORDER` (documented there), one
+``run(world, frame)`` per module in game/systems/. Queued events are delivered
+(``world.events.deliver()``) once per frame, right before
+:data:`game.systems.DELIVERY_POINT`. The render system is imported lazily and
+run only when ``world.resources.renderer`` is set; if it cannot be imported,
+that world's frames run undrawn (``world.resources.render_failed``).
 
 An exception inside a system never takes the loop down: it is caught, logged
 as one warning (repeats of the same failure are counted, not re-logged) and
@@ -30,13 +20,13 @@ import logging
 import time
 from dataclasses import dataclass, field
 
-from .stats import FrameStats, StatsLog
+from .components import FragmentOf
+from .settings import PhysicsSettings
+from .stats import FrameStats
+from .systems import DELIVERY_POINT, ORDER
 
 log = logging.getLogger("game.loop")
 
-ORDER = ("script", "physics", "destruction", "cleanup", "render")
-#: The system before which queued events are delivered.
-DELIVERY_POINT = "destruction"
 _TIMING_BUCKET = {"physics": "physics_ms", "render": "render_ms"}
 
 
@@ -47,26 +37,24 @@ class Frame:
     alpha: float          # interpolation fraction in [0, 1) after the steps
     index: int            # frame number, from 0
     time: float           # simulated seconds at the end of this frame's steps
-    step: float = 1.0 / 240.0
+    step: float = PhysicsSettings.step
     stats: FrameStats = field(default_factory=FrameStats)
 
 
 _modules: dict[str, object] = {}
-_render_failed = False
 
 
-def _system(name: str):
-    """The system module, imported on first use (render only when asked for)."""
-    global _render_failed
+def _system(world, name: str):
+    """The system module, imported on first use (render only when asked for; None where it cannot be)."""
     mod = _modules.get(name)
     if mod is None:
-        if name == "render" and _render_failed:
+        if name == "render" and world.resources.render_failed:
             return None
         try:
             mod = importlib.import_module(f"game.systems.{name}")
         except Exception as exc:
             if name == "render":
-                _render_failed = True
+                world.resources.render_failed = True
                 log.warning("render system unavailable, frames run without drawing: %s", exc)
                 return None
             raise
@@ -83,19 +71,18 @@ class Game:
         self.index = 0
         self._logged: set = set()
         self.error_count = 0
-        if "stats" not in world.resources:
-            world.resources["stats"] = StatsLog()
 
     def frame(self, delta: float) -> FrameStats:
         world = self.world
-        clock = world.resources["clock"]
+        res = world.resources
+        clock = res.clock
         t_start = time.perf_counter()
         steps = clock.advance(delta)
         fs = FrameStats(index=self.index, time=clock.time, delta=delta, steps=steps)
         frame = Frame(delta=delta, steps=steps, alpha=clock.alpha, index=self.index, time=clock.time,
                       step=clock.step, stats=fs)
-        world.resources["frame"] = frame
-        renderer = world.resources.get("renderer")
+        res.frame = frame
+        renderer = res.renderer
         for name in self.order:
             if name == DELIVERY_POINT:
                 world.events.deliver()
@@ -103,7 +90,7 @@ class Game:
                 continue
             t0 = time.perf_counter()
             try:
-                mod = _system(name)
+                mod = _system(world, name)
                 if mod is not None:
                     mod.run(world, frame)
             except Exception as exc:  # a failing system never stops the loop
@@ -118,14 +105,12 @@ class Game:
             fs.system_ms[name] = ms
             bucket = _TIMING_BUCKET.get(name, "systems_ms")
             setattr(fs, bucket, getattr(fs, bucket) + ms)
-        physics = world.resources.get("physics")
+        physics = res.physics
         if physics is not None and physics.client is not None:
             fs.bodies = physics.dynamic_count()
-        from .components import FragmentOf
-
         fs.fragments = len(world.store(FragmentOf))
         fs.frame_ms = (time.perf_counter() - t_start) * 1000.0
-        world.resources["stats"].append(fs)
+        res.stats.append(fs)
         self.index += 1
         return fs
 
@@ -135,7 +120,7 @@ class Game:
 
     def run_for(self, seconds: float, delta: float = 1.0 / 60.0) -> list[FrameStats]:
         """Run frames until the clock has advanced ``seconds`` of simulated time."""
-        clock = self.world.resources["clock"]
+        clock = self.world.resources.clock
         end = clock.time + seconds - 1e-9
         out = []
         while clock.time < end:
@@ -166,17 +151,3 @@ def freeze_heap() -> bool:
 def _thaw_heap() -> None:
     gc.unfreeze()
     gc.collect()
-
-
-def game_for(world) -> Game:
-    """The world's :class:`Game` (created on first use, kept in ``world.resources["game"]``)."""
-    g = world.resources.get("game")
-    if g is None:
-        g = Game(world)
-        world.resources["game"] = g
-    return g
-
-
-def run_frame(world, delta: float) -> FrameStats:
-    """Advance ``world`` by one frame of wall-clock ``delta`` seconds."""
-    return game_for(world).frame(delta)

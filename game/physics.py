@@ -18,7 +18,7 @@ Conventions
 
 Collision filter bits: pybullet gives dynamic bodies group 1 / mask all and
 static ones group 2. Bits 2..29 are free for "ghost" groups (see
-game/systems/destruction.py): bodies sharing a ghost bit ignore each other.
+game/systems/ghosts.py): bodies sharing a ghost bit ignore each other.
 """
 from __future__ import annotations
 
@@ -30,8 +30,11 @@ import numpy as np
 import pybullet as p
 from pybullet_utils import bullet_client
 
+from .quat import matrices_to_quats, quat_conj, quat_mul
+from .settings import PhysicsSettings
+
 GRAVITY = (0.0, -9.81, 0.0)
-DEFAULT_STEP = 1.0 / 240.0
+DEFAULT_STEP = PhysicsSettings.step
 DEFAULT_GROUP = 1
 ALL_MASK = -1
 GHOST_BITS = tuple(range(2, 30))
@@ -40,96 +43,8 @@ GHOST_BITS = tuple(range(2, 30))
 #: fragments) then has many pairs that are near but not touching. 5 mm keeps contacts between the hulls
 #: (1 mm margin each) and cuts the narrowphase by about a fifth.
 CONTACT_BREAKING_THRESHOLD = 0.005
-#: changeDynamics ``sleepThreshold`` for fragment bodies (None: Bullet's own; a body sleeps after 2 s below
-#: it, and only with its whole contact island). Measured on the 100-seed cylinder pile: 0.05 or 0.5 change
-#: nothing in the 3 s after the break (one sliding fragment keeps the island awake), so it is left alone.
-SLEEP_THRESHOLD = None
 #: m; bodies whose boxes come this close to a removed body are woken (they may have rested on it)
 WAKE_MARGIN = 0.02
-
-
-# -- small vectorised quaternion / inertia helpers (x, y, z, w) -------------
-def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product of (..., 4) xyzw quaternions."""
-    ax, ay, az, aw = np.moveaxis(np.asarray(a, dtype=np.float64), -1, 0)
-    bx, by, bz, bw = np.moveaxis(np.asarray(b, dtype=np.float64), -1, 0)
-    return np.stack(
-        [
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-            aw * bw - ax * bx - ay * by - az * bz,
-        ],
-        axis=-1,
-    )
-
-
-def quat_conj(q: np.ndarray) -> np.ndarray:
-    q = np.array(q, dtype=np.float64)
-    q[..., :3] *= -1.0
-    return q
-
-
-def quat_to_matrix(q: np.ndarray) -> np.ndarray:
-    """(..., 4) xyzw -> (..., 3, 3) rotation matrices."""
-    q = np.asarray(q, dtype=np.float64)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    x, y, z, w = np.moveaxis(q, -1, 0)
-    return np.stack(
-        [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
-            np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
-            np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
-        ],
-        -2,
-    )
-
-
-def matrix_to_quat(m: np.ndarray) -> np.ndarray:
-    """One proper rotation matrix (3, 3) -> xyzw quaternion."""
-    m = np.asarray(m, dtype=np.float64)
-    t = np.trace(m)
-    if t > 0:
-        s = np.sqrt(t + 1.0) * 2
-        q = [(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s]
-    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
-        s = np.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2]) * 2
-        q = [0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s, (m[2, 1] - m[1, 2]) / s]
-    elif m[1, 1] > m[2, 2]:
-        s = np.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2]) * 2
-        q = [(m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s, (m[0, 2] - m[2, 0]) / s]
-    else:
-        s = np.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1]) * 2
-        q = [(m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s, (m[1, 0] - m[0, 1]) / s]
-    q = np.array(q)
-    return q / np.linalg.norm(q)
-
-
-def matrices_to_quats(m: np.ndarray) -> np.ndarray:
-    """(N, 3, 3) proper rotation matrices -> (N, 4) xyzw quaternions (:func:`matrix_to_quat`, vectorised)."""
-    m = np.asarray(m, dtype=np.float64).reshape(-1, 3, 3)
-    n = len(m)
-    q = np.empty((n, 4))
-    m00, m11, m22 = m[:, 0, 0], m[:, 1, 1], m[:, 2, 2]
-    t = m00 + m11 + m22
-    c0 = t > 0
-    c1 = ~c0 & (m00 > m11) & (m00 > m22)
-    c2 = ~c0 & ~c1 & (m11 > m22)
-    c3 = ~(c0 | c1 | c2)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        s = np.sqrt(np.maximum(t + 1.0, 0.0)) * 2
-        q[c0] = np.stack([(m[:, 2, 1] - m[:, 1, 2]) / s, (m[:, 0, 2] - m[:, 2, 0]) / s,
-                          (m[:, 1, 0] - m[:, 0, 1]) / s, 0.25 * s], 1)[c0]
-        s = np.sqrt(np.maximum(1.0 + m00 - m11 - m22, 0.0)) * 2
-        q[c1] = np.stack([0.25 * s, (m[:, 0, 1] + m[:, 1, 0]) / s, (m[:, 0, 2] + m[:, 2, 0]) / s,
-                          (m[:, 2, 1] - m[:, 1, 2]) / s], 1)[c1]
-        s = np.sqrt(np.maximum(1.0 + m11 - m00 - m22, 0.0)) * 2
-        q[c2] = np.stack([(m[:, 0, 1] + m[:, 1, 0]) / s, 0.25 * s, (m[:, 1, 2] + m[:, 2, 1]) / s,
-                          (m[:, 0, 2] - m[:, 2, 0]) / s], 1)[c2]
-        s = np.sqrt(np.maximum(1.0 + m22 - m00 - m11, 0.0)) * 2
-        q[c3] = np.stack([(m[:, 0, 2] + m[:, 2, 0]) / s, (m[:, 1, 2] + m[:, 2, 1]) / s, 0.25 * s,
-                          (m[:, 1, 0] - m[:, 0, 1]) / s], 1)[c3]
-    return q / np.linalg.norm(q, axis=1, keepdims=True)
 
 
 def _connect_quietly() -> bullet_client.BulletClient:
@@ -166,10 +81,10 @@ class Physics:
         Create the static ground plane at y = 0.
     """
 
-    def __init__(self, step: float = DEFAULT_STEP, gravity: bool = True, solver_iterations: int = 20, ground: bool = True,
+    def __init__(self, step: float = DEFAULT_STEP, gravity: bool = PhysicsSettings.gravity,
+                 solver_iterations: int = PhysicsSettings.solver_iterations, ground: bool = True,
                  linear_damping: float = 0.0, angular_damping: float = 0.05, ground_friction: float = 0.8,
-                 contact_breaking_threshold: float | None = CONTACT_BREAKING_THRESHOLD,
-                 sleep_threshold: float | None = SLEEP_THRESHOLD, maximal: bool = True):
+                 contact_breaking_threshold: float | None = CONTACT_BREAKING_THRESHOLD, maximal: bool = True):
         self.step_size = float(step)
         self.client = _connect_quietly()
         self._row_pools: dict[int, list] = {}
@@ -182,7 +97,6 @@ class Physics:
         self.ground = bool(ground)
         self.ground_friction = float(ground_friction)
         self.contact_breaking_threshold = contact_breaking_threshold
-        self.sleep_threshold = sleep_threshold
         #: pybullet useMaximalCoordinates for hull bodies (:meth:`add_hull`, :meth:`add_hulls`): 1 makes each a
         #: btRigidBody, whose contacts take the plain sequential-impulse path; a link-less btMultiBody (0)
         #: costs about 4x more in the solver per contact (a 63-fragment pile: solver 3.2 -> 0.8 ms per step),
@@ -315,8 +229,6 @@ class Physics:
         c = self.client
         kw_dyn = dict(lateralFriction=friction, restitution=restitution, linearDamping=self.linear_damping,
                       angularDamping=self.angular_damping, activationState=p.ACTIVATION_STATE_ENABLE_SLEEPING)
-        if self.sleep_threshold is not None:
-            kw_dyn["sleepThreshold"] = float(self.sleep_threshold)
         pos_l = positions.tolist()
         orn_l = orns.tolist()
         lin_l = lin.tolist()
@@ -357,11 +269,12 @@ class Physics:
             out.append(body)
         return out
 
-    def _compound_shape(self, pieces) -> int:
-        """Compound of convex hulls. pybullet builds one from a Wavefront file with one object
-        per hull (createCollisionShapeArray takes no vertex lists); the file lives in a
-        private temp folder (RAM-backed where /dev/shm exists) and is deleted once the body exists.
-        File caching is off (enableFileCaching=0), so names never alias."""
+    def _compound_shape(self, pieces) -> tuple[int, str]:
+        """Compound of convex hulls: ``(collision shape id, path of its Wavefront file)``; the caller
+        deletes the file once the body exists. pybullet builds a compound from a file with one object
+        per hull (createCollisionShapeArray takes no vertex lists); the file lives in a private temp
+        folder (RAM-backed where /dev/shm exists). File caching is off (enableFileCaching=0), so names
+        never alias."""
         if self._tmpdir is None:
             base = "/dev/shm" if os.path.isdir("/dev/shm") and os.access("/dev/shm", os.W_OK) else None
             self._tmpdir = tempfile.mkdtemp(prefix="shatter-hulls-", dir=base)
@@ -417,6 +330,17 @@ class Physics:
 
     def set_filter(self, body: int, group: int, mask: int) -> None:
         self.client.setCollisionFilterGroupMask(int(body), -1, int(group), int(mask))
+
+    @staticmethod
+    def ghost_filter(bit: int) -> tuple[int, int]:
+        """``(group, mask)`` under which the bodies of ghost bit ``bit`` (one of :data:`GHOST_BITS`)
+        ignore each other and still collide with everything else."""
+        group = 1 << int(bit)
+        return group, ALL_MASK ^ group
+
+    def restore_filter(self, body: int) -> None:
+        """Give a (ghost) body the normal filter back: it collides with everything."""
+        self.set_filter(body, DEFAULT_GROUP, ALL_MASK)
 
     def _vertex_rows(self, points) -> list:
         """``points`` (H, 3) as the list of [x, y, z] rows pybullet wants, in reused list objects.
@@ -506,6 +430,16 @@ class Physics:
         for i, b in enumerate(ids):
             lo[i], hi[i] = self.client.getAABB(int(b))
         return lo, hi
+
+    def box_overlaps(self, body_ids) -> np.ndarray:
+        """(K, K) bool: whether the bodies' bounding boxes (pybullet's AABBs) overlap; True on the diagonal."""
+        lo, hi = self.aabbs(body_ids)
+        return np.all((lo[:, None, :] <= hi[None, :, :]) & (lo[None, :, :] <= hi[:, None, :]), axis=2)
+
+    def penetrating(self, a: int, b: int) -> bool:
+        """Whether two bodies' colliders interpenetrate now (closest distance below 0)."""
+        dist = self.closest_distance(a, b, 0.0)
+        return dist is not None and dist < 0.0
 
     def release(self) -> None:
         """Disconnect the client (idempotent)."""

@@ -5,7 +5,7 @@ import numpy as np
 import trimesh
 from scipy.spatial.transform import Rotation
 
-from fracture import shapes
+import fracture
 
 from .components import Destructible
 from .events import BreakRequest
@@ -16,17 +16,15 @@ from .scene import find_entity, spawn_body, spawn_projectile
 def object_mesh(spec: ObjectSpec) -> trimesh.Trimesh:
     """The spec's mesh, scaled, in its own frame (primitives are centred on the origin)."""
     if spec.shape == "mesh":
-        from fracture.prepare import prepare_mesh
-
         from .assets import load_mesh
 
         # Validated and, where open or inverted, repaired once here (with a
         # FractureWarning), so the body has a real volume and later fractures
         # start from a closed solid. Raises FractureError on a mesh with no volume.
-        pm = prepare_mesh(load_mesh(spec.mesh))
+        pm = fracture.prepare_mesh(load_mesh(spec.mesh))
         mesh = trimesh.Trimesh(pm.vertices, pm.faces, process=False)
     else:
-        mesh = shapes.by_name(spec.shape)
+        mesh = fracture.shape_by_name(spec.shape)
     mesh = mesh.copy()
     scale = np.asarray(spec.scale, dtype=np.float64)
     if not np.allclose(scale, 1.0):
@@ -55,7 +53,7 @@ def spawn_object(world, spec: ObjectSpec) -> int:
 
 def schedule_scenario(world, sc: Scenario) -> None:
     """Queue the scenario's projectiles and scripted breaks on the world's schedule."""
-    sched = world.resources["schedule"]
+    script = world.resources.script
 
     def shoot(p: ProjectileSpec):
         return lambda w: spawn_projectile(w, p.position, p.velocity, p.radius, p.mass)
@@ -68,10 +66,9 @@ def schedule_scenario(world, sc: Scenario) -> None:
         return fire
 
     for p in sc.projectiles:
-        sched.append((p.time, shoot(p)))
+        script.add(p.time, shoot(p))
     for b in sc.breaks:
-        sched.append((b.time, request(b.object)))
-    sched.sort(key=lambda item: item[0])
+        script.add(b.time, request(b.object))
 
 
 def populate(world, sc: Scenario) -> dict[str, int]:

@@ -106,7 +106,7 @@ def run_scenario(sc: Scenario, out: str | Path | None = None, shots=(), render: 
         view = HeadlessView(size, cam)
     world = make_world(renderer=view.renderer if view else None, gravity=sc.gravity, seed=sc.seed)
     if view:
-        world.resources["camera"] = view.camera
+        world.resources.camera = view.camera
     out_dir = Path(out) if out is not None else None
     if out_dir:
         out_dir.mkdir(parents=True, exist_ok=True)
@@ -116,7 +116,7 @@ def run_scenario(sc: Scenario, out: str | Path | None = None, shots=(), render: 
         _populate_checked(world, sc)
         game = Game(world)
         freeze_heap()
-        clock = world.resources["clock"]
+        clock = world.resources.clock
         n_frames = int(np.ceil(duration / FRAME_DELTA - 1e-9))
         frames_iter = range(n_frames)
         if progress:
@@ -133,7 +133,7 @@ def run_scenario(sc: Scenario, out: str | Path | None = None, shots=(), render: 
                     path = out_dir / f"shot_{t:.2f}s.png"
                     view.renderer.screenshot(str(path))
                     shot_files.append(str(path))
-        breaks = world.resources["breaks"]
+        breaks = world.resources.breaks
         events = [
             {"time": round(b.time, 6), "object": b.object, "fragments": b.fragments, "fracture_ms": b.fracture_ms,
              "spawn_ms": b.spawn_ms, "upload_ms": b.upload_ms, "method": b.method, "seeds": b.seeds}

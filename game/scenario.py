@@ -13,8 +13,7 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from fracture.api import METHODS
-from fracture.tolerances import MAX_SEEDS
+from fracture import MAX_SEEDS, METHODS
 
 from . import data
 from .errors import ScenarioError

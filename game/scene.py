@@ -1,116 +1,100 @@
-"""Building worlds: :func:`make_world`, :func:`spawn_body`, :func:`spawn_projectile`, :func:`reset`.
+"""Building worlds: :func:`make_world`, :func:`spawn_bodies` (and its two shorthands
+:func:`spawn_body`, :func:`spawn_projectile`), :func:`reset`, :func:`release`.
 
-``make_world`` wires the owners of external resources into ``World.on_remove``:
-removing an entity's :class:`RigidBody` removes its pybullet body (and its
-collision shape), removing its :class:`RenderMesh` removes its GPU mesh, so a
-despawn leaves nothing behind.
+``make_world`` fills ``world.resources`` (:class:`game.resources.Resources`:
+the Bullet world, the fixed-step clock, the renderer, settings, the fracture
+seed generator) and wires the owners of external resources into
+``World.on_remove``: removing an entity's :class:`RigidBody` removes its
+pybullet body (and its collision shape), removing its :class:`RenderMesh`
+removes its GPU mesh, so a despawn leaves nothing behind.
 
-Resources set by ``make_world``:
-
-``physics``   :class:`game.physics.Physics`
-``clock``     :class:`game.clock.FixedClock` (same step as pybullet)
-``renderer``  the renderer or None (physics-only)
-``settings``  dict, see ``DEFAULT_SETTINGS``
-``schedule``  list of ``(time, action)``; action is a callable ``f(world)`` or an event to post
-``breaks``    list of :class:`game.stats.BreakRecord`
-``rng``       numpy Generator (fracture seeds; deterministic from ``seed``)
-``stats``     :class:`game.stats.StatsLog`
-``body_entity`` dict pybullet body id -> entity
+Every body enters the world through :func:`spawn_bodies`: objects placed in a
+scene, projectiles and the fragments of a break (game/systems/breaking.py).
 """
 from __future__ import annotations
 
+import functools
+import logging
+import time
+from dataclasses import dataclass, field
+from typing import Any, Mapping, Sequence
+
 import numpy as np
 import trimesh
-from fracture import mass_properties_batch
+
+import fracture
 
 from .clock import FixedClock
-from .components import Destructible, Name, Projectile, RenderMesh, RigidBody, Shape, Transform, Velocity
+from .components import BreakGrace, Destructible, Name, Projectile, RenderMesh, RigidBody, Shape, Transform, Velocity
 from .physics import Physics
-from .stats import StatsLog
+from .quat import unit_quat
+from .settings import Settings
 from .world import World
 
-DEFAULT_SETTINGS = {
-    # cleanup
-    "rest_speed": 0.05,            # m/s: below this (and rest_angular) a fragment counts as at rest
-    "rest_angular": 0.5,           # rad/s
-    "rest_despawn_s": 10.0,        # fragments at rest longer than this are despawned (None: never)
-    "kill_y": -10.0,               # bodies whose centre falls below this are despawned
-    "kill_distance": 500.0,        # ... or farther than this from the origin
-    "projectile_lifetime_s": 20.0, # projectiles are despawned after this (None: never)
-    # destruction
-    "hull_shrink_m": 0.003,        # every fragment collider piece is inset by this much (m) ...
-    "hull_shrink_min_scale": 0.25, # ... but never scaled below this factor
-    "collider_pieces": 32,         # non-convex fragments: compound of at most this many convex pieces
-    # ... or one hull where it has at most this fraction more volume than the fragment. 0: never. Fewer,
-    # looser pieces (0.02, or 6 pieces) overlap siblings, which then stay ghosts and sink 12-20 cm into
-    # each other in a resting pile (tests/test_destruction.py::test_fragments_collide_with_each_other...)
-    "collider_convex_tolerance": 0.0,
-    "ghost_siblings": True,        # siblings of one break ignore each other while their hulls overlap
-    "ghost_check_s": 0.05,         # how often overlapping siblings are re-tested (simulated s)
-    "ghost_pairs_per_frame": 4000, # getClosestPoints budget per frame for that test
-    "break_grace_s": 0.1,          # contacts in the first 0.1 s of a body's life (settling) never break it
-    "subtract_weight": True,       # contact impulse counts only above the body's own weight support
-    "contact_baseline_decay": 0.97, # per step: how fast a resting pair's impulse baseline forgets (see destruction)
-    "fracture_budget_ms": 50.0,    # estimated fracture cost above this: fewer seeds, or refused (None: no budget)
-}
+log = logging.getLogger("game.scene")
+
+DEFAULT_COLOR = (0.75, 0.72, 0.68)
 
 
-def make_world(renderer=None, gravity: bool = True, step: float = 1.0 / 240.0, settings: dict | None = None,
-               seed: int = 0, solver_iterations: int = 20, max_steps: int = 8, max_delta: float = 0.25) -> World:
+def make_world(renderer=None, settings: Mapping[str, Any] | Settings | None = None, seed: int = 0,
+               **overrides) -> World:
+    """A world with a Bullet world (ground plane at y = 0), a fixed-step clock and ``renderer``
+    (None: physics only).
+
+    ``settings``: a :class:`game.settings.Settings`, or flat setting names overriding the defaults
+    (``{"rest_despawn_s": 5}``); ``overrides`` are more of them (``make_world(gravity=False)``).
+    ``seed`` seeds the fracture seed generator (deterministic runs).
+    """
+    s = settings if isinstance(settings, Settings) else Settings().with_overrides(settings)
+    if overrides:
+        s = s.with_overrides(overrides)
+    ps = s.physics
     world = World()
-    physics = Physics(step=step, gravity=gravity, solver_iterations=solver_iterations)
     res = world.resources
-    res["physics"] = physics
-    res["clock"] = FixedClock(step=step, max_steps=max_steps, max_delta=max_delta)
-    res["renderer"] = renderer
-    res["settings"] = {**DEFAULT_SETTINGS, **(settings or {})}
-    res["schedule"] = []
-    res["breaks"] = []
-    res["rng"] = np.random.default_rng(seed)
-    res["stats"] = StatsLog()
-    res["body_entity"] = {}
-    res["ghosts"] = {}
-
-    def _remove_body(w, eid, rb):
-        if rb.body_id >= 0:
-            be = w.resources["body_entity"]
-            if be.get(rb.body_id) == eid:
-                del be[rb.body_id]
-            ph = w.resources.get("physics")
-            if ph is not None and ph.client is not None:
-                ph.remove(rb.body_id)
-
-    def _remove_mesh(w, eid, rm):
-        r = w.resources.get("renderer")
-        if r is not None and rm.handle >= 0:
-            r.remove_mesh(rm.handle)
-
+    res.settings = s
+    res.physics = Physics(step=ps.step, gravity=ps.gravity, solver_iterations=ps.solver_iterations)
+    res.clock = FixedClock(step=ps.step, max_steps=ps.max_steps, max_delta=ps.max_delta)
+    res.renderer = renderer
+    res.rng = np.random.default_rng(seed)
     world.on_remove[RigidBody].append(_remove_body)
     world.on_remove[RenderMesh].append(_remove_mesh)
     return world
 
 
+def _remove_body(world: World, eid: int, rb: RigidBody) -> None:
+    if rb.body_id >= 0:
+        be = world.resources.body_entity
+        if be.get(rb.body_id) == eid:
+            del be[rb.body_id]
+        ph = world.resources.physics
+        if ph is not None and ph.client is not None:
+            ph.remove(rb.body_id)
+
+
+def _remove_mesh(world: World, eid: int, rm: RenderMesh) -> None:
+    r = world.resources.renderer
+    if r is not None and rm.handle >= 0:
+        r.remove_mesh(rm.handle)
+
+
 def release(world: World) -> None:
     """Remove every entity and disconnect pybullet."""
     world.clear()
-    ph = world.resources.get("physics")
+    ph = world.resources.physics
     if ph is not None:
         ph.release()
 
 
 def reset(world: World) -> None:
-    """Remove every entity (bodies and GPU meshes with them), queued events, schedule and ghost groups,
-    then :meth:`Physics.reset` (pybullet's resetSimulation: collision shapes freed too).
+    """Remove every entity (bodies and GPU meshes with them) and queued events, reset every system's
+    state (:meth:`game.resources.Resources.reset`), then :meth:`Physics.reset` (pybullet's
+    resetSimulation: collision shapes freed too).
 
     The ground plane belongs to :class:`Physics`, not to an entity; it is re-created by the reset.
     """
     world.clear()
-    world.resources["schedule"].clear()
-    world.resources["ghosts"].clear()
-    world.resources["body_entity"].clear()
-    world.resources.get("grace", {}).clear()
-    world.resources.get("fracture_budget_warned", set()).clear()
-    ph = world.resources.get("physics")
+    world.resources.reset()
+    ph = world.resources.physics
     if ph is not None and ph.client is not None:
         ph.reset()  # frees the collision shapes pybullet keeps after removeBody (no growth over many resets)
 
@@ -123,123 +107,6 @@ def shape_mesh(shape: Shape) -> trimesh.Trimesh:
     return shape.mesh
 
 
-def _as_quat(orientation) -> np.ndarray:
-    if orientation is None:
-        return np.array([0.0, 0.0, 0.0, 1.0])
-    q = np.asarray(orientation, dtype=np.float64).reshape(4)
-    return q / np.linalg.norm(q)
-
-
-def _hull(vertices: np.ndarray) -> np.ndarray:
-    from fracture.finish import capped_hull_vertices
-
-    return capped_hull_vertices(vertices)
-
-
-def _precompute(mesh, method: str, name: str) -> None:
-    """Fracture preparation at load time (``fracture.precompute``), so the break frame does not pay it.
-    A mesh that cannot be prepared is only logged here: its break will fail and leave it intact."""
-    import logging
-
-    import fracture
-
-    try:
-        fracture.precompute(mesh, method)
-        if method == "volume":
-            mesh.is_convex  # noqa: B018 - trimesh caches it; the break's cost model reads it (~1 ms)
-    except Exception as exc:  # noqa: BLE001 - reported at break time again
-        logging.getLogger("game.scene").debug("precompute of %s failed: %s", name, exc)
-
-
-def spawn_body(world: World, mesh: trimesh.Trimesh, position, orientation=None, density: float = 500.0,
-               destructible=None, name: str = "", kind: str = "mesh", color=(0.75, 0.72, 0.68),
-               velocity=(0, 0, 0), angular_velocity=(0, 0, 0), static: bool = False, friction: float = 0.6,
-               restitution: float = 0.05, interior=None, uv=None) -> int:
-    """Spawn a rigid body from a closed mesh; returns the entity.
-
-    The mesh is recentred to its centre of mass (``position`` is where that
-    centre goes, in world space), the collider is its convex hull, mass =
-    ``density`` x volume, inertia from the mesh. ``destructible``: None (not
-    breakable), True (a default :class:`Destructible` with this density) or a
-    :class:`Destructible`.
-    """
-    v = np.asarray(mesh.vertices, dtype=np.float64)
-    f = np.asarray(mesh.faces, dtype=np.int64)
-    vol, com, inertia = mass_properties_batch([v], [f])
-    vol, com, inertia = float(vol[0]), com[0], inertia[0]
-    if not np.isfinite(vol) or vol <= 0:
-        raise ValueError(f"mesh {name or kind!r} has no positive volume ({vol}); is it closed and outward-wound?")
-    local = trimesh.Trimesh(v - com, f, process=False)
-    hull = _hull(local.vertices)
-    mass = 0.0 if static else density * vol
-    q = _as_quat(orientation)
-    pos = np.asarray(position, dtype=np.float64).reshape(3)
-    ph: Physics = world.resources["physics"]
-    body = ph.add_hull(hull, mass, inertia * density, pos, q, velocity, angular_velocity, friction, restitution)
-    comps = [
-        Transform(pos.copy(), q.copy(), pos.copy(), q.copy()),
-        Velocity(np.asarray(velocity, dtype=np.float64).copy(), np.asarray(angular_velocity, dtype=np.float64).copy()),
-        Shape(np.asarray(local.vertices), np.asarray(local.faces), None if interior is None else np.asarray(interior, bool),
-              uv, hull, kind, tuple(color), mesh=local),
-        RigidBody(body, mass, density, friction, restitution),
-        Name(name),
-    ]
-    if destructible is True:
-        comps.append(Destructible(density=density))
-    elif isinstance(destructible, Destructible):
-        destructible.density = density
-        comps.append(destructible)
-    if destructible is True or isinstance(destructible, Destructible):
-        _precompute(local, comps[-1].method, name or kind)
-    renderer = world.resources.get("renderer")
-    if renderer is not None:
-        h = renderer.add_mesh(vertices=local.vertices, faces=local.faces, interior=comps[2].interior, uv=uv,
-                              color=np.asarray(color, dtype=np.float64))
-        comps.append(RenderMesh(h, len(f), len(v)))
-    eid = world.spawn(*comps)
-    world.resources["body_entity"][body] = eid
-    clock = world.resources.get("clock")
-    world.resources.setdefault("grace", {})[eid] = (clock.time if clock else 0.0) + \
-        float(world.resources["settings"].get("break_grace_s", 0.1))
-    return eid
-
-
-_sphere_cache: dict[float, trimesh.Trimesh] = {}
-
-
-def spawn_projectile(world: World, position, velocity, radius: float = 0.1, mass: float = 2.0,
-                     color=(0.2, 0.2, 0.22), name: str = "projectile") -> int:
-    """A sphere body shot with ``velocity`` (m/s)."""
-    from fracture.shapes import sphere
-
-    r = float(radius)
-    mesh = _sphere_cache.get(r)
-    if mesh is None:
-        mesh = _sphere_cache[r] = sphere(r)
-    pos = np.asarray(position, dtype=np.float64).reshape(3)
-    vel = np.asarray(velocity, dtype=np.float64).reshape(3)
-    ph: Physics = world.resources["physics"]
-    body = ph.add_sphere(r, float(mass), pos, vel)
-    clock = world.resources.get("clock")
-    q = np.array([0.0, 0.0, 0.0, 1.0])
-    comps = [
-        Transform(pos.copy(), q.copy(), pos.copy(), q.copy()),
-        Velocity(vel.copy(), np.zeros(3)),
-        Shape(np.asarray(mesh.vertices), np.asarray(mesh.faces), None, None, None, "sphere", tuple(color), mesh=mesh),
-        RigidBody(body, float(mass), float(mass) / (4.0 / 3.0 * np.pi * r ** 3), 0.6, 0.1),
-        Projectile(r, float(mass), clock.time if clock else 0.0),
-        Name(name),
-    ]
-    renderer = world.resources.get("renderer")
-    if renderer is not None:
-        h = renderer.add_mesh(vertices=mesh.vertices, faces=mesh.faces, interior=None, uv=None,
-                              color=np.asarray(color, dtype=np.float64))
-        comps.append(RenderMesh(h, len(mesh.faces), len(mesh.vertices)))
-    eid = world.spawn(*comps)
-    world.resources["body_entity"][body] = eid
-    return eid
-
-
 def find_entity(world: World, name: str) -> int | None:
     """The first live entity named ``name`` (None if there is none)."""
     for eid, n in world.query(Name):
@@ -248,34 +115,167 @@ def find_entity(world: World, name: str) -> int | None:
     return None
 
 
-def release_max_speed(shape, seeds: int, method: str = "surface", seed: int = 0, seconds: float = 1.0,
-                      settings: dict | None = None) -> float:
-    """Largest fragment speed (m/s) ``seconds`` after breaking ``shape`` at rest, gravity off, no impulse.
+def _now(world: World) -> float:
+    clock = world.resources.clock
+    return clock.time if clock is not None else 0.0
 
-    ``shape`` is a name for :func:`fracture.shapes.by_name` or a trimesh. This
-    measures how much the fragments push each other apart by themselves
-    (thesis 6.3: overlapping colliders "explode"); ideally 0.
+
+# -- spawning ---------------------------------------------------------------------------
+@dataclass
+class NewBody:
+    """One body for :func:`spawn_bodies`; geometry in the body frame (centre of mass at the origin)."""
+
+    vertices: np.ndarray                # (V, 3) float64
+    faces: np.ndarray                   # (F, 3) int64
+    collider: Any                       # (H, 3) convex hull points, a list of them (compound), or a sphere radius
+    mass: float                         # kg, 0: static
+    inertia: np.ndarray | None          # (3, 3) about the centre of mass, kg m^2 (None: pybullet's estimate)
+    position: np.ndarray                # (3,) world position of the centre of mass
+    velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    density: float = 500.0              # kg/m^3
+    name: str = ""
+    interior: np.ndarray | None = None  # (F,) bool
+    uv: np.ndarray | None = None        # (V, 2)
+    hull: np.ndarray | None = None      # Shape.hull_vertices
+    mesh: trimesh.Trimesh | None = None  # Shape.mesh (None: built on first use)
+    components: tuple = ()              # more components: Destructible, FragmentOf, Projectile
+
+
+def _is_sphere(body: NewBody) -> bool:
+    return isinstance(body.collider, (int, float))
+
+
+def spawn_bodies(world: World, bodies: Sequence[NewBody], *, orientation=(0.0, 0.0, 0.0, 1.0),
+                 angular_velocity=(0.0, 0.0, 0.0), friction: float, restitution: float, kind: str,
+                 color=DEFAULT_COLOR, group: int | None = None, mask: int | None = None,
+                 timings: dict | None = None) -> list[int]:
+    """The one way bodies enter the world; returns their entities, in order.
+
+    The bodies share ``orientation`` (x, y, z, w, unit), ``angular_velocity``,
+    material, ``kind``, ``color`` and collision filter (``group``/``mask``, set
+    before any step), as the fragments of one break do. Per body: the pybullet
+    body (hulls of the batch in one :meth:`Physics.add_hulls` call), then one
+    GPU upload for the batch, then the entity with Transform, Velocity, Shape,
+    RigidBody, Name, :class:`BreakGrace` (``break_grace_s`` from now), the
+    body's own ``components`` and RenderMesh. ``timings``, where given, gets
+    ``upload_s``: the seconds of the GPU upload.
     """
-    from fracture.shapes import by_name
+    res = world.resources
+    ph: Physics = res.physics
+    n = len(bodies)
+    ids: list[int] = []
+    k = 0
+    while k < n:   # consecutive hull bodies in one call; spheres one by one
+        if _is_sphere(bodies[k]):
+            b = bodies[k]
+            ids.append(ph.add_sphere(float(b.collider), b.mass, b.position, b.velocity, friction, restitution,
+                                     angular_velocity))
+            k += 1
+            continue
+        j = k
+        while j < n and not _is_sphere(bodies[j]):
+            j += 1
+        run = bodies[k:j]
+        inertias = None if run[0].inertia is None else [b.inertia for b in run]
+        ids += ph.add_hulls([b.collider for b in run], [b.mass for b in run], inertias, [b.position for b in run],
+                            orientation, [b.velocity for b in run], angular_velocity, friction, restitution,
+                            group=group, mask=mask)
+        k = j
 
-    from .events import BreakRequest
-    from .loop import Game
+    renderer = res.renderer
+    handles = None
+    t0 = time.perf_counter()
+    if renderer is not None:
+        rgb = np.asarray(color, dtype=np.float64)
+        items = [dict(vertices=b.vertices, faces=b.faces, interior=b.interior, uv=b.uv, color=rgb) for b in bodies]
+        # one body: add_mesh, the same upload as a batch of one
+        handles = [renderer.add_mesh(**items[0])] if n == 1 else renderer.add_meshes(items)
+    if timings is not None:
+        timings["upload_s"] = time.perf_counter() - t0
 
-    mesh = by_name(shape) if isinstance(shape, str) else shape
-    world = make_world(renderer=None, gravity=False, seed=seed,
-                       settings={"rest_despawn_s": None, **(settings or {})})
+    q = np.asarray(orientation, dtype=np.float64).reshape(4)
+    w = np.asarray(angular_velocity, dtype=np.float64).reshape(3)
+    grace_until = _now(world) + float(res.settings.destruction.break_grace_s)
+    color = tuple(color)
+    be = res.body_entity
+    out = []
+    for i, b in enumerate(bodies):
+        comps = [
+            Transform(b.position.copy(), q.copy(), b.position.copy(), q.copy()),
+            Velocity(b.velocity.copy(), w.copy()),
+            Shape(b.vertices, b.faces, b.interior, b.uv, b.hull, kind, color, mesh=b.mesh),
+            RigidBody(ids[i], float(b.mass), b.density, friction, restitution),
+            Name(b.name),
+            BreakGrace(grace_until),
+            *b.components,
+        ]
+        if handles is not None:
+            comps.append(RenderMesh(int(handles[i]), len(b.faces), len(b.vertices)))
+        eid = world.spawn(*comps)
+        be[ids[i]] = eid
+        out.append(eid)
+    return out
+
+
+def spawn_body(world: World, mesh: trimesh.Trimesh, position, orientation=None, density: float = 500.0,
+               destructible=None, name: str = "", kind: str = "mesh", color=DEFAULT_COLOR,
+               velocity=(0, 0, 0), angular_velocity=(0, 0, 0), static: bool = False, friction: float = 0.6,
+               restitution: float = 0.05, interior=None, uv=None) -> int:
+    """Spawn a rigid body from a closed mesh; returns the entity.
+
+    The mesh is recentred to its centre of mass (``position`` is where that
+    centre goes, in world space), the collider is its convex hull, mass =
+    ``density`` x volume, inertia from the mesh. ``destructible``: None (not
+    breakable), True (a default :class:`Destructible` with this density) or a
+    :class:`Destructible`; a destructible mesh is prepared for fracturing now,
+    so its break does not pay for it.
+    """
+    v = np.asarray(mesh.vertices, dtype=np.float64)
+    f = np.asarray(mesh.faces, dtype=np.int64)
+    vol, com, inertia = fracture.mass_properties_batch([v], [f])
+    vol, com, inertia = float(vol[0]), com[0], inertia[0]
+    if not np.isfinite(vol) or vol <= 0:
+        raise ValueError(f"mesh {name or kind!r} has no positive volume ({vol}); is it closed and outward-wound?")
+    local = trimesh.Trimesh(v - com, f, process=False)
+    hull = fracture.capped_hull_vertices(local.vertices)
+    d = Destructible(density=density) if destructible is True else destructible
+    if isinstance(d, Destructible):
+        d.density = density
+        _precompute(local, d.method, name or kind)
+    else:
+        d = None
+    body = NewBody(np.asarray(local.vertices), np.asarray(local.faces), hull, 0.0 if static else density * vol,
+                   inertia * density, np.asarray(position, dtype=np.float64).reshape(3),
+                   np.asarray(velocity, dtype=np.float64).reshape(3), density, name,
+                   None if interior is None else np.asarray(interior, bool), uv, hull, local,
+                   () if d is None else (d,))
+    return spawn_bodies(world, [body], orientation=unit_quat(orientation), angular_velocity=angular_velocity,
+                        friction=friction, restitution=restitution, kind=kind, color=color)[0]
+
+
+def _precompute(mesh, method: str, name: str) -> None:
+    """Fracture preparation at load time (``fracture.precompute``), so the break frame does not pay it.
+    A mesh that cannot be prepared is only logged here: its break will fail and leave it intact."""
     try:
-        eid = spawn_body(world, mesh, (0.0, 5.0, 0.0), destructible=Destructible(seeds=int(seeds), method=method),
-                         name=str(shape) if isinstance(shape, str) else "mesh")
-        world.events.post(BreakRequest(eid, reason="release_max_speed"))
-        game = Game(world)
-        game.frame(0.0)  # the break happens here, before any step touches the fragments
-        if world.alive(eid):
-            raise RuntimeError(f"{shape!r} did not break with {seeds} seeds ({method})")
-        game.run_for(seconds)
-        from .components import FragmentOf
+        fracture.precompute(mesh, method)
+        if method == "volume":
+            mesh.is_convex  # noqa: B018 - trimesh caches it; the break's cost model reads it (~1 ms)
+    except Exception as exc:  # noqa: BLE001 - reported at break time again
+        log.debug("precompute of %s failed: %s", name, exc)
 
-        speeds = [np.linalg.norm(v.linear) for e, v, _ in world.query(Velocity, FragmentOf)]
-        return float(max(speeds)) if speeds else 0.0
-    finally:
-        release(world)
+
+@functools.lru_cache(maxsize=16)
+def _sphere(radius: float) -> trimesh.Trimesh:
+    """Projectile meshes by radius (a game fires a few sizes; shared, never modified)."""
+    return fracture.sphere(radius)
+
+
+def spawn_projectile(world: World, position, velocity, radius: float = 0.1, mass: float = 2.0,
+                     color=(0.2, 0.2, 0.22), name: str = "projectile") -> int:
+    """A sphere body shot with ``velocity`` (m/s)."""
+    r, m = float(radius), float(mass)
+    mesh = _sphere(r)
+    body = NewBody(np.asarray(mesh.vertices), np.asarray(mesh.faces), r, m, None,
+                   np.asarray(position, dtype=np.float64).reshape(3), np.asarray(velocity, dtype=np.float64).reshape(3),
+                   m / (4.0 / 3.0 * np.pi * r ** 3), name, mesh=mesh, components=(Projectile(r, m, _now(world)),))
+    return spawn_bodies(world, [body], friction=0.6, restitution=0.1, kind="sphere", color=color)[0]

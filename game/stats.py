@@ -1,11 +1,10 @@
 """Per-frame statistics and break records.
 
 The loop fills a :class:`FrameStats` every frame (``frame.stats``), appends it
-to ``world.resources["stats"]`` (a :class:`StatsLog`) and the destruction
-system appends one :class:`BreakRecord` per break to both
-``world.resources["breaks"]`` and the frame's ``breaks`` list. The render
-system fills ``render_ms``'s GPU side: ``gpu_ms``, ``batches``, ``triangles``,
-``vertices`` and ``shadow_casters``.
+to ``world.resources.stats`` (a :class:`StatsLog`) and the breaking system
+appends one :class:`BreakRecord` per break to both ``world.resources.breaks``
+and the frame's ``breaks`` list. The render system fills ``render_ms``'s GPU
+side: ``gpu_ms``, ``batches``, ``triangles``, ``vertices`` and ``shadow_casters``.
 """
 from __future__ import annotations
 
@@ -34,7 +33,7 @@ class FrameStats:
     steps: int = 0
     frame_ms: float = 0.0        # all systems
     physics_ms: float = 0.0      # the physics system
-    systems_ms: float = 0.0      # script + destruction + cleanup
+    systems_ms: float = 0.0      # every system but physics and render
     render_ms: float = 0.0       # the render system (CPU side)
     gpu_ms: float = 0.0
     batches: int = 0

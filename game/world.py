@@ -10,6 +10,7 @@ from collections import defaultdict
 from typing import Any, Callable, Iterator
 
 from .events import EventQueue
+from .resources import Resources
 
 
 class World:
@@ -22,8 +23,8 @@ class World:
         #: type leaves the world (owners of physics bodies and GPU meshes free them here).
         self.on_remove: dict[type, list[Callable]] = defaultdict(list)
         self.events = EventQueue()
-        #: Shared singletons: physics, renderer, clock, stats, settings...
-        self.resources: dict[str, Any] = {}
+        #: Shared singletons (physics, clock, renderer, settings, ...) and the systems' state between frames.
+        self.resources = Resources()
 
     # -- entities -----------------------------------------------------------
     def spawn(self, *components) -> int:

@@ -40,7 +40,7 @@ def test_a_one_second_stall_is_capped():
     assert n == 8
     assert c.dropped > 0.9
     # and the next normal frame is normal again (no spiral of death)
-    assert c.advance(1 / 60) <= 8
+    assert c.advance(1 / 60) == 4
 
 
 def test_negative_delta_is_refused():
@@ -55,8 +55,8 @@ def test_frames_carry_the_clock_state():
         fs = [g.frame(d) for d in (1 / 60, 1 / 100, 1 / 100, 1.0)]
         assert [f.steps for f in fs] == [4, 2, 2, 8]
         assert [f.index for f in fs] == [0, 1, 2, 3]
-        assert w.resources["frame"].alpha == pytest.approx(w.resources["clock"].alpha)
-        assert w.resources["stats"].last is fs[-1]
-        assert w.resources["physics"].steps == 16
+        assert w.resources.frame.alpha == pytest.approx(w.resources.clock.alpha)
+        assert w.resources.stats.last is fs[-1]
+        assert w.resources.physics.steps == 16
     finally:
         release(w)

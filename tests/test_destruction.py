@@ -8,10 +8,10 @@ import fracture
 from fracture.shapes import cube, cylinder
 from game.components import Destructible, FragmentOf, RigidBody, Shape, Velocity
 from game.events import BreakRequest
+from game.bench.table1 import release_max_speed
 from game.loop import ORDER, Game
-from game.scene import (find_entity, make_world, release, release_max_speed, reset, shape_mesh, spawn_body,
-                        spawn_projectile)
-from game.systems.destruction import break_entity
+from game.scene import find_entity, make_world, release, reset, shape_mesh, spawn_body, spawn_projectile
+from game.systems.breaking import break_entity
 from conftest import FakeRenderer
 
 
@@ -34,10 +34,10 @@ def test_projectile_above_threshold_breaks_the_cylinder(world):
     assert not world.alive(e)
     frags = list(world.query(FragmentOf))
     assert len(frags) > 1
-    recs = world.resources["breaks"]
+    recs = world.resources.breaks
     assert len(recs) == 1 and recs[0].object == "cyl" and recs[0].fragments == len(frags)
     assert recs[0].upload_ms == 0.0
-    stats = [s for s in world.resources["stats"].frames if s.breaks]
+    stats = [s for s in world.resources.stats.frames if s.breaks]
     assert len(stats) == 1 and stats[0].breaks[0] is recs[0]
 
 
@@ -46,7 +46,7 @@ def test_projectile_below_threshold_does_not(world):
     spawn_projectile(world, (0.0, 1.2, 1.0), (0.0, 0.0, -3.0), radius=0.1, mass=2.0)
     Game(world).run_for(1.0)
     assert world.alive(e)
-    assert not world.resources["breaks"]
+    assert not world.resources.breaks
 
 
 def test_resting_heavy_object_does_not_break_itself(world):
@@ -61,7 +61,7 @@ def test_a_resting_stack_does_not_break_under_its_own_load(world):
                       destructible=Destructible(seeds=10, threshold=5.0)) for i in range(3)]
     Game(world).run_for(3.0)
     assert all(world.alive(e) for e in ids)
-    assert not world.resources["breaks"]
+    assert not world.resources.breaks
 
 
 def test_a_hit_on_a_loaded_cube_still_breaks_it(world):
@@ -72,7 +72,7 @@ def test_a_hit_on_a_loaded_cube_still_breaks_it(world):
     spawn_projectile(world, (0.0, 0.5, 2.0), (0.0, 0.0, -20.0), radius=0.1, mass=2.0)
     game.run_for(0.5)
     assert not world.alive(ids[0])
-    assert [b.object for b in world.resources["breaks"]][0] == "c0"
+    assert [b.object for b in world.resources.breaks][0] == "c0"
 
 
 def test_fragments_conserve_linear_momentum():
@@ -114,7 +114,7 @@ def test_fracture_failure_leaves_the_object_intact(world, monkeypatch, caplog):
 
     monkeypatch.setattr(fracture, "fracture_mesh", boom)
     e = _cylinder_on_ground(world)
-    ph = world.resources["physics"]
+    ph = world.resources.physics
     n = ph.body_count()
     world.events.post(BreakRequest(e))
     g = Game(world)
@@ -124,7 +124,7 @@ def test_fracture_failure_leaves_the_object_intact(world, monkeypatch, caplog):
     assert ph.body_count() == n
     warns = [r for r in caplog.records if r.levelno >= logging.WARNING]
     assert len(warns) == 1 and "injected" in warns[0].getMessage()
-    assert g.index == 10 and world.resources["clock"].steps_total == 40
+    assert g.index == 10 and world.resources.clock.steps_total == 40
 
 
 @pytest.mark.parametrize("result", [[], None])
@@ -138,7 +138,7 @@ def test_empty_fracture_result_is_a_failure(world, monkeypatch, caplog, result):
 
 
 def test_break_then_reset_leaves_nothing_behind(world):
-    ph = world.resources["physics"]
+    ph = world.resources.physics
     bodies0, ents0 = ph.body_count(), world.entity_count
     g = Game(world)
     for i in range(50):
@@ -151,7 +151,7 @@ def test_break_then_reset_leaves_nothing_behind(world):
         reset(world)
         assert ph.body_count() == bodies0
         assert world.entity_count == ents0
-    assert len(world.resources["breaks"]) == 50
+    assert len(world.resources.breaks) == 50
 
 
 def test_rebreak_depth_is_limited(world):
@@ -170,14 +170,14 @@ def test_scripted_break_request_and_one_upload_per_break():
     w = make_world(renderer=r)
     try:
         e = spawn_body(w, cylinder(), (0, 1, 0), name="target", destructible=Destructible(seeds=50))
-        w.resources["schedule"].append((0.1, BreakRequest(find_entity(w, "target"))))
+        w.resources.script.add(0.1, BreakRequest(find_entity(w, "target")))
         g = Game(w, order=[s for s in ORDER if s != "render"])
         g.run_for(0.2)
         assert not w.alive(e)
         n = len(list(w.query(FragmentOf)))
         assert r.batches == [n]
         assert len(r.live) == n  # the intact mesh was removed
-        rec = w.resources["breaks"][0]
+        rec = w.resources.breaks[0]
         assert rec.time == pytest.approx(0.1, abs=1 / 60)
         reset(w)
         assert not r.live
@@ -186,13 +186,14 @@ def test_scripted_break_request_and_one_upload_per_break():
 
 
 def test_fracture_budget_refuses_a_huge_estimate(world, caplog):
-    from game.systems.destruction import estimate_fracture_ms
+    from game.fracture_cost import estimate_fracture_ms
 
     # a 1M-triangle mesh at 100 seeds is far over the default 50 ms budget
-    assert estimate_fracture_ms(1_000_000, 100, "surface") > world.resources["settings"]["fracture_budget_ms"]
-    world.resources["settings"]["fracture_budget_ms"] = 0.01  # the cylinder now looks like a huge mesh
+    assert estimate_fracture_ms(1_000_000, 100, "surface") > world.resources.settings.destruction.fracture_budget_ms
+    # the cylinder now looks like a huge mesh
+    world.resources.settings = world.resources.settings.with_overrides(fracture_budget_ms=0.01)
     e = _cylinder_on_ground(world)
-    ph = world.resources["physics"]
+    ph = world.resources.physics
     n = ph.body_count()
     with caplog.at_level(logging.WARNING):
         assert break_entity(world, e) is None
@@ -203,14 +204,14 @@ def test_fracture_budget_refuses_a_huge_estimate(world, caplog):
 
 
 def test_fracture_budget_reduces_the_seed_count(world, caplog):
-    from game.systems.destruction import COST_MODEL
+    from game.fracture_cost import COST_MODEL
 
     m = COST_MODEL["surface"]
     tris = len(cylinder().faces)
     # room for about 5 seeds
     k = tris / 1000
-    world.resources["settings"]["fracture_budget_ms"] = (m["base"] + m["per_ktri"] * k
-                                                         + 5.5 * (m["per_seed"] + m["per_seed_ktri"] * k))
+    world.resources.settings = world.resources.settings.with_overrides(
+        fracture_budget_ms=m["base"] + m["per_ktri"] * k + 5.5 * (m["per_seed"] + m["per_seed_ktri"] * k))
     e = _cylinder_on_ground(world, seeds=100)
     with caplog.at_level(logging.WARNING):
         frags = break_entity(world, e)
@@ -224,7 +225,7 @@ def test_cost_model_tells_convex_from_non_convex_volume_meshes():
     import pybullet_data
     import trimesh
 
-    from game.systems.destruction import estimate_fracture_ms
+    from game.fracture_cost import estimate_fracture_ms
 
     bunny = trimesh.load(f"{pybullet_data.getDataPath()}/bunny.obj", force="mesh")
     cyl = cylinder()
@@ -241,7 +242,7 @@ def test_spawn_prepares_the_mesh_at_load(world):
 
 
 def test_reset_frees_pybullet_state(world):
-    ph = world.resources["physics"]
+    ph = world.resources.physics
     g = Game(world)
     for _ in range(3):
         e = _cylinder_on_ground(world)
@@ -291,14 +292,16 @@ def test_collider_pieces_respect_cap_and_tolerance(seeds, options):
     """At most ``collider_pieces`` convex pieces per fragment; a nearly convex fragment is one hull."""
     from scipy.spatial import ConvexHull
 
-    from game.scene import DEFAULT_SETTINGS
-    from game.systems.destruction import _prepare, collider_pieces_batch
+    from game.colliders import collider_pieces_batch
+    from game.settings import DestructionSettings
+    from game.systems.breaking import validated_fragments
 
     mesh = cylinder()
     frags = fracture.fracture_mesh(mesh, seeds, seed=np.random.default_rng(seeds))
-    fr, verts, faces, vols, coms, _ = _prepare(frags, mesh)
+    fr, verts, faces, vols, coms, _ = validated_fragments(frags, mesh)
     hulls = [np.asarray(f.hull_vertices, dtype=np.float64) - coms[i] for i, f in enumerate(fr)]
-    cap, tol = options or (DEFAULT_SETTINGS["collider_pieces"], DEFAULT_SETTINGS["collider_convex_tolerance"])
+    defaults = DestructionSettings()
+    cap, tol = options or (defaults.collider_pieces, defaults.collider_convex_tolerance)
     pieces = collider_pieces_batch(fr, verts, faces, vols, coms, hulls, cap, 0.003, 0.25, tol)
     for i, pc in enumerate(pieces):
         n = 1 if isinstance(pc, np.ndarray) else len(pc)
@@ -314,8 +317,8 @@ def test_fragments_collide_with_each_other_once_separated(world):
     g = Game(world)
     g.run_for(4.0)
     assert not world.alive(e)
-    assert not world.resources["ghosts"]                     # every sibling was released
-    ph = world.resources["physics"]
+    assert not world.resources.ghosts.groups              # every sibling was released
+    ph = world.resources.physics
     ids = [rb.body_id for _, rb, _f in world.query(RigidBody, FragmentOf)]
     deepest = min((ph.closest_distance(a, b, 0.0) or 0.0) for k, a in enumerate(ids) for b in ids[k + 1:])
     assert deepest > -0.01                                   # resting contacts, no sibling inside another
@@ -330,11 +333,12 @@ def test_ghost_filter_only_where_colliders_may_overlap():
     import trimesh
     import pybullet_data
 
-    from game.systems.destruction import _prepare, collider_pieces_batch, colliders_disjoint
+    from game.colliders import collider_pieces_batch, colliders_disjoint
+    from game.systems.breaking import validated_fragments
 
     def paths_for(mesh, method, seeds):
         fr = fracture.fracture_mesh(mesh, seeds, method=method, seed=3)
-        keep, verts, faces, vols, coms, _ = _prepare(fr, mesh)
+        keep, verts, faces, vols, coms, _ = validated_fragments(fr, mesh)
         hulls = [np.asarray(f.hull_vertices) - coms[i] for i, f in enumerate(keep)]
         _, paths = collider_pieces_batch(keep, verts, faces, vols, coms, hulls, with_paths=True)
         return keep, paths
@@ -354,8 +358,8 @@ def test_ghost_filter_only_where_colliders_may_overlap():
 def test_a_break_without_overlap_starts_no_ghost_group(world):
     e = spawn_body(world, cylinder(), (0.0, 1.0, 0.0), density=500, name="cyl", destructible=Destructible(seeds=30))
     out = break_entity(world, e)
-    assert out and not world.resources.get("ghosts")
-    ph = world.resources["physics"]
+    assert out and not world.resources.ghosts.groups
+    ph = world.resources.physics
     ids = [rb.body_id for _, rb, _f in world.query(RigidBody, FragmentOf)]
     # no sibling pair starts within the 1 mm margins: nothing to push apart
     assert min((ph.closest_distance(a, b, 0.01) or 1.0) for k, a in enumerate(ids) for b in ids[k + 1:]) > 0.0
@@ -368,7 +372,7 @@ def test_a_contact_point_outside_the_mesh_is_logged_not_warned(world, caplog):
 
     e = spawn_body(world, cube(1.0), (0.0, 0.5, 0.0), density=500, name="box",
                    destructible=Destructible(seeds=10, method="volume"))
-    with warnings.catch_warnings(record=True) as caught, caplog.at_level(logging.DEBUG, "game.systems.destruction"):
+    with warnings.catch_warnings(record=True) as caught, caplog.at_level(logging.DEBUG, "game.systems.breaking"):
         warnings.simplefilter("always")
         out = break_entity(world, e, impact=(0.0, 0.5, 0.53))          # 3 cm in front of the +z face
     assert out and not [w for w in caught if issubclass(w.category, fracture.FractureWarning)]

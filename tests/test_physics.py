@@ -4,10 +4,11 @@ import pytest
 import trimesh
 
 from fracture.shapes import cube, sphere
-from game.components import Transform, Velocity
+from game.components import RigidBody, Transform, Velocity
 from game.loop import Game
 from fracture import mass_properties_batch
-from game.physics import Physics, quat_mul, quat_to_matrix
+from game.physics import Physics
+from game.quat import quat_mul, quat_to_matrix
 from game.scene import make_world, release, reset, spawn_body, spawn_projectile
 
 
@@ -40,7 +41,7 @@ def test_sphere_rolls_off_a_slope(world):
 
 
 def test_bodies_are_removed_cleanly(world):
-    ph = world.resources["physics"]
+    ph = world.resources.physics
     start = ph.body_count()
     es = [spawn_body(world, cube(0.3), (i, 1.0, 0.0)) for i in range(5)]
     for i in range(3):
@@ -61,8 +62,8 @@ def test_orientation_round_trips_through_principal_axes(world):
     mesh = trimesh.convex.convex_hull(np.array([[0, 0, 0], [1.0, 0.1, 0], [0.2, 0.7, 0.1], [0.1, 0.2, 0.5], [0.6, 0.5, 0.4]]))
     q = np.array([0.2, 0.3, -0.1, 0.9]) / np.linalg.norm([0.2, 0.3, -0.1, 0.9])
     e = spawn_body(world, mesh, (0.0, 3.0, 0.0), orientation=q)
-    ph = world.resources["physics"]
-    rb_id = world.get(e, __import__("game.components", fromlist=["RigidBody"]).RigidBody).body_id
+    ph = world.resources.physics
+    rb_id = world.get(e, RigidBody).body_id
     pos, orn, lin, ang = ph.read_states([rb_id])
     assert np.allclose(pos[0], (0, 3, 0), atol=1e-9)
     assert abs(abs(np.dot(orn[0], q)) - 1.0) < 1e-9
@@ -81,7 +82,7 @@ def test_mass_properties_batch_matches_trimesh():
 
 def test_contacts_report_impulses(world):
     spawn_body(world, cube(0.5), (0.0, 0.3, 0.0))
-    ph = world.resources["physics"]
+    ph = world.resources.physics
     for _ in range(30):
         ph.step()
     cs = ph.contacts()
@@ -171,7 +172,7 @@ def test_add_hulls_bodies_keep_their_mass_and_fall():
 
 
 def test_matrices_to_quats_matches_matrix_to_quat():
-    from game.physics import matrices_to_quats, matrix_to_quat, quat_to_matrix
+    from game.quat import matrices_to_quats, matrix_to_quat, quat_to_matrix
 
     rng = np.random.default_rng(3)
     q = rng.normal(size=(500, 4))

@@ -45,8 +45,8 @@ def soak(ctx, cycles: int, check_every: int, frames: int = 3, volume_every: int 
 
     renderer = Renderer(ctx, (320, 180))
     world = make_world(renderer=renderer)
-    world.resources["camera"] = Camera(eye=(3.0, 2.0, 3.0), target=(0.0, 1.0, 0.0), aspect=320 / 180)
-    ph = world.resources["physics"]
+    world.resources.camera = Camera(eye=(3.0, 2.0, 3.0), target=(0.0, 1.0, 0.0), aspect=320 / 180)
+    ph = world.resources.physics
     game = Game(world)
     try:
         game.run(2)  # render system imported, programs built
@@ -62,7 +62,7 @@ def soak(ctx, cycles: int, check_every: int, frames: int = 3, volume_every: int 
             world.events.post(BreakRequest(e, impact=(0.0, 1.2, 0.3)))
             game.run(frames)
             assert not world.alive(e), f"cycle {i}: the cylinder did not break ({method})"
-            fragments += world.resources["breaks"][-1].fragments
+            fragments += world.resources.breaks[-1].fragments
             peak_bodies = ph.body_count()
             reset(world)
             if i % check_every == 0:
@@ -73,7 +73,7 @@ def soak(ctx, cycles: int, check_every: int, frames: int = 3, volume_every: int 
                                "seconds": round(time.perf_counter() - t0, 2), **now})
                 assert now == start, f"cycle {i}: {now} != start {start}"
         assert game.error_count == 0
-        assert len(world.resources["breaks"]) == cycles
+        assert len(world.resources.breaks) == cycles
         return {"start": start, "checks": checks, "fragments": fragments, "cycles": cycles}
     finally:
         release(world)

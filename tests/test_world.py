@@ -50,29 +50,56 @@ class Ping:
     tag: str
 
 
-def test_events_are_delivered_only_at_the_destruction_point(monkeypatch):
+def test_events_are_delivered_only_at_the_delivery_point(monkeypatch):
+    import game.systems.break_detection as break_detection
     import game.systems.cleanup as cleanup
-    import game.systems.destruction as destruction
+    import game.systems.ghosts as ghosts
     import game.systems.physics as physics
 
     w = make_world()
     seen = {}
+
+    def spy(mod, key):
+        orig = mod.run
+        monkeypatch.setattr(mod, "run", lambda world, f: (seen.setdefault(key, list(world.events.read(Ping))),
+                                                          orig(world, f)))
+
     try:
-        w.resources["schedule"].append((0.0, lambda world: (world.events.post(Ping("x")),
-                                                            seen.setdefault("script", list(world.events.read(Ping))))))
-        orig_p, orig_d, orig_c = physics.run, destruction.run, cleanup.run
-        monkeypatch.setattr(physics, "run", lambda world, f: (seen.setdefault("physics", list(world.events.read(Ping))), orig_p(world, f)))
-        monkeypatch.setattr(destruction, "run", lambda world, f: (seen.setdefault("destruction", list(world.events.read(Ping))), orig_d(world, f)))
-        monkeypatch.setattr(cleanup, "run", lambda world, f: (seen.setdefault("cleanup", list(world.events.read(Ping))), orig_c(world, f)))
+        w.resources.script.add(0.0, lambda world: (world.events.post(Ping("x")),
+                                                   seen.setdefault("script", list(world.events.read(Ping)))))
+        spy(physics, "physics")
+        spy(ghosts, "ghosts")
+        spy(break_detection, "break_detection")
+        spy(cleanup, "cleanup")
         Game(w).frame(1 / 60)
-        assert seen["script"] == [] and seen["physics"] == []
-        assert seen["destruction"] == [Ping("x")] and seen["cleanup"] == [Ping("x")]
+        assert seen["script"] == [] and seen["physics"] == [] and seen["ghosts"] == []
+        assert seen["break_detection"] == [Ping("x")] and seen["cleanup"] == [Ping("x")]
     finally:
         release(w)
 
 
-def test_order_is_documented_and_explicit():
-    assert ORDER == ("script", "physics", "destruction", "cleanup", "render")
+def test_order_runs_every_system_once_in_dependency_order():
+    """Every module in game/systems/ is in ORDER exactly once with a ``run(world, frame)``; the order
+    puts what a system reads before it."""
+    import importlib
+    import inspect
+    import pkgutil
+
+    import game.systems
+    from game.systems import DELIVERY_POINT
+
+    modules = {m.name for m in pkgutil.iter_modules(game.systems.__path__)}
+    assert sorted(ORDER) == sorted(modules) and len(set(ORDER)) == len(ORDER)
+    for name in ORDER:
+        run = importlib.import_module(f"game.systems.{name}").run
+        assert list(inspect.signature(run).parameters) == ["world", "frame"]
+    at = ORDER.index
+    assert at("script") < at("physics")                 # scripted projectiles fly in this frame's steps
+    assert at("physics") < at("break_detection")         # this frame's contacts are judged this frame
+    assert at("break_detection") < at("breaking")        # and broken in the same frame
+    assert at("breaking") < at("cleanup")                # fragments are despawned only after they exist
+    assert ORDER[-1] == "render"                         # draws what every other system left
+    assert DELIVERY_POINT == "break_detection"
 
 
 def test_a_failing_system_is_logged_once_and_the_loop_goes_on(monkeypatch, caplog):
@@ -90,7 +117,7 @@ def test_a_failing_system_is_logged_once_and_the_loop_goes_on(monkeypatch, caplo
         warnings = [r for r in caplog.records if r.levelno == logging.WARNING and "cleanup" in r.getMessage()]
         assert len(warnings) == 1
         assert all(s.errors == 1 for s in stats)
-        assert w.resources["clock"].steps_total == 40
+        assert w.resources.clock.steps_total == 40
     finally:
         release(w)
 
@@ -103,7 +130,7 @@ def test_removing_entities_frees_bodies_and_gpu_meshes():
     r = FakeRenderer()
     w = make_world(renderer=r)
     try:
-        ph = w.resources["physics"]
+        ph = w.resources.physics
         start = ph.body_count()
         e = spawn_body(w, cube(0.5), (0, 1, 0))
         spawn_projectile(w, (0, 3, 0), (0, 0, 0))

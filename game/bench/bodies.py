@@ -29,7 +29,7 @@ DELTA = 1.0 / 60.0
 def _shapes(n: int, rng):
     import trimesh
 
-    from fracture.shapes import cube
+    from fracture import cube
 
     meshes = []
     for i in range(n):
@@ -70,7 +70,7 @@ def run_one(n: int, size, ctx, fbo, frames: int = FRAMES, screenshot: str | None
         q = rng.normal(size=4)
         spawn_body(world, mesh, (x, rng.uniform(0.6, 2.5), z), q / np.linalg.norm(q), density=400.0,
                    color=tuple(palette[i % len(palette)]), name=f"body{i}")
-    world.resources["camera"] = _camera_for(side * spacing, size)
+    world.resources.camera = _camera_for(side * spacing, size)
     game = Game(world)
     freeze_heap()
     rows = []

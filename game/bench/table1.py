@@ -44,29 +44,29 @@ def machine_description() -> str:
 
 def run_row(ctx, shape: str, method: str, seeds: int, size, out: Path, shots: bool, pbar=None) -> tuple[dict, list]:
     """One Table 1 row; returns (the results.json row, per-frame ms list)."""
-    from fracture import shapes
+    import fracture
 
     from game.components import Destructible, FragmentOf, Transform
     from game.loop import Game, freeze_heap
     from game.render.camera import Camera
     from game.render.renderer import Renderer
-    from game.scene import make_world, release, release_max_speed, spawn_body, spawn_projectile
+    from game.scene import make_world, release, spawn_body, spawn_projectile
 
     rest_y, half, hit_y = SHAPES[shape]
     renderer = Renderer(ctx, size)
     camera = Camera(eye=(3.2, 2.2, 3.6), target=(0.0, rest_y * 0.8, 0.0), aspect=size[0] / size[1])
     world = make_world(renderer=renderer, gravity=True, seed=seeds)
-    world.resources["camera"] = camera
+    world.resources.camera = camera
     try:
-        spawn_body(world, shapes.by_name(shape), (0.0, rest_y, 0.0), density=500.0, name=shape, kind=shape,
+        spawn_body(world, fracture.shape_by_name(shape), (0.0, rest_y, 0.0), density=500.0, name=shape, kind=shape,
                    destructible=Destructible(seeds=seeds, method=method, threshold=5.0, density=500.0))
         launch = IMPACT_TIME - PROJECTILE_LEAD / PROJECTILE_SPEED
         z0 = half + 0.1 + PROJECTILE_LEAD
-        world.resources["schedule"].append(
-            (launch, lambda w: spawn_projectile(w, (0.0, hit_y, z0), (0.0, 0.0, -PROJECTILE_SPEED), 0.1, 2.0)))
+        world.resources.script.add(
+            launch, lambda w: spawn_projectile(w, (0.0, hit_y, z0), (0.0, 0.0, -PROJECTILE_SPEED), 0.1, 2.0))
         game = Game(world)
         freeze_heap()
-        clock = world.resources["clock"]
+        clock = world.resources.clock
         ms, times, stats = [], [], []
         n = int(round(END_TIME / FRAME_DELTA))
         for i in range(n):
@@ -82,7 +82,7 @@ def run_row(ctx, shape: str, method: str, seeds: int, size, out: Path, shots: bo
                 pbar.update(1)
         if shots:
             renderer.screenshot(str(out / f"{shape}_{method}_{seeds}_after.png"))
-        breaks = world.resources["breaks"]
+        breaks = world.resources.breaks
         ms_a, times_a = np.asarray(ms), np.asarray(times)
         before = ms_a[times_a < IMPACT_TIME - 1e-9][-60:]
         if breaks:
@@ -122,6 +122,39 @@ def run_row(ctx, shape: str, method: str, seeds: int, size, out: Path, shots: bo
         renderer.release()
     row["release_max_speed"] = float(release_max_speed(shape, seeds, method))
     return row, ms
+
+
+def release_max_speed(shape, seeds: int, method: str = "surface", seed: int = 0, seconds: float = 1.0,
+                      settings: dict | None = None) -> float:
+    """Largest fragment speed (m/s) ``seconds`` after breaking ``shape`` at rest, gravity off, no impulse.
+
+    ``shape`` is a name for :func:`fracture.shape_by_name` or a trimesh. This
+    measures how much the fragments push each other apart by themselves
+    (thesis 6.3: overlapping colliders "explode"); ideally 0.
+    """
+    import fracture
+
+    from game.components import Destructible, FragmentOf, Velocity
+    from game.events import BreakRequest
+    from game.loop import Game
+    from game.scene import make_world, release, spawn_body
+
+    mesh = fracture.shape_by_name(shape) if isinstance(shape, str) else shape
+    world = make_world(renderer=None, gravity=False, seed=seed,
+                       settings={"rest_despawn_s": None, **(settings or {})})
+    try:
+        eid = spawn_body(world, mesh, (0.0, 5.0, 0.0), destructible=Destructible(seeds=int(seeds), method=method),
+                         name=str(shape) if isinstance(shape, str) else "mesh")
+        world.events.post(BreakRequest(eid, reason="release_max_speed"))
+        game = Game(world)
+        game.frame(0.0)  # the break happens here, before any step touches the fragments
+        if world.alive(eid):
+            raise RuntimeError(f"{shape!r} did not break with {seeds} seeds ({method})")
+        game.run_for(seconds)
+        speeds = [np.linalg.norm(v.linear) for e, v, _ in world.query(Velocity, FragmentOf)]
+        return float(max(speeds)) if speeds else 0.0
+    finally:
+        release(world)
 
 
 def write_report(rows: list[dict], curves: list[tuple[str, list]], out: Path, size) -> None:

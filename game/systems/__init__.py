@@ -1,12 +1,23 @@
-"""Systems, one per module, run each frame in the order of ``ORDER``.
+"""Systems, one per module, run each frame in the order of :data:`ORDER` (by game/loop.py).
 
-Each module exposes one entry point ``run(world, frame)`` where ``frame`` is a
+Each module has one entry point ``run(world, frame)``; ``frame`` is a
 :class:`game.loop.Frame` (delta, physics steps this frame, interpolation alpha).
-Frame order (see game/loop.py):
 
-1. ``script``      - scripted events due now (projectiles, break requests from scenarios/keys)
-2. ``physics``     - the fixed steps: step pybullet, read all transforms in one pass, post contacts
-3. ``destruction`` - deliver queued contacts/break requests, fracture, spawn fragments
-4. ``cleanup``     - despawn fragments at rest or fallen far away, then ``world.flush()``
-5. ``render``      - interpolate transforms, upload them once, draw all passes
+1. ``script``          - scheduled actions due by this frame's simulated time (scenario projectiles,
+                         break requests); they *post* events.
+2. ``physics``         - the frame's fixed pybullet steps, all transforms read in one pass, contacts
+                         touching destructible bodies *posted* as :class:`game.events.Contact`.
+3. ``ghosts``          - fragments that started as ghosts (siblings ignoring each other) and no longer
+                         overlap get their normal collision filter back.
+4. ``break_detection`` - **the delivery point**: the loop calls ``world.events.deliver()`` right before it,
+                         so the contacts and break requests posted so far this frame become readable here
+                         and nowhere earlier; decides which entities break this frame.
+5. ``breaking``        - fractures them and spawns their fragments (same frame).
+6. ``cleanup``         - despawns resting/fallen/far fragments, then ``world.flush()`` (the only point
+                         where entities disappear).
+7. ``render``          - interpolates transforms and draws; imported lazily, run only with a renderer.
 """
+
+ORDER = ("script", "physics", "ghosts", "break_detection", "breaking", "cleanup", "render")
+#: The system before which queued events are delivered.
+DELIVERY_POINT = "break_detection"

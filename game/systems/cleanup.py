@@ -1,6 +1,6 @@
 """Cleanup system: despawn what is no longer needed, then ``world.flush()``.
 
-Rules (``world.resources["settings"]``):
+Rules (``world.resources.settings.cleanup``, :class:`game.settings.CleanupSettings`):
 
 * a fragment whose speed stays below ``rest_speed`` (and angular speed below
   ``rest_angular``) for longer than ``rest_despawn_s`` simulated seconds
@@ -20,11 +20,11 @@ from ..components import FragmentOf, Projectile, RigidBody, Transform, Velocity
 
 
 def run(world, frame) -> None:
-    st = world.resources.get("settings", {})
+    st = world.resources.settings.cleanup
     dt = frame.steps * frame.step
-    rest_speed = st.get("rest_speed", 0.05)
-    rest_ang = st.get("rest_angular", 0.5)
-    rest_after = st.get("rest_despawn_s", 10.0)
+    rest_speed = st.rest_speed
+    rest_ang = st.rest_angular
+    rest_after = st.rest_despawn_s
     if dt > 0:
         for eid, frag, vel in world.query(FragmentOf, Velocity):
             if np.dot(vel.linear, vel.linear) < rest_speed ** 2 and np.dot(vel.angular, vel.angular) < rest_ang ** 2:
@@ -33,13 +33,13 @@ def run(world, frame) -> None:
                     world.despawn(eid)
             else:
                 frag.rest_time = 0.0
-    kill_y = st.get("kill_y", -10.0)
-    kill_d2 = st.get("kill_distance", 500.0) ** 2
+    kill_y = st.kill_y
+    kill_d2 = st.kill_distance ** 2
     for eid, tr, _rb in world.query(Transform, RigidBody):
         p = tr.position
         if p[1] < kill_y or float(np.dot(p, p)) > kill_d2:
             world.despawn(eid)
-    life = st.get("projectile_lifetime_s", 20.0)
+    life = st.projectile_lifetime_s
     if life is not None:
         for eid, pr in world.query(Projectile):
             if frame.time - pr.born_time > life:

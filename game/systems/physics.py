@@ -13,7 +13,7 @@ import numpy as np
 
 from ..components import Destructible, RigidBody, Transform, Velocity
 from ..events import Contact
-from ..physics import quat_mul
+from ..quat import quat_mul
 
 
 def _back_step(pos, orn, lin, ang, dt):
@@ -36,12 +36,12 @@ def _back_step(pos, orn, lin, ang, dt):
 
 
 def run(world, frame) -> None:
-    ph = world.resources["physics"]
+    ph = world.resources.physics
     steps = int(frame.steps)
     if steps <= 0:
         return
     rows = [r for r in world.query(RigidBody, Transform, Velocity) if r[1].body_id >= 0 and r[1].mass > 0]
-    be = world.resources.get("body_entity", {})
+    be = world.resources.body_entity
     watch = {rb.body_id for _, _, rb in world.query(Destructible, RigidBody)}
     base_step = ph.steps
     for s in range(steps):

@@ -1,11 +1,11 @@
 """Render system (last in the frame): interpolate poses, upload them once, draw every pass.
 
-Reads ``world.resources["renderer"]`` and ``["camera"]``; writes the frame's
+Reads ``world.resources.renderer`` and ``.camera``; writes the frame's
 numbers (batches, triangles, vertices, shadow_casters, render_ms, gpu_ms) as
-attributes of ``world.resources["frame_stats"]`` when present, else of
+attributes of ``world.resources.frame_stats`` when set, else of
 ``frame.stats`` (the loop's :class:`game.stats.FrameStats`; its ``render_ms``
 is the loop's own timing of this whole system and is left alone), and always
-into the dict ``world.resources["render_stats"]`` (``render_ms`` there is the
+into the dict ``world.resources.render_stats`` (``render_ms`` there is the
 renderer's submission time alone).
 """
 from __future__ import annotations
@@ -48,8 +48,8 @@ def gather(world):
 
 
 def run(world, frame) -> None:
-    renderer = world.resources.get("renderer")
-    camera = world.resources.get("camera")
+    renderer = world.resources.renderer
+    camera = world.resources.camera
     if renderer is None or camera is None:
         return
     data = gather(world)
@@ -60,8 +60,8 @@ def run(world, frame) -> None:
         renderer.set_transforms(handles, p, r)
     stats = renderer.render(camera)
     values = {k: getattr(stats, k) for k in STAT_KEYS}
-    world.resources["render_stats"] = values
-    record = world.resources.get("frame_stats")
+    world.resources.render_stats = values
+    record = world.resources.frame_stats
     if record is not None:
         for k, v in values.items():
             setattr(record, k, v)

@@ -1,11 +1,12 @@
-"""Script system: run ``world.resources["schedule"]`` entries whose time has come.
+"""Script system: run the world's scheduled entries whose time has come.
 
 An entry is ``(time, action)``: ``action`` is a callable ``f(world)`` (spawn a
 projectile, ...) or an event object, which is posted to ``world.events`` (a
 :class:`game.events.BreakRequest`, ...). Entries run in time order, in the
 first frame whose simulated time (``frame.time``, the end of this frame's
 steps) reaches them; entries with equal times keep their insertion order.
-A failing action is logged once and dropped; the rest still run.
+A failing action is logged once and dropped; the rest still run. The entries
+are ``world.resources.script`` (:class:`game.resources.ScriptState`; ``.add(time, action)``).
 """
 from __future__ import annotations
 
@@ -14,13 +15,8 @@ import logging
 log = logging.getLogger("game.systems.script")
 
 
-def schedule(world, time: float, action) -> None:
-    """Add one scheduled action (callable ``f(world)`` or an event to post)."""
-    world.resources.setdefault("schedule", []).append((float(time), action))
-
-
 def run(world, frame) -> None:
-    sched = world.resources.get("schedule")
+    sched = world.resources.script.schedule
     if not sched:
         return
     now = frame.time + 1e-9

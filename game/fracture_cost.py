@@ -1,0 +1,48 @@
+"""The fracture cost model: how many ms ``fracture_mesh`` will take, and how many seeds fit a budget.
+
+Breaking (game/systems/breaking.py) asks it before a fracture so that one
+break cannot stall a frame: over the ``fracture_budget_ms`` setting the seed
+count is reduced, or the break refused.
+"""
+from __future__ import annotations
+
+#: Cost of ``fracture_mesh`` + building every fragment's arrays and collider points (ms), from a mesh
+#: prepared at load: ``base + per_ktri * k + (per_seed + per_seed_ktri * k) * seeds`` with
+#: ``k = triangles / 1000``. Calibrated on ``shatter bench --fracture-only`` (2-core box), with some room:
+#: surface: cylinder (80 tris) x 100 seeds 0.5-0.7 ms, 20k icosphere x 100 seeds 7.3-7.9 ms; volume on
+#: convex solids (vectorised clipping): cylinder x 100 seeds 6.1-6.5 ms (8-10 ms in the game, where seeds
+#: crowd an impact point), 20k icosphere x 10 / 100 seeds 23 / 67 ms; volume on non-convex solids (a
+#: manifold3d boolean per cell): bunny (902 tris) x 25 seeds ~33 ms, about 1.3 ms per seed.
+COST_MODEL = {
+    "surface": {"base": 0.6, "per_ktri": 0.35, "per_seed": 0.01, "per_seed_ktri": 0.0},
+    "volume": {"base": 3.0, "per_ktri": 1.0, "per_seed": 0.05, "per_seed_ktri": 0.02},
+    "volume_nonconvex": {"base": 5.0, "per_ktri": 1.0, "per_seed": 1.2, "per_seed_ktri": 0.05},
+}
+
+
+def cost_key(method: str, mesh=None) -> str:
+    """The :data:`COST_MODEL` row for ``method`` on ``mesh`` (the volume method is slower on a non-convex one)."""
+    if method == "volume" and mesh is not None and not mesh.is_convex:  # trimesh caches is_convex
+        return "volume_nonconvex"
+    return method if method in COST_MODEL else "volume_nonconvex"
+
+
+def estimate_fracture_ms(triangles: int, seeds: int, method: str = "surface", mesh=None) -> float:
+    """Predicted fracture cost in ms (see :data:`COST_MODEL`); ``mesh`` tells convex from not."""
+    m = COST_MODEL[cost_key(method, mesh)]
+    k = triangles / 1000.0
+    return m["base"] + m["per_ktri"] * k + (m["per_seed"] + m["per_seed_ktri"] * k) * seeds
+
+
+def seeds_within_budget(triangles: int, seeds: int, method: str, budget_ms: float | None, mesh=None) -> int:
+    """The largest seed count up to ``seeds`` whose estimate fits ``budget_ms`` (None or <= 0: no budget,
+    ``seeds``); 0 or less when even one seed does not fit."""
+    if budget_ms is None or budget_ms <= 0:
+        return seeds
+    if estimate_fracture_ms(triangles, seeds, method, mesh) <= budget_ms:
+        return seeds
+    m = COST_MODEL[cost_key(method, mesh)]
+    k = triangles / 1000.0
+    slope = m["per_seed"] + m["per_seed_ktri"] * k
+    fit = int((budget_ms - m["base"] - m["per_ktri"] * k) // slope) if slope > 0 else seeds
+    return min(fit, seeds)

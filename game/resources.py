@@ -1,0 +1,152 @@
+"""The world's shared singletons (:class:`Resources`) and the state systems keep between frames.
+
+``world.resources`` is one :class:`Resources`: typed fields, no string keys.
+Every system that keeps state from one frame to the next owns one state
+object here with a ``reset()``; :meth:`Resources.reset` (called by
+``game.scene.reset``) resets them all.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from .physics import GHOST_BITS
+from .settings import Settings
+from .stats import BreakRecord, StatsLog
+
+if TYPE_CHECKING:
+    from .clock import FixedClock
+    from .loop import Frame
+    from .physics import Physics
+
+
+@dataclass
+class SystemState:
+    """Base of the per-system state objects: ``reset()`` puts every field back to its default."""
+
+    def reset(self) -> None:
+        for f in dataclasses.fields(self):
+            setattr(self, f.name, f.default_factory() if f.default_factory is not dataclasses.MISSING else f.default)
+
+
+@dataclass
+class ScriptState(SystemState):
+    """game/systems/script.py: ``(time, action)`` entries not run yet (action: ``f(world)`` or an event)."""
+
+    schedule: list[tuple[float, Any]] = field(default_factory=list)
+
+    def add(self, time: float, action) -> None:
+        """Schedule ``action`` (a callable ``f(world)`` or an event to post) at simulated ``time``."""
+        self.schedule.append((float(time), action))
+
+
+@dataclass
+class DetectionState(SystemState):
+    """game/systems/break_detection.py: per contact pair ``(entity, other body's entity or -1)`` the
+    decaying peak impulse that counts as that pair's resting load."""
+
+    baseline: dict[tuple[int, int], float] = field(default_factory=dict)
+
+
+@dataclass
+class PendingBreak:
+    """A break decided by break detection, carried out by breaking in the same frame."""
+
+    entity: int
+    impact: np.ndarray | None      # (3,) world point
+    impulse: float
+    reason: str
+
+
+@dataclass
+class BreakingState(SystemState):
+    """game/systems/breaking.py."""
+
+    pending: list[PendingBreak] = field(default_factory=list)  # filled by break detection, drained by breaking
+    break_count: int = 0                                          # breaks so far (FragmentOf.break_id)
+    budget_warned: set[int] = field(default_factory=set)          # entities whose refused fracture was logged
+
+
+@dataclass
+class GhostGroup:
+    """The fragments of one break that ignore each other (one collision-filter bit)."""
+
+    members: set[int]
+    next_check: float      # simulated s: when the members are tested for overlap next
+    born: float            # simulated s: when the group was made (the oldest is shared when bits run out)
+    offset: int = 0        # where in the candidate pairs the next check starts (budgeted checks rotate)
+
+
+@dataclass
+class GhostState(SystemState):
+    """game/systems/ghosts.py: ghost bit -> its group."""
+
+    groups: dict[int, GhostGroup] = field(default_factory=dict)
+
+    def free_bit(self) -> int:
+        """A ghost bit for a new group; when every bit is in use, the oldest group's (the groups share it)."""
+        for b in GHOST_BITS:
+            if b not in self.groups:
+                return b
+        return min(self.groups, key=lambda b: self.groups[b].born)
+
+    def add(self, bit: int, members: set[int], now: float) -> None:
+        """Register a break's fragments under ``bit``; the ghosts system tests them first in the next frame."""
+        grp = self.groups.get(bit)
+        if grp is None:
+            grp = self.groups[bit] = GhostGroup(members=set(), next_check=now, born=now)
+        grp.members |= members
+        grp.next_check = now
+
+
+@dataclass
+class Resources:
+    """Shared singletons of one world. ``make_world`` fills the engine fields."""
+
+    physics: Physics | None = None
+    clock: FixedClock | None = None
+    renderer: Any = None                      # game.render.Renderer or None (physics only)
+    camera: Any = None                        # game.render.Camera; the render system draws only with one
+    settings: Settings = field(default_factory=Settings)
+    rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))  # fracture seeds
+    stats: StatsLog = field(default_factory=StatsLog)
+    breaks: list[BreakRecord] = field(default_factory=list)    # every break of the world's life
+    body_entity: dict[int, int] = field(default_factory=dict)  # pybullet body id -> entity
+    frame: Frame | None = None                # the frame being run (or the last one)
+    render_stats: dict | None = None          # the render system's numbers of the last frame
+    frame_stats: Any = None                   # where set, the render system writes its numbers here too
+    render_failed: bool = False               # the render system could not be imported: frames run undrawn
+    # state systems keep between frames (reset by reset())
+    script: ScriptState = field(default_factory=ScriptState)
+    detection: DetectionState = field(default_factory=DetectionState)
+    breaking: BreakingState = field(default_factory=BreakingState)
+    ghosts: GhostState = field(default_factory=GhostState)
+
+    def reset(self) -> None:
+        """Forget what systems keep between frames (an empty world starts over); records and engines stay."""
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, SystemState):
+                value.reset()
+        self.body_entity.clear()
+
+    # Transitional: ``resources["camera"]`` for call sites outside the game core that still index by
+    # name (game/play/app.py, tests/test_render.py, tests/test_badinput.py); attribute access is the API.
+    def __getitem__(self, name: str):
+        if name not in _FIELDS:
+            raise KeyError(name)
+        return getattr(self, name)
+
+    def __setitem__(self, name: str, value) -> None:
+        if name not in _FIELDS:
+            raise KeyError(name)
+        setattr(self, name, value)
+
+
+_FIELDS = frozenset(f.name for f in dataclasses.fields(Resources))
+
+__all__ = ["Resources", "SystemState", "ScriptState", "DetectionState", "PendingBreak", "BreakingState",
+           "GhostGroup", "GhostState"]

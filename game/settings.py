@@ -1,0 +1,106 @@
+"""World settings: frozen dataclasses, one group per system that reads them; every default is written here once.
+
+A world's :class:`Settings` is ``world.resources.settings``. Scenarios, tests
+and the command line override settings by their flat name
+(``make_world(settings={"rest_despawn_s": 5})``, :meth:`Settings.with_overrides`);
+a name that is no setting is a :class:`game.errors.UsageError` naming it and
+the closest valid name.
+"""
+from __future__ import annotations
+
+import dataclasses
+import difflib
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+from .errors import UsageError
+
+
+@dataclass(frozen=True)
+class PhysicsSettings:
+    """The Bullet world and its fixed-step clock (game.physics, game.clock)."""
+
+    step: float = 1.0 / 240.0          # s: pybullet's fixedTimeStep and the clock step
+    gravity: bool = True               # Y-up gravity on or off
+    solver_iterations: int = 20        # pybullet numSolverIterations
+    max_steps: int = 8                 # physics steps per frame at most (time beyond is dropped)
+    max_delta: float = 0.25            # s: a longer frame delta (a stall) is clamped to this
+
+
+@dataclass(frozen=True)
+class DestructionSettings:
+    """Break detection, breaking, fragment colliders and the ghost filter (game/systems/, game/colliders.py)."""
+
+    # break detection
+    break_grace_s: float = 0.1             # contacts in the first 0.1 s of a body's life (settling) never break it
+    subtract_weight: bool = True           # contact impulse counts only above the body's own weight support
+    contact_baseline_decay: float = 0.97   # per step: how fast a resting pair's impulse baseline forgets
+    # breaking
+    fracture_budget_ms: float | None = 50.0  # estimated fracture cost above this: fewer seeds, or refused (None: no budget)
+    # colliders
+    hull_shrink_m: float = 0.003           # every fragment collider piece is inset by this much (m) ...
+    hull_shrink_min_scale: float = 0.25    # ... but never scaled below this factor
+    collider_pieces: int = 32              # non-convex fragments: compound of at most this many convex pieces
+    # ... or one hull where it has at most this fraction more volume than the fragment. 0: never. Fewer,
+    # looser pieces (0.02, or 6 pieces) overlap siblings, which then stay ghosts and sink 12-20 cm into
+    # each other in a resting pile (tests/test_destruction.py::test_fragments_collide_with_each_other...)
+    collider_convex_tolerance: float = 0.0
+    # ghost filter
+    ghost_siblings: bool = True            # siblings of one break ignore each other while their hulls overlap
+    ghost_check_s: float = 0.05            # how often overlapping siblings are re-tested (simulated s)
+    ghost_pairs_per_frame: int = 4000      # getClosestPoints budget per frame for that test
+
+
+@dataclass(frozen=True)
+class CleanupSettings:
+    """What the cleanup system despawns (game/systems/cleanup.py)."""
+
+    rest_speed: float = 0.05                     # m/s: below this (and rest_angular) a fragment counts as at rest
+    rest_angular: float = 0.5                    # rad/s
+    rest_despawn_s: float | None = 10.0          # fragments at rest longer than this are despawned (None: never)
+    kill_y: float = -10.0                        # bodies whose centre falls below this are despawned
+    kill_distance: float = 500.0                 # ... or farther than this from the origin
+    projectile_lifetime_s: float | None = 20.0   # projectiles are despawned after this (None: never)
+
+
+#: Settings attribute -> its group class; flat setting names are unique across groups.
+GROUPS = {"physics": PhysicsSettings, "destruction": DestructionSettings, "cleanup": CleanupSettings}
+
+
+def _group_of() -> dict[str, str]:
+    out: dict[str, str] = {}
+    for group, cls in GROUPS.items():
+        for f in dataclasses.fields(cls):
+            if f.name in out:
+                raise TypeError(f"setting {f.name!r} is in both {out[f.name]} and {group}")
+            out[f.name] = group
+    return out
+
+
+#: flat setting name -> the group that holds it
+GROUP_OF = _group_of()
+
+
+@dataclass(frozen=True)
+class Settings:
+    physics: PhysicsSettings = field(default_factory=PhysicsSettings)
+    destruction: DestructionSettings = field(default_factory=DestructionSettings)
+    cleanup: CleanupSettings = field(default_factory=CleanupSettings)
+
+    def with_overrides(self, overrides: Mapping[str, Any] | None = None, **more) -> Settings:
+        """A copy with settings replaced by flat name: ``s.with_overrides(rest_despawn_s=5)``."""
+        values = {**(overrides or {}), **more}
+        per_group: dict[str, dict] = {}
+        for name, value in values.items():
+            group = GROUP_OF.get(name)
+            if group is None:
+                close = difflib.get_close_matches(name, list(GROUP_OF), n=1, cutoff=0.5)
+                hint = f"; did you mean '{close[0]}'?" if close else f"; valid settings: {', '.join(GROUP_OF)}"
+                raise UsageError(f"unknown setting '{name}'{hint}")
+            per_group.setdefault(group, {})[name] = value
+        return dataclasses.replace(self, **{g: dataclasses.replace(getattr(self, g), **kv)
+                                            for g, kv in per_group.items()})
+
+    def as_dict(self) -> dict[str, Any]:
+        """Every setting by flat name."""
+        return {name: getattr(getattr(self, group), name) for name, group in GROUP_OF.items()}

@@ -1,0 +1,108 @@
+"""Break detection system: which entities break this frame, from contacts and break requests.
+
+Runs at the loop's event delivery point, so it reads every :class:`Contact`
+and :class:`BreakRequest` posted earlier this frame (script, physics). What it
+decides goes to ``world.resources.breaking.pending``, carried out by the
+breaking system (game/systems/breaking.py) right after it, in the same frame.
+
+Breaking rule
+    For each destructible entity and each physics step, the normal impulses of
+    that step's contact points on it are summed; when the sum, less the
+    body's own weight support ``m |g| dt`` (so an object resting on the ground
+    never breaks itself; setting ``subtract_weight``), exceeds
+    ``Destructible.threshold`` (N s) the entity breaks. A BreakRequest breaks
+    it unconditionally. Each entity breaks at most once per frame. Contacts
+    while an entity's :class:`BreakGrace` lasts (``break_grace_s`` after its
+    spawn: settling, fragments just released) do not count.
+"""
+from __future__ import annotations
+
+from collections import defaultdict
+
+import numpy as np
+
+from ..components import BreakGrace, Destructible, RigidBody
+from ..events import BreakRequest, Contact
+from ..resources import PendingBreak
+
+
+def run(world, frame) -> None:
+    todo: dict[int, tuple[np.ndarray | None, float, str]] = {}
+    for req in world.events.read(BreakRequest):
+        if world.alive(req.entity) and req.entity not in todo:
+            todo[req.entity] = (None if req.impact is None else np.asarray(req.impact, dtype=np.float64),
+                                float(req.impulse), req.reason)
+    contacts = world.events.read(Contact)
+    clock = world.resources.clock
+    now = clock.time if clock is not None else frame.time
+    if contacts:
+        for e, (excess, point) in impact_excess(world, contacts, now).items():
+            if excess > world.store(Destructible)[e].threshold and e not in todo and world.alive(e):
+                todo[e] = (point, excess, "contact")
+    # insertion order: requests first, then contacts by entity id
+    world.resources.breaking.pending.extend(PendingBreak(e, *todo[e]) for e in todo)
+
+
+def impact_excess(world, contacts, now: float) -> dict[int, tuple[float, np.ndarray]]:
+    """Per destructible entity: the largest per-step *impact* impulse this frame and where it acted.
+
+    A resting load is not an impact: for every contact pair (entity, other body)
+    a baseline follows the pair's recent impulse (a peak that decays by
+    ``contact_baseline_decay`` per step), and only the part of a step's impulse
+    above the pair's baseline counts. A new contact (a projectile, a landing)
+    counts in full; a stack resting on a cube, or the ground under it, does not,
+    however heavy. The body's own weight support ``m |g| dt`` is subtracted as
+    well (setting ``subtract_weight``), so the first touch of the ground after
+    a spawn settles instead of breaking.
+    """
+    dstore = world.store(Destructible)
+    graces = world.store(BreakGrace)
+    settings = world.resources.settings.destruction
+    # Why a decaying peak and not the previous step alone: pybullet's resting
+    # impulses alternate between neighbouring steps; the peak rides over that.
+    decay = float(settings.contact_baseline_decay)
+    base = world.resources.detection.baseline
+    per_pair: dict = defaultdict(float)          # (step, e, other) -> impulse
+    where: dict = defaultdict(lambda: np.zeros(3))
+    for c in contacts:
+        for e, other in ((c.entity_a, c.entity_b), (c.entity_b, c.entity_a)):
+            if e is not None and e in dstore:
+                key = (c.step, e, -1 if other is None else other)
+                per_pair[key] += c.impulse
+                where[key] = where[key] + c.impulse * c.position
+    ph = world.resources.physics
+    g = float(np.linalg.norm(ph.gravity))
+    subtract = settings.subtract_weight
+    best: dict[int, tuple[float, np.ndarray]] = {}
+    steps = sorted({k[0] for k in per_pair})
+    for step in steps:
+        rows = [(k, v) for k, v in per_pair.items() if k[0] == step]
+        excess: dict = defaultdict(float)
+        point: dict = defaultdict(lambda: np.zeros(3))
+        weight: dict = defaultdict(float)
+        seen = set()
+        for (s_, e, other), imp in rows:
+            pair = (e, other)
+            seen.add(pair)
+            previous = base.get(pair, 0.0)
+            if imp > previous:
+                excess[e] += imp - previous
+                point[e] = point[e] + where[(s_, e, other)]
+                weight[e] += imp
+            base[pair] = max(imp, previous * decay)
+        for pair in [p for p in base if p not in seen]:
+            base[pair] *= decay
+            if base[pair] < 1e-6:
+                del base[pair]
+        for e, x in excess.items():
+            grace = graces.get(e)
+            if grace is not None and grace.until > now:
+                continue
+            rb = world.get(e, RigidBody)
+            if subtract and rb is not None:
+                x -= rb.mass * g * ph.step_size
+            if x > 0 and (e not in best or x > best[e][0]):
+                best[e] = (x, point[e] / weight[e])
+    for pair in [p for p in base if not world.alive(p[0])]:
+        del base[pair]
+    return best
