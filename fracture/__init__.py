@@ -7,16 +7,17 @@ Pure geometry (numpy, scipy, trimesh, manifold3d); no GL, no physics engine.
 >>> all(p.mesh.is_watertight for p in pieces)
 True
 """
-from .errors import FractureError, FractureWarning, ImpactSnapWarning
+from .errors import FractureError, FractureWarning, ImpactSnapWarning, UnrepairableMeshError
 from .fragment import Fragment
-from .api import fracture_mesh, METHODS
-from .prepare import PreparedMesh, precompute, prepare_mesh
+from .api import METHODS, clear_caches, fracture_mesh, precompute, sample_seeds
+from .prepare import PreparedMesh, prepare_mesh
 from .finish import capped_hull_vertices, fragment_arrays, mass_properties, mass_properties_batch
 from .shapes import by_name as shape_by_name, cube, cylinder, icosphere, sphere
 from .tolerances import MAX_SEEDS, MAX_TRIANGLES
 
 # The public surface: game/ and other users import these names only, never a submodule.
-__all__ = ["fracture_mesh", "precompute", "prepare_mesh", "PreparedMesh", "Fragment", "FractureError",
-           "FractureWarning", "ImpactSnapWarning", "METHODS", "MAX_SEEDS", "MAX_TRIANGLES",
+__all__ = ["fracture_mesh", "precompute", "sample_seeds", "clear_caches", "prepare_mesh", "PreparedMesh", "Fragment",
+           "FractureError", "UnrepairableMeshError", "FractureWarning", "ImpactSnapWarning", "METHODS", "MAX_SEEDS",
+           "MAX_TRIANGLES",
            "capped_hull_vertices", "fragment_arrays", "mass_properties", "mass_properties_batch",
            "shape_by_name", "cube", "cylinder", "icosphere", "sphere"]

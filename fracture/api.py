@@ -1,4 +1,10 @@
-"""Public entry point: :func:`fracture_mesh`, input checking and dispatch.
+"""Public entry points: input checking and the dispatch to the fracture methods.
+
+:func:`fracture_mesh` checks its arguments and hands them to the method
+(:mod:`fracture.surface` or :mod:`fracture.volume`); :func:`precompute` does a
+method's per-mesh work at load time; :func:`sample_seeds` and
+:func:`clear_caches` expose the volume method's seed placement and cache.
+The methods are imported on first use (``import fracture`` stays light).
 
 Every rejected input raises :class:`fracture.FractureError` (a ``ValueError``)
 whose message says what is wrong; every repair warns with
@@ -7,15 +13,18 @@ whose message says what is wrong; every repair warns with
 from __future__ import annotations
 
 import numbers
+import warnings
 
 import numpy as np
 import trimesh
 
 from . import tolerances as tol
-from .errors import FractureError
+from .errors import FractureError, FractureWarning, UnrepairableMeshError
 from .fragment import Fragment
 
 METHODS = ("surface", "volume")
+
+__all__ = ["fracture_mesh", "precompute", "sample_seeds", "clear_caches", "METHODS"]
 
 
 
@@ -58,6 +67,17 @@ def _check_impact(impact, radius):
     return c
 
 
+def _check_mesh(mesh) -> None:
+    if not isinstance(mesh, trimesh.Trimesh):
+        raise FractureError(f"mesh must be a trimesh.Trimesh, got {type(mesh).__name__}")
+    n_tri = len(mesh.faces)
+    if n_tri > tol.MAX_TRIANGLES:
+        raise FractureError(
+            f"mesh has {n_tri} triangles; at most {tol.MAX_TRIANGLES} (tolerances.MAX_TRIANGLES) are accepted, "
+            "simplify it first"
+        )
+
+
 def fracture_mesh(
     mesh: trimesh.Trimesh,
     n_seeds: int = 50,
@@ -67,6 +87,7 @@ def fracture_mesh(
     points=None,
     impact=None,
     radius: float | None = None,
+    stats: dict | None = None,
 ) -> list[Fragment]:
     """Fracture a closed triangle mesh into closed fragments.
 
@@ -95,6 +116,14 @@ def fracture_mesh(
     radius : float, optional
         With ``impact``: only the region within ``radius`` breaks into small
         pieces, the rest stays one fragment.
+    stats : dict, optional
+        Filled in place with the volume method's work counters:
+        ``free_cells`` (cells taken whole, no boolean), ``booleans`` and
+        ``boolean_triangles`` (manifold3d intersections run and the summed
+        triangle count of the solid pieces they ran on), and ``convex`` /
+        ``convex_many`` (True when the convex few-plane / many-plane path
+        cut the cells without booleans). Left as it is by the surface method,
+        by the volume method's one-cell and fallback results.
 
     Returns
     -------
@@ -105,6 +134,9 @@ def fracture_mesh(
     ------
     FractureError
         Bad mesh or parameters; the message says what is wrong.
+    UnrepairableMeshError
+        The mesh is open and could not be closed (a FractureError); the volume
+        method tries the surface method first, with a FractureWarning.
 
     Warns
     -----
@@ -115,14 +147,7 @@ def fracture_mesh(
     """
     if not isinstance(method, str) or method not in METHODS:
         raise FractureError(f"unknown method {method!r}; expected one of {', '.join(METHODS)}")
-    if not isinstance(mesh, trimesh.Trimesh):
-        raise FractureError(f"mesh must be a trimesh.Trimesh, got {type(mesh).__name__}")
-    n_tri = len(mesh.faces)
-    if n_tri > tol.MAX_TRIANGLES:
-        raise FractureError(
-            f"mesh has {n_tri} triangles; at most {tol.MAX_TRIANGLES} (tolerances.MAX_TRIANGLES) are accepted, "
-            "simplify it first"
-        )
+    _check_mesh(mesh)
     # explicit points without a seed need no generator (seeding one from OS entropy costs ~15 us)
     rng = None if seed is None and points is not None else _rng(seed)
     if points is not None:
@@ -143,14 +168,109 @@ def fracture_mesh(
         n = _check_count(n_seeds)
     impact = _check_impact(impact, radius)
 
-    return _dispatch(mesh, n, method, rng, pts, impact, radius)
+    return _dispatch(mesh, n, method, rng, pts, impact, radius, stats)
 
 
-def _dispatch(mesh, n, method, rng, pts, impact, radius):
+def _dispatch(mesh, n, method, rng, pts, impact, radius, stats):
     if method == "surface":
         from .surface import fracture_surface
 
         return fracture_surface(mesh, n, rng, points=pts)
     from .volume import fracture_volume
 
-    return fracture_volume(mesh, n, rng, points=pts, impact=impact, radius=radius)
+    try:
+        return fracture_volume(mesh, n, rng, points=pts, impact=impact, radius=radius, stats=stats)
+    except UnrepairableMeshError as exc:
+        reason = str(exc)
+    from .surface import fracture_surface
+
+    warnings.warn(
+        f"volume method needs a closed solid: {reason}; falling back to the surface method",
+        FractureWarning,
+        stacklevel=2,
+    )
+    return fracture_surface(mesh, n, rng, points=pts)
+
+
+def precompute(mesh: trimesh.Trimesh, method: str = "surface") -> None:
+    """Do the per-mesh work of a fracture method now (at load time), not at the first break.
+
+    The preparation (:func:`fracture.prepare_mesh`) and the method's mesh-only data are
+    cached on / keyed by the mesh's content: ``method="surface"`` stores them
+    in the trimesh object's own cache (cleared by trimesh when the vertices
+    or faces change, so a changed mesh is prepared again on its next
+    fracture), ``method="volume"`` in the volume method's content-keyed cache
+    (:func:`clear_caches` empties it). Calling it again on an unchanged mesh
+    costs a hash.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+    method : {"surface", "volume"}
+
+    Raises
+    ------
+    FractureError
+        As :func:`fracture.prepare_mesh` (bad mesh) or for an unknown method.
+    """
+    if method == "surface":
+        from .surface import surface_data
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", FractureWarning)  # repairs are warned about at fracture time
+            surface_data(mesh)
+    elif method == "volume":
+        from .volume import solid_for
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", FractureWarning)
+            solid_for(mesh)
+    else:
+        raise FractureError(f"unknown method {method!r}; expected 'surface' or 'volume'")
+
+
+def sample_seeds(mesh: trimesh.Trimesh, n_seeds: int, seed=None) -> np.ndarray:
+    """Seed points spread uniformly in the solid, as the volume method places them.
+
+    With the same ``seed`` these are the seeds
+    ``fracture_mesh(mesh, n_seeds, "volume", seed=seed)`` places (no impact);
+    pass them back as ``points=`` to fracture several ways from one seed set.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+        A closed solid (prepared and cached as by :func:`precompute` with
+        ``method="volume"``).
+    n_seeds : int
+        1 .. ``MAX_SEEDS``.
+    seed : int >= 0, numpy.random.Generator or None
+
+    Returns
+    -------
+    (S, 3) float64
+        S == ``n_seeds`` except for solids so thin that rejection sampling
+        gives up (then S < ``n_seeds`` and a FractureWarning says so).
+
+    Raises
+    ------
+    FractureError
+        Bad mesh (as :func:`fracture_mesh`) or parameters.
+    """
+    _check_mesh(mesh)
+    n = _check_count(n_seeds)
+    rng = _rng(seed)
+    from .volume import sample_in_solid, solid_for
+
+    return sample_in_solid(solid_for(mesh), n, rng)
+
+
+def clear_caches() -> None:
+    """Forget every solid the volume method has prepared and kept (up to 16, by mesh content).
+
+    The next volume fracture (or :func:`precompute`) of any mesh prepares it
+    again. The surface method keeps its data on each trimesh object instead
+    (dropped with the object, or by trimesh when the mesh changes).
+    """
+    from .volume import clear_cache
+
+    clear_cache()

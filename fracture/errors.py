@@ -9,6 +9,27 @@ class FractureError(ValueError):
     """
 
 
+class UnrepairableMeshError(FractureError):
+    """The mesh is open or non-manifold and repair (hole filling, winding fixes) could not close it.
+
+    Raised by :func:`fracture.prepare_mesh` (and so by every method). A class of
+    its own so callers can tell "this is not a closed solid" from other bad input
+    by type: the volume method falls back to the surface method on exactly this
+    error, and a game may skip such an object instead of reporting a bug.
+
+    Attributes
+    ----------
+    open_edges : bool
+        True when edges stayed unpaired (open or non-manifold: several closed
+        bodies touching along edges look like this), False when every edge is
+        paired but the winding could not be made consistent.
+    """
+
+    def __init__(self, message: str, *, open_edges: bool = True):
+        super().__init__(message)
+        self.open_edges = bool(open_edges)
+
+
 class FractureWarning(UserWarning):
     """Input was repaired or a method fell back; the result is still valid."""
 

@@ -234,13 +234,9 @@ def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
-def fragment_arrays(frag) -> tuple[np.ndarray, np.ndarray]:
-    """``(vertices, faces)`` of a fragment without building its trimesh object when it is lazy."""
-    geom = getattr(frag, "_geom", None)
-    if geom is not None and frag.__dict__.get("_mesh") is None:
-        return geom
-    m = frag.mesh
-    return np.asarray(m.vertices, dtype=np.float64), np.asarray(m.faces, dtype=np.int64)
+def fragment_arrays(frag: Fragment) -> tuple[np.ndarray, np.ndarray]:
+    """``frag.arrays()``: (vertices (V, 3) float64, faces (F, 3) int64); see :meth:`Fragment.arrays`."""
+    return frag.arrays()
 
 
 def planar_uv(positions: np.ndarray, normals: np.ndarray, scale: float = 1.0) -> np.ndarray:
@@ -267,10 +263,12 @@ def planar_uv(positions: np.ndarray, normals: np.ndarray, scale: float = 1.0) ->
 
 
 class _LazyFragment(Fragment):
-    """Fragment whose ``mesh`` and ``hull_vertices`` are built on first access."""
+    """Fragment whose ``mesh`` and ``hull_vertices`` are built on first access (from ``_geom``)."""
 
-    #: True / False when the fracture method knows whether the fragment is convex, else None.
-    convex = None
+    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        if self.__dict__.get("_mesh") is None:
+            return self._geom
+        return Fragment.arrays(self)
 
     def _get_mesh(self):
         m = self.__dict__.get("_mesh")

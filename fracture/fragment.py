@@ -11,6 +11,13 @@ import trimesh
 class Fragment:
     """One closed piece of a fractured mesh.
 
+    What a game needs from a fragment is public here: :meth:`arrays` (the
+    triangle arrays for rendering and physics, without building the trimesh
+    object), ``volume`` / ``center_mass`` (mass properties), ``hull_vertices``
+    (collider points) and ``convex`` (whether those points' hull *is* the
+    fragment). Fragments returned by :func:`fracture.fracture_mesh` build
+    ``mesh`` and ``hull_vertices`` lazily, on first access.
+
     Attributes
     ----------
     mesh : trimesh.Trimesh
@@ -27,12 +34,21 @@ class Fragment:
     center_mass : (3,) float
         Centre of mass for uniform density, in the mesh frame.
     hull_vertices : (H, 3) float
-        Convex-hull vertices for a physics collider, H <= tolerances.MAX_HULL_VERTICES.
+        Convex-hull vertices for a physics collider, H <= tolerances.MAX_HULL_VERTICES:
+        the exact hull's vertices, or (above that cap) support points whose hull
+        is a close inner approximation of it.
     apex : (3,) float or None
         For the surface method, the apex the fragment was fanned to.
     source_faces : (K,) int
         Indices of input faces that ended up in this fragment (surface method: exactly
         the original triangles it keeps).
+    convex : bool or None
+        True when the fracture method has established that the fragment is
+        convex (the volume method's convex paths; the surface method, where
+        it could confirm it): one convex collider around ``hull_vertices`` is
+        then exact. False from the surface method otherwise (not convex, or too
+        large to confirm cheaply). None when the method does not know (the
+        volume method's boolean path, fragments built by hand).
     """
 
     mesh: trimesh.Trimesh
@@ -43,3 +59,23 @@ class Fragment:
     uv: np.ndarray | None = None
     apex: np.ndarray | None = None
     source_faces: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    convex: bool | None = None
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """The fragment's triangles as arrays, for rendering and physics.
+
+        Returns
+        -------
+        vertices : (V, 3) float64
+            In the input mesh's frame.
+        faces : (F, 3) int64
+            Closed, outward-wound triangles into ``vertices``; aligned with
+            ``interior``.
+
+        Notes
+        -----
+        A lazy fragment returns the arrays it was built from and does not
+        build ``mesh``; the arrays are shared, not copied: do not modify them.
+        """
+        m = self.mesh
+        return np.asarray(m.vertices, dtype=np.float64), np.asarray(m.faces, dtype=np.int64)

@@ -12,7 +12,7 @@ clean, closed, outward-wound indexed triangle set:
 4. closure: every undirected edge must be shared by exactly two faces with
    opposite directions. Open or inconsistently wound meshes are repaired with
    trimesh (merge_vertices, fill_holes, fix_normals) and a FractureWarning;
-   meshes that stay open raise FractureError;
+   meshes that stay open raise UnrepairableMeshError (a FractureError);
 5. orientation: bodies with negative signed volume (inverted winding) are
    flipped, with a FractureWarning; zero volume raises FractureError.
 
@@ -29,9 +29,9 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from . import tolerances as tol
-from .errors import FractureError, FractureWarning
+from .errors import FractureError, FractureWarning, UnrepairableMeshError
 
-__all__ = ["PreparedMesh", "prepare_mesh", "precompute", "weld", "edge_topology", "signed_volumes"]
+__all__ = ["PreparedMesh", "prepare_mesh", "weld", "edge_topology", "signed_volumes", "n_bodies"]
 
 
 @dataclass(eq=False)
@@ -68,6 +68,9 @@ class PreparedMesh:
         manifold, so every half-edge has exactly one partner.
     repairs : list of str
         Human-readable descriptions of what was repaired (empty when nothing).
+    warned : list of str
+        The entries of ``repairs`` that were announced with a FractureWarning,
+        in order (dropping degenerate triangles is recorded but not warned about).
     """
 
     vertices: np.ndarray
@@ -80,6 +83,7 @@ class PreparedMesh:
     edges_sorted: np.ndarray
     edge_neighbour: np.ndarray
     repairs: list = field(default_factory=list)
+    warned: list = field(default_factory=list)
 
     @property
     def face_neighbours(self) -> np.ndarray:
@@ -223,6 +227,11 @@ def _components(neighbour: np.ndarray, n_faces: int) -> tuple[int, np.ndarray]:
     return connected_components(g, directed=False)
 
 
+def n_bodies(prep: PreparedMesh) -> int:
+    """Number of edge-connected bodies (closed shells) of a prepared mesh."""
+    return int(_components(prep.edge_neighbour, len(prep.faces))[0])
+
+
 def _input_uv(mesh: trimesh.Trimesh):
     vis = getattr(mesh, "visual", None)
     uv = getattr(vis, "uv", None) if vis is not None and getattr(vis, "kind", None) == "texture" else None
@@ -250,8 +259,10 @@ def prepare_mesh(mesh: trimesh.Trimesh) -> PreparedMesh:
     Raises
     ------
     FractureError
-        No faces, non-finite coordinates, face indices out of range, a mesh
-        that stays open after repair, or (near) zero volume.
+        No faces, non-finite coordinates, face indices out of range, or (near)
+        zero volume.
+    UnrepairableMeshError
+        A mesh that stays open (or non-manifold) after repair; a FractureError.
 
     Warns
     -----
@@ -276,6 +287,7 @@ def prepare_mesh(mesh: trimesh.Trimesh) -> PreparedMesh:
     if faces.min() < 0 or faces.max() >= len(verts):
         raise FractureError(f"mesh face indices out of range 0..{len(verts) - 1}")
     repairs: list[str] = []
+    warned: list[str] = []
     uv_in = _input_uv(mesh)
     corner_uv = uv_in[faces] if uv_in is not None else None
 
@@ -329,11 +341,13 @@ def prepare_mesh(mesh: trimesh.Trimesh) -> PreparedMesh:
                 corner_uv = corner_uv[first]
             msg = f"mesh had {n_dup} duplicate triangles (same three vertices); removed them"
             repairs.append(msg)
+            warned.append(msg)
             warnings.warn(msg, FractureWarning, stacklevel=2)
             key, nb, closed, consistent = edge_topology(f, len(v))
     if not consistent:
         n_open = int((nb < 0).sum())
-        what = f"open or non-manifold ({n_open} unpaired half-edges)" if not closed else "inconsistently wound"
+        was_open = not closed
+        what = f"open or non-manifold ({n_open} unpaired half-edges)" if was_open else "inconsistently wound"
         m = trimesh.Trimesh(v, f, process=False, validate=False)
         n0 = len(f)
         m.merge_vertices()
@@ -343,9 +357,10 @@ def prepare_mesh(mesh: trimesh.Trimesh) -> PreparedMesh:
         f2 = np.asarray(m.faces, dtype=np.int64)
         key, nb, closed, consistent = edge_topology(f2, len(v2))
         if not consistent:
-            raise FractureError(
+            raise UnrepairableMeshError(
                 f"mesh is {what} and trimesh could not repair it "
-                f"({int((nb < 0).sum())} unpaired half-edges remain); a closed (watertight) mesh is needed"
+                f"({int((nb < 0).sum())} unpaired half-edges remain); a closed (watertight) mesh is needed",
+                open_edges=was_open,
             )
         added = len(f2) - n0
         if added < 0 or len(v2) != len(v):
@@ -360,6 +375,7 @@ def prepare_mesh(mesh: trimesh.Trimesh) -> PreparedMesh:
         v, f = v2, f2
         msg = f"mesh was {what}; repaired with trimesh (fill_holes added {max(added, 0)} faces, fix_normals)"
         repairs.append(msg)
+        warned.append(msg)
         warnings.warn(msg, FractureWarning, stacklevel=2)
 
     # 5. orientation per body
@@ -378,6 +394,7 @@ def prepare_mesh(mesh: trimesh.Trimesh) -> PreparedMesh:
         vols = np.abs(vols)
         msg = f"{int(inv_bodies.sum())} of {n_comp} bodies had inverted winding (inward normals); flipped"
         repairs.append(msg)
+        warned.append(msg)
         warnings.warn(msg, FractureWarning, stacklevel=2)
     volume = float(vols.sum())
     if not volume > eps_vol:
@@ -393,35 +410,6 @@ def prepare_mesh(mesh: trimesh.Trimesh) -> PreparedMesh:
         edges_sorted=key,
         edge_neighbour=nb,
         repairs=repairs,
+        warned=warned,
     )
 
-
-def precompute(mesh: trimesh.Trimesh, method: str = "surface") -> None:
-    """Do the per-mesh work of a fracture method now (at load time), not at the first break.
-
-    The preparation (:func:`prepare_mesh`) and the method's mesh-only data are
-    cached on / keyed by the mesh's content: ``method="surface"`` stores them
-    in the trimesh object's own cache (cleared by trimesh when the vertices
-    or faces change, so a changed mesh is prepared again on its next
-    fracture), ``method="volume"`` in :func:`fracture.volume.solid_for`'s
-    content-keyed cache. Calling it again on an unchanged mesh costs a hash.
-
-    Raises
-    ------
-    FractureError
-        As :func:`prepare_mesh` (bad mesh) or for an unknown method.
-    """
-    if method == "surface":
-        from .surface import surface_data
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", FractureWarning)  # repairs are warned about at fracture time
-            surface_data(mesh)
-    elif method == "volume":
-        from .volume import solid_for
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", FractureWarning)
-            solid_for(mesh)
-    else:
-        raise FractureError(f"unknown method {method!r}; expected 'surface' or 'volume'")

@@ -181,7 +181,6 @@ def surface_data(mesh) -> SurfaceData:
             warnings.simplefilter("always")
             prep = prepare_mesh(mesh)
         sd = SurfaceData(prep)
-        sd.warnings = [w for w in caught if issubclass(w.category, FractureWarning)]
         other = [w for w in caught if not issubclass(w.category, FractureWarning)]
         for w in other:  # pragma: no cover
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)

@@ -20,6 +20,7 @@ Only numpy and scipy are used.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from itertools import permutations
 
 import numpy as np
 from scipy.spatial import Delaunay, QhullError
@@ -284,7 +285,7 @@ def _delaunay_sites(s: np.ndarray, lo, hi, extra, mirror: bool) -> np.ndarray:
 
 # the 12 even permutations (x, y, k, l) of a tetrahedron's corners: for a
 # positively oriented tetrahedron det(y - x, k - x, l - x) > 0
-_EVEN = np.array([p for p in __import__("itertools").permutations(range(4))
+_EVEN = np.array([p for p in permutations(range(4))
                   if sum(p[i] > p[j] for i in range(4) for j in range(i + 1, 4)) % 2 == 0], np.int64)
 
 

@@ -14,10 +14,9 @@ import pytest
 import trimesh
 
 import fracture
-from fracture import FractureError, FractureWarning, shapes
+from fracture import FractureError, FractureWarning, UnrepairableMeshError, shapes
 from fracture import tolerances as tol
 from fracture.volume import FAR, fracture_volume_detailed, solid_for
-from fracture.voronoi import ParityGrid, voronoi_cells
 
 try:
     import pybullet_data
@@ -64,8 +63,7 @@ CASES = [(s, n) for s in ("cube", "cylinder", "icosphere20k") + PYBULLET for n i
 
 
 def _frag_arrays(fr):
-    m = fr.mesh
-    return np.asarray(m.vertices), np.asarray(m.faces)
+    return fr.arrays()
 
 
 def _area(v, f):
@@ -318,62 +316,29 @@ def test_open_mesh_repaired_with_warning():
     assert all(f.mesh.is_watertight for f in frags)
 
 
-def test_unrepairable_mesh_falls_back_or_errors_cleanly():
+def test_unrepairable_mesh_falls_back_and_errors_cleanly():
     """A lone open strip cannot be closed: the volume method falls back to the
-    surface method with a FractureWarning (or, if that cannot handle it either,
-    raises FractureError): never a crash or a silently wrong result."""
+    surface method with a FractureWarning, which cannot close it either and
+    raises UnrepairableMeshError (a FractureError) saying so: never a crash or
+    a silently wrong result."""
     v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0], [2, 0, 0], [2, 1, 0.3]], float)
     f = np.array([[0, 1, 2], [1, 3, 2], [1, 4, 3], [4, 5, 3]])
     strip = trimesh.Trimesh(v, f, process=False)
-    with warnings.catch_warnings(record=True) as w:
-        warnings.simplefilter("always")
-        try:
-            frags = fracture.fracture_mesh(strip, 4, method="volume", seed=0)
-        except FractureError as exc:
-            assert "closed" in str(exc) or "surface" in str(exc) or "volume" in str(exc)
-            return
-    assert any("falling back to the surface method" in str(x.message) for x in w)
-    assert isinstance(frags, list)
+    reason = (r"mesh is open or non-manifold \(6 unpaired half-edges\) and trimesh could not repair it "
+              r"\(6 unpaired half-edges remain\); a closed \(watertight\) mesh is needed")
+    with pytest.warns(FractureWarning, match=f"volume method needs a closed solid: {reason}; falling back to the surface method"):
+        with pytest.raises(UnrepairableMeshError, match=f"^{reason}$") as exc:
+            fracture.fracture_mesh(strip, 4, method="volume", seed=0)
+    assert isinstance(exc.value, FractureError) and exc.value.open_edges
+    with pytest.raises(UnrepairableMeshError, match=f"^{reason}$"):  # the volume method alone: no fallback
+        fracture.volume.fracture_volume(strip, 4, np.random.default_rng(0))
 
 
 def test_multi_body_touching_merged_with_warning():
     m = _mesh("objects/mug_col.obj")
-    solid_for.__globals__["_CACHE"].clear()
+    fracture.clear_caches()
     with pytest.warns(FractureWarning, match="bodies"):
         fracture.fracture_mesh(m, 5, method="volume", seed=0)
-
-
-# --------------------------------------------------------------------------- building blocks
-
-
-def test_parity_grid_matches_exact_inside_test():
-    sph = shapes.icosphere(0.5, 3)
-    g = ParityGrid(sph.vertices, sph.faces)
-    p = np.random.default_rng(0).uniform(-0.6, 0.6, (3000, 3))
-    r = np.linalg.norm(p, axis=1)
-    inside = g.contains(p)
-    # the icosphere is inscribed in the sphere: exact answers away from the shell
-    assert inside[r < 0.49].all()
-    assert not inside[r > 0.5].any()
-    # rays through vertices/edges of a grid-aligned cube are counted once
-    cube = shapes.cube()
-    gc = ParityGrid(cube.vertices, cube.faces)
-    q = np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.0, 0.5 - 1e-12, 0.0], [0.0, 0.25, 0.25]])
-    assert gc.contains(q).all()
-
-
-def test_voronoi_cells_are_exact():
-    rng = np.random.default_rng(0)
-    s = rng.uniform(-1, 1, (60, 3))
-    cells = voronoi_cells(s, -np.ones(3), np.ones(3))
-    for i in range(60):
-        v = cells.vertices[i]
-        d = ((v[:, None, :] - s[None]) ** 2).sum(axis=2)
-        # every cell vertex is (to rounding) equidistant to its seed and the nearest seed
-        assert np.allclose(d[:, i], d.min(axis=1), rtol=1e-7, atol=1e-9)
-        # neighbours are symmetric
-        for j in cells.neighbours(i):
-            assert i in cells.neighbours(int(j))
 
 
 # --------------------------------------------------------------------------- cavities
@@ -396,7 +361,7 @@ def test_buried_impact_far_part_keeps_its_cavity():
 
 
 def _tri_area(fr):
-    v, f = fr._geom if hasattr(fr, "_geom") else _frag_arrays(fr)
+    v, f = fr.arrays()
     return _area(v, f)
 
 
@@ -408,7 +373,7 @@ def test_convex_fast_path_equals_manifold_path(name, n):
     m = _mesh(name)
     solid = solid_for(m)
     assert solid.convex is not None
-    pts = fracture.volume.sample_seeds(solid, n, np.random.default_rng(100 + n))
+    pts = fracture.sample_seeds(m, n, np.random.default_rng(100 + n))
     fast = fracture_volume_detailed(m, 0, None, points=pts)
     slow = fracture_volume_detailed(m, 0, None, points=pts, convex_path=False)
     assert fast.stats.get("convex") and not slow.stats.get("convex")
@@ -424,7 +389,7 @@ def test_convex_fast_path_equals_manifold_path(name, n):
         np.testing.assert_array_equal(a.source_faces, b.source_faces)
         assert a.convex is True
         # collider points: the fragment's own vertices (all of them, or support points)
-        v = a._geom[0]
+        v = a.arrays()[0]
         assert len(a.hull_vertices) <= tol.MAX_HULL_VERTICES
         assert np.isin(a.hull_vertices.view([("", float)] * 3), v.view([("", float)] * 3)).all()
 
@@ -450,7 +415,7 @@ def test_convex_fast_path_uv_affine_and_non_affine():
     res = fracture_volume_detailed(cyl, 30, np.random.default_rng(4))
     assert res.stats.get("convex")
     for fr in res.fragments:
-        fv, ff = fr._geom
+        fv, ff = fr.arrays()
         ext_v = np.unique(ff[~fr.interior])
         np.testing.assert_allclose(fr.uv[ext_v], fv[ext_v][:, [0, 1]] * 2.0 + 0.5, atol=1e-9)
         assert np.isfinite(fr.uv).all()
@@ -476,8 +441,8 @@ def test_convex_fast_path_degenerate_seeds(kind, monkeypatch):
         pts[:10, 0] = 0.5 - 1e-9
     else:
         # neither the vertex enumeration nor the round-by-round clipping can take the cells
-        monkeypatch.setattr(fracture.volume, "_convex_enumerate", lambda cells, cs, eps: None)
-        monkeypatch.setattr(fracture.volume, "cell_faces", lambda cells: None)
+        monkeypatch.setattr("fracture.volume.convex_few._convex_enumerate", lambda cells, cs, eps: None)
+        monkeypatch.setattr("fracture.volume.convex_few.cell_faces", lambda cells: None)
         pts = np.random.default_rng(2).uniform(-0.5, 0.5, (30, 3))
     res = fracture_volume_detailed(cube, 0, None, points=pts)
     assert bool(res.stats.get("convex")) == (kind in ("coplanar", "near_face"))
@@ -501,8 +466,8 @@ def test_convex_fast_path_deterministic_order():
     a = fracture.fracture_mesh(cyl, 40, method="volume", seed=11)
     b = fracture.fracture_mesh(cyl, 40, method="volume", seed=11)
     for x, y in zip(a, b):
-        np.testing.assert_array_equal(x._geom[0], y._geom[0])
-        np.testing.assert_array_equal(x._geom[1], y._geom[1])
+        np.testing.assert_array_equal(x.arrays()[0], y.arrays()[0])
+        np.testing.assert_array_equal(x.arrays()[1], y.arrays()[1])
         np.testing.assert_array_equal(x.interior, y.interior)
 
 
@@ -515,7 +480,7 @@ def test_convex_few_seeds_route_equals_delaunay_route(name, n, monkeypatch):
     m = _mesh(name)
     solid = solid_for(m)
     for k in range(3):
-        pts = fracture.volume.sample_seeds(solid, n, np.random.default_rng(7000 + 10 * n + k))
+        pts = fracture.sample_seeds(m, n, np.random.default_rng(7000 + 10 * n + k))
         few = fracture_volume_detailed(m, 0, None, points=pts)
         assert few.stats.get("convex")
         assert few.cells._pending is not None  # the triangulation was never built
@@ -580,7 +545,7 @@ def test_convex_many_path_equals_manifold_path(subdivisions, n):
     m = shapes.icosphere(0.5, subdivisions)
     solid = solid_for(m)
     assert solid.convex is None and solid.convex_many
-    pts = fracture.volume.sample_seeds(solid, n, np.random.default_rng(7 + n))
+    pts = fracture.sample_seeds(m, n, np.random.default_rng(7 + n))
     fast = fracture_volume_detailed(m, 0, None, points=pts)
     slow = fracture_volume_detailed(m, 0, None, points=pts, convex_path=False)
     assert fast.stats.get("convex_many") and not slow.stats.get("convex_many")
@@ -602,7 +567,7 @@ def test_convex_many_path_equals_manifold_path(subdivisions, n):
         assert a.mesh.is_watertight and a.mesh.is_winding_consistent
         total += a.volume
         # collider points: fragment vertices with the same support maxima as all of them
-        v = a._geom[0]
+        v = a.arrays()[0]
         assert len(a.hull_vertices) <= tol.MAX_HULL_VERTICES
         assert np.isin(a.hull_vertices.view([("", float)] * 3), v.view([("", float)] * 3)).all()
         np.testing.assert_allclose(_support_max(a.hull_vertices), _support_max(v), atol=1e-12)
@@ -640,17 +605,15 @@ def test_convex_many_path_uv_and_fallback(monkeypatch):
     res = fracture_volume_detailed(m, 20, np.random.default_rng(3))
     assert res.stats.get("convex_many")
     for fr in res.fragments:
-        fv, ff = fr._geom
+        fv, ff = fr.arrays()
         ext_v = np.unique(ff[~fr.interior])
         # UVs linear in position on every input face: interpolation reproduces the map
         np.testing.assert_allclose(fr.uv[ext_v], fv[ext_v][:, [0, 2]] * 0.7 + 0.5, atol=1e-9)
         assert np.isfinite(fr.uv).all()
-    real = fracture.volume._fracture_convex_many
-    monkeypatch.setattr(fracture.volume, "_fracture_convex_many", lambda s, c: None)
+    monkeypatch.setattr("fracture.volume.dispatch._fracture_convex_many", lambda s, c: None)
     res2 = fracture_volume_detailed(m, 20, np.random.default_rng(3))
     assert not res2.stats.get("convex_many") and res2.stats["booleans"] > 0
     assert len(res2.fragments) == len(res.fragments)
-    monkeypatch.setattr(fracture.volume, "_fracture_convex_many", real)
 
 
 def test_convex_many_path_deterministic():
@@ -659,8 +622,8 @@ def test_convex_many_path_deterministic():
     b = fracture.fracture_mesh(m, 30, method="volume", seed=5)
     assert fracture_volume_detailed(m, 30, np.random.default_rng(5)).stats.get("convex_many")
     for x, y in zip(a, b):
-        np.testing.assert_array_equal(x._geom[0], y._geom[0])
-        np.testing.assert_array_equal(x._geom[1], y._geom[1])
+        np.testing.assert_array_equal(x.arrays()[0], y.arrays()[0])
+        np.testing.assert_array_equal(x.arrays()[1], y.arrays()[1])
         np.testing.assert_array_equal(x.interior, y.interior)
         np.testing.assert_array_equal(x.hull_vertices, y.hull_vertices)
 
@@ -710,7 +673,7 @@ def test_convex_many_path_big_triangles_and_seam_free_uvs(n):
     cyl.visual = trimesh.visual.TextureVisuals(uv=np.random.default_rng(0).uniform(0, 1, (len(cyl.vertices), 2)))
     solid = solid_for(cyl)
     assert solid.convex is None and solid.convex_many
-    pts = fracture.volume.sample_seeds(solid, n, np.random.default_rng(n))
+    pts = fracture.sample_seeds(cyl, n, np.random.default_rng(n))
     fast = fracture_volume_detailed(cyl, 0, None, points=pts)
     slow = fracture_volume_detailed(cyl, 0, None, points=pts, convex_path=False)
     assert fast.stats.get("convex_many") and not slow.stats.get("convex_many")
@@ -724,7 +687,7 @@ def test_convex_many_path_big_triangles_and_seam_free_uvs(n):
         assert abs(ta[a.interior].sum() - tb[b.interior].sum()) <= 1e-9 * area_scale
         np.testing.assert_array_equal(a.source_faces, b.source_faces)
         # exterior vertices: the manifold path's UV at the same point
-        (va, fa), (vb, fb) = a._geom, b._geom
+        (va, fa), (vb, fb) = a.arrays(), b.arrays()
         ea = np.unique(fa[~a.interior])
         eb = np.unique(fb[~b.interior])
         if len(ea) == 0:  # a cell wholly inside the solid

@@ -1,0 +1,28 @@
+"""Small vectorised helpers shared by the volume method's modules."""
+from __future__ import annotations
+
+import numpy as np
+
+from ..finish import planar_uv
+
+
+def _dots(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(N, M) dot products of rows of ``a`` (N, 3) and ``b`` (M, 3).
+
+    ``einsum`` rather than ``a @ b.T``: for these small, skinny products the
+    threaded BLAS call costs milliseconds on a busy 2-core machine.
+    """
+    return np.einsum("ij,kj->ik", a, b)
+
+
+def _ramp(cnt: np.ndarray) -> np.ndarray:
+    """0, 1, ..., cnt[0] - 1, 0, 1, ..., cnt[1] - 1, ... (int64)."""
+    return np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+
+
+def _corner_planar_uv(uv: np.ndarray, verts: np.ndarray, tris: np.ndarray, normals: np.ndarray) -> None:
+    """Write planar UVs (:func:`fracture.finish.planar_uv`) of the corners of triangles ``tris``
+    (T, 3) into ``uv`` (V, 2), each corner projected by its triangle's normal ``normals`` (T, 3)
+    (a vertex shared by several such triangles gets the last one's)."""
+    corner = tris.reshape(-1)
+    uv[corner] = planar_uv(verts[corner], np.repeat(normals, 3, axis=0))
