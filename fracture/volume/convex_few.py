@@ -121,32 +121,32 @@ def _convex_enumerate(cells: VoronoiCells, cs: _ConvexSolid, eps: float):
         clip with :func:`_clip_polytopes`.
     """
     n = len(cells.seeds)
-    T, cc, nbt, sites = cells.tets, cells.centres, cells.neighbors, cells.sites
-    if T is None or nbt is None:
+    tets, centres, tet_nbr, sites = cells.tets, cells.centres, cells.neighbors, cells.sites
+    if tets is None or tet_nbr is None:
         return None
     NS, G = len(sites), len(cs.offsets)                            # plane codes: sites, then solid planes
-    realt = (T < n).any(axis=1)
+    realt = (tets < n).any(axis=1)
     if not cells.tet_ok[realt].all():
         return None
     tid = np.flatnonzero(realt)
-    row = np.full(len(T), -1, np.int64)
+    row = np.full(len(tets), -1, np.int64)
     row[tid] = np.arange(len(tid))
-    DP = _dots(cc[tid], cs.normals) - cs.offsets                   # (Tr, G)
-    if (np.abs(DP) <= eps).any():
+    centre_dist = _dots(centres[tid], cs.normals) - cs.offsets                   # (Tr, G)
+    if (np.abs(centre_dist) <= eps).any():
         return None
-    Tr = T[tid]
+    real_tets = tets[tid]
     xs, cl, codes = [], [], []                                     # records: point, cell, (K, 3) plane codes
     # (a) cell corners inside the solid: one record per real corner of the tetrahedron
-    ins = DP.max(axis=1) < 0
-    ti, k = np.nonzero((Tr < n) & ins[:, None])
-    xs.append(cc[tid[ti]])
-    cl.append(Tr[ti, k])
-    codes.append(Tr[ti[:, None], _OTHER3[k]])
+    ins = centre_dist.max(axis=1) < 0
+    ti, k = np.nonzero((real_tets < n) & ins[:, None])
+    xs.append(centres[tid[ti]])
+    cl.append(real_tets[ti, k])
+    codes.append(real_tets[ti[:, None], _OTHER3[k]])
     # (b) cell edges: the Delaunay triangle opposite corner i of tetrahedron t, shared with t2 > t
-    t2 = nbt[tid]
+    t2 = tet_nbr[tid]
     ti, i = np.nonzero(t2 > tid[:, None])
     t2 = t2[ti, i]
-    tri = Tr[ti[:, None], _OTHER3[i]]                             # (E0, 3) sites of the triangle
+    tri = real_tets[ti[:, None], _OTHER3[i]]                             # (E0, 3) sites of the triangle
     ei, m = np.nonzero(tri < n)                                    # one edge per real site of it
     e1, e2 = ti[ei], row[t2[ei]]
     ecell = tri[ei, m]
@@ -154,21 +154,21 @@ def _convex_enumerate(cells: VoronoiCells, cs: _ConvexSolid, eps: float):
     # the part of each edge inside the solid (Cyrus-Beck): it enters at the last entering plane
     # and leaves at the first leaving one; those two crossings are its records
     # Cohen-Sutherland: edges with both ends inside, or both outside one plane, have no records
-    outb = (DP > 0).astype(np.uint64) @ (np.uint64(1) << np.arange(G, dtype=np.uint64))
-    o1, o2 = outb[e1], outb[e2]
-    cut = ((o1 | o2) != 0) & ((o1 & o2) == 0)
+    out_bits = (centre_dist > 0).astype(np.uint64) @ (np.uint64(1) << np.arange(G, dtype=np.uint64))
+    out1, out2 = out_bits[e1], out_bits[e2]
+    cut = ((out1 | out2) != 0) & ((out1 & out2) == 0)
     e1, e2, ecell, ecode = e1[cut], e2[cut], ecell[cut], ecode[cut]
-    d1, d2 = DP[e1], DP[e2]                                        # (E, G)
-    tg = d1 / (d1 - d2)
-    t_in = np.where((d1 > 0) & (d2 < 0), tg, -np.inf)
-    t_out = np.where((d1 < 0) & (d2 > 0), tg, np.inf)
+    d1, d2 = centre_dist[e1], centre_dist[e2]                                        # (E, G)
+    t_cross = d1 / (d1 - d2)
+    t_in = np.where((d1 > 0) & (d2 < 0), t_cross, -np.inf)
+    t_out = np.where((d1 < 0) & (d2 > 0), t_cross, np.inf)
     t_out[((d1 > 0) & (d2 > 0)).any(axis=1)] = -np.inf             # wholly outside some plane
     g_in, g_out = t_in.argmax(axis=1), t_out.argmin(axis=1)
     ar = np.arange(len(e1))
     lo_t, hi_t = t_in[ar, g_in], t_out[ar, g_out]
     hit = lo_t < hi_t
     if hit.any():
-        p1, p2 = cc[tid[e1]], cc[tid[e2]]
+        p1, p2 = centres[tid[e1]], centres[tid[e2]]
         span = np.sqrt(np.einsum("ij,ij->i", p2 - p1, p2 - p1))
         tol_t = eps / np.where(span > 0, span, 1.0)
         # two planes entered (or left) at one point, or entering where leaving: the edge passes
@@ -355,27 +355,27 @@ def _enumerate_tail(xs: list, cl: list, codes: list, sites: np.ndarray, n: int, 
             cl.append(c)
             codes.append(np.concatenate([o[:, None], gp], axis=1))
     # (d) solid boundary points inside a seed's cell (the nearest site)
-    rv = cs.vert[:, None, :] - seeds[None]
-    d2s = np.einsum("kij,kij->ki", rv, rv)                         # (W, n)
-    c = d2s.argmin(axis=1)
+    vert_rel = cs.vert[:, None, :] - seeds[None]
+    vert_dist2 = np.einsum("kij,kij->ki", vert_rel, vert_rel)           # (W, n)
+    vert_seed = vert_dist2.argmin(axis=1)
     # signed distance to the bisector of the own seed c and seed s: (|x-c|^2 - |x-s|^2) / (2 |s-c|)
     seed_diff = seeds[:, None, :] - seeds[None]
     twice_dist = 2.0 * np.sqrt(np.einsum("ijk,ijk->ij", seed_diff, seed_diff))
     twice_dist[np.arange(n), np.arange(n)] = np.inf                # own column: -0 / inf, replaced below
-    ar = np.arange(len(c))
-    dx = (d2s[ar, c][:, None] - d2s) / twice_dist[c]
-    dx[ar, c] = -np.inf
-    mx = dx.max(axis=1)
-    if (np.abs(mx) <= eps).any():
+    ar = np.arange(len(vert_seed))
+    bisector_dist = (vert_dist2[ar, vert_seed][:, None] - vert_dist2) / twice_dist[vert_seed]
+    bisector_dist[ar, vert_seed] = -np.inf
+    max_dist = bisector_dist.max(axis=1)
+    if (np.abs(max_dist) <= eps).any():
         return None
-    okv = mx < 0
+    inside_cell = max_dist < 0
     # records so far have three planes each; (d) records have two or more
     K3 = sum(len(x) for x in xs)
-    X = np.concatenate(xs + [cs.vert[okv]])
-    rcell = np.concatenate(cl + [c[okv]])
-    newid = np.full(len(okv), -1, np.int64)
-    newid[okv] = K3 + np.arange(int(okv.sum()))
-    vp = cs.vert_plane[okv[cs.vert_plane[:, 0]]]
+    X = np.concatenate(xs + [cs.vert[inside_cell]])
+    rcell = np.concatenate(cl + [vert_seed[inside_cell]])
+    newid = np.full(len(inside_cell), -1, np.int64)
+    newid[inside_cell] = K3 + np.arange(int(inside_cell.sum()))
+    vp = cs.vert_plane[inside_cell[cs.vert_plane[:, 0]]]
     inc_r = np.concatenate([np.repeat(np.arange(K3), 3), newid[vp[:, 0]]])
     inc_c = np.concatenate([np.concatenate(codes).reshape(-1) if codes else np.zeros(0, np.int64), NS + vp[:, 1]])
     if len(inc_r) == 0:
@@ -520,35 +520,35 @@ def _source_pairs_faces(cs: _ConvexSolid, face_index, P, cv, size, fcell, flabel
     ext = np.flatnonzero(flabel < 0)
     if len(ext) == 0:
         return np.zeros((0, 2), np.int64)
-    gp = -1 - flabel[ext]
-    sz = size[ext]
+    face_plane = -1 - flabel[ext]
+    face_size = size[ext]
     # polygons padded to a common corner count by repeating their last corner: the padding
     # adds zero-length edges (masked) and keeps the closing edge last -> first
-    kmax = int(sz.max())
+    kmax = int(face_size.max())
     # plane-frame coordinates of the faces' corners (flat), then padded (E, kmax)
-    zst = np.cumsum(sz) - sz
-    face_of = np.repeat(gp, sz)
-    fr = cs.frames[face_of]                                          # (L, 3, 3)
-    rel = P[cv[np.repeat((np.cumsum(size) - size)[ext] - zst, sz) + np.arange(len(face_of))]] - fr[:, 0]
-    idx = zst[:, None] + np.minimum(np.arange(kmax)[None, :], sz[:, None] - 1)
-    px = np.einsum("kj,kj->k", rel, fr[:, 1])[idx]                  # (E, kmax)
-    py = np.einsum("kj,kj->k", rel, fr[:, 2])[idx]
+    face_start = np.cumsum(face_size) - face_size
+    face_of = np.repeat(face_plane, face_size)
+    frame = cs.frames[face_of]                                          # (L, 3, 3)
+    rel = P[cv[np.repeat((np.cumsum(size) - size)[ext] - face_start, face_size) + np.arange(len(face_of))]] - frame[:, 0]
+    idx = face_start[:, None] + np.minimum(np.arange(kmax)[None, :], face_size[:, None] - 1)
+    px = np.einsum("kj,kj->k", rel, frame[:, 1])[idx]                  # (E, kmax)
+    py = np.einsum("kj,kj->k", rel, frame[:, 2])[idx]
     # pairs (exterior face, input triangle of its plane)
     gcount, gstart, order_f = cs.plane_faces
-    reps = gcount[gp]
-    pe = np.repeat(np.arange(len(ext)), reps)
-    pf = order_f[np.repeat(gstart[gp] - (np.cumsum(reps) - reps), reps) + np.arange(int(reps.sum()))]
-    hit = reps[pe] == 1                                              # the plane's only input triangle
+    plane_ntri = gcount[face_plane]
+    pair_face = np.repeat(np.arange(len(ext)), plane_ntri)
+    pair_tri = order_f[np.repeat(gstart[face_plane] - (np.cumsum(plane_ntri) - plane_ntri), plane_ntri) + np.arange(int(plane_ntri.sum()))]
+    hit = plane_ntri[pair_face] == 1                                              # the plane's only input triangle
     m = np.flatnonzero(~hit)
     if len(m):
-        e, f = pe[m], pf[m]
+        e, f = pair_face[m], pair_tri[m]
         # a triangle with one edge inside its plane's polygon (the others on the polygon's
         # boundary, which the face cannot cross) is that polygon cut by the edge's line: the face
         # overlaps it unless wholly outside that line (no other axis can separate them)
-        k1 = cs.tri_one[f]
-        one = k1 >= 0
+        inner_edge = cs.tri_one[f]
+        one = inner_edge >= 0
         if one.any():
-            ax = cs.tri_axes[f[one], k1[one]]                          # (M1, 3): nx, ny, offset
+            ax = cs.tri_axes[f[one], inner_edge[one]]                          # (M1, 3): nx, ny, offset
             d = (ax[:, :1] * px[e[one]] + ax[:, 1:2] * py[e[one]]).min(axis=1) - ax[:, 2]
             hit[m[one]] = d < -eps * (np.abs(ax[:, 0]) + np.abs(ax[:, 1]))
             m, e, f = m[~one], e[~one], f[~one]
@@ -567,17 +567,17 @@ def _source_pairs_faces(cs: _ConvexSolid, face_index, P, cv, size, fcell, flabel
                                      enx * tri[:, 1, :1] + eny * tri[:, 1, 1:]),
                           enx * tri[:, 2, :1] + eny * tri[:, 2, 1:]) - eo
         sep = (dmin >= et).any(axis=1)
-        tax = cs.tri_axes[f]                                       # (M, 3, 3): nx, ny, offset per edge
+        tri_edges = cs.tri_axes[f]                                       # (M, 3, 3): nx, ny, offset per edge
         qx, qy = px[e], py[e]
         # the triangle's three edge lines in one (M, 3, kmax) pass
-        d = (tax[:, :, :1] * qx[:, None, :] + tax[:, :, 1:2] * qy[:, None, :]).min(axis=2) - tax[:, :, 2]
-        sep |= (d >= -eps * (np.abs(tax[:, :, 0]) + np.abs(tax[:, :, 1]))).any(axis=1)
+        d = (tri_edges[:, :, :1] * qx[:, None, :] + tri_edges[:, :, 1:2] * qy[:, None, :]).min(axis=2) - tri_edges[:, :, 2]
+        sep |= (d >= -eps * (np.abs(tri_edges[:, :, 0]) + np.abs(tri_edges[:, :, 1]))).any(axis=1)
         hit[m] = ~sep
-    rk = np.searchsorted(cells_out, fcell[ext])
-    src = face_index[pf[hit]]
-    nf = np.int64(len(cs.group) + 1)
-    key = np.sort(rk[pe[hit]][src >= 0] * nf + src[src >= 0])
+    face_rank = np.searchsorted(cells_out, fcell[ext])
+    src = face_index[pair_tri[hit]]
+    key_base = np.int64(len(cs.group) + 1)
+    key = np.sort(face_rank[pair_face[hit]][src >= 0] * key_base + src[src >= 0])
     if len(key) > 1:
         key = key[np.concatenate([[True], key[1:] != key[:-1]])]
-    return np.stack([key // nf, key % nf], axis=1)
+    return np.stack([key // key_base, key % key_base], axis=1)
 

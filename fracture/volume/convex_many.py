@@ -51,6 +51,154 @@ def _plane_dist(p, n, o):
     return p[..., 0] * n[..., 0] + p[..., 1] * n[..., 1] + p[..., 2] * n[..., 2] - o
 
 
+def _candidate_pairs(solid: _Solid, cells: VoronoiCells, vert_cell: np.ndarray, mixed: np.ndarray):
+    """The (cell, triangle) pairs to clip, and the planes each pair's triangle violates.
+
+    Parameters
+    ----------
+    vert_cell : (V,) int64
+        Nearest seed of every prepared vertex.
+    mixed : (M,) int64
+        The triangles whose corners are not all in one cell.
+
+    Returns
+    -------
+    (pair_cell (K,), pair_tri (K,), vrow (R,), vplane (R,)) int64, or None
+        Pairs sorted by cell, then triangle; violation ``r`` is pair ``vrow[r]`` crossing the
+        cell's bisector plane ``vplane[r]`` (CSR position in ``cells.indices``), sorted by pair,
+        then plane. None when the search does not settle (the caller declines).
+    """
+    prep = solid.prep
+    V, F = prep.vertices, prep.faces
+    n = len(cells.seeds)
+    eps_corner = tol.CONVEX_PLANE_RELATIVE * prep.diagonal
+    bis_normal, bis_offset = cells.all_planes()
+    indptr, indices = cells.indptr, cells.indices
+    cell_nplanes = np.diff(indptr)
+    # candidate (triangle, cell) pairs. Per vertex of a mixed triangle: its owner, and each
+    # neighbour k of the owner whose side of their bisector comes within the longest edge of
+    # the mesh of the vertex (every point of a triangle at the vertex is that close)
+    reach = solid.edge_max + eps_corner
+    mixed_tris = F[mixed]
+    mixed_verts = np.unique(mixed_tris)
+    mixed_cell = vert_cell[mixed_verts]
+    cnt = cell_nplanes[mixed_cell]
+    pair_vert = np.repeat(np.arange(len(mixed_verts)), cnt)
+    pair_plane = np.repeat(indptr[mixed_cell], cnt) + _ramp(cnt)
+    within = _plane_dist(V[mixed_verts[pair_vert]], bis_normal[pair_plane], bis_offset[pair_plane]) >= -reach
+    cand_vert = np.concatenate([np.arange(len(mixed_verts)), pair_vert[within]])
+    cand_cell = np.concatenate([mixed_cell, indices[pair_plane[within]]])
+    by_vert = np.argsort(cand_vert, kind="stable")
+    cand_cell = cand_cell[by_vert]
+    cand_ptr = np.searchsorted(cand_vert[by_vert], np.arange(len(mixed_verts) + 1))
+    corner_slot = np.searchsorted(mixed_verts, mixed_tris)
+    pair_keys = []
+    for k in range(3):
+        cnt = cand_ptr[corner_slot[:, k] + 1] - cand_ptr[corner_slot[:, k]]
+        pair_keys.append(cand_cell[np.repeat(cand_ptr[corner_slot[:, k]], cnt) + _ramp(cnt)] * np.int64(len(F)) + np.repeat(mixed, cnt))
+    first_pairs = np.unique(np.concatenate(pair_keys))
+    nF = np.int64(len(F))
+    nV = np.int64(len(V))
+
+    def sides(pair_cell, pair_tri):
+        """Pairs that surely miss (all corners outside one plane) and the planes each pair violates."""
+        corner_key = pair_cell[:, None] * nV + F[pair_tri]
+        ucorner, corner_of = np.unique(corner_key, return_inverse=True)
+        corner_of = corner_of.reshape(-1, 3)
+        ucell, uvert = ucorner // nV, ucorner % nV
+        cnt = cell_nplanes[ucell]
+        rstart = np.cumsum(cnt) - cnt
+        urow = np.repeat(np.arange(len(ucorner)), cnt)
+        uplane = np.repeat(indptr[ucell], cnt) + _ramp(cnt)
+        outside = _plane_dist(V[uvert[urow]], bis_normal[uplane], bis_offset[uplane]) > 0
+        cnt = cell_nplanes[pair_cell]
+        prow = np.repeat(np.arange(len(pair_cell)), cnt)
+        j = _ramp(cnt)
+        plane_idx = indptr[pair_cell][prow] + j
+        out0, out1, out2 = (outside[rstart[corner_of[prow, k]] + j] for k in range(3))
+        miss = np.zeros(len(pair_cell), bool)
+        miss[prow[out0 & out1 & out2]] = True
+        viol = (out0 | out1 | out2) & ~miss[prow]
+        return ~miss, prow[viol], plane_idx[viol]
+
+    # a triangle that meets cell k and crosses its plane towards site j may meet cell j too:
+    # add such pairs until none is new (big triangles span cells that own none of their corners)
+    seen, batch = first_pairs, first_pairs
+    kept_pairs, viol_pairs, viol_planes = [], [], []
+    for _ in range(n + 1):
+        bcell, btri = batch // nF, batch % nF
+        kept, vrow, vplane = sides(bcell, btri)
+        kept_pairs.append(batch[kept])
+        viol_pairs.append(batch[vrow])
+        viol_planes.append(vplane)
+        new_pairs = np.unique(indices[vplane] * nF + btri[vrow])
+        new_pairs = new_pairs[~np.isin(new_pairs, seen)]
+        if len(new_pairs) == 0:
+            break
+        seen = np.union1d(seen, new_pairs)
+        batch = new_pairs
+    else:
+        return None
+    sorted_pairs = np.concatenate(kept_pairs)
+    by_key = np.argsort(sorted_pairs, kind="stable")
+    sorted_pairs = sorted_pairs[by_key]
+    pair_cell, pair_tri = sorted_pairs // nF, sorted_pairs % nF    # sorted by cell, then triangle
+    viol_key, vplane = np.concatenate(viol_pairs), np.concatenate(viol_planes)
+    vrow = np.searchsorted(sorted_pairs, viol_key)
+    by_viol = np.lexsort((vplane, vrow))
+    vrow, vplane = vrow[by_viol], vplane[by_viol]
+    return pair_cell, pair_tri, vrow, vplane
+
+
+def _clip_pairs(V, F, pair_tri, vrow, vplane, bis_normal, bis_offset):
+    """Clip each pair's triangle by the planes it violates (Sutherland-Hodgman, all pairs at once).
+
+    Returns
+    -------
+    poly : (K, W, 3) float64
+        Polygon points per pair (the first ``poly_size`` columns), counter-clockwise like the triangle.
+    poly_vid : (K, W) int64
+        Input vertex index of each point, -1 for a crossing.
+    poly_size : (K,) int64
+        Point count per polygon (below 3: nothing of the triangle is in the cell).
+    """
+    n_pairs = len(pair_tri)
+    n_viol = np.bincount(vrow, minlength=n_pairs)
+    width = 3 + (int(n_viol.max()) if n_pairs else 0)
+    poly = np.zeros((n_pairs, width, 3))
+    poly_vid = np.full((n_pairs, width), -1, np.int64)
+    poly[:, :3] = V[F[pair_tri]]
+    poly_vid[:, :3] = F[pair_tri]
+    poly_size = np.full(n_pairs, 3, np.int64)
+    viol_start = np.cumsum(n_viol) - n_viol
+    cols = np.arange(width)
+    for r in range(int(n_viol.max()) if n_pairs else 0):
+        sel = np.flatnonzero(n_viol > r)
+        plane = vplane[viol_start[sel] + r]
+        ring_pts = poly[sel]
+        ring_vid = poly_vid[sel]
+        ring_size = poly_size[sel]
+        dist = _plane_dist(ring_pts, bis_normal[plane][:, None, :], bis_offset[plane][:, None])
+        valid = cols[None, :] < ring_size[:, None]
+        next_col = np.where(cols[None, :] + 1 < ring_size[:, None], cols[None, :] + 1, 0)
+        dist_next = np.take_along_axis(dist, next_col, axis=1)
+        keep_pt = valid & (dist <= 0)
+        crossing = valid & (((dist < 0) & (dist_next > 0)) | ((dist > 0) & (dist_next < 0)))
+        flags = np.stack([keep_pt, crossing], axis=2).reshape(len(sel), 2 * width)
+        slot = np.cumsum(flags, axis=1) - 1
+        new_size = flags.sum(axis=1)
+        out_pts = np.zeros_like(ring_pts)
+        out_vid = np.full_like(ring_vid, -1)
+        rs, js = np.nonzero(keep_pt)
+        out_pts[rs, slot[rs, 2 * js]] = ring_pts[rs, js]
+        out_vid[rs, slot[rs, 2 * js]] = ring_vid[rs, js]
+        rs, js = np.nonzero(crossing)
+        jn = next_col[rs, js]
+        out_pts[rs, slot[rs, 2 * js + 1]] = _lerp_canonical(ring_pts[rs, js], ring_pts[rs, jn], dist[rs, js], dist[rs, jn])
+        poly[sel], poly_vid[sel], poly_size[sel] = out_pts, out_vid, new_size
+    return poly, poly_vid, poly_size
+
+
 def _fracture_convex_many(solid: _Solid, cells: VoronoiCells):
     """Every cell ∩ convex solid (any number of face planes), no booleans.
 
@@ -71,172 +219,73 @@ def _fracture_convex_many(solid: _Solid, cells: VoronoiCells):
     diag = prep.diagonal
     eps_on = tol.CONVEX_ON_PLANE_RELATIVE * diag
     eps_corner = tol.CONVEX_PLANE_RELATIVE * diag
-    pn_all, po_all = cells.all_planes()
-    indptr, indices = cells.indptr, cells.indices
-    npl = np.diff(indptr)
-    owner = cKDTree(seeds).query(V)[1].astype(np.int64)
-    fo = owner[F]                                                  # (F, 3)
-    whole = (fo[:, 0] == fo[:, 1]) & (fo[:, 1] == fo[:, 2])
-    mixed = np.flatnonzero(~whole)
-    # candidate (triangle, cell) pairs. Per vertex of a mixed triangle: its owner, and each
-    # neighbour k of the owner whose side of their bisector comes within the longest edge of
-    # the mesh of the vertex (every point of a triangle at the vertex is that close)
-    reach = solid.edge_max + eps_corner
-    tm = F[mixed]
-    mv = np.unique(tm)
-    o = owner[mv]
-    cnt = npl[o]
-    rr = np.repeat(np.arange(len(mv)), cnt)
-    pl = np.repeat(indptr[o], cnt) + _ramp(cnt)
-    hit = _plane_dist(V[mv[rr]], pn_all[pl], po_all[pl]) >= -reach
-    vc_v = np.concatenate([np.arange(len(mv)), rr[hit]])
-    vc_c = np.concatenate([o, indices[pl[hit]]])
-    so = np.argsort(vc_v, kind="stable")
-    vc_c = vc_c[so]
-    vptr = np.searchsorted(vc_v[so], np.arange(len(mv) + 1))
-    loc = np.searchsorted(mv, tm)
-    keys = []
-    for k in range(3):
-        cnt = vptr[loc[:, k] + 1] - vptr[loc[:, k]]
-        keys.append(vc_c[np.repeat(vptr[loc[:, k]], cnt) + _ramp(cnt)] * np.int64(len(F)) + np.repeat(mixed, cnt))
-    key = np.unique(np.concatenate(keys))
-    nF = np.int64(len(F))
     nV = np.int64(len(V))
-
-    def sides(pc, pt):
-        """Pairs that surely miss (all corners outside one plane) and the planes each pair violates."""
-        cvk = pc[:, None] * nV + F[pt]
-        ucv, inv3 = np.unique(cvk, return_inverse=True)
-        inv3 = inv3.reshape(-1, 3)
-        ucell, uvert = ucv // nV, ucv % nV
-        cnt = npl[ucell]
-        rstart = np.cumsum(cnt) - cnt
-        ur = np.repeat(np.arange(len(ucv)), cnt)
-        upl = np.repeat(indptr[ucell], cnt) + _ramp(cnt)
-        outside = _plane_dist(V[uvert[ur]], pn_all[upl], po_all[upl]) > 0
-        cnt = npl[pc]
-        prow = np.repeat(np.arange(len(pc)), cnt)
-        j = _ramp(cnt)
-        pidx = indptr[pc][prow] + j
-        o0, o1, o2 = (outside[rstart[inv3[prow, k]] + j] for k in range(3))
-        miss = np.zeros(len(pc), bool)
-        miss[prow[o0 & o1 & o2]] = True
-        viol = (o0 | o1 | o2) & ~miss[prow]
-        return ~miss, prow[viol], pidx[viol]
-
-    # a triangle that meets cell k and crosses its plane towards site j may meet cell j too:
-    # add such pairs until none is new (big triangles span cells that own none of their corners)
-    seen, batch = key, key
-    got_p, got_vk, got_vp = [], [], []
-    for _ in range(n + 1):
-        bc, bt = batch // nF, batch % nF
-        kb, vrow, vplane = sides(bc, bt)
-        got_p.append(batch[kb])
-        got_vk.append(batch[vrow])
-        got_vp.append(vplane)
-        nb = np.unique(indices[vplane] * nF + bt[vrow])
-        nb = nb[~np.isin(nb, seen)]
-        if len(nb) == 0:
-            break
-        seen = np.union1d(seen, nb)
-        batch = nb
-    else:
+    bis_normal, bis_offset = cells.all_planes()
+    indptr = cells.indptr
+    cell_nplanes = np.diff(indptr)
+    vert_cell = cKDTree(seeds).query(V)[1].astype(np.int64)
+    corner_cell = vert_cell[F]                                     # (F, 3)
+    whole = (corner_cell[:, 0] == corner_cell[:, 1]) & (corner_cell[:, 1] == corner_cell[:, 2])
+    mixed = np.flatnonzero(~whole)
+    got = _candidate_pairs(solid, cells, vert_cell, mixed)
+    if got is None:
         return None
-    keys = np.concatenate(got_p)
-    ko = np.argsort(keys, kind="stable")
-    keys = keys[ko]
-    pc, pt = keys // nF, keys % nF                                # sorted by cell, then triangle
-    vk, vplane = np.concatenate(got_vk), np.concatenate(got_vp)
-    vrow = np.searchsorted(keys, vk)
-    vo = np.lexsort((vplane, vrow))
-    vrow, vplane = vrow[vo], vplane[vo]
-    nv = np.bincount(vrow, minlength=len(pc))
-    K = len(pc)
-    W = 3 + (int(nv.max()) if K else 0)
-    poly = np.zeros((K, W, 3))
-    pid = np.full((K, W), -1, np.int64)
-    poly[:, :3] = V[F[pt]]
-    pid[:, :3] = F[pt]
-    pcnt = np.full(K, 3, np.int64)
-    vstart = np.cumsum(nv) - nv
-    cols = np.arange(W)
-    for r in range(int(nv.max()) if K else 0):
-        sel = np.flatnonzero(nv > r)
-        g = vplane[vstart[sel] + r]
-        P = poly[sel]
-        I = pid[sel]
-        c = pcnt[sel]
-        dd = _plane_dist(P, pn_all[g][:, None, :], po_all[g][:, None])
-        valid = cols[None, :] < c[:, None]
-        nj = np.where(cols[None, :] + 1 < c[:, None], cols[None, :] + 1, 0)
-        dn = np.take_along_axis(dd, nj, axis=1)
-        inn = valid & (dd <= 0)
-        crs = valid & (((dd < 0) & (dn > 0)) | ((dd > 0) & (dn < 0)))
-        flags = np.stack([inn, crs], axis=2).reshape(len(sel), 2 * W)
-        posn = np.cumsum(flags, axis=1) - 1
-        newc = flags.sum(axis=1)
-        outP = np.zeros_like(P)
-        outI = np.full_like(I, -1)
-        rs, js = np.nonzero(inn)
-        outP[rs, posn[rs, 2 * js]] = P[rs, js]
-        outI[rs, posn[rs, 2 * js]] = I[rs, js]
-        rs, js = np.nonzero(crs)
-        jn = nj[rs, js]
-        outP[rs, posn[rs, 2 * js + 1]] = _lerp_canonical(P[rs, js], P[rs, jn], dd[rs, js], dd[rs, jn])
-        poly[sel], pid[sel], pcnt[sel] = outP, outI, newc
-    ok = pcnt >= 3
-    pc, pt, poly, pid, pcnt = pc[ok], pt[ok], poly[ok], pid[ok], pcnt[ok]
+    pair_cell, pair_tri, vrow, vplane = got
+    poly, poly_vid, poly_size = _clip_pairs(V, F, pair_tri, vrow, vplane, bis_normal, bis_offset)
+    cols = np.arange(poly.shape[1])
+    ok = poly_size >= 3
+    pair_cell, pair_tri, poly, poly_vid, poly_size = pair_cell[ok], pair_tri[ok], poly[ok], poly_vid[ok], poly_size[ok]
     # ---- vertex ids: input vertices by index, new points by (cell, exact coordinates)
-    valid = cols[None, :] < pcnt[:, None]
-    cell_c = np.broadcast_to(pc[:, None], pid.shape)[valid]
-    pid_c = pid[valid]
-    pts_c = poly[valid]
-    new = pid_c < 0
-    nk = np.concatenate([cell_c[new, None].astype(np.float64), pts_c[new]], axis=1)
-    nk = np.ascontiguousarray(nk).view(np.dtype((np.void, 32))).reshape(-1)
-    ukey, uinv = np.unique(nk, return_inverse=True)
+    valid = cols[None, :] < poly_size[:, None]
+    pt_cell = np.broadcast_to(pair_cell[:, None], poly_vid.shape)[valid]
+    pt_vid = poly_vid[valid]
+    pt_xyz = poly[valid]
+    is_new = pt_vid < 0
+    new_key = np.concatenate([pt_cell[is_new, None].astype(np.float64), pt_xyz[is_new]], axis=1)
+    new_key = np.ascontiguousarray(new_key).view(np.dtype((np.void, 32))).reshape(-1)
+    ukey, uinv = np.unique(new_key, return_inverse=True)
     uinv = uinv.reshape(-1)
-    newpts = np.ascontiguousarray(ukey).view(np.float64).reshape(-1, 4)
-    gid = np.empty(len(pid_c), np.int64)                           # global point id: V + new index
-    gid[~new] = pid_c[~new]
-    gid[new] = nV + uinv
-    allP = np.vstack([V, newpts[:, 1:]])
+    new_pts = np.ascontiguousarray(ukey).view(np.float64).reshape(-1, 4)
+    pt_gid = np.empty(len(pt_vid), np.int64)                       # global point id: V + new index
+    pt_gid[~is_new] = pt_vid[~is_new]
+    pt_gid[is_new] = nV + uinv
+    all_pts = np.vstack([V, new_pts[:, 1:]])
     # cell corners inside the solid
     tets, cc = cells.tets[cells.tet_ok], cells.centres[cells.tet_ok]
-    inb = np.isfinite(cc).all(axis=1) & (tets < n).any(axis=1) & (cc > solid.lo).all(axis=1) & (cc < solid.hi).all(axis=1)
-    tin = np.flatnonzero(inb)
-    tin = tin[solid.grid.contains(cc[tin])]
-    tv4 = tets[tin].reshape(-1)
-    real = tv4 < n
-    ccell = tv4[real]
-    cpts = cc[np.repeat(tin, 4)[real]]
-    corner_id = len(allP) + np.arange(len(cpts))
-    allP = np.vstack([allP, cpts])
+    in_box = np.isfinite(cc).all(axis=1) & (tets < n).any(axis=1) & (cc > solid.lo).all(axis=1) & (cc < solid.hi).all(axis=1)
+    corner_tets = np.flatnonzero(in_box)
+    corner_tets = corner_tets[solid.grid.contains(cc[corner_tets])]
+    corner_sites = tets[corner_tets].reshape(-1)
+    real = corner_sites < n
+    cvert_cell = corner_sites[real]
+    cvert_pts = cc[np.repeat(corner_tets, 4)[real]]
+    cvert_id = len(all_pts) + np.arange(len(cvert_pts))
+    all_pts = np.vstack([all_pts, cvert_pts])
     # ---- interior faces: points on each bisector of each cell
     # candidates: new points (with their cell) and corners; an input vertex lies on a bisector
     # only by coincidence (the closure check below then fails and the manifold path runs)
-    ecell = np.concatenate([cell_c[new], ccell])
-    eid = np.concatenate([gid[new], corner_id])
-    u = np.unique(ecell * np.int64(len(allP)) + eid)
-    ecell, eid = u // len(allP), u % len(allP)
-    iscorner = eid >= corner_id[0] if len(corner_id) else np.zeros(len(eid), bool)
-    cnt = npl[ecell]
-    erow = np.repeat(np.arange(len(eid)), cnt)
-    eplane = np.repeat(indptr[ecell], cnt) + _ramp(cnt)
-    de = np.abs(_plane_dist(allP[eid[erow]], pn_all[eplane], po_all[eplane]))
-    on = de <= np.where(iscorner[erow], eps_corner, eps_on)
-    erow, eplane = erow[on], eplane[on]
+    on_cell = np.concatenate([pt_cell[is_new], cvert_cell])
+    on_pt = np.concatenate([pt_gid[is_new], cvert_id])
+    on_key = np.unique(on_cell * np.int64(len(all_pts)) + on_pt)
+    on_cell, on_pt = on_key // len(all_pts), on_key % len(all_pts)
+    is_cvert = on_pt >= cvert_id[0] if len(cvert_id) else np.zeros(len(on_pt), bool)
+    cnt = cell_nplanes[on_cell]
+    on_row = np.repeat(np.arange(len(on_pt)), cnt)
+    on_plane = np.repeat(indptr[on_cell], cnt) + _ramp(cnt)
+    plane_gap = np.abs(_plane_dist(all_pts[on_pt[on_row]], bis_normal[on_plane], bis_offset[on_plane]))
+    on = plane_gap <= np.where(is_cvert[on_row], eps_corner, eps_on)
+    on_row, on_plane = on_row[on], on_plane[on]
     # order the points of each (cell, plane) group by angle around their mean
-    o = np.argsort(eplane, kind="stable")
-    erow, eplane = erow[o], eplane[o]
-    gstart = np.flatnonzero(np.r_[True, eplane[1:] != eplane[:-1]])
-    gsize = np.diff(np.r_[gstart, len(eplane)])
+    o = np.argsort(on_plane, kind="stable")
+    on_row, on_plane = on_row[o], on_plane[o]
+    gstart = np.flatnonzero(np.r_[True, on_plane[1:] != on_plane[:-1]])
+    gsize = np.diff(np.r_[gstart, len(on_plane)])
     grp = np.repeat(np.arange(len(gstart)), gsize)
-    pts = allP[eid[erow]]
+    pts = all_pts[on_pt[on_row]]
     cen = np.zeros((len(gstart), 3))
     np.add.at(cen, grp, pts)
     cen /= gsize[:, None]
-    nrm = pn_all[eplane[gstart]]
+    nrm = bis_normal[on_plane[gstart]]
     helper = np.where(np.abs(nrm[:, :1]) < 0.9, np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]]))
     ua = cross3(nrm, helper)
     ua /= np.linalg.norm(ua, axis=1, keepdims=True)
@@ -244,59 +293,59 @@ def _fracture_convex_many(solid: _Solid, cells: VoronoiCells):
     rel = pts - cen[grp]
     ang = np.arctan2(np.einsum("ij,ij->i", rel, wa[grp]), np.einsum("ij,ij->i", rel, ua[grp]))
     o = np.lexsort((ang, grp))
-    erow, grp = erow[o], grp[o]
+    on_row, grp = on_row[o], grp[o]
     big = gsize >= 3
     sel = big[grp]
-    ring = eid[erow[sel]]
+    ring = on_pt[on_row[sel]]
     rsize = gsize[big]
-    rcell = ecell[erow[gstart[big]]]                               # groups keep their positions after the sort
-    rplane = eplane[gstart[big]]
+    rcell = on_cell[on_row[gstart[big]]]                           # groups keep their positions after the sort
+    rplane = on_plane[gstart[big]]
     # ---- triangles: interior fans, exterior fans, whole triangles
-    it, tf = _fan_polygons(ring, rsize)
-    it_cell = rcell[tf]
-    it_plane = rplane[tf]
-    gidm = np.full(pid.shape, -1, np.int64)
-    gidm[valid] = gid
-    tf, j = _fan(pcnt)
-    et = np.stack([gidm[tf, 0], gidm[tf, j], gidm[tf, j + 1]], axis=1)
-    et_cell, et_src = pc[tf], pt[tf]
-    wt = np.flatnonzero(whole)
-    tri_all = np.concatenate([it, et, F[wt]])
-    tcell = np.concatenate([it_cell, et_cell, fo[wt, 0]])
-    tsrc = np.concatenate([np.full(len(it), -1, np.int64), et_src, wt])
-    tplane = np.concatenate([it_plane, np.full(len(et) + len(wt), -1, np.int64)])
+    int_tri, tf = _fan_polygons(ring, rsize)
+    int_cell = rcell[tf]
+    int_plane = rplane[tf]
+    poly_gid = np.full(poly_vid.shape, -1, np.int64)
+    poly_gid[valid] = pt_gid
+    tf, j = _fan(poly_size)
+    ext_tri = np.stack([poly_gid[tf, 0], poly_gid[tf, j], poly_gid[tf, j + 1]], axis=1)
+    ext_cell, ext_src = pair_cell[tf], pair_tri[tf]
+    whole_tris = np.flatnonzero(whole)
+    tri_all = np.concatenate([int_tri, ext_tri, F[whole_tris]])
+    tcell = np.concatenate([int_cell, ext_cell, corner_cell[whole_tris, 0]])
+    tsrc = np.concatenate([np.full(len(int_tri), -1, np.int64), ext_src, whole_tris])
+    tplane = np.concatenate([int_plane, np.full(len(ext_tri) + len(whole_tris), -1, np.int64)])
     o = np.argsort(tcell, kind="stable")
     tri_all, tcell, tsrc, tplane = tri_all[o], tcell[o], tsrc[o], tplane[o]
     exterior = tsrc >= 0
     # closed by index: every directed edge has its reverse, once
-    NP = np.int64(len(allP))
+    n_all = np.int64(len(all_pts))
     ea = tri_all.reshape(-1)
     eb = tri_all[:, [1, 2, 0]].reshape(-1)
     ec = np.repeat(tcell, 3)
-    fwd = (ec * NP + ea) * NP + eb
-    rev = (ec * NP + eb) * NP + ea
+    fwd = (ec * n_all + ea) * n_all + eb
+    rev = (ec * n_all + eb) * n_all + ea
     fs = np.sort(fwd)
     if len(fs) == 0 or (fs[1:] == fs[:-1]).any() or (ea == eb).any() or not np.array_equal(fs, np.sort(rev)):
         return None
-    cellv = _per_cell(allP, tri_all, tcell)
+    cellv = _per_cell(all_pts, tri_all, tcell)
     if abs(cellv.volume.sum() - prep.volume) > 10 * tol.VOLUME_RELATIVE * prep.volume or (cellv.volume < 0).any():
         return None
-    ukey, inv, verts, cells_out, vst, vcount = cellv.ukey, cellv.inv, cellv.verts, cellv.cells, cellv.vstart, cellv.vcount
+    ukey, inv, verts, cells_out, cell_vstart, vcount = cellv.ukey, cellv.inv, cellv.verts, cellv.cells, cellv.vstart, cellv.vcount
     rank = cellv.rank
     # source faces (input face index) per fragment
-    sp = np.stack([rank[exterior], prep.face_index[tsrc[exterior]]], axis=1)
-    sp = sp[sp[:, 1] >= 0]
-    sp = sp[np.unique(sp[:, 0] * (len(F) + 1) + sp[:, 1], return_index=True)[1]]
+    src_pairs = np.stack([rank[exterior], prep.face_index[tsrc[exterior]]], axis=1)
+    src_pairs = src_pairs[src_pairs[:, 1] >= 0]
+    src_pairs = src_pairs[np.unique(src_pairs[:, 0] * (len(F) + 1) + src_pairs[:, 1], return_index=True)[1]]
     uv_all = None
     if solid.has_uv:
         uv_all = np.zeros((len(verts), 2))
-        itr = np.flatnonzero(~exterior)
-        if len(itr):
-            _corner_planar_uv(uv_all, verts, inv[itr], pn_all[tplane[itr]])
-        etr = np.flatnonzero(exterior)
-        if len(etr):
-            corner = inv[etr].reshape(-1)
-            src = np.repeat(tsrc[etr], 3)
+        int_tris = np.flatnonzero(~exterior)
+        if len(int_tris):
+            _corner_planar_uv(uv_all, verts, inv[int_tris], bis_normal[tplane[int_tris]])
+        ext_tris = np.flatnonzero(exterior)
+        if len(ext_tris):
+            corner = inv[ext_tris].reshape(-1)
+            src = np.repeat(tsrc[ext_tris], 3)
             a, b, c = (V[F[src, k]] for k in range(3))
             p = verts[corner]
             v0, v1, v2 = b - a, c - a, p - a
@@ -311,16 +360,16 @@ def _fracture_convex_many(solid: _Solid, cells: VoronoiCells):
     # triangles was clipped has the solid's own neighbourhood in the fragment, so (convex solid) it
     # is extreme in a direction only if it is the whole solid's support point there: the search
     # skips the other such vertices (same maxima, far fewer points)
-    gp = ukey % NP
-    keepv = gp >= nV
-    near = np.zeros(len(V) + 1, bool)
-    near[F[mixed].reshape(-1)] = True
-    near[solid.support_ids] = True
-    keepv[~keepv] = near[gp[~keepv]]
-    ccount = np.bincount(np.repeat(np.arange(len(cells_out)), vcount)[keepv], minlength=len(cells_out))
-    if (ccount == 0).any():
-        hulls = support_points_batch(verts, np.r_[vst, len(verts)])
+    vert_gid = ukey % n_all
+    keep_vert = vert_gid >= nV
+    may_extreme = np.zeros(len(V) + 1, bool)
+    may_extreme[F[mixed].reshape(-1)] = True
+    may_extreme[solid.support_ids] = True
+    keep_vert[~keep_vert] = may_extreme[vert_gid[~keep_vert]]
+    kept_count = np.bincount(np.repeat(np.arange(len(cells_out)), vcount)[keep_vert], minlength=len(cells_out))
+    if (kept_count == 0).any():
+        hulls = support_points_batch(verts, np.r_[cell_vstart, len(verts)])
     else:
-        hulls = support_points_batch(verts[keepv], np.r_[0, np.cumsum(ccount)])
-    return _convex_fragments(cellv, exterior, uv_all, sp, hulls, prep.volume)
+        hulls = support_points_batch(verts[keep_vert], np.r_[0, np.cumsum(kept_count)])
+    return _convex_fragments(cellv, exterior, uv_all, src_pairs, hulls, prep.volume)
 
