@@ -5,7 +5,7 @@ Numbers per row, all medians over ``repeat`` runs with seeds 0..repeat-1:
 * ``ms_game`` (the headline): what a game pays in the break frame, from a mesh
   whose preparation was done at load (``fracture.precompute``, as
   ``game.scene.spawn_body`` does): ``fracture_mesh`` plus every fragment's
-  vertex/face arrays (``fracture.finish.fragment_arrays``, what the renderer
+  vertex/face arrays (``Fragment.arrays()``, what the renderer
   and physics take) and collider points (``fragment.hull_vertices``);
 * ``ms_lazy``: ``fracture_mesh`` alone on the prepared mesh (fragment meshes
   and hulls that are built lazily are not built: a lower bound, not a cost);
@@ -53,22 +53,20 @@ def main(seeds, methods, repeat: int = 20, out: str = "out/bench-fracture") -> i
         0.
     """
     import fracture
-    from fracture import shapes
 
     repeat = max(1, int(repeat))
     rows = []
-    from fracture.finish import fragment_arrays
 
     def game_cost(pieces):
         for p in pieces:
-            fragment_arrays(p), p.hull_vertices  # noqa: B018
+            p.arrays(), p.hull_vertices  # noqa: B018
 
     print("ms_game: fracture_mesh + every fragment's arrays and collider points, mesh prepared at load (headline)")
     print("ms_lazy: fracture_mesh only (lazy parts not built); ms_full: ms_game + fragment.mesh trimesh objects;")
     print("ms_cold: like ms_game on a fresh, unprepared copy of the mesh (preparation included)")
     print(f"{'shape':14s} {'method':8s} {'seeds':>6s} {'frags':>6s} {'ms_game':>9s} {'ms_lazy':>9s} {'ms_full':>9s} {'ms_cold':>9s}")
     for shape in SHAPES:
-        base = shapes.by_name(shape)
+        base = fracture.shape_by_name(shape)
         for method in methods:
             for n in seeds:
                 row = {"shape": shape, "method": method, "seeds": int(n), "triangles": int(len(base.faces)), "repeat": repeat}
@@ -82,7 +80,7 @@ def main(seeds, methods, repeat: int = 20, out: str = "out/bench-fracture") -> i
 
                 def full(i):
                     for p in fracture.fracture_mesh(mesh, n_seeds=n, method=method, seed=i):
-                        fragment_arrays(p), p.hull_vertices, p.mesh  # noqa: B018
+                        p.arrays(), p.hull_vertices, p.mesh  # noqa: B018
 
                 row["ms_full"] = _time(full, repeat)
                 copies = [base.copy() for _ in range(repeat)]

@@ -1,4 +1,4 @@
-"""Volume-fracture benchmark: ``fracture.volume`` against the straightforward approach.
+"""Volume-fracture benchmark: the library's volume method against the straightforward approach.
 
 ``naive_volume_fracture`` is what a user would write with the same libraries:
 scipy Voronoi cells (bounded by far points), each cell a
@@ -11,7 +11,8 @@ islands split with ``decompose`` and returned as trimesh meshes.
 * ``naive_prebuilt_ms``: the naive loop with the mesh Manifold built beforehand
   (its fairest version for repeated fractures of one mesh);
 * ``cold_ms``: ``fracture_mesh(method="volume")`` with its per-mesh cache cleared
-  (includes prepare_mesh, Manifold construction, inside-test grid, pieces tree);
+  (``fracture.clear_caches``; includes prepare_mesh, Manifold construction,
+  inside-test grid, pieces tree);
 * ``warm_ms``: the same call on an already prepared mesh (the real-time case:
   a prop that is broken many times, or prepared at load);
 * ``warm_mesh_ms``: warm, plus building every fragment's trimesh (Fragment
@@ -20,7 +21,8 @@ islands split with ``decompose`` and returned as trimesh meshes.
   points (what a game pays in the break frame; ``fracture_bench``'s ``ms_game``);
 * ``path``: ``convex`` when the convex fast path (half-space clipping, no
   booleans) ran, ``convex_many`` when the convex many-plane path (input
-  triangles clipped to the cells, no booleans) ran, else ``manifold``;
+  triangles clipped to the cells, no booleans) ran, else ``manifold``
+  (from ``fracture_mesh(..., stats=...)``);
 * ``fresh_ms``: prepared mesh but new seed points on every run (the cached
   tree of solid pieces may still have to grow for them).
 
@@ -37,9 +39,6 @@ import trimesh
 from scipy.spatial import Voronoi
 
 import fracture
-from fracture import shapes as shape_lib
-from fracture import volume as vol
-from fracture.finish import fragment_arrays
 
 
 def _mesh_manifold(mesh: trimesh.Trimesh) -> m3.Manifold:
@@ -105,7 +104,7 @@ def compare(shapes=("cylinder", "icosphere20k"), seeds=(10, 50, 100), repeat: in
     Parameters
     ----------
     shapes : sequence of str
-        Names for :func:`fracture.shapes.by_name`.
+        Names for :func:`fracture.shape_by_name`.
     seeds : sequence of int
     repeat : int
         Timed runs per measurement (median reported; one untimed warm-up).
@@ -121,10 +120,10 @@ def compare(shapes=("cylinder", "icosphere20k"), seeds=(10, 50, 100), repeat: in
     """
     rows = []
     for name in shapes:
-        mesh = shape_lib.by_name(name)
-        solid = vol.solid_for(mesh)
+        mesh = fracture.shape_by_name(name)
+        fracture.precompute(mesh, "volume")
         for n in seeds:
-            pts = vol.sample_seeds(solid, n, np.random.default_rng(n))
+            pts = fracture.sample_seeds(mesh, n, np.random.default_rng(n))
             M = _mesh_manifold(mesh)
             naive = naive_volume_fracture(mesh, pts)
             naive_ms = _time(lambda: naive_volume_fracture(mesh, pts), repeat)
@@ -134,7 +133,7 @@ def compare(shapes=("cylinder", "icosphere20k"), seeds=(10, 50, 100), repeat: in
                 return fracture.fracture_mesh(mesh, method="volume", points=pts)
 
             def cold():
-                vol._CACHE.clear()
+                fracture.clear_caches()
                 return ours()
 
             cold()
@@ -142,12 +141,13 @@ def compare(shapes=("cylinder", "icosphere20k"), seeds=(10, 50, 100), repeat: in
             frags = ours()
             warm_ms = _time(ours, repeat)
             warm_mesh_ms = _time(lambda: [f.mesh for f in ours()], repeat)
-            game_ms = _time(lambda: [(fragment_arrays(f), f.hull_vertices) for f in ours()], repeat)
-            st = vol.fracture_volume_detailed(mesh, 0, None, points=pts).stats
+            game_ms = _time(lambda: [(f.arrays(), f.hull_vertices) for f in ours()], repeat)
+            st: dict = {}
+            fracture.fracture_mesh(mesh, method="volume", points=pts, stats=st)
             path = "convex" if st.get("convex") else "convex_many" if st.get("convex_many") else "manifold"
             fresh = []  # prepared mesh, but new seeds every time (pieces tree still growing)
             for k in range(repeat):
-                p2 = vol.sample_seeds(solid, n, np.random.default_rng(1000 * n + k))
+                p2 = fracture.sample_seeds(mesh, n, np.random.default_rng(1000 * n + k))
                 t = time.perf_counter()
                 fracture.fracture_mesh(mesh, method="volume", points=p2)
                 fresh.append(time.perf_counter() - t)
