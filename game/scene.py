@@ -244,11 +244,12 @@ def spawn_body(world: World, mesh: trimesh.Trimesh, position, orientation=None, 
         _precompute(local, d.method, name or kind)
     else:
         d = None
-    body = NewBody(np.asarray(local.vertices), np.asarray(local.faces), hull, 0.0 if static else density * vol,
-                   inertia * density, np.asarray(position, dtype=np.float64).reshape(3),
-                   np.asarray(velocity, dtype=np.float64).reshape(3), density, name,
-                   None if interior is None else np.asarray(interior, bool), uv, hull, local,
-                   () if d is None else (d,))
+    body = NewBody(np.asarray(local.vertices), np.asarray(local.faces), collider=hull,
+                   mass=0.0 if static else density * vol, inertia=inertia * density,
+                   position=np.asarray(position, dtype=np.float64).reshape(3),
+                   velocity=np.asarray(velocity, dtype=np.float64).reshape(3), density=density, name=name,
+                   interior=None if interior is None else np.asarray(interior, bool), uv=uv, hull=hull, mesh=local,
+                   components=() if d is None else (d,))
     return spawn_bodies(world, [body], orientation=unit_quat(orientation), angular_velocity=angular_velocity,
                         friction=friction, restitution=restitution, kind=kind, color=color)[0]
 
@@ -275,7 +276,8 @@ def spawn_projectile(world: World, position, velocity, radius: float = 0.1, mass
     """A sphere body shot with ``velocity`` (m/s)."""
     r, m = float(radius), float(mass)
     mesh = _sphere(r)
-    body = NewBody(np.asarray(mesh.vertices), np.asarray(mesh.faces), r, m, None,
-                   np.asarray(position, dtype=np.float64).reshape(3), np.asarray(velocity, dtype=np.float64).reshape(3),
-                   m / (4.0 / 3.0 * np.pi * r ** 3), name, mesh=mesh, components=(Projectile(r, m, _now(world)),))
+    body = NewBody(np.asarray(mesh.vertices), np.asarray(mesh.faces), collider=r, mass=m, inertia=None,
+                   position=np.asarray(position, dtype=np.float64).reshape(3),
+                   velocity=np.asarray(velocity, dtype=np.float64).reshape(3), density=m / (4.0 / 3.0 * np.pi * r ** 3),
+                   name=name, mesh=mesh, components=(Projectile(r, m, _now(world)),))
     return spawn_bodies(world, [body], friction=0.6, restitution=0.1, kind="sphere", color=color)[0]

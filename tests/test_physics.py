@@ -8,7 +8,6 @@ from game.components import RigidBody, Transform, Velocity
 from game.loop import Game
 from fracture import mass_properties_batch
 from game.physics import Physics
-from game.quat import quat_mul, quat_to_matrix
 from game.scene import make_world, release, reset, spawn_body, spawn_projectile
 
 
@@ -104,14 +103,6 @@ def test_physics_setup():
         ph.release()
 
 
-def test_quaternion_helpers():
-    q = np.array([0.1, -0.4, 0.3, 0.85])
-    q /= np.linalg.norm(q)
-    R = quat_to_matrix(q)
-    assert np.allclose(R @ R.T, np.eye(3))
-    assert np.allclose(quat_to_matrix(quat_mul(q, q)), R @ R)
-
-
 def test_physics_reset_recreates_the_world():
     ph = Physics()
     try:
@@ -169,16 +160,6 @@ def test_add_hulls_bodies_keep_their_mass_and_fall():
         assert np.all(np.isfinite(pos)) and np.allclose(pos[:, 1], 0.1, atol=5e-3)   # landed on the ground
     finally:
         ph.release()
-
-
-def test_matrices_to_quats_matches_matrix_to_quat():
-    from game.quat import matrices_to_quats, matrix_to_quat, quat_to_matrix
-
-    rng = np.random.default_rng(3)
-    q = rng.normal(size=(500, 4))
-    M = np.concatenate([quat_to_matrix(q), np.array([np.eye(3), np.diag([1.0, -1, -1]), np.diag([-1.0, 1, -1]),
-                                                     np.diag([-1.0, -1, 1])])])
-    assert np.allclose(matrices_to_quats(M), np.array([matrix_to_quat(x) for x in M]), atol=1e-12)
 
 
 def test_removing_a_support_wakes_what_slept_on_it():

@@ -250,10 +250,10 @@ def break_entity(world, eid: int, impact=None, reason: str = "script", frame=Non
             extra.append(Destructible(seeds=d.seeds, method=d.method, threshold=d.threshold, density=density,
                                       rebreak=True, max_depth=d.max_depth, min_volume=d.min_volume,
                                       radius=d.radius, depth=child_depth))
-        bodies.append(NewBody(verts[i] - coms[i], faces[i], pieces[i], float(masses[i]), inertia[i], pos[i], lin[i],
-                              density, f"{name}/{i}",
-                              np.asarray(f.interior, dtype=bool) if f.interior is not None else None, f.uv, hulls[i],
-                              components=tuple(extra)))
+        bodies.append(NewBody(verts[i] - coms[i], faces[i], collider=pieces[i], mass=float(masses[i]),
+                              inertia=inertia[i], position=pos[i], velocity=lin[i], density=density,
+                              name=f"{name}/{i}", interior=None if f.interior is None else np.asarray(f.interior, bool),
+                              uv=f.uv, hull=hulls[i], components=tuple(extra)))
     timings: dict = {}
     out = spawn_bodies(world, bodies, orientation=tr.orientation, angular_velocity=w0, friction=rb.friction,
                        restitution=rb.restitution, kind="fragment", color=shape.color, group=group, mask=mask,

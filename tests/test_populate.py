@@ -1,0 +1,78 @@
+"""Scenario specs to entities: meshes, placement, destructibles, the schedule of projectiles and breaks."""
+import numpy as np
+import pytest
+
+from game import scenario
+from game.components import Destructible, FragmentOf, Name, Projectile, RigidBody, Transform
+from game.loop import Game
+from game.populate import destructible_from, object_mesh, populate
+from game.scene import make_world, release
+
+SCENE = """
+name = "t"
+[[objects]]
+name = "box"
+shape = "cube"
+position = [1.0, 0.5, 0.0]
+rotation = [0.0, 90.0, 0.0]
+scale = [2.0, 1.0, 1.0]
+density = 300.0
+[objects.destructible]
+seeds = 12
+method = "volume"
+threshold = 7.0
+[[objects]]
+name = "floor"
+shape = "cylinder"
+position = [5.0, 1.0, 0.0]
+static = true
+[[projectiles]]
+time = 0.05
+position = [1.0, 0.5, 3.0]
+velocity = [0.0, 0.0, -2.0]
+[[breaks]]
+time = 0.1
+object = "box"
+"""
+
+
+@pytest.fixture
+def world():
+    w = make_world()
+    yield w
+    release(w)
+
+
+def test_object_mesh_scales_and_destructible_from_copies_the_spec():
+    sc = scenario.parse(SCENE)
+    box, floor = sc.objects
+    assert object_mesh(box).volume == pytest.approx(2.0)
+    d = destructible_from(box)
+    assert (d.seeds, d.method, d.threshold, d.density) == (12, "volume", 7.0, 300.0)
+    assert destructible_from(floor) is None
+
+
+def test_populate_places_every_object_and_schedules_every_event(world):
+    sc = scenario.parse(SCENE)
+    ids = populate(world, sc)
+    assert set(ids) == {"box", "floor"} and world.entity_count == 2
+    box = ids["box"]
+    assert world.get(box, Name).value == "box" and world.get(box, Destructible).seeds == 12
+    assert world.get(box, RigidBody).mass == pytest.approx(300.0 * 2.0)
+    assert np.allclose(world.get(box, Transform).position, (1.0, 0.5, 0.0))   # a centred primitive: COM = position
+    q = world.get(box, Transform).orientation
+    assert abs(abs(q[1]) - np.sqrt(0.5)) < 1e-9                              # 90 degrees about Y
+    assert world.get(ids["floor"], RigidBody).mass == 0.0
+    assert [t for t, _ in sorted(world.resources.script.schedule, key=lambda e: e[0])] == [0.05, 0.1]
+
+
+def test_the_schedule_fires_the_projectile_and_the_break(world):
+    ids = populate(world, scenario.parse(SCENE))
+    game = Game(world)
+    game.run_for(0.06)
+    assert len(list(world.query(Projectile))) == 1 and world.alive(ids["box"])
+    game.run_for(0.06)
+    assert not world.alive(ids["box"])
+    assert [b.object for b in world.resources.breaks] == ["box"]
+    assert all(f.parent == ids["box"] for _, f in world.query(FragmentOf))
+    assert not world.resources.script.schedule
