@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from fracture.shapes import cube
+from fracture import cube
 from game.components import RenderMesh, Transform
 from game.render import Camera, Renderer, pack_mesh
 from game.world import World
@@ -167,8 +167,7 @@ def test_free_list_and_compaction_preserve_image(gl_ctx):
         # reuse: new meshes land in freed ranges / slots
         extra = grid_cubes(r, 20, size=0.1)
         keep = [h for h in handles if h not in set(kill)] + list(extra)
-        pos = r._body[keep, 0, :3].copy()
-        q = r._body[keep, 1, :].copy()
+        pos, q = r.poses(keep)
         r.render(cam)
         img = r.read_pixels()
     finally:
@@ -201,16 +200,16 @@ class _CountingBuffer:
 
 def test_add_meshes_is_one_write(renderer):
     r = renderer
-    counting = _CountingBuffer(r._vbo)
-    r._vbo = counting
+    counting = _CountingBuffer(r.pool.buffer)
+    r.pool.buffer = counting
     try:
         m = cube(0.2)
         handles = r.add_meshes([dict(vertices=m.vertices, faces=m.faces, color=(1, 1, 1)) for _ in range(50)])
         assert counting.writes == 1 and len(set(handles)) == 50
-        starts = sorted(r._ranges[h][0] for h in handles)
+        starts = sorted(r.pool.range(h)[0] for h in handles)
         assert starts == list(range(starts[0], starts[0] + 50 * 36, 36))     # one contiguous block
     finally:
-        r._vbo = counting._buf
+        r.pool.buffer = counting._buf
 
 
 def test_pack_mesh_layout_and_winding():
@@ -227,7 +226,7 @@ def test_pack_mesh_layout_and_winding():
 
 def _batch_of_meshes():
     import fracture
-    from fracture.shapes import cylinder, sphere
+    from fracture import cylinder, sphere
 
     ms = []
     for shape, seeds in ((cylinder(), 100), (cube(), 10), (sphere(0.5), 30)):
@@ -263,11 +262,9 @@ def test_add_meshes_matches_add_mesh_one_by_one(gl_ctx):
         hb = [b.add_mesh(**d) for d in ms]
         assert ha == hb
         for h in ha:
-            sa, ca = a._ranges[h]
-            sb, cb = b._ranges[h]
-            assert ca == cb and np.array_equal(a._cpu[sa:sa + ca], b._cpu[sb:sb + cb])
-        assert np.array_equal(a._body[ha], b._body[hb])
-        assert np.allclose(a._radius[ha], b._radius[hb])
+            assert a.pool.range(h)[1] == b.pool.range(h)[1] and np.array_equal(a.pool.vertices(h), b.pool.vertices(h))
+        assert np.array_equal(a.bodies.rows(ha), b.bodies.rows(hb))
+        assert np.allclose(a.bodies.radii(ha), b.bodies.radii(hb))
     finally:
         a.release()
         b.release()
@@ -301,8 +298,9 @@ def test_render_system_interpolates_and_records_stats(renderer):
         alpha, index, delta = 0.5, 0, 1 / 60
 
     render_system.run(world, Frame())
-    assert np.allclose(renderer._body[h, 0, :3], [1.0, 1.0, 0.0])
-    q = renderer._body[h, 1]
+    pos, quat = renderer.poses([h])
+    assert np.allclose(pos[0], [1.0, 1.0, 0.0])
+    q = quat[0]
     assert np.allclose(q, [0, np.sin(np.pi / 8), 0, np.cos(np.pi / 8)], atol=1e-6)   # half of 90 degrees
     st = world.resources["render_stats"]
     assert st["batches"] == 4 and st["shadow_casters"] == 1 and st["render_ms"] > 0
@@ -335,20 +333,20 @@ def test_resize_own_framebuffer_keeps_counts(renderer):
 
 def test_renderer_release_returns_context_to_start(gl_ctx):
     """Creating and releasing whole renderers leaves no GL objects behind (queries are pooled)."""
-    from game.render.gpu import _QUERY_POOL
+    from game.render.gpu import pooled_queries
 
     r = Renderer(gl_ctx, (W, H), shadow_size=256)
     r.render(Camera(aspect=W / H))
     r.release()
-    pooled = sum(len(v) for v in _QUERY_POOL.get(gl_ctx, {}).values())
+    pooled = pooled_queries(gl_ctx)
     for _ in range(3):
         r = Renderer(gl_ctx, (W, H), shadow_size=256)
         grid_cubes(r, 100)
         r.render(Camera(aspect=W / H))
-        r.remove_meshes(list(r._ranges))
+        r.remove_meshes(r.handles())
         r.release()
         assert sum(r.resource_counts().values()) == 0
-    assert sum(len(v) for v in _QUERY_POOL.get(gl_ctx, {}).values()) == pooled
+    assert pooled_queries(gl_ctx) == pooled
 
 
 def test_shadow_map_redrawn_only_when_a_caster_moves(renderer):
@@ -400,11 +398,11 @@ def test_warm_up_leaves_no_trace(renderer):
     buffers, slots, counts and the picture are as if it had not happened."""
     r = renderer
     h = add_cube(r, (0, 0.5, 0))
-    start = (r.resource_counts(), r.buffer_info, r.mesh_count, r._slot_hw, list(r._free_slots))
+    start = (r.resource_counts(), r.buffer_info, r.mesh_count, r.bodies.snapshot())
     cam = Camera(aspect=W / H)
+    assert not r.is_warm()
     s = r.render(cam)                                  # warms up first
-    assert r._warmed and (r.resource_counts(), r.buffer_info, r.mesh_count, r._slot_hw,
-                          list(r._free_slots)) == start
+    assert r.is_warm() and (r.resource_counts(), r.buffer_info, r.mesh_count, r.bodies.snapshot()) == start
     assert s.batches == 4 and s.triangles == 12 + 12 + 2 + 2      # shadow, mesh, two ground quads: one cube
     img = r.read_pixels().copy()
     fresh = Renderer(r.ctx, (W, H), shadow_size=1024)

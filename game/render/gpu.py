@@ -12,17 +12,50 @@ import weakref
 from collections import Counter
 from typing import Any
 
-# moderngl (5.13) Query objects have no release(); the GL names live as long as the
-# context. Released queries go back to a per-context pool and are reused, so
-# creating and releasing renderers does not grow the number of GL query objects.
-_QUERY_POOL: "weakref.WeakKeyDictionary[Any, dict[tuple, list]]" = weakref.WeakKeyDictionary()
+class QueryPool:
+    """Released GL query objects, per context and kind, for later :class:`GpuResources` to reuse.
+
+    Why: moderngl (5.13) Query objects have no release(); their GL names live as
+    long as the context. Pooling them keeps creating and releasing renderers from
+    growing the number of GL query objects. Bounded: contexts are held weakly
+    (a released context drops its pool) and at most ``limit`` queries are kept
+    per context and kind (more are simply dropped, as without a pool).
+    """
+
+    def __init__(self, limit: int = 64) -> None:
+        self.limit = int(limit)
+        self._free: "weakref.WeakKeyDictionary[Any, dict[tuple, list]]" = weakref.WeakKeyDictionary()
+
+    def take(self, ctx, key: tuple):
+        """A pooled query for ``ctx`` made with ``key`` (sorted keyword items), or None."""
+        free = self._free.get(ctx, {}).get(key)
+        return free.pop() if free else None
+
+    def give(self, ctx, key: tuple, query) -> None:
+        free = self._free.setdefault(ctx, {}).setdefault(key, [])
+        if len(free) < self.limit:
+            free.append(query)
+
+    def count(self, ctx) -> int:
+        """Queries pooled for ``ctx``, all kinds."""
+        return sum(len(v) for v in self._free.get(ctx, {}).values())
+
+
+#: the process's one query pool (GL names belong to contexts, not to any one owner)
+QUERIES = QueryPool()
+
+
+def pooled_queries(ctx) -> int:
+    """How many released queries wait for reuse in ``ctx``."""
+    return QUERIES.count(ctx)
 
 
 def _free_object(kind: str, obj, ctx, key=None) -> None:
     if kind == "query":
-        _QUERY_POOL.setdefault(ctx, {}).setdefault(key, []).append(obj)
+        QUERIES.give(ctx, key, obj)
     else:
         obj.release()
+
 
 KINDS = ("buffer", "vertex_array", "texture", "renderbuffer", "framebuffer", "program", "query", "sampler")
 
@@ -95,6 +128,17 @@ class GpuResources:
     def framebuffer(self, color_attachments=(), depth_attachment=None):
         return self.track("framebuffer", self.ctx.framebuffer(color_attachments, depth_attachment))
 
+    def target(self, size):
+        """An offscreen colour (RGBA8) + depth framebuffer of ``size``; :meth:`release_target` frees all three."""
+        return self.framebuffer([self.renderbuffer(size, 4)], self.depth_renderbuffer(size))
+
+    def release_target(self, fbo) -> None:
+        """Release a framebuffer and its attachments."""
+        attachments = list(fbo.color_attachments) + [fbo.depth_attachment]
+        self.release(fbo)
+        for a in attachments:
+            self.release(a)
+
     def program(self, name: str, defines: dict | None = None):
         """Compile and link ``shaders/NAME.vert`` + ``NAME.frag`` (see :mod:`game.render.shaders`)."""
         from .shaders import load_program
@@ -103,7 +147,8 @@ class GpuResources:
 
     def query(self, **kw):
         key = tuple(sorted(kw.items()))
-        pool = _QUERY_POOL.get(self.ctx, {}).get(key)
-        q = pool.pop() if pool else self.ctx.query(**kw)
+        q = QUERIES.take(self.ctx, key)
+        if q is None:
+            q = self.ctx.query(**kw)
         self._query_keys[id(q)] = key
         return self.track("query", q)
