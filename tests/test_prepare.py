@@ -1,13 +1,12 @@
-"""fracture.prepare.prepare_mesh and fracture.finish.make_fragment."""
+"""fracture.prepare: prepare_mesh (validation, welding, repair, orientation) and its helpers."""
 import warnings
 
 import numpy as np
 import pytest
 import trimesh
 
-from fracture import FractureError, FractureWarning, shapes
-from fracture.finish import capped_hull_vertices, make_fragment, mass_properties
-from fracture.prepare import edge_topology, prepare_mesh, weld
+from fracture import FractureError, FractureWarning, UnrepairableMeshError, mass_properties, shapes
+from fracture.prepare import edge_topology, n_bodies, prepare_mesh, signed_volumes, weld
 
 
 def _unwelded_cube():
@@ -98,50 +97,41 @@ def test_uv_kept():
     np.testing.assert_allclose(p.corner_uv.reshape(-1, 2), uv)
 
 
-def test_make_fragment_fields():
-    c = shapes.icosphere(subdivisions=3)
-    p = prepare_mesh(c)
-    fr = make_fragment(p.vertices, p.faces, np.zeros(len(p.faces), bool), source_faces=np.arange(len(p.faces)))
-    assert fr.mesh.is_watertight and fr.mesh.is_winding_consistent
-    assert fr.volume == pytest.approx(c.volume, rel=1e-9)
-    np.testing.assert_allclose(fr.center_mass, c.center_mass, atol=1e-9)
-    assert 4 <= len(fr.hull_vertices) <= 64
-    assert fr.interior.shape == (len(p.faces),)
+def test_repairs_record_what_was_warned():
+    """Every warned repair is in ``warned``; dropping degenerate triangles is recorded, not warned."""
+    c = shapes.cube()
+    v = np.vstack([c.vertices, c.vertices[:1]])
+    f = np.vstack([c.faces[1:], [[0, 0, 1]]])  # one triangle missing, one degenerate
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        p = prepare_mesh(trimesh.Trimesh(v, f, process=False))
+    said = [str(x.message) for x in w if issubclass(x.category, FractureWarning)]
+    assert p.warned == said and len(said) == 1 and "open" in said[0]
+    assert len(p.repairs) == 2 and p.repairs[0].startswith("dropped 1 degenerate")
+    assert p.warned == p.repairs[1:]
+    assert prepare_mesh(shapes.cube()).warned == []
 
 
-def test_capped_hull():
-    pts = np.random.default_rng(1).normal(size=(500, 3))
-    h = capped_hull_vertices(pts, cap=16)
-    assert 4 <= len(h) <= 16
-    flat = np.c_[np.random.default_rng(2).random((10, 2)), np.zeros(10)]
-    assert len(capped_hull_vertices(flat)) <= 10
+def test_unrepairable_meshes_raise_the_typed_error():
+    cut = trimesh.creation.icosphere(2)
+    cut = trimesh.Trimesh(cut.vertices, cut.faces[cut.triangles_center[:, 1] > -0.2], process=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FractureWarning)
+        with pytest.raises(UnrepairableMeshError, match=r"open or non-manifold .* a closed \(watertight\) mesh is needed") as exc:
+            prepare_mesh(cut)
+    assert isinstance(exc.value, FractureError) and exc.value.open_edges
+    # other bad input stays a plain FractureError
+    with pytest.raises(FractureError) as exc:
+        prepare_mesh(trimesh.Trimesh(np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]]), [[0, 1, 2], [0, 2, 1]], process=False))
+    assert not isinstance(exc.value, UnrepairableMeshError)
 
 
-def test_support_points_are_hull_vertices():
-    from scipy.spatial import ConvexHull
-
-    from fracture.finish import support_points, support_points_batch
-
-    pts = np.random.default_rng(3).normal(size=(2000, 3))
-    hv = set(map(tuple, pts[ConvexHull(pts).vertices]))
-    s = support_points(pts, 64)
-    assert 4 <= len(s) <= 64 and all(tuple(x) in hv for x in s)
-    assert len(capped_hull_vertices(pts)) <= 64
-    sets = support_points_batch(np.vstack([pts, pts[:30]]), np.array([0, 2000, 2030]))
-    np.testing.assert_array_equal(np.sort(sets[0], axis=0), np.sort(s, axis=0))
-    assert len(sets[1]) == 30  # small sets are kept whole
-
-
-def test_precompute_caches_and_follows_changes():
-    import fracture
-    from fracture import surface
-
-    m = shapes.cylinder()
-    fracture.precompute(m)
-    assert surface._CACHE_KEY in m._cache.cache
-    before = fracture.fracture_mesh(m, n_seeds=10, seed=0)
-    m.vertices = m.vertices * 2.0  # the mesh changes: its cache is dropped, the next fracture prepares again
-    after = fracture.fracture_mesh(m, n_seeds=10, seed=0)
-    assert sum(p.volume for p in after) == pytest.approx(8.0 * sum(p.volume for p in before), rel=1e-9)
-    with pytest.raises(FractureError, match="unknown method"):
-        fracture.precompute(m, "nope")
+def test_body_count_and_signed_volumes():
+    a, b = shapes.cube(), shapes.cube()
+    two = trimesh.Trimesh(np.vstack([a.vertices, b.vertices + 3.0]), np.vstack([a.faces, b.faces + 8]), process=False)
+    p = prepare_mesh(two)
+    assert n_bodies(p) == 2 and n_bodies(prepare_mesh(a)) == 1
+    labels = (np.arange(len(p.faces)) >= 12).astype(np.int64)
+    vols = signed_volumes(p.vertices, p.faces, labels, 2)
+    np.testing.assert_allclose(vols, [1.0, 1.0], rtol=1e-12)
+    np.testing.assert_allclose(signed_volumes(p.vertices, p.faces), [2.0], rtol=1e-12)

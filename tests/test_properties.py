@@ -27,7 +27,7 @@ import pytest
 import trimesh
 
 hypothesis = pytest.importorskip("hypothesis")
-from hypothesis import HealthCheck, assume, event, given, note, settings  # noqa: E402
+from hypothesis import HealthCheck, assume, given, note, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 import fracture  # noqa: E402
@@ -135,26 +135,7 @@ def _check_valid(mesh, pieces, method, conserve_rel=None):
 def test_surface_convex(mesh, seeds):
     pieces = _fracture(mesh, "surface", seeds)
     assume(pieces is not None)
-    if _known_single_apex_bug(mesh, pieces):
-        # see test_surface_convex_regression_pinched_patch: valid fragments, volume not conserved
-        event("known bug: single-triangle fragment with its own apex on a convex input")
-        _check_valid(mesh, pieces, "surface")
-        return
     _check_valid(mesh, pieces, "surface", conserve_rel=max(tol.VOLUME_RELATIVE, 1e-9))
-
-
-def _known_single_apex_bug(mesh, pieces) -> bool:
-    """The signature of the fracture/surface.py _resolve bug: a one-triangle fragment whose
-    triangle the shared centre sees, fanned to its own apex instead of the centre."""
-    from fracture.surface import surface_data
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", FractureWarning)
-        sd = surface_data(mesh)
-    if len(sd.faces) != len(mesh.faces):
-        return False
-    return any(len(p.source_faces) == 1 and p.apex is not None and not np.allclose(p.apex, sd.center)
-               and bool(sd.sees_center[int(p.source_faces[0])]) for p in pieces)
 
 
 @_settings(40)
@@ -210,7 +191,8 @@ def test_refusals_are_counted():
     assert refused == 0
 
 
-#: A convex hull found by hypothesis (random exploration) on which the surface method does not conserve volume.
+#: A convex hull found by hypothesis (random exploration): a pinched patch whose one-triangle parts the shared
+#: centre sees; the surface method must still conserve its volume.
 _HULL_V = [[-1.0298785608548628, -1.4886590659201013, -0.6126192994740253], [1.067149659669609, -0.8599670376018098, -1.628711149867075], [0.23293485656523646, 1.1107309331516448, 1.222621305611541], [-1.4305013374169777, 1.7293867884904448, -0.3120412136001495], [0.013238856890353978, -1.2105645303872437, -1.4487936887407484], [-1.9445469048884045, -1.0050149502107297, -0.9581650978545251], [0.33859777068113256, 1.3778223977599686, -1.3897075417448372], [-1.222348190023808, -0.7650967984775263, -1.6307582311837083], [1.1801776544823586, 0.9024041594273737, -0.131903851662784], [-0.44480062106156515, -1.5335582254986537, -0.6084765300648494], [-0.9969637424160227, -0.7852159231111975, 1.713921863055077], [-0.019461002273320663, 0.39694148657533274, -1.991091915965612], [1.7636105174587604, -1.2476101162043527, -1.4602675059913766], [1.7977065957126181, -2.0755577915036074, 0.41870838659277926], [0.03017864161633048, 2.2490238346975815, -0.3315937054780472], [-1.847152676712283, -0.27650909180453487, -0.07459072521561472], [-2.0731845348755225, -2.2391593249508808, 1.8958958963240298], [-0.4048849920350201, -0.13348320684253237, 1.6661138514329874], [0.8987947755751567, 0.43611782120831966, 0.8149155809974374], [0.18443297501608968, -1.3496039873982495, -1.1907634989359464]]
 _HULL_F = [[14, 3, 2], [7, 3, 11], [10, 3, 16], [0, 13, 16], [16, 3, 15], [14, 2, 8], [13, 12, 8], [17, 2, 3], [3, 10, 17], [13, 2, 17], [16, 13, 17], [17, 10, 16], [5, 0, 16], [7, 0, 5], [16, 15, 5], [3, 7, 5], [5, 15, 3], [1, 7, 11], [11, 12, 1], [19, 12, 13], [14, 8, 6], [6, 12, 11], [6, 8, 12], [6, 3, 14], [11, 3, 6], [18, 2, 13], [13, 8, 18], [18, 8, 2], [13, 0, 9], [9, 19, 13], [0, 19, 9], [12, 19, 4], [7, 1, 4], [4, 1, 12], [4, 0, 7], [4, 19, 0]]
 

@@ -18,9 +18,8 @@ HASH_SCRIPT = r"""
 import hashlib, json, sys, warnings
 import numpy as np, trimesh
 import fracture
-from fracture import shapes
 warnings.simplefilter("ignore")
-meshes = {"cylinder": shapes.cylinder(), "torus": trimesh.creation.torus(1.0, 0.35, 24, 12)}
+meshes = {"cylinder": fracture.cylinder(), "torus": trimesh.creation.torus(1.0, 0.35, 24, 12)}
 try:
     import pybullet_data, os
     meshes["bunny"] = trimesh.load(os.path.join(pybullet_data.getDataPath(), "bunny.obj"), force="mesh", process=False)
@@ -60,7 +59,7 @@ def test_fragments_identical_across_processes():
     assert a == b
     errors = {k: v for k, v in a.items() if v.startswith("error")}
     assert not [k for k in errors if k.endswith("/surface")], errors
-    # the volume method is a colleague's work in progress: name it if it fails rather than hide it
+    # name a failing volume case rather than hide it
     assert not errors, f"volume method failed (same way in both processes): {errors}"
     assert all(int(v.split()[0]) > 1 for v in a.values())
 

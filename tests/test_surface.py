@@ -330,7 +330,7 @@ def test_support_points_and_trusted_fragments_unchanged():
             np.testing.assert_array_equal(finish.support_points(p, cap), ref)
     # the assembly's fast constructor gives what make_fragment gives for the same arrays
     for a in fracture.fracture_mesh(shapes.cylinder(), 20, seed=4):
-        v, f = finish.fragment_arrays(a)
+        v, f = a.arrays()
         b = finish.make_fragment(v, f, a.interior, uv=a.uv, apex=a.apex, source_faces=a.source_faces,
                                  volume=a.volume, center_mass=a.center_mass,
                                  hull=a.__dict__["_hull"], convex=a.convex)
