@@ -69,6 +69,19 @@ def test_default_args_and_scene_frame_the_cylinder():
     assert inside.any()
 
 
+def test_command_defaults_are_the_play_defaults():
+    from game.commands import play
+    from game.play.settings import DEFAULTS, PlayConfig
+
+    cfg = play.config(play.default_args())
+    ref = PlayConfig(scenario=play.DEFAULT_SCENARIO)
+    for name in ("size", "seeds", "method", "cleanup_seconds", "max_fragments", "speed", "projectile_mass",
+                 "frames", "overlay", "help", "vsync"):
+        assert getattr(cfg, name) == getattr(ref, name), name
+    assert cfg.size == DEFAULTS.window_size and cfg.speed == DEFAULTS.projectile_speed
+    assert ref.font_px_for(720) == DEFAULTS.font_px and ref.font_px_for(1440) == 2 * DEFAULTS.font_px
+
+
 class _Actions:
     def __init__(self):
         self.calls = []

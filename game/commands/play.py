@@ -5,16 +5,18 @@ import argparse
 import sys
 from pathlib import Path
 
+import fracture
+
 from game.commands.common import parse_size
 from game.data import scenario_dir
 from game.errors import UsageError
+from game.play.controls import controls_text
+from game.play.settings import DEFAULTS, PlayConfig
 
 HELP = "open the playable window: click to shoot, break things, watch the frame cost"
 DESCRIPTION = (
     "Open a window on SCENARIO (default: scenarios/playground.toml, the thesis's cylinder, a 1 m cube, the "
-    "Stanford bunny and more). Left click fires a projectile through the cursor; drag orbits, scroll zooms, "
-    "WASD/QE move; 1/2/3 pick 10/50/100 seeds, M switches surface/volume, R resets, P pauses, F12 saves a "
-    "screenshot, F1 toggles the stats overlay, H the help, Esc quits. --frames, --fire-at and --screenshot "
+    f"Stanford bunny and more). Controls: {controls_text()} --frames, --fire-at and --screenshot "
     "play it without a person (tests)."
 )
 DEFAULT_SCENARIO = scenario_dir() / "playground.toml"
@@ -23,20 +25,23 @@ NO_DISPLAY = ("no display found ($DISPLAY is not set); run a scenario headless w
 
 
 def add_arguments(p):
+    d = DEFAULTS
+    size = f"{d.window_size[0]}x{d.window_size[1]}"
     p.add_argument("scenario", nargs="?", default=None, metavar="SCENARIO.toml",
                    help="scenario file (default scenarios/playground.toml)")
     p.add_argument("--seeds", type=int, default=None, metavar="N",
                    help="seeds for every break (default: each object's own, from the scenario)")
-    p.add_argument("--method", choices=["surface", "volume"], default=None,
+    p.add_argument("--method", choices=list(fracture.METHODS), default=None,
                    help="fracture method for every break (default: each object's own)")
-    p.add_argument("--size", default="1280x720", help="window size WxH (default 1280x720)")
-    p.add_argument("--cleanup-seconds", type=float, default=8.0, metavar="S",
-                   help="despawn fragments at rest for S simulated seconds (default 8; 0 = never)")
-    p.add_argument("--max-fragments", type=int, default=2000, metavar="N",
-                   help="despawn the oldest fragments beyond N live ones (default 2000; 0 = no limit)")
-    p.add_argument("--speed", type=float, default=25.0, help="projectile speed in m/s (default 25)")
-    p.add_argument("--projectile-mass", type=float, default=4.0, metavar="KG",
-                   help="projectile mass in kg (default 4; radius 0.12 m)")
+    p.add_argument("--size", default=size, help=f"window size WxH (default {size})")
+    p.add_argument("--cleanup-seconds", type=float, default=d.cleanup_seconds, metavar="S",
+                   help=f"despawn fragments at rest for S simulated seconds (default {d.cleanup_seconds:g}; 0 = never)")
+    p.add_argument("--max-fragments", type=int, default=d.max_fragments, metavar="N",
+                   help=f"despawn the oldest fragments beyond N live ones (default {d.max_fragments}; 0 = no limit)")
+    p.add_argument("--speed", type=float, default=d.projectile_speed,
+                   help=f"projectile speed in m/s (default {d.projectile_speed:g})")
+    p.add_argument("--projectile-mass", type=float, default=d.projectile_mass, metavar="KG",
+                   help=f"projectile mass in kg (default {d.projectile_mass:g}; radius {d.projectile_radius:g} m)")
     p.add_argument("--no-overlay", action="store_true", help="start with the stats overlay and help hidden")
     p.add_argument("--no-help", action="store_true", help="start with the help panel hidden")
     p.add_argument("--frames", type=int, default=None, metavar="N",
@@ -88,13 +93,9 @@ def parse_shots(items) -> dict:
 
 
 def config(args):
-    """Validate ``args`` into a :class:`game.play.app.PlayConfig` (raises UsageError)."""
-    from fracture.tolerances import MAX_SEEDS
-
-    from game.play.app import PlayConfig
-
-    if args.seeds is not None and not 1 <= args.seeds <= MAX_SEEDS:
-        raise UsageError(f"--seeds must be between 1 and {MAX_SEEDS}, got {args.seeds}")
+    """Validate ``args`` into a :class:`game.play.settings.PlayConfig` (raises UsageError)."""
+    if args.seeds is not None and not 1 <= args.seeds <= fracture.MAX_SEEDS:
+        raise UsageError(f"--seeds must be between 1 and {fracture.MAX_SEEDS}, got {args.seeds}")
     if args.frames is not None and args.frames < 1:
         raise UsageError(f"--frames must be at least 1, got {args.frames}")
     if not args.speed > 0:

@@ -1,1 +1,1 @@
-"""`shatter play`: the interactive window (app), its input mapping (controls) and on-screen overlay."""
+"""`shatter play`: the window (app), the player's actions, the key table (controls), the HUD and its overlay."""

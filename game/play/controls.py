@@ -1,17 +1,22 @@
 """Input for `shatter play`: GLFW events -> camera moves and game actions.
 
+:data:`CONTROLS` is the one table of what every key and mouse gesture does:
+the help panel (:func:`help_rows`), the command's ``--help`` text
+(:func:`controls_text`) and the key bindings of :class:`Controls` are all read
+from it.
+
 Mouse: left drag orbits (a press released within ``CLICK_PX`` pixels is a
 click: fire through the cursor), right drag orbits too, middle drag pans,
-scroll zooms. Keys: WASD/QE move the camera (held, scaled by the distance to
-the target), 1/2/3 seeds, M method, R reset, P pause, H help, F1 stats,
-F12 screenshot, Esc quit.
+scroll zooms. Held keys move the camera, scaled by the distance to the target.
 
-The actions are callbacks on an ``actions`` object (the app), so the mapping
-is testable without a window.
+The actions are methods of an ``actions`` object (game/play/actions.py), called
+by the names in the table, so the mapping is testable without a window.
 """
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
+from types import MappingProxyType
 
 import numpy as np
 
@@ -19,11 +24,82 @@ CLICK_PX = 4.0              # a press that moved less than this is a click, not 
 ORBIT_DEG_PER_PX = 0.3
 ZOOM_PER_NOTCH = 0.88
 MOVE_SPEED = 0.8            # target distances per second
-SEED_KEYS = {"1": 10, "2": 50, "3": 100}
+SEEDS = (10, 50, 100)       # the seed counts keys 1, 2, 3 pick
+KEY_LABELS = MappingProxyType({"ESCAPE": "Esc"})   # GLFW key names as the help shows them (others as they are)
+
+
+@dataclass(frozen=True)
+class Control:
+    """One row of the help panel and the bindings behind it.
+
+    ``press``: (GLFW key name without ``KEY_``, action method name, its arguments) run on key press;
+    ``hold``: (GLFW key name, camera move (right, up, forward)) while held;
+    ``label``: the key column; empty: the pressed keys' names joined by `` / ``."""
+
+    text: str
+    press: tuple[tuple[str, str, tuple], ...] = ()
+    hold: tuple[tuple[str, tuple[float, float, float]], ...] = ()
+    label: str = ""
+
+    @property
+    def keys(self) -> str:
+        if self.label:
+            return self.label
+        return " / ".join(KEY_LABELS.get(k, k) for k, _, _ in self.press)
+
+
+def _press(key: str, action: str, *args) -> tuple[str, str, tuple]:
+    return (key, action, args)
+
+
+CONTROLS: tuple[Control, ...] = (
+    Control("fire a projectile through the cursor", label="left click"),
+    Control("orbit the camera (middle drag: pan)", label="drag"),
+    Control("zoom", label="scroll"),
+    Control("move the camera;  Q / E: down / up", label="W A S D",
+            hold=(("W", (0.0, 0.0, 1.0)), ("S", (0.0, 0.0, -1.0)), ("D", (1.0, 0.0, 0.0)),
+                  ("A", (-1.0, 0.0, 0.0)), ("E", (0.0, 1.0, 0.0)), ("Q", (0.0, -1.0, 0.0)))),
+    Control(f"{' / '.join(str(n) for n in SEEDS)} seeds for the next breaks",
+            press=tuple(_press(str(i + 1), "set_seeds", n) for i, n in enumerate(SEEDS))),
+    Control("fracture method: surface / volume", press=(_press("M", "toggle_method"),)),
+    Control("reset the scene", press=(_press("R", "reset"),)),
+    Control("pause", press=(_press("P", "toggle_pause"),)),
+    Control("save a screenshot (out/)", press=(_press("F12", "request_screenshot"),)),
+    Control("stats overlay / this help", press=(_press("F1", "toggle_stats"), _press("H", "toggle_help"))),
+    Control("quit", press=(_press("ESCAPE", "quit"),)),
+)
+
+
+def help_rows(controls=CONTROLS) -> tuple[tuple[str, str], ...]:
+    """(keys, what they do) per row, as the help panel lists them."""
+    return tuple((c.keys, c.text) for c in controls)
+
+
+def controls_text(controls=CONTROLS) -> str:
+    """The table as one sentence (the command's ``--help``)."""
+    return "; ".join(f"{k}: {d}" for k, d in help_rows(controls)) + "."
+
+
+def press_bindings(controls=CONTROLS) -> dict[str, tuple[str, tuple]]:
+    """GLFW key name -> (action name, arguments); a key bound twice is an error."""
+    out: dict[str, tuple[str, tuple]] = {}
+    for c in controls:
+        for key, action, args in c.press:
+            if key in out:
+                raise ValueError(f"key {key} is bound twice")
+            out[key] = (action, args)
+    return out
+
+
+def hold_bindings(controls=CONTROLS) -> dict[str, tuple[float, float, float]]:
+    """GLFW key name -> camera move (right, up, forward) per held key."""
+    return {key: move for c in controls for key, move in c.hold}
 
 
 class Controls:
-    def __init__(self, camera, actions):
+    """Routes a window's events: camera gestures here, key presses to ``actions`` by the table's names."""
+
+    def __init__(self, camera, actions, controls=CONTROLS):
         import glfw
 
         self.glfw = glfw
@@ -35,24 +111,9 @@ class Controls:
         self._last = (0.0, 0.0)
         self._dragged = False
         self.cursor = (0.0, 0.0)
-        g = glfw
-        self._move_keys = {
-            g.KEY_W: np.array([0.0, 0.0, 1.0]), g.KEY_S: np.array([0.0, 0.0, -1.0]),
-            g.KEY_D: np.array([1.0, 0.0, 0.0]), g.KEY_A: np.array([-1.0, 0.0, 0.0]),
-            g.KEY_E: np.array([0.0, 1.0, 0.0]), g.KEY_Q: np.array([0.0, -1.0, 0.0]),
-        }
-        self._press_keys = {
-            g.KEY_1: lambda: actions.set_seeds(SEED_KEYS["1"]),
-            g.KEY_2: lambda: actions.set_seeds(SEED_KEYS["2"]),
-            g.KEY_3: lambda: actions.set_seeds(SEED_KEYS["3"]),
-            g.KEY_M: actions.toggle_method,
-            g.KEY_R: actions.reset,
-            g.KEY_P: actions.toggle_pause,
-            g.KEY_H: actions.toggle_help,
-            g.KEY_F1: actions.toggle_stats,
-            g.KEY_F12: actions.request_screenshot,
-            g.KEY_ESCAPE: actions.quit,
-        }
+        self._move_keys = {getattr(glfw, f"KEY_{k}"): np.array(v) for k, v in hold_bindings(controls).items()}
+        self._press_keys = {getattr(glfw, f"KEY_{k}"): (getattr(actions, name), args)
+                            for k, (name, args) in press_bindings(controls).items()}
 
     def attach(self, backend) -> None:
         backend.on_key.append(self.on_key)
@@ -70,7 +131,8 @@ class Controls:
                 self.held.discard(key)
             return
         if action == g.PRESS and key in self._press_keys:
-            self._press_keys[key]()
+            fn, args = self._press_keys[key]
+            fn(*args)
 
     def on_mouse_button(self, button, action, mods) -> None:
         g = self.glfw
@@ -106,7 +168,7 @@ class Controls:
 
     # -- per frame -----------------------------------------------------------------
     def update(self, dt: float) -> None:
-        """Move the camera for the WASD/QE keys held (``dt`` wall-clock seconds)."""
+        """Move the camera for the held keys (``dt`` wall-clock seconds)."""
         if not self.held or dt <= 0:
             return
         move = sum((self._move_keys[k] for k in self.held), np.zeros(3))

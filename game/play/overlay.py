@@ -20,6 +20,8 @@ import numpy as np
 
 from game.render.gpu import GpuResources
 
+from .settings import DEFAULTS
+
 FIRST_CHAR, LAST_CHAR = 32, 126
 TEXT_FLOATS = 8          # pos(2) uv(2) rgba(4)
 GRAPH_FLOATS = 6         # pos(2) rgba(4)
@@ -46,7 +48,7 @@ def find_font() -> str:
 class FontAtlas:
     """Glyph bitmaps of one font at one pixel size, packed in a grid; metrics as numpy tables indexed by code."""
 
-    def __init__(self, path: str | None = None, px: int = 15):
+    def __init__(self, path: str | None = None, px: int = DEFAULTS.font_px):
         import freetype
 
         self.path = path or find_font()
@@ -106,7 +108,7 @@ class FontAtlas:
 class Overlay:
     """Per-frame immediate-mode overlay: call ``begin``, add panels/text/graph geometry, then ``draw``."""
 
-    def __init__(self, ctx, size, font_px: int = 15, font_path: str | None = None):
+    def __init__(self, ctx, size, font_px: int = DEFAULTS.font_px, font_path: str | None = None):
         self.ctx = ctx
         self.gpu = GpuResources(ctx)
         self.size = (int(size[0]), int(size[1]))

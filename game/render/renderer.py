@@ -47,7 +47,7 @@ from PIL import Image
 
 from fracture import cube
 
-from .bodies import BodyTable, SlotSnapshot, bounding_radii
+from .bodies import BodyTable, bounding_radii
 from .camera import Camera, gl_bytes
 from .ground import Ground
 from .gpu import GpuResources
