@@ -60,7 +60,7 @@ def collider_pieces(frag, verts, faces, volume, com, max_pieces: int = 16) -> li
     back to the convex hull.
     """
     hull = np.asarray(frag.hull_vertices, dtype=np.float64)
-    apex = getattr(frag, "apex", None)
+    apex = frag.apex
     if apex is None or max_pieces <= 1:
         return [hull - com]
     try:
@@ -150,8 +150,8 @@ def collider_pieces_batch(frags, verts, faces, vols, coms, hulls, max_pieces: in
     convex_ids, pyr_ids, slow_ids, hull_ids = [], [], [], []
     pyr_tris = []
     for i, f in enumerate(frags):
-        cv = getattr(f, "convex", None)
-        apex = getattr(f, "apex", None)
+        cv = f.convex
+        apex = f.apex
         if max_pieces <= 1 or cv is True:
             convex_ids.append(i)
             continue
@@ -241,7 +241,7 @@ def colliders_disjoint(frags, method: str, paths) -> bool:
         return False
     if method == "volume":
         return True
-    apexes = [getattr(f, "apex", None) for f in frags]
+    apexes = [f.apex for f in frags]
     if any(a is None for a in apexes):
         return False
     a = np.asarray(apexes, dtype=np.float64)

@@ -26,13 +26,13 @@ name = "floor"
 shape = "cylinder"
 position = [5.0, 1.0, 0.0]
 static = true
+[[breaks]]
+object = "box"
+time = 0.1
 [[projectiles]]
 time = 0.05
-position = [1.0, 0.5, 3.0]
 velocity = [0.0, 0.0, -2.0]
-[[breaks]]
-time = 0.1
-object = "box"
+position = [1.0, 0.5, 3.0]
 """
 
 

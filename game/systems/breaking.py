@@ -85,7 +85,7 @@ def validated_fragments(frags, parent_mesh) -> FragmentGeometry:
     if frags is None or len(frags) == 0:
         raise ValueError("the fracture produced no fragments")
     parent_volume = float(abs(parent_mesh.volume))
-    arrays = [fracture.fragment_arrays(f) for f in frags]
+    arrays = [f.arrays() for f in frags]
     verts = [np.asarray(v, dtype=np.float64) for v, _ in arrays]
     faces = [np.asarray(fc, dtype=np.int64) for _, fc in arrays]
     vols = np.array([float(f.volume) for f in frags])
