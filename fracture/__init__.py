@@ -16,8 +16,10 @@ from .shapes import by_name as shape_by_name, cube, cylinder, icosphere, sphere
 from .tolerances import MAX_SEEDS, MAX_TRIANGLES
 
 # The public surface: game/ and other users import these names only, never a submodule.
-__all__ = ["fracture_mesh", "precompute", "sample_seeds", "clear_caches", "prepare_mesh", "PreparedMesh", "Fragment",
-           "FractureError", "UnrepairableMeshError", "FractureWarning", "ImpactSnapWarning", "METHODS", "MAX_SEEDS",
-           "MAX_TRIANGLES",
-           "capped_hull_vertices", "fragment_arrays", "mass_properties", "mass_properties_batch",
-           "shape_by_name", "cube", "cylinder", "icosphere", "sphere"]
+__all__ = [
+    "fracture_mesh", "precompute", "sample_seeds", "clear_caches", "METHODS", "MAX_SEEDS", "MAX_TRIANGLES",
+    "prepare_mesh", "PreparedMesh", "Fragment",
+    "FractureError", "UnrepairableMeshError", "FractureWarning", "ImpactSnapWarning",
+    "capped_hull_vertices", "fragment_arrays", "mass_properties", "mass_properties_batch",
+    "shape_by_name", "cube", "cylinder", "icosphere", "sphere",
+]

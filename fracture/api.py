@@ -27,7 +27,6 @@ METHODS = ("surface", "volume")
 __all__ = ["fracture_mesh", "precompute", "sample_seeds", "clear_caches", "METHODS"]
 
 
-
 def _rng(seed) -> np.random.Generator:
     if isinstance(seed, np.random.Generator):
         return seed
@@ -148,7 +147,7 @@ def fracture_mesh(
     if not isinstance(method, str) or method not in METHODS:
         raise FractureError(f"unknown method {method!r}; expected one of {', '.join(METHODS)}")
     _check_mesh(mesh)
-    # explicit points without a seed need no generator (seeding one from OS entropy costs ~15 us)
+    # explicit points without a seed need no generator (seeding one from OS entropy is not free)
     rng = None if seed is None and points is not None else _rng(seed)
     if points is not None:
         try:

@@ -35,7 +35,7 @@ GUARD_DISTANCE = 2.5
 CUT_PLANE_RELATIVE = 1e-7
 #: Rejection sampling gives up after this many rounds (thin or tiny solids).
 SEED_SAMPLING_ROUNDS = 40
-#: Tree of solid pieces (fracture.volume._Chunk): a child's box is this fraction of its parent's per axis ...
+#: Tree of solid pieces (fracture.volume.solid._Chunk): a child's box is this fraction of its parent's per axis ...
 CHUNK_SHRINK = 0.65
 #: ... at one of CHUNK_STEPS + 1 evenly spaced offsets per axis.
 CHUNK_STEPS = 2
@@ -53,19 +53,19 @@ CELL_BOX_PAD = 0.01
 MIRROR_REACH = 1.0
 #: A missing piece of the tree is built only when at least this many cells of one call can use it.
 CHUNK_MIN_USES = 3
-#: Convex fast path (fracture.volume): solids with at most this many triangles are tested for convexity ...
+#: Convex fast path (fracture.volume.convexity): solids with at most this many triangles are tested for convexity ...
 CONVEX_MAX_FACES = 1024
 #: ... and use it when their faces lie on at most this many distinct planes.
 CONVEX_MAX_PLANES = 64
 #: Distance (relative to the diagonal) within which a vertex counts as on a plane (coplanar faces, convexity, clipping).
 CONVEX_PLANE_RELATIVE = 1e-9
 #: Convex fast path: cell vertices come from all seed triples (no Delaunay triangulation) while
-#: C(seeds, 3) * (seeds + planes) stays below this (its cost; measured on the 22-plane thesis
-#: cylinder the Delaunay route is faster from ~15 seeds, where this bound lies).
+#: C(seeds, 3) * (seeds + planes) stays below this (its cost): the measured crossover on the
+#: 22-plane thesis cylinder (docs/performance.md).
 CONVEX_FEW_SEEDS_WORK = 16_000
 #: ... where a Voronoi edge counts as parallel to a solid plane when the sine of their angle is below this.
 EDGE_PARALLEL_SINE = 1e-12
-#: Convex many-plane path (fracture.volume): a clipped polygon's point counts as on a cell plane (an
+#: Convex many-plane path (fracture.volume.convex_many): a clipped polygon's point counts as on a cell plane (an
 #: interior face's corner) within this fraction of the diagonal (crossings lie on it to rounding).
 CONVEX_ON_PLANE_RELATIVE = 1e-12
 #: An impact point this close outside the solid (relative to the diagonal) is moved to

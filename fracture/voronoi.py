@@ -231,7 +231,7 @@ def voronoi_cells(
     lazy : bool
         Defer the qhull call until the triangulation is first read (callers
         that may not need it: the convex few-seed path of
-        :mod:`fracture.volume` works from the seeds alone).
+        :mod:`fracture.volume.convex_few` works from the seeds alone).
 
     Returns
     -------

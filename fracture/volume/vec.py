@@ -9,8 +9,8 @@ from ..finish import planar_uv
 def _dots(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """(N, M) dot products of rows of ``a`` (N, 3) and ``b`` (M, 3).
 
-    ``einsum`` rather than ``a @ b.T``: for these small, skinny products the
-    threaded BLAS call costs milliseconds on a busy 2-core machine.
+    ``einsum`` rather than ``a @ b.T``: for these small, skinny products a
+    threaded BLAS call costs more than the product on a busy machine.
     """
     return np.einsum("ij,kj->ik", a, b)
 
