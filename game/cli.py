@@ -16,7 +16,7 @@ import os
 import sys
 import warnings
 
-from fracture.errors import FractureError
+from fracture import FractureError
 
 from .errors import UsageError
 

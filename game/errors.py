@@ -1,5 +1,5 @@
 """Errors the CLI reports as one line with exit status 2."""
-from fracture.errors import FractureError
+from fracture import FractureError
 
 
 class UsageError(Exception):

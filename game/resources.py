@@ -133,20 +133,6 @@ class Resources:
                 value.reset()
         self.body_entity.clear()
 
-    # Transitional: ``resources["camera"]`` for call sites outside the game core that still index by
-    # name (game/play/app.py, tests/test_render.py, tests/test_badinput.py); attribute access is the API.
-    def __getitem__(self, name: str):
-        if name not in _FIELDS:
-            raise KeyError(name)
-        return getattr(self, name)
-
-    def __setitem__(self, name: str, value) -> None:
-        if name not in _FIELDS:
-            raise KeyError(name)
-        setattr(self, name, value)
-
-
-_FIELDS = frozenset(f.name for f in dataclasses.fields(Resources))
 
 __all__ = ["Resources", "SystemState", "ScriptState", "DetectionState", "PendingBreak", "BreakingState",
            "GhostGroup", "GhostState"]

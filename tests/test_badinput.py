@@ -494,7 +494,7 @@ def test_unusable_fracture_in_the_loop_leaves_the_object_intact(result, monkeypa
     try:
         seeds = 0 if result == "real bad seeds" else 10  # the real library refuses 0 seeds
         e = spawn_body(w, shapes.cylinder(), (0.0, 1.0, 0.0), name="cyl", destructible=Destructible(seeds=seeds))
-        ph = w.resources["physics"]
+        ph = w.resources.physics
         bodies, ents = ph.body_count(), w.entity_count
         g = Game(w)
         g.run(5)
@@ -503,18 +503,18 @@ def test_unusable_fracture_in_the_loop_leaves_the_object_intact(result, monkeypa
             g.run(30)
         assert w.alive(e) and w.has(e, RigidBody) and w.has(e, Destructible) and w.has(e, Transform)
         assert ph.body_count() == bodies and w.entity_count == ents
-        assert not w.resources["breaks"]
+        assert not w.resources.breaks
         warns = [r for r in caplog.records if r.levelno >= logging.WARNING]
         assert len(warns) == 1, [r.getMessage() for r in warns]
         assert "cyl" in warns[0].getMessage() and "stays intact" in warns[0].getMessage()
         assert g.error_count == 0  # the failure was handled by the system, not by the loop's catch-all
-        assert g.index == 35 and w.resources["clock"].steps_total == 35 * 4
+        assert g.index == 35 and w.resources.clock.steps_total == 35 * 4
         assert np.isfinite(w.get(e, Transform).position).all()
         # the next break works normally
         monkeypatch.setattr(fracture, "fracture_mesh", real)
         w.get(e, Destructible).seeds = 10
         w.events.post(BreakRequest(e))
         g.run(2)
-        assert not w.alive(e) and len(w.resources["breaks"]) == 1
+        assert not w.alive(e) and len(w.resources.breaks) == 1
     finally:
         release(w)

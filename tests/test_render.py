@@ -285,8 +285,8 @@ def test_render_system_interpolates_and_records_stats(renderer):
     from game.systems import render as render_system
 
     world = World()
-    world.resources["renderer"] = renderer
-    world.resources["camera"] = Camera(aspect=W / H)
+    world.resources.renderer = renderer
+    world.resources.camera = Camera(aspect=W / H)
     m = cube(0.5)
     h = renderer.add_mesh(m.vertices, m.faces, None, None, (0.6, 0.6, 0.6))
     half = np.sqrt(0.5)
@@ -302,13 +302,13 @@ def test_render_system_interpolates_and_records_stats(renderer):
     assert np.allclose(pos[0], [1.0, 1.0, 0.0])
     q = quat[0]
     assert np.allclose(q, [0, np.sin(np.pi / 8), 0, np.cos(np.pi / 8)], atol=1e-6)   # half of 90 degrees
-    st = world.resources["render_stats"]
+    st = world.resources.render_stats
     assert st["batches"] == 4 and st["shadow_casters"] == 1 and st["render_ms"] > 0
 
     class Record:
         pass
 
-    world.resources["frame_stats"] = rec = Record()
+    world.resources.frame_stats = rec = Record()
     render_system.run(world, Frame())
     # same poses again: the shadow map is kept (no shadow pass)
     assert rec.batches == 3 and rec.triangles == 12 + 4 and hasattr(rec, "gpu_ms")

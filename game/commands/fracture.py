@@ -6,6 +6,8 @@ import sys
 import time
 import warnings
 
+import fracture
+
 from game.errors import UsageError
 
 HELP = "fracture a mesh file (OBJ, STL, PLY, GLB) into fragments written as one GLB"
@@ -20,22 +22,19 @@ DESCRIPTION = (
 def add_arguments(parser):
     parser.add_argument("mesh", metavar="MESH", help="input mesh file (.obj, .stl, .ply, .glb, .gltf, .off)")
     parser.add_argument("--seeds", type=int, default=50, metavar="N", help="number of Voronoi seeds (default 50)")
-    parser.add_argument("--method", choices=["surface", "volume"], default="surface", help="fracture method (default surface)")
+    parser.add_argument("--method", choices=list(fracture.METHODS), default="surface", help="fracture method (default surface)")
     parser.add_argument("--seed", type=int, default=0, metavar="S", help="random seed (default 0)")
     parser.add_argument("-o", "--out", required=True, metavar="OUT.glb", help="output GLB file")
 
 
 def run(args) -> int:
-    import fracture
-    from fracture import tolerances as tol
-
     from game.assets import load_mesh
     from game.export import write_glb
 
     if args.seeds < 1:
         raise UsageError(f"--seeds must be at least 1, got {args.seeds}")
-    if args.seeds > tol.MAX_SEEDS:
-        raise UsageError(f"--seeds must be at most {tol.MAX_SEEDS}, got {args.seeds}")
+    if args.seeds > fracture.MAX_SEEDS:
+        raise UsageError(f"--seeds must be at most {fracture.MAX_SEEDS}, got {args.seeds}")
     out = args.out
     if os.path.splitext(out)[1].lower() != ".glb":
         raise UsageError(f"output must be a .glb file, got {out!r}")

@@ -54,7 +54,7 @@ class PlayApp:
         self.backend.on_resize.append(self._on_resize)
         settings = {"rest_despawn_s": cfg.cleanup_seconds}
         self.world = make_world(renderer=self.renderer, gravity=self.sc.gravity, seed=self.sc.seed, settings=settings)
-        self.world.resources["camera"] = self.camera
+        self.world.resources.camera = self.camera
         self.game = Game(self.world)
         self.actions = PlayActions(self.world, self.sc, self.camera, lambda: self.backend.window_size, cfg,
                                    self.hud.say)
