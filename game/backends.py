@@ -12,6 +12,7 @@ import sys
 import moderngl
 
 from game.render.gpu import GpuResources
+from game.render.settings import DEFAULTS as RENDER_DEFAULTS
 
 
 class NoDisplayError(RuntimeError):
@@ -21,7 +22,7 @@ class NoDisplayError(RuntimeError):
 class HeadlessBackend:
     """Standalone EGL context with an offscreen colour + depth framebuffer."""
 
-    def __init__(self, size=(1280, 720), ctx=None):
+    def __init__(self, size=RENDER_DEFAULTS.size, ctx=None):
         self.size = (int(size[0]), int(size[1]))
         self._own_ctx = ctx is None
         self.ctx = moderngl.create_standalone_context(backend="egl") if ctx is None else ctx
@@ -79,7 +80,7 @@ class WindowBackend:
     event callbacks are forwarded to ``on_key``/``on_mouse_button``/``on_cursor``/``on_scroll`` lists.
     """
 
-    def __init__(self, size=(1280, 720), title: str = "shatter", vsync: bool = True, visible: bool = True):
+    def __init__(self, size=RENDER_DEFAULTS.size, title: str = "shatter", vsync: bool = True, visible: bool = True):
         import glfw
 
         self._glfw = glfw

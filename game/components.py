@@ -11,6 +11,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import trimesh
 
+from .render.settings import DEFAULTS as RENDER_DEFAULTS
+
 
 def _zeros3():
     return np.zeros(3)
@@ -51,7 +53,7 @@ class Shape:
     uv: np.ndarray | None = None            # (V, 2)
     hull_vertices: np.ndarray | None = None  # (H, 3) collider hull in the body frame
     kind: str = "mesh"                       # cube | cylinder | sphere | mesh | fragment
-    color: tuple = (0.75, 0.72, 0.68)
+    color: tuple = RENDER_DEFAULTS.body_color
     mesh: trimesh.Trimesh | None = None      # cache of vertices/faces as a trimesh (see above)
 
 

@@ -16,6 +16,7 @@ from .components import FragmentOf, Name, Projectile, RigidBody, Shape, Transfor
 from .loop import Game, freeze_heap
 from .errors import ScenarioError, UsageError
 from .populate import schedule_scenario, spawn_object
+from .render.settings import DEFAULTS as RENDER_DEFAULTS
 from .scenario import Scenario
 from .scene import make_world, release
 
@@ -26,7 +27,7 @@ FRAME_DELTA = 1.0 / 60.0
 class HeadlessView:
     """An EGL context, a renderer drawing into its own offscreen framebuffer, and a camera."""
 
-    def __init__(self, size=(1280, 720), camera=None):
+    def __init__(self, size=RENDER_DEFAULTS.size, camera=None):
         from .backends import HeadlessBackend
         from .render.camera import Camera
         from .render.renderer import Renderer
@@ -89,7 +90,7 @@ def _populate_checked(world, sc: Scenario) -> None:
 
 
 def run_scenario(sc: Scenario, out: str | Path | None = None, shots=(), render: bool = True,
-                 size=(1280, 720), duration: float | None = None, progress: bool = False) -> dict:
+                 size=RENDER_DEFAULTS.size, duration: float | None = None, progress: bool = False) -> dict:
     """Run ``sc`` for ``duration`` (default ``sc.duration``) simulated seconds.
 
     Writes ``out/metrics.json`` and ``out/shot_<t>.png`` for each time in ``shots``

@@ -17,6 +17,7 @@ from fracture import MAX_SEEDS, METHODS
 
 from . import data
 from .errors import ScenarioError
+from .render.settings import DEFAULTS as RENDER_DEFAULTS
 
 SHAPES = ("cube", "cylinder", "sphere", "mesh")
 
@@ -42,7 +43,7 @@ class ObjectSpec:
     density: float = 500.0
     static: bool = False
     name: str = ""
-    color: tuple = (0.75, 0.72, 0.68)
+    color: tuple = RENDER_DEFAULTS.body_color
     destructible: DestructibleSpec | None = None
 
 

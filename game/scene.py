@@ -28,12 +28,13 @@ from .clock import FixedClock
 from .components import BreakGrace, Destructible, Name, Projectile, RenderMesh, RigidBody, Shape, Transform, Velocity
 from .physics import Physics
 from .quat import unit_quat
+from .render.settings import DEFAULTS as RENDER_DEFAULTS
 from .settings import Settings
 from .world import World
 
 log = logging.getLogger("game.scene")
 
-DEFAULT_COLOR = (0.75, 0.72, 0.68)
+DEFAULT_COLOR = RENDER_DEFAULTS.body_color
 
 
 def make_world(renderer=None, settings: Mapping[str, Any] | Settings | None = None, seed: int = 0,

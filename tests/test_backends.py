@@ -55,7 +55,7 @@ def test_window_without_display_is_a_clear_error():
 WINDOW_SCRIPT = textwrap.dedent("""
     import sys
     import numpy as np
-    from fracture.shapes import cube
+    from fracture import cube
     from game.backends import WindowBackend
     from game.render import Camera, Renderer
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import fracture
-from fracture.shapes import cube, cylinder
+from fracture import cube, cylinder
 from game.components import Destructible, FragmentOf, RigidBody, Shape, Velocity
 from game.events import BreakRequest
 from game.bench.table1 import release_max_speed

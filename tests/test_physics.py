@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from fracture.shapes import cube, sphere
+from fracture import cube, sphere
 from game.components import RigidBody, Transform, Velocity
 from game.loop import Game
 from fracture import mass_properties_batch

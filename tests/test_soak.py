@@ -35,7 +35,7 @@ def current_rss_mb() -> float:
 
 
 def soak(ctx, cycles: int, check_every: int, frames: int = 3, volume_every: int = 10) -> dict:
-    from fracture.shapes import cylinder
+    from fracture import cylinder
     from game.components import Destructible
     from game.events import BreakRequest
     from game.loop import Game

@@ -123,7 +123,7 @@ def test_a_failing_system_is_logged_once_and_the_loop_goes_on(monkeypatch, caplo
 
 
 def test_removing_entities_frees_bodies_and_gpu_meshes():
-    from fracture.shapes import cube
+    from fracture import cube
 
     from game.scene import reset, spawn_body, spawn_projectile
 

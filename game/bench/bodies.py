@@ -21,6 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
+from game.render.settings import DEFAULTS as RENDER_DEFAULTS
+
 FRAMES = 240
 WARMUP = 10
 DELTA = 1.0 / 60.0
@@ -102,7 +104,7 @@ def run_one(n: int, size, ctx, fbo, frames: int = FRAMES, screenshot: str | None
     }
 
 
-def main(counts=(100, 1000), size=(1280, 720), out="out/bench-bodies", frames: int = FRAMES) -> int:
+def main(counts=(100, 1000), size=RENDER_DEFAULTS.size, out="out/bench-bodies", frames: int = FRAMES) -> int:
     from game.backends import HeadlessBackend
 
     outdir = Path(out)

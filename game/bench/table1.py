@@ -16,6 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from game.render.settings import DEFAULTS as RENDER_DEFAULTS
+
 FRAME_DELTA = 1.0 / 60.0
 IMPACT_TIME = 1.0
 END_TIME = 4.0
@@ -225,7 +227,7 @@ def write_report(rows: list[dict], curves: list[tuple[str, list]], out: Path, si
     (out / "report.md").write_text("\n".join(lines))
 
 
-def main(shapes, seeds, methods, size=(1280, 720), out="out/bench", shots: bool = True) -> int:
+def main(shapes, seeds, methods, size=RENDER_DEFAULTS.size, out="out/bench", shots: bool = True) -> int:
     from tqdm import tqdm
 
     from game.backends import HeadlessBackend

@@ -1,7 +1,9 @@
 """`shatter bench`: the benchmarks (Table 1 by default)."""
 from __future__ import annotations
 
-from game.commands.common import parse_size
+import fracture
+
+from game.commands.common import DEFAULT_SIZE, parse_size
 from game.errors import UsageError
 
 HELP = "run benchmarks: Table 1 destruction rows (default), --fracture-only, or --scene bodies"
@@ -28,15 +30,15 @@ def add_arguments(p):
     p.add_argument("--scene", choices=["table1", "bodies"], default="table1", help="which engine benchmark scene")
     p.add_argument("--seeds", default="10,50,100", help="seed counts, comma separated (default 10,50,100)")
     p.add_argument("--shapes", default="cylinder,cube", help="shapes, comma separated (default cylinder,cube)")
-    p.add_argument("--method", default="both", choices=["surface", "volume", "both"], help="fracture method rows (default both)")
+    p.add_argument("--method", default="both", choices=[*fracture.METHODS, "both"], help="fracture method rows (default both)")
     p.add_argument("--bodies", default="100,1000", help="body counts for --scene bodies (default 100,1000)")
-    p.add_argument("--size", default="1280x720", help="framebuffer WxH (default 1280x720)")
+    p.add_argument("--size", default=DEFAULT_SIZE, help=f"framebuffer WxH (default {DEFAULT_SIZE})")
     p.add_argument("--repeat", type=int, default=20, help="repetitions per timing for --fracture-only (default 20)")
 
 
 def run(args) -> int:
     seeds = _int_list(args.seeds, "--seeds")
-    methods = ["surface", "volume"] if args.method == "both" else [args.method]
+    methods = list(fracture.METHODS) if args.method == "both" else [args.method]
     if args.fracture_only:
         from game.bench.fracture_bench import main as bench_main
 

@@ -2,6 +2,10 @@
 from __future__ import annotations
 
 from game.errors import UsageError
+from game.render.settings import DEFAULTS as RENDER_DEFAULTS
+
+#: The offscreen framebuffer size of ``run``, ``bench`` and ``demo`` as ``--size`` writes it.
+DEFAULT_SIZE = f"{RENDER_DEFAULTS.size[0]}x{RENDER_DEFAULTS.size[1]}"
 
 
 def parse_size(text: str) -> tuple[int, int]:

@@ -1,6 +1,7 @@
 """`shatter demo` (what `make demo` runs): the playable window where a display exists, else a headless scenario."""
 from __future__ import annotations
 
+from game.commands.common import DEFAULT_SIZE
 from game.data import scenario_dir
 
 HELP = "the playable window when a display exists; headless: run the demo scenario and write its report"
@@ -29,5 +30,5 @@ def run(args) -> int:
 
     print("no display: running the demo scenario headless (open the screenshots in out/demo/)")
     ns = argparse.Namespace(scenario=str(DEMO_SCENARIO), out=args.out, shots="0.5,1.0,1.7,2.6,5.0",
-                            duration=None, size="1280x720", no_render=False, progress=True)
+                            duration=None, size=DEFAULT_SIZE, no_render=False, progress=True)
     return run_cmd.run(ns)

@@ -18,7 +18,9 @@ def add_arguments(p):
     p.add_argument("--out", default=None, help="output folder (default out/<scenario name>/)")
     p.add_argument("--shots", default="", help="simulated times for screenshots, comma separated, e.g. 0.5,2,4")
     p.add_argument("--duration", type=float, default=None, help="override the scenario's duration (s)")
-    p.add_argument("--size", default="1280x720", help="framebuffer WxH (default 1280x720)")
+    from game.commands.common import DEFAULT_SIZE
+
+    p.add_argument("--size", default=DEFAULT_SIZE, help=f"framebuffer WxH (default {DEFAULT_SIZE})")
     p.add_argument("--no-render", action="store_true", help="physics and fracture only (no GL, no screenshots)")
     p.add_argument("--progress", action="store_true", help="show a progress bar")
 
