@@ -1,30 +1,88 @@
-"""The Table 1 benchmark driver: one small row end to end, output files and their keys."""
+"""The Table 1 benchmark: the scene's geometry, the report's tables, and one small row per mode end to end."""
 import json
 
+import numpy as np
 import pytest
 
-from game.bench import table1
+import fracture
+from game.bench import report, table1
 from game.errors import UsageError
 
 
+def test_surface_z_meets_the_side_the_projectile_hits():
+    cube = fracture.cube()                         # 1 m, centred on the origin
+    assert table1.surface_z(cube.vertices, cube.faces, 0.0, 0.1) == pytest.approx(0.5)
+    assert table1.surface_z(cube.vertices, cube.faces, 0.3, -0.4) == pytest.approx(0.5)
+    with pytest.raises(ValueError, match="misses"):
+        table1.surface_z(cube.vertices, cube.faces, 0.0, 0.7)
+
+
+@pytest.mark.parametrize("shape, position, hit_y", [("cube", (0.0, 0.5, 0.0), 0.6), ("cylinder", (0.0, 1.0, 0.0), 1.2)])
+def test_placement_keeps_the_convex_scenes(shape, position, hit_y):
+    pos, surface, y = table1.placement(fracture.shape_by_name(shape), table1.SHAPES[shape])
+    assert pos == pytest.approx(position, abs=1e-6) and y == pytest.approx(hit_y)
+    assert surface == pytest.approx(0.5, abs=0.01)        # the 80-triangle cylinder's facet is a little inside
+
+
+def test_the_bunny_stands_on_the_ground_a_metre_tall_flank_first():
+    mesh = table1.shape_mesh("bunny")
+    assert mesh.extents[1] == pytest.approx(table1.BUNNY_HEIGHT)
+    assert mesh.extents[0] > mesh.extents[2]                  # nose to tail along X: the flank faces +Z
+    pos, surface, hit_y = table1.placement(mesh, table1.SHAPES["bunny"])
+    world = np.asarray(mesh.vertices) - np.asarray(mesh.center_mass) + pos
+    assert world[:, 1].min() == pytest.approx(0.0, abs=1e-9) and hit_y == pytest.approx(0.5)
+    assert 0.0 < surface <= world[:, 2].max() + 1e-9
+    assert abs(world[:, 0].min() + world[:, 0].max()) < 1e-9  # centred over the origin
+
+
+def _row(mode, seeds=10, **kw):
+    row = {"shape": "cube", "method": "surface", "seeds": seeds, "mode": mode, "fragments": 8,
+           "hitch_ratio": 1.1, "fps_ratio_after": 0.9, "settled_ratio": 1.0, "physics_ms_settled": 0.5,
+           "break_latency_ms": 12.5, "main_thread_break_ms": 6.0}
+    row.update(kw)
+    return row
+
+
+def test_the_modes_side_by_side_and_the_summary():
+    rows = [_row("budgeted"), _row("immediate", hitch_ratio=3.25, fragments=9), _row("budgeted", seeds=50)]
+    lines = report.modes_table(rows)
+    assert lines[0].startswith("| shape | method | seeds | fragments (budgeted) | fragments (immediate) | hitch (budgeted)")
+    assert lines[2] == ("| cube | surface | 10 | 8 | 9 | 1.10 | 3.25 | 0.90 | 0.90 | 1.00 | 1.00 | 12.5 | 12.5 "
+                        "| 6.0 | 6.0 |")
+    assert lines[3].startswith("| cube | surface | 50 | 8 | - | 1.10 | - |")
+    summary = report.summary_lines(rows)
+    assert summary[0].startswith("- **budgeted**: hitch <= 1.5: 2/2 (stretch <= 1.2: 2/2), settled <= 1.2: 2/2")
+    assert summary[0].endswith("all 5 targets: 2/2 rows")
+    assert "hitch <= 1.5: 0/1" in summary[1] and summary[1].endswith("all 5 targets: 0/1 rows")
+
+
 @pytest.mark.gl
-def test_one_row_writes_every_output(tmp_path):
+def test_one_row_per_mode_writes_every_output(tmp_path):
     assert table1.main(["cube"], [10], ["surface"], size=(160, 90), out=tmp_path) == 0
     rows = json.loads((tmp_path / "results.json").read_text())
-    assert len(rows) == 1
-    row = rows[0]
-    assert tuple(row) == table1.KEYS                      # exactly these keys, in this order
-    assert (row["shape"], row["method"], row["seeds"]) == ("cube", "surface", 10)
-    assert row["fragments"] > 1 and row["batches"] > 0 and row["shadow_casters"] > row["fragments"] - 1
-    assert row["frame_ms_before"] > 0 and row["impact_frame_ms"] > 0 and row["fps_before"] > 0
-    assert row["fracture_ms"] > 0 and row["spawn_ms"] > 0 and row["upload_ms"] > 0
-    assert 0 <= row["release_max_speed"] < 0.05 and row["below_ground"] == 0
-    report = (tmp_path / "report.md").read_text()
-    assert "Table 1" in report and "| 100 | 189 |" in report     # the thesis's figures beside ours
-    for name in ("frametime.png", "cube_surface_10_before.png", "cube_surface_10_after.png"):
+    assert [r["mode"] for r in rows] == ["budgeted", "immediate"]
+    for row in rows:
+        assert tuple(row) == table1.KEYS                  # exactly these keys, in this order
+        assert (row["shape"], row["method"], row["seeds"]) == ("cube", "surface", 10)
+        assert row["fragments"] > 1 and row["batches"] > 0 and row["shadow_casters"] > row["fragments"] - 1
+        assert row["frame_ms_before"] > 0 and row["impact_frame_ms"] > 0 and row["fps_before"] > 0
+        assert row["fracture_ms"] > 0 and row["spawn_ms"] > 0 and row["upload_ms"] > 0
+        assert 0 <= row["release_max_speed"] < 0.05 and row["below_ground"] == 0
+        for key in ("hitch_ratio", "fps_ratio_after", "settled_ratio", "physics_ms_settled",
+                    "main_thread_break_ms", "frame_ms_after"):
+            assert row[key] > 0, key
+        assert row["hitch_ratio"] == pytest.approx(row["frame_ms_hitch"] / row["frame_ms_before"])
+        assert 0 <= row["break_latency_ms"] <= row["release_all_ms"]
+    report_md = (tmp_path / "report.md").read_text()
+    assert "Table 1" in report_md and "| 100 | 189 |" in report_md     # the thesis's figures beside ours
+    assert "## Budgeted against immediate (the thesis)" in report_md and "- **immediate**:" in report_md
+    for name in ("frametime.png", "cube_surface_10_before.png", "cube_surface_10_after.png",
+                 "cube_surface_10_immediate_after.png"):
         assert (tmp_path / name).stat().st_size > 0
 
 
-def test_unknown_shape_is_a_usage_error(tmp_path):
+def test_unknown_shape_or_mode_is_a_usage_error(tmp_path):
     with pytest.raises(UsageError, match="unknown shape 'teapot'"):
         table1.main(["teapot"], [10], ["surface"], size=(160, 90), out=tmp_path)
+    with pytest.raises(UsageError, match="unknown break mode 'lazy'"):
+        table1.main(["cube"], [10], ["surface"], size=(160, 90), out=tmp_path, modes=["lazy"])

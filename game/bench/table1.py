@@ -1,11 +1,14 @@
 """`shatter bench`: the thesis's Table 1, reproduced with numbers and extended.
 
-Per row (shape x method x seed count) a fresh headless scene: ground, the
-object resting on it, a projectile that reaches it at t = 1.0 s, run to
-t = 4.0 s with fixed 1/60 s frames. Every frame is timed on the CPU including
-``ctx.finish()`` (so llvmpipe's rasterisation is inside the number, as a
-swap would put it). Writes results.json, report.md, frametime.png and
-before/after screenshots into the output folder.
+Per row (shape x method x seed count x break mode) a fresh headless scene:
+ground, the object resting on it, a projectile that reaches it at t = 1.0 s,
+run to t = 4.0 s with fixed 1/60 s frames. Every frame is timed on the CPU
+including ``ctx.finish()`` (so llvmpipe's rasterisation is inside the number,
+as a swap would put it). The frame-rate cost of the break (hitch, FPS after,
+settled frame, latency, the split of the frame: game/bench/metrics.py) is
+computed from the loop's per-frame stats and the break records. Writes
+results.json, report.md, frametime.png (game/bench/report.py) and before/after
+screenshots into the output folder.
 """
 from __future__ import annotations
 
@@ -16,26 +19,26 @@ from pathlib import Path
 
 import numpy as np
 
+from game.bench import metrics
+from game.bench.report import THESIS_TABLE1, write_report  # noqa: F401  (THESIS_TABLE1: part of this module's API)
 from game.render.settings import DEFAULTS as RENDER_DEFAULTS
+from game.settings import BREAK_MODES
 
 FRAME_DELTA = 1.0 / 60.0
 IMPACT_TIME = 1.0
 END_TIME = 4.0
 PROJECTILE_SPEED = 20.0
 PROJECTILE_LEAD = 2.0      # metres between projectile and object surface at launch
+BUNNY_HEIGHT = 1.0         # m: pybullet's bunny (1.44 m tall in its file) scaled to the 1 m cube's size
 
-#: Table 1 of the thesis (Unity 6, cylinder, "high-performance PC"): seeds -> (batches, tris, verts, shadow casters).
-THESIS_TABLE1 = {10: (53, 6300, 7000, 24), 50: (112, 5200, 7200, 49), 100: (189, 5200, 7400, 84)}
-
+#: the existing keys first, in their order; then the break mode and game.bench.metrics.ROW_KEYS
 KEYS = ("shape", "method", "seeds", "fragments", "batches", "triangles", "vertices", "shadow_casters",
         "frame_ms_before", "impact_frame_ms", "frame_ms_p99_after", "frame_ms_max_after", "fps_before",
-        "fps_after", "fracture_ms", "spawn_ms", "upload_ms", "release_max_speed", "below_ground")
+        "fps_after", "fracture_ms", "spawn_ms", "upload_ms", "release_max_speed", "below_ground",
+        "mode", *metrics.ROW_KEYS)
 
-SHAPES = {
-    # name: (rest height of the centre, half extent along the projectile's path, impact height)
-    "cylinder": (1.0, 0.5, 1.2),
-    "cube": (0.5, 0.5, 0.6),
-}
+#: shape -> height of the impact as a fraction of the object's height (the bunny: its middle)
+SHAPES = {"cylinder": 0.6, "cube": 0.6, "bunny": 0.5}
 
 
 def machine_description() -> str:
@@ -44,54 +47,111 @@ def machine_description() -> str:
     return f"{platform.system()} {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
 
 
-def run_row(ctx, shape: str, method: str, seeds: int, size, out: Path, shots: bool, pbar=None) -> tuple[dict, list]:
-    """One Table 1 row; returns (the results.json row, per-frame ms list)."""
+def bunny_mesh():
+    """pybullet_data's bunny.obj, turned to show its flank to the projectile, scaled to ``BUNNY_HEIGHT``.
+
+    The file is Y-up with the head towards +Z; a quarter turn about Y puts the
+    head at +X, so a projectile flying along -Z hits the middle of the body, and
+    the non-convex shape (ears, legs) is in the view of the bench camera.
+    """
+    import pybullet_data
+    import trimesh
+
+    from game.assets import load_mesh
+
+    mesh = load_mesh(Path(pybullet_data.getDataPath()) / "bunny.obj")
+    mesh.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, (0.0, 1.0, 0.0)))
+    mesh.apply_scale(BUNNY_HEIGHT / float(mesh.extents[1]))
+    return mesh
+
+
+def shape_mesh(name: str):
+    """The mesh of a Table 1 shape: ``bunny`` (:func:`bunny_mesh`) or a :func:`fracture.shape_by_name` shape."""
     import fracture
 
+    return bunny_mesh() if name == "bunny" else fracture.shape_by_name(name)
+
+
+def surface_z(vertices, faces, x: float, y: float) -> float:
+    """Largest z where the line through (x, y) parallel to Z meets the mesh (the side a -Z projectile hits).
+
+    Raises ValueError where the line misses the mesh.
+    """
+    tri = np.asarray(vertices, dtype=np.float64)[np.asarray(faces)]
+    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+    # barycentric coordinates of (x, y) in each triangle projected onto the XY plane
+    det = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (c[:, 0] - a[:, 0]) * (b[:, 1] - a[:, 1])
+    ok = np.abs(det) > 1e-12
+    det = np.where(ok, det, 1.0)
+    u = ((x - a[:, 0]) * (c[:, 1] - a[:, 1]) - (c[:, 0] - a[:, 0]) * (y - a[:, 1])) / det
+    v = ((b[:, 0] - a[:, 0]) * (y - a[:, 1]) - (x - a[:, 0]) * (b[:, 1] - a[:, 1])) / det
+    hit = ok & (u >= -1e-9) & (v >= -1e-9) & (u + v <= 1 + 1e-9)
+    if not hit.any():
+        raise ValueError(f"the line x = {x}, y = {y} misses the mesh")
+    z = a[:, 2] + u * (b[:, 2] - a[:, 2]) + v * (c[:, 2] - a[:, 2])
+    return float(z[hit].max())
+
+
+def placement(mesh, hit_fraction: float) -> tuple[np.ndarray, float, float]:
+    """Where a Table 1 object goes: (centre-of-mass position, surface z and height of the impact).
+
+    The object rests on the ground (its lowest point at y = 0) centred over the
+    origin; the projectile flies along -Z at ``hit_fraction`` of its height
+    through x = 0 and meets it at the returned surface z.
+    """
+    lo, hi = np.asarray(mesh.bounds[0], np.float64), np.asarray(mesh.bounds[1], np.float64)
+    com = np.asarray(mesh.center_mass, dtype=np.float64)
+    shift = np.array([(lo[0] + hi[0]) / 2, lo[1], (lo[2] + hi[2]) / 2])
+    hit_y = hit_fraction * (hi[1] - lo[1])
+    return com - shift, surface_z(np.asarray(mesh.vertices) - shift, mesh.faces, 0.0, hit_y), hit_y
+
+
+def run_row(ctx, shape: str, method: str, seeds: int, size, out: Path, shots: bool, pbar=None,
+            mode: str = "budgeted") -> tuple[dict, dict]:
+    """One Table 1 row; returns (the results.json row, the plot's curve: see game/bench/report.py)."""
     from game.components import Destructible, FragmentOf, Transform
     from game.loop import Game, freeze_heap
     from game.render.camera import Camera
     from game.render.renderer import Renderer
     from game.scene import make_world, release, spawn_body, spawn_projectile
 
-    rest_y, half, hit_y = SHAPES[shape]
+    mesh = shape_mesh(shape)
+    position, surface, hit_y = placement(mesh, SHAPES[shape])
     renderer = Renderer(ctx, size)
-    camera = Camera(eye=(3.2, 2.2, 3.6), target=(0.0, rest_y * 0.8, 0.0), aspect=size[0] / size[1])
-    world = make_world(renderer=renderer, gravity=True, seed=seeds)
+    camera = Camera(eye=(3.2, 2.2, 3.6), target=(0.0, position[1] * 0.8, 0.0), aspect=size[0] / size[1])
+    world = make_world(renderer=renderer, gravity=True, seed=seeds, settings={"break_mode": mode})
     world.resources.camera = camera
+    shot = f"{shape}_{method}_{seeds}" + ("" if mode == BREAK_MODES[0] else f"_{mode}")
     try:
-        spawn_body(world, fracture.shape_by_name(shape), (0.0, rest_y, 0.0), density=500.0, name=shape, kind=shape,
+        spawn_body(world, mesh, tuple(position), density=500.0, name=shape, kind=shape,
                    destructible=Destructible(seeds=seeds, method=method, threshold=5.0, density=500.0))
         launch = IMPACT_TIME - PROJECTILE_LEAD / PROJECTILE_SPEED
-        z0 = half + 0.1 + PROJECTILE_LEAD
+        z0 = surface + 0.1 + PROJECTILE_LEAD
         world.resources.script.add(
             launch, lambda w: spawn_projectile(w, (0.0, hit_y, z0), (0.0, 0.0, -PROJECTILE_SPEED), 0.1, 2.0))
         game = Game(world)
         freeze_heap()
         clock = world.resources.clock
-        ms, times, stats = [], [], []
+        ms, stats = [], []
         n = int(round(END_TIME / FRAME_DELTA))
         for i in range(n):
             t0 = time.perf_counter()
             fs = game.frame(FRAME_DELTA)
             ctx.finish()
             ms.append((time.perf_counter() - t0) * 1000.0)
-            times.append(clock.time)
             stats.append(fs)
             if shots and abs(clock.time - (IMPACT_TIME - 0.05)) < FRAME_DELTA / 2:
-                renderer.screenshot(str(out / f"{shape}_{method}_{seeds}_before.png"))
+                renderer.screenshot(str(out / f"{shot}_before.png"))
             if pbar is not None:
                 pbar.update(1)
         if shots:
-            renderer.screenshot(str(out / f"{shape}_{method}_{seeds}_after.png"))
-        breaks = world.resources.breaks
-        ms_a, times_a = np.asarray(ms), np.asarray(times)
-        before = ms_a[times_a < IMPACT_TIME - 1e-9][-60:]
-        if breaks:
-            b = breaks[0]
-            impact_idx = int(np.searchsorted(times_a, b.time - 1e-9))
-        else:
-            b, impact_idx = None, int(np.searchsorted(times_a, IMPACT_TIME))
+            renderer.screenshot(str(out / f"{shot}_after.png"))
+        breaks = list(world.resources.breaks)
+        ms_a, times_a = np.asarray(ms), metrics.frame_times(stats)
+        m = metrics.row_metrics(stats, breaks, metrics.impact_of(breaks, IMPACT_TIME), ms_a)
+        b = min(breaks, key=lambda r: r.time) if breaks else None
+        # the frame the fragments appeared in (the scripted impact's where nothing broke)
+        impact_idx = int(np.searchsorted(times_a, (b.time if b else IMPACT_TIME) - metrics.EPS))
         after = ms_a[impact_idx + 1: impact_idx + 61]
         # The renderer skips the shadow pass while nothing moves, so the draw-call
         # count varies by a pass from frame to frame: report the fullest frame of
@@ -107,41 +167,49 @@ def run_row(ctx, shape: str, method: str, seeds: int, size, out: Path, shots: bo
             "triangles": last.triangles,
             "vertices": last.vertices,
             "shadow_casters": last.shadow_casters,
-            "frame_ms_before": float(np.median(before)),
-            "impact_frame_ms": float(ms_a[impact_idx]),
+            "frame_ms_before": m["frame_ms_before"],
+            "impact_frame_ms": float(ms_a[min(impact_idx, len(ms_a) - 1)]),
             "frame_ms_p99_after": float(np.percentile(after, 99)),
             "frame_ms_max_after": float(after.max()),
-            "fps_before": float(1000.0 / np.median(before)),
+            "fps_before": 1000.0 / m["frame_ms_before"] if m["frame_ms_before"] else None,
             "fps_after": float(1000.0 / np.median(after)),
             "fracture_ms": b.fracture_ms if b else None,
             "spawn_ms": b.spawn_ms if b else None,
             "upload_ms": b.upload_ms if b else None,
             "release_max_speed": None,
             "below_ground": int(below),
+            "mode": mode,
+            **{k: m[k] for k in metrics.ROW_KEYS},
+        }
+        curve = {
+            "label": f"{shape} {method} {seeds} {mode}", "shape": shape, "method": method, "seeds": seeds,
+            "mode": mode, "ms": ms,
+            "stages": [(name, int(span[0]), int(span[1])) for r in breaks
+                       for name, span in (r.stage_frames or {}).items()],
+            "breaks": [stats[min(int(np.searchsorted(times_a, r.time - metrics.EPS)), len(stats) - 1)].index
+                       for r in breaks],
         }
     finally:
         release(world)
         renderer.release()
-    row["release_max_speed"] = float(release_max_speed(shape, seeds, method))
-    return row, ms
+    row["release_max_speed"] = float(release_max_speed(shape, seeds, method, settings={"break_mode": mode}))
+    return row, curve
 
 
 def release_max_speed(shape, seeds: int, method: str = "surface", seed: int = 0, seconds: float = 1.0,
                       settings: dict | None = None) -> float:
     """Largest fragment speed (m/s) ``seconds`` after breaking ``shape`` at rest, gravity off, no impulse.
 
-    ``shape`` is a name for :func:`fracture.shape_by_name` or a trimesh. This
+    ``shape`` is a name for :func:`shape_mesh` or a trimesh. This
     measures how much the fragments push each other apart by themselves
     (thesis 6.3: overlapping colliders "explode"); ideally 0.
     """
-    import fracture
-
     from game.components import Destructible, FragmentOf, Velocity
     from game.events import BreakRequest
     from game.loop import Game
     from game.scene import make_world, release, spawn_body
 
-    mesh = fracture.shape_by_name(shape) if isinstance(shape, str) else shape
+    mesh = shape_mesh(shape) if isinstance(shape, str) else shape
     world = make_world(renderer=None, gravity=False, seed=seed,
                        settings={"rest_despawn_s": None, **(settings or {})})
     try:
@@ -149,7 +217,11 @@ def release_max_speed(shape, seeds: int, method: str = "surface", seed: int = 0,
                          name=str(shape) if isinstance(shape, str) else "mesh")
         world.events.post(BreakRequest(eid, reason="release_max_speed"))
         game = Game(world)
-        game.frame(0.0)  # the break happens here, before any step touches the fragments
+        game.frame(0.0)  # the break starts here; the budgeted mode may take a few more frames
+        for _ in range(120):
+            if not world.alive(eid):
+                break
+            game.frame(0.0)   # zero delta: no physics step until the fragments exist
         if world.alive(eid):
             raise RuntimeError(f"{shape!r} did not break with {seeds} seeds ({method})")
         game.run_for(seconds)
@@ -159,75 +231,13 @@ def release_max_speed(shape, seeds: int, method: str = "surface", seed: int = 0,
         release(world)
 
 
-def write_report(rows: list[dict], curves: list[tuple[str, list]], out: Path, size) -> None:
-    import matplotlib
+def main(shapes, seeds, methods, size=RENDER_DEFAULTS.size, out="out/bench", shots: bool = True,
+         modes=BREAK_MODES) -> int:
+    """Run every shape x method x seeds x mode row; write results.json, report.md, frametime.png, screenshots.
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(11, 5.5), dpi=110)
-    colours = plt.get_cmap("tab20").colors
-    for k, (label, ms) in enumerate(curves):
-        # more rows than a palette has colours: the volume method's rows are dashed
-        ax.plot(np.arange(len(ms)), ms, lw=1.0, label=label, color=colours[k % len(colours)],
-                ls="--" if " volume " in f" {label} " else "-")
-    impact_frame = int(round(IMPACT_TIME / FRAME_DELTA)) - 1
-    ax.axvline(impact_frame, color="k", ls="--", lw=0.8, label=f"impact (t = {IMPACT_TIME:.1f} s)")
-    ax.axhline(1000 / 60, color="r", ls=":", lw=0.8, label="16.7 ms (60 FPS)")
-    ax.set_xlabel("frame (1/60 s of simulated time each)")
-    ax.set_ylabel("frame time, ms (CPU + glFinish)")
-    ax.set_title(f"shatter Table 1 scenes, headless {size[0]}x{size[1]}: {machine_description()}")
-    ax.legend(fontsize=7, ncol=3)
-    ax.set_ylim(bottom=0)
-    fig.tight_layout()
-    fig.savefig(out / "frametime.png")
-    plt.close(fig)
-
-    lines = [
-        "# Table 1, reproduced and extended",
-        "",
-        f"Machine: {machine_description()}; renderer: headless EGL {size[0]}x{size[1]}. "
-        f"Projectile reaches the object at t = {IMPACT_TIME} s; frames are fixed 1/60 s steps of simulated time, "
-        "timed on the CPU including glFinish. 'before' = median of the second before the impact; "
-        "'after' = the second after the impact frame.",
-        "",
-        "| shape | method | seeds | fragments | batches | tris | verts | shadow casters | ms before | impact ms | p99 after | max after | FPS before | FPS after | fracture ms | spawn ms | upload ms | release max speed m/s | below ground |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
-    ]
-    f = lambda v, d=2: "-" if v is None else (f"{v:.{d}f}" if isinstance(v, float) else str(v))
-    for r in rows:
-        lines.append("| " + " | ".join([
-            r["shape"], r["method"], str(r["seeds"]), str(r["fragments"]), str(r["batches"]), str(r["triangles"]),
-            str(r["vertices"]), str(r["shadow_casters"]), f(r["frame_ms_before"]), f(r["impact_frame_ms"]),
-            f(r["frame_ms_p99_after"]), f(r["frame_ms_max_after"]), f(r["fps_before"], 0), f(r["fps_after"], 0),
-            f(r["fracture_ms"]), f(r["spawn_ms"]), f(r["upload_ms"]), f(r["release_max_speed"], 4),
-            str(r["below_ground"])]) + " |")
-    lines += [
-        "",
-        "## The thesis's Table 1 (Unity 6, cylinder, high-performance PC)",
-        "",
-        "| seeds | batches | tris | verts | shadow casters | frame-rate impact |",
-        "|---|---|---|---|---|---|",
-    ]
-    for s, (b, t, v, c) in THESIS_TABLE1.items():
-        lines.append(f"| {s} | {b} | {t} | {v} | {c} | \"No noticeable difference\" |")
-    lines += ["", "## Against the targets", ""]
-    for r in rows:
-        ratio = r["impact_frame_ms"] / r["frame_ms_before"] if r["frame_ms_before"] else float("nan")
-        lines.append(
-            f"- {r['shape']}/{r['method']}/{r['seeds']}: impact frame {ratio:.2f}x the median before "
-            f"(target <= 1.5x at 100 seeds); release max speed {f(r['release_max_speed'], 4)} m/s (target < 0.01)")
-    by = {}
-    for r in rows:
-        by.setdefault((r["shape"], r["method"]), set()).add(r["batches"])
-    for (s, m), b in by.items():
-        lines.append(f"- batches across seed counts for {s}/{m}: {sorted(b)} "
-                     f"({'constant' if len(b) == 1 else 'NOT constant'}; Unity rose 53 -> 112 -> 189)")
-    lines += ["", "![frame time](frametime.png)", ""]
-    (out / "report.md").write_text("\n".join(lines))
-
-
-def main(shapes, seeds, methods, size=RENDER_DEFAULTS.size, out="out/bench", shots: bool = True) -> int:
+    The two modes of one case run back to back, so that the machine's drift
+    between them is as small as it can be.
+    """
     from tqdm import tqdm
 
     from game.backends import HeadlessBackend
@@ -236,30 +246,41 @@ def main(shapes, seeds, methods, size=RENDER_DEFAULTS.size, out="out/bench", sho
     bad = [s for s in shapes if s not in SHAPES]
     if bad:
         raise UsageError(f"unknown shape {bad[0]!r} for the Table 1 bench; expected one of {', '.join(SHAPES)}")
+    bad = [m for m in modes if m not in BREAK_MODES]
+    if bad:
+        raise UsageError(f"unknown break mode {bad[0]!r}; expected one of {', '.join(BREAK_MODES)}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    combos = [(m, s, n) for m in methods for s in shapes for n in seeds]
+    combos = [(m, s, n, mode) for m in methods for s in shapes for n in seeds for mode in modes]
     frames_per_row = int(round(END_TIME / FRAME_DELTA))
     rows, curves = [], []
     backend = HeadlessBackend(size=size)
     try:
         with tqdm(total=len(combos) * frames_per_row, desc="table1", unit="frame") as pbar:
-            for method, shape, n in combos:
-                pbar.set_postfix_str(f"{shape}/{method}/{n}")
-                row, ms = run_row(backend.ctx, shape, method, n, size, out, shots, pbar)
+            for method, shape, n, mode in combos:
+                pbar.set_postfix_str(f"{shape}/{method}/{n}/{mode}")
+                row, curve = run_row(backend.ctx, shape, method, n, size, out, shots, pbar, mode=mode)
                 rows.append({k: row[k] for k in KEYS})
-                curves.append((f"{shape} {method} {n}", ms))
+                curves.append(curve)
     finally:
         backend.close()
     (out / "results.json").write_text(json.dumps(rows, indent=1))
-    write_report(rows, curves, out, size)
-    print(f"{'shape':9} {'method':8} {'seeds':>5} {'frags':>5} {'batch':>5} {'tris':>6} {'verts':>6} {'cast':>4} "
-          f"{'before':>7} {'impact':>7} {'p99':>7} {'max':>7} {'frac':>6} {'spawn':>6} {'upl':>6} {'release':>8} {'below':>5}")
-    for r in rows:
-        print(f"{r['shape']:9} {r['method']:8} {r['seeds']:5d} {r['fragments']:5d} {r['batches']:5d} "
-              f"{r['triangles']:6d} {r['vertices']:6d} {r['shadow_casters']:4d} {r['frame_ms_before']:7.2f} "
-              f"{r['impact_frame_ms']:7.2f} {r['frame_ms_p99_after']:7.2f} {r['frame_ms_max_after']:7.2f} "
-              f"{(r['fracture_ms'] or 0):6.2f} {(r['spawn_ms'] or 0):6.2f} {(r['upload_ms'] or 0):6.2f} "
-              f"{r['release_max_speed']:8.4f} {r['below_ground']:5d}")
+    write_report(rows, curves, out, size, machine_description(), IMPACT_TIME, FRAME_DELTA)
+    print_rows(rows)
     print(f"wrote {out}/results.json, report.md, frametime.png")
     return 0
+
+
+def print_rows(rows: list[dict]) -> None:
+    """The console summary: one line per row, the scene totals and the break's frame-rate cost."""
+    f = lambda v, w, d=2: f"{'-':>{w}}" if v is None else f"{v:{w}.{d}f}"
+    print(f"{'shape':8} {'method':7} {'seeds':>5} {'mode':9} {'frags':>5} {'batch':>5} {'tris':>6} {'before':>7} "
+          f"{'impact':>7} {'p99':>7} {'frac':>6} {'spawn':>6} {'upl':>5} {'hitch':>6} {'fps':>5} {'settl':>5} "
+          f"{'phys2':>5} {'lat':>5} {'brkms':>6} {'release':>8} {'below':>5}")
+    for r in rows:
+        print(f"{r['shape']:8} {r['method']:7} {r['seeds']:5d} {r['mode']:9} {r['fragments']:5d} {r['batches']:5d} "
+              f"{r['triangles']:6d} {f(r['frame_ms_before'], 7)} {f(r['impact_frame_ms'], 7)} "
+              f"{f(r['frame_ms_p99_after'], 7)} {f(r['fracture_ms'], 6)} {f(r['spawn_ms'], 6)} "
+              f"{f(r['upload_ms'], 5, 1)} {f(r['hitch_ratio'], 6)} {f(r['fps_ratio_after'], 5)} "
+              f"{f(r['settled_ratio'], 5)} {f(r['physics_ms_settled'], 5)} {f(r['break_latency_ms'], 5, 1)} "
+              f"{f(r['main_thread_break_ms'], 6, 1)} {f(r['release_max_speed'], 8, 4)} {r['below_ground']:5d}")

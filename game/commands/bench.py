@@ -5,10 +5,12 @@ import fracture
 
 from game.commands.common import DEFAULT_SIZE, parse_size
 from game.errors import UsageError
+from game.settings import BREAK_MODES
 
 HELP = "run benchmarks: Table 1 destruction rows (default), --fracture-only, or --scene bodies"
 DESCRIPTION = (
-    "Benchmarks, headless on EGL. Default: the thesis's Table 1 reproduced per shape x seed count x method. "
+    "Benchmarks, headless on EGL. Default: the thesis's Table 1 reproduced per shape x seed count x method x "
+    "break mode (budgeted, or the thesis's immediate one). "
     "--fracture-only times the fracture library alone; --scene bodies times the engine with N dynamic bodies."
 )
 
@@ -29,8 +31,12 @@ def add_arguments(p):
     p.add_argument("--fracture-only", action="store_true", help="time the fracture library only (no GL, no physics)")
     p.add_argument("--scene", choices=["table1", "bodies"], default="table1", help="which engine benchmark scene")
     p.add_argument("--seeds", default="10,50,100", help="seed counts, comma separated (default 10,50,100)")
-    p.add_argument("--shapes", default="cylinder,cube", help="shapes, comma separated (default cylinder,cube)")
+    p.add_argument("--shapes", default="cylinder,cube,bunny",
+                   help="shapes, comma separated: cylinder, cube, bunny (default all three)")
     p.add_argument("--method", default="both", choices=[*fracture.METHODS, "both"], help="fracture method rows (default both)")
+    p.add_argument("--mode", default="both", choices=[*BREAK_MODES, "both"],
+                   help="break mode rows: budgeted (the game's), immediate (the thesis's: every fragment a body in "
+                        "the impact frame) or both (default)")
     p.add_argument("--bodies", default="100,1000", help="body counts for --scene bodies (default 100,1000)")
     p.add_argument("--size", default=DEFAULT_SIZE, help=f"framebuffer WxH (default {DEFAULT_SIZE})")
     p.add_argument("--repeat", type=int, default=20, help="repetitions per timing for --fracture-only (default 20)")
@@ -51,4 +57,6 @@ def run(args) -> int:
     from game.bench.table1 import main as bench_main
 
     shapes = [s.strip() for s in args.shapes.split(",") if s.strip()]
-    return bench_main(shapes=shapes, seeds=seeds, methods=methods, size=size, out=args.out or "out/bench")
+    modes = list(BREAK_MODES) if args.mode == "both" else [args.mode]
+    return bench_main(shapes=shapes, seeds=seeds, methods=methods, size=size, out=args.out or "out/bench",
+                      modes=modes)
