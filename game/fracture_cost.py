@@ -20,6 +20,28 @@ COST_MODEL = {
 }
 
 
+#: Main-thread cost of one fragment body (ms): pybullet creation (one convex hull, or a compound
+#: through a Wavefront file, per piece), its GPU packing and upload (per triangle). Measured in
+#: Table 1 on the 2-core box: 0.14-0.2 ms per convex body, 0.6-1.2 ms per compound, ~0.2 us per triangle.
+PARK_MS = {"convex": 0.18, "compound_base": 0.45, "compound_piece": 0.03, "per_triangle": 0.0003}
+#: The swap: per fragment its pose, velocity, filter and wake-up calls and its entity; plus a fixed part.
+SWAP_MS = {"base": 0.2, "per_fragment": 0.03}
+
+
+def estimate_park_ms(pieces, triangles: int) -> float:
+    """Predicted main-thread ms to create one fragment's parked body and hidden mesh."""
+    if isinstance(pieces, (list, tuple)) and len(pieces) > 1:
+        body = PARK_MS["compound_base"] + PARK_MS["compound_piece"] * len(pieces)
+    else:
+        body = PARK_MS["convex"]
+    return body + PARK_MS["per_triangle"] * triangles
+
+
+def estimate_swap_ms(fragments: int) -> float:
+    """Predicted main-thread ms of a swap of ``fragments`` parked bodies."""
+    return SWAP_MS["base"] + SWAP_MS["per_fragment"] * fragments
+
+
 def cost_key(method: str, mesh=None) -> str:
     """The :data:`COST_MODEL` row for ``method`` on ``mesh`` (the volume method is slower on a non-convex one)."""
     if method == "volume" and mesh is not None and not mesh.is_convex:  # trimesh caches is_convex

@@ -328,6 +328,59 @@ class Physics:
         # afterwards only warns "it is used"; bullet3 issue #4326).
         self.client.removeBody(int(body))
 
+    # -- parking, sleeping ------------------------------------------------------
+    def park(self, body_ids) -> None:
+        """Hold bodies out of the simulation: no collisions (group and mask 0), asleep (not integrated).
+
+        A break's fragments wait like this, at their place inside the intact
+        object, until :meth:`unpark` lets them replace it in one step.
+        """
+        c = self.client
+        for b in body_ids:
+            c.setCollisionFilterGroupMask(int(b), -1, 0, 0)
+            c.changeDynamics(int(b), -1, activationState=p.ACTIVATION_STATE_SLEEP)
+
+    def unpark(self, body_ids, positions, orientation, linear_velocities, angular_velocity,
+               group: int = DEFAULT_GROUP, mask: int = ALL_MASK) -> None:
+        """Parked bodies enter the simulation at these poses and velocities, awake, under ``group``/``mask``.
+
+        ``positions`` (K, 3) of the centres of mass, one body-frame ``orientation``
+        (x, y, z, w) and ``angular_velocity`` (3,) for all, ``linear_velocities`` (K, 3).
+        """
+        ids = [int(b) for b in body_ids]
+        if not ids:
+            return
+        c = self.client
+        q = np.asarray(orientation, dtype=np.float64).reshape(1, 4)
+        principal = [self._bodies.get(b, (None, 0))[0] for b in ids]
+        orns = np.repeat(q, len(ids), axis=0)
+        rows = [i for i, r in enumerate(principal) if r is not None]
+        if rows:
+            orns[rows] = quat_mul(orns[rows], np.array([principal[i] for i in rows]))
+        ang = [float(x) for x in np.asarray(angular_velocity, dtype=np.float64).reshape(3)]
+        pos_l = np.asarray(positions, dtype=np.float64).reshape(-1, 3).tolist()
+        lin_l = np.asarray(linear_velocities, dtype=np.float64).reshape(-1, 3).tolist()
+        reset_pose, reset_vel = c.resetBasePositionAndOrientation, c.resetBaseVelocity
+        set_filter, change = c.setCollisionFilterGroupMask, c.changeDynamics
+        for b, pos, orn, lin in zip(ids, pos_l, orns.tolist(), lin_l):
+            reset_pose(b, pos, orn)
+            set_filter(b, -1, int(group), int(mask))
+            change(b, -1, activationState=p.ACTIVATION_STATE_WAKE_UP)
+            reset_vel(b, lin, ang)
+
+    def sleep(self, body_ids) -> None:
+        """Put bodies to sleep now; they stay asleep until something touches them (Bullet wakes them then)."""
+        change = self.client.changeDynamics
+        for b in body_ids:
+            change(int(b), -1, activationState=p.ACTIVATION_STATE_SLEEP)
+
+    def ray_test(self, start, end) -> tuple[int, np.ndarray] | None:
+        """The first body on the segment ``start`` -> ``end``: ``(body id, hit point)``, or None."""
+        hit = self.client.rayTest([float(x) for x in start], [float(x) for x in end])[0]
+        if hit[0] < 0:
+            return None
+        return int(hit[0]), np.asarray(hit[3], dtype=np.float64)
+
     def set_filter(self, body: int, group: int, mask: int) -> None:
         self.client.setCollisionFilterGroupMask(int(body), -1, int(group), int(mask))
 

@@ -59,6 +59,7 @@ class PendingBreak:
     impact: np.ndarray | None      # (3,) world point
     impulse: float
     reason: str
+    impact_time: float | None = None   # simulated s of the physics step of the contact (None: a request)
 
 
 @dataclass
@@ -66,8 +67,18 @@ class BreakingState(SystemState):
     """game/systems/breaking.py."""
 
     pending: list[PendingBreak] = field(default_factory=list)  # filled by break detection, drained by breaking
+    jobs: list = field(default_factory=list)                      # game.break_jobs.BreakJob, oldest first
+    looked_at: set[int] = field(default_factory=set)              # projectiles whose path was ray-tested
     break_count: int = 0                                          # breaks so far (FragmentOf.break_id)
     budget_warned: set[int] = field(default_factory=set)          # entities whose refused fracture was logged
+
+
+@dataclass
+class SleepState(SystemState):
+    """game/systems/sleep.py: entity -> simulated s since which it has been calm; the last round's time."""
+
+    calm_since: dict[int, float] = field(default_factory=dict)
+    last_try: float = float("-inf")
 
 
 @dataclass
@@ -119,10 +130,12 @@ class Resources:
     render_stats: dict | None = None          # the render system's numbers of the last frame
     frame_stats: Any = None                   # where set, the render system writes its numbers here too
     render_failed: bool = False               # the render system could not be imported: frames run undrawn
+    worker: Any = None                        # game.fracture_worker.FractureWorker, or None: fracture in-thread
     # state systems keep between frames (reset by reset())
     script: ScriptState = field(default_factory=ScriptState)
     detection: DetectionState = field(default_factory=DetectionState)
     breaking: BreakingState = field(default_factory=BreakingState)
+    sleep: SleepState = field(default_factory=SleepState)
     ghosts: GhostState = field(default_factory=GhostState)
 
     def reset(self) -> None:
@@ -134,5 +147,5 @@ class Resources:
         self.body_entity.clear()
 
 
-__all__ = ["Resources", "SystemState", "ScriptState", "DetectionState", "PendingBreak", "BreakingState",
+__all__ = ["Resources", "SystemState", "ScriptState", "DetectionState", "PendingBreak", "BreakingState", "SleepState",
            "GhostGroup", "GhostState"]

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from .components import FragmentOf, Name, Projectile, RigidBody, Shape, Transform
+from .break_jobs import prepare_worker
 from .loop import Game, freeze_heap
 from .errors import ScenarioError, UsageError
 from .populate import schedule_scenario, spawn_object
@@ -90,8 +91,14 @@ def _populate_checked(world, sc: Scenario) -> None:
 
 
 def run_scenario(sc: Scenario, out: str | Path | None = None, shots=(), render: bool = True,
-                 size=RENDER_DEFAULTS.size, duration: float | None = None, progress: bool = False) -> dict:
+                 size=RENDER_DEFAULTS.size, duration: float | None = None, progress: bool = False,
+                 worker: bool = True) -> dict:
     """Run ``sc`` for ``duration`` (default ``sc.duration``) simulated seconds.
+
+    ``worker``: fracture in a warm worker process (game/fracture_worker.py), started
+    here and stopped at the end. Either way the same scenario gives the same
+    events and final positions every run (the two ways differ from each other:
+    a fracture on the main thread uses up that frame's break budget).
 
     Writes ``out/metrics.json`` and ``out/shot_<t>.png`` for each time in ``shots``
     (needs ``render``). Returns the metrics dict: ``frames`` (per-frame ms),
@@ -114,7 +121,12 @@ def run_scenario(sc: Scenario, out: str | Path | None = None, shots=(), render: 
     pending_shots = sorted(float(t) for t in shots)
     shot_files = []
     try:
+        if worker:
+            from .fracture_worker import FractureWorker
+
+            world.resources.worker = FractureWorker()
         _populate_checked(world, sc)
+        prepare_worker(world)
         game = Game(world)
         freeze_heap()
         clock = world.resources.clock
@@ -137,7 +149,8 @@ def run_scenario(sc: Scenario, out: str | Path | None = None, shots=(), render: 
         breaks = world.resources.breaks
         events = [
             {"time": round(b.time, 6), "object": b.object, "fragments": b.fragments, "fracture_ms": b.fracture_ms,
-             "spawn_ms": b.spawn_ms, "upload_ms": b.upload_ms, "method": b.method, "seeds": b.seeds}
+             "spawn_ms": b.spawn_ms, "upload_ms": b.upload_ms, "method": b.method, "seeds": b.seeds,
+             "frames": b.frames, "anticipated": b.anticipated, "worker_ms": b.worker_ms}
             for b in breaks
         ]
         bodies = bodies_snapshot(world)
@@ -167,5 +180,8 @@ def run_scenario(sc: Scenario, out: str | Path | None = None, shots=(), render: 
         return metrics
     finally:
         release(world)
+        if world.resources.worker is not None:
+            world.resources.worker.close()
+            world.resources.worker = None
         if view:
             view.release()

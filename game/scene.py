@@ -13,6 +13,7 @@ scene, projectiles and the fragments of a break (game/systems/breaking.py).
 """
 from __future__ import annotations
 
+import dataclasses
 import functools
 import logging
 import time
@@ -80,6 +81,9 @@ def _remove_mesh(world: World, eid: int, rm: RenderMesh) -> None:
 
 def release(world: World) -> None:
     """Remove every entity and disconnect pybullet."""
+    from .break_jobs import drop_all
+
+    drop_all(world)
     world.clear()
     ph = world.resources.physics
     if ph is not None:
@@ -92,7 +96,11 @@ def reset(world: World) -> None:
     resetSimulation: collision shapes freed too).
 
     The ground plane belongs to :class:`Physics`, not to an entity; it is re-created by the reset.
+    Breaks on their way are dropped first (their parked bodies and meshes belong to no entity).
     """
+    from .break_jobs import drop_all
+
+    drop_all(world)
     world.clear()
     world.resources.reset()
     ph = world.resources.physics
@@ -160,9 +168,17 @@ def spawn_bodies(world: World, bodies: Sequence[NewBody], *, orientation=(0.0, 0
     RigidBody, Name, :class:`BreakGrace` (``break_grace_s`` from now), the
     body's own ``components`` and RenderMesh. ``timings``, where given, gets
     ``upload_s``: the seconds of the GPU upload.
+
+    :func:`park_bodies` and :func:`unpark_bodies` are the same path in two
+    halves: bodies and meshes first, held out of the world, entities later.
     """
-    res = world.resources
-    ph: Physics = res.physics
+    ids = _create_bodies(world, bodies, orientation, angular_velocity, friction, restitution, group, mask)
+    handles = _upload(world, bodies, color, True, timings)
+    return _attach(world, bodies, ids, handles, orientation, angular_velocity, friction, restitution, kind, color)
+
+
+def _create_bodies(world, bodies, orientation, angular_velocity, friction, restitution, group, mask) -> list[int]:
+    ph: Physics = world.resources.physics
     n = len(bodies)
     ids: list[int] = []
     k = 0
@@ -182,18 +198,27 @@ def spawn_bodies(world: World, bodies: Sequence[NewBody], *, orientation=(0.0, 0
                             orientation, [b.velocity for b in run], angular_velocity, friction, restitution,
                             group=group, mask=mask)
         k = j
+    return ids
 
-    renderer = res.renderer
+
+def _upload(world, bodies, color, visible: bool, timings: dict | None):
+    renderer = world.resources.renderer
     handles = None
     t0 = time.perf_counter()
-    if renderer is not None:
+    if renderer is not None and bodies:
         rgb = np.asarray(color, dtype=np.float64)
         items = [dict(vertices=b.vertices, faces=b.faces, interior=b.interior, uv=b.uv, color=rgb) for b in bodies]
-        # one body: add_mesh, the same upload as a batch of one
-        handles = [renderer.add_mesh(**items[0])] if n == 1 else renderer.add_meshes(items)
+        if len(bodies) == 1 and visible:   # one body: add_mesh, the same upload as a batch of one
+            handles = [renderer.add_mesh(**items[0])]
+        else:
+            handles = renderer.add_meshes(items, visible=visible)
     if timings is not None:
-        timings["upload_s"] = time.perf_counter() - t0
+        timings["upload_s"] = timings.get("upload_s", 0.0) + (time.perf_counter() - t0 if handles else 0.0)
+    return handles
 
+
+def _attach(world, bodies, ids, handles, orientation, angular_velocity, friction, restitution, kind, color):
+    res = world.resources
     q = np.asarray(orientation, dtype=np.float64).reshape(4)
     w = np.asarray(angular_velocity, dtype=np.float64).reshape(3)
     grace_until = _now(world) + float(res.settings.destruction.break_grace_s)
@@ -216,6 +241,74 @@ def spawn_bodies(world: World, bodies: Sequence[NewBody], *, orientation=(0.0, 0
         be[ids[i]] = eid
         out.append(eid)
     return out
+
+
+@dataclass
+class ParkedBodies:
+    """Bodies and GPU meshes made ahead of their entities (:func:`park_bodies`); plain data."""
+
+    bodies: list                 # NewBody, in order
+    ids: list                    # pybullet body ids (parked: no collisions, asleep)
+    handles: list | None         # renderer handles (hidden), None without a renderer
+    friction: float
+    restitution: float
+    kind: str
+    color: tuple
+
+
+def park_bodies(world: World, bodies: Sequence[NewBody], *, orientation, friction: float, restitution: float,
+                kind: str, color=DEFAULT_COLOR, timings: dict | None = None) -> ParkedBodies:
+    """Create the pybullet bodies (parked: :meth:`Physics.park`) and hidden GPU meshes of ``bodies`` now,
+    their entities later with :func:`unpark_bodies`. Several calls may fill one :class:`ParkedBodies`
+    (:func:`extend_parked`)."""
+    parked = ParkedBodies([], [], None if world.resources.renderer is None else [], float(friction),
+                          float(restitution), kind, tuple(color))
+    extend_parked(world, parked, bodies, orientation=orientation, timings=timings)
+    return parked
+
+
+def extend_parked(world: World, parked: ParkedBodies, bodies: Sequence[NewBody], *, orientation,
+                  timings: dict | None = None) -> None:
+    """Park more bodies into ``parked`` (a break's fragments, a slice per frame)."""
+    bodies = list(bodies)
+    if not bodies:
+        return
+    zero = [dataclasses.replace(b, velocity=np.zeros(3)) for b in bodies]   # they wait at rest
+    ids = _create_bodies(world, zero, orientation, (0.0, 0.0, 0.0), parked.friction, parked.restitution, 0, 0)
+    world.resources.physics.park(ids)
+    handles = _upload(world, bodies, parked.color, False, timings)
+    parked.bodies += bodies
+    parked.ids += ids
+    if handles is not None:
+        parked.handles += handles
+
+
+def unpark_bodies(world: World, parked: ParkedBodies, *, orientation, angular_velocity=(0.0, 0.0, 0.0),
+                  group: int | None = None, mask: int | None = None) -> list[int]:
+    """Let parked bodies into the world at ``parked.bodies[i].position`` / ``.velocity``; returns their entities."""
+    from .physics import ALL_MASK, DEFAULT_GROUP
+
+    ph: Physics = world.resources.physics
+    ph.unpark(parked.ids, [b.position for b in parked.bodies], orientation, [b.velocity for b in parked.bodies],
+              angular_velocity, DEFAULT_GROUP if group is None else group, ALL_MASK if mask is None else mask)
+    if parked.handles:
+        world.resources.renderer.set_visible(parked.handles, True)
+    return _attach(world, parked.bodies, parked.ids, parked.handles, orientation, angular_velocity,
+                   parked.friction, parked.restitution, parked.kind, parked.color)
+
+
+def discard_parked(world: World, parked: ParkedBodies) -> None:
+    """Remove parked bodies and their meshes (a break that did not happen, a reset)."""
+    ph: Physics = world.resources.physics
+    if ph is not None and ph.client is not None:
+        for b in parked.ids:
+            ph.remove(b, wake=False)
+    renderer = world.resources.renderer
+    if renderer is not None and parked.handles:
+        for h in parked.handles:
+            if renderer.has_mesh(h):
+                renderer.remove_mesh(h)
+    parked.ids, parked.handles, parked.bodies = [], ([] if parked.handles is not None else None), []
 
 
 def spawn_body(world: World, mesh: trimesh.Trimesh, position, orientation=None, density: float = 500.0,

@@ -27,6 +27,9 @@ class PhysicsSettings:
     max_delta: float = 0.25            # s: a longer frame delta (a stall) is clamped to this
 
 
+BREAK_MODES = ("budgeted", "immediate")
+
+
 @dataclass(frozen=True)
 class DestructionSettings:
     """Break detection, breaking, fragment colliders and the ghost filter (game/systems/, game/colliders.py)."""
@@ -37,6 +40,16 @@ class DestructionSettings:
     contact_baseline_decay: float = 0.97   # per step: how fast a resting pair's impulse baseline forgets
     # breaking
     fracture_budget_ms: float | None = 50.0  # estimated fracture cost above this: fewer seeds, or refused (None: no budget)
+    # "budgeted": a break's main-thread work is spread over frames within break_budget_ms, the fragments
+    # waiting as parked bodies until they replace the object in one step; "immediate": the thesis's
+    # behaviour, every fragment a body in the frame of the impact
+    break_mode: str = "budgeted"
+    break_budget_ms: float = 4.0           # main-thread break work per frame, all breaks together (budgeted mode)
+    worker_frames: int = 2                 # a fracture sent to the worker is taken this many frames later (waiting
+                                           # if it is not done: the same frame every run, so results are repeatable)
+    worker_timeout_s: float = 2.0          # a worker fracture not back this long after it is due: the object stays intact
+    anticipate: bool = True                # start the break of what a flying projectile is about to hit
+    anticipate_s: float = 0.5              # ... looking this far ahead along its path
     # colliders
     hull_shrink_m: float = 0.003           # every fragment collider piece is inset by this much (m) ...
     hull_shrink_min_scale: float = 0.25    # ... but never scaled below this factor
@@ -49,6 +62,12 @@ class DestructionSettings:
     ghost_siblings: bool = True            # siblings of one break ignore each other while their hulls overlap
     ghost_check_s: float = 0.05            # how often overlapping siblings are re-tested (simulated s)
     ghost_pairs_per_frame: int = 4000      # getClosestPoints budget per frame for that test
+
+    def __post_init__(self):
+        if self.break_mode not in BREAK_MODES:
+            raise UsageError(f"break_mode must be one of {', '.join(BREAK_MODES)}, got {self.break_mode!r}")
+        if not self.break_budget_ms > 0:
+            raise UsageError(f"break_budget_ms must be > 0, got {self.break_budget_ms!r}")
 
 
 @dataclass(frozen=True)
@@ -63,8 +82,24 @@ class CleanupSettings:
     projectile_lifetime_s: float | None = 20.0   # projectiles are despawned after this (None: never)
 
 
+@dataclass(frozen=True)
+class SleepSettings:
+    """When settled bodies are put to sleep (game/systems/sleep.py).
+
+    Bullet puts an island to sleep only after 2 s with every member below 0.8 m/s
+    (a hard-coded timer), so a jittering pile stays awake for seconds; like Jolt
+    (0.5 s) and PhysX (0.4 s wake counter) the game sleeps bodies sooner itself.
+    """
+
+    sleep: bool = True                     # the game's sleep policy on or off (Bullet's own stays either way)
+    sleep_after_s: float = 0.5             # at rest this long: put to sleep
+    sleep_speed: float = 0.12              # m/s: "at rest" below this ...
+    sleep_angular: float = 0.6             # ... and this (rad/s)
+
+
 #: Settings attribute -> its group class; flat setting names are unique across groups.
-GROUPS = {"physics": PhysicsSettings, "destruction": DestructionSettings, "cleanup": CleanupSettings}
+GROUPS = {"physics": PhysicsSettings, "destruction": DestructionSettings, "cleanup": CleanupSettings,
+          "sleep": SleepSettings}
 
 
 def _group_of() -> dict[str, str]:
@@ -86,6 +121,7 @@ class Settings:
     physics: PhysicsSettings = field(default_factory=PhysicsSettings)
     destruction: DestructionSettings = field(default_factory=DestructionSettings)
     cleanup: CleanupSettings = field(default_factory=CleanupSettings)
+    sleep: SleepSettings = field(default_factory=SleepSettings)
 
     def with_overrides(self, overrides: Mapping[str, Any] | None = None, **more) -> Settings:
         """A copy with settings replaced by flat name: ``s.with_overrides(rest_despawn_s=5)``."""

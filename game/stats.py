@@ -14,15 +14,30 @@ from dataclasses import dataclass, field
 
 @dataclass
 class BreakRecord:
-    time: float            # simulated seconds when the object broke
+    """One break, appended when its fragments replace the intact object.
+
+    The ``*_ms`` work figures are main-thread wall time summed over every frame
+    the break spanned (a fracture run in the worker process costs the main
+    thread only its submission and the wait, if any, for its result).
+    """
+
+    time: float            # simulated seconds when the fragments replaced the object
     object: str            # name (or "entity <id>") of the broken object
     fragments: int         # fragments created
-    fracture_ms: float     # fracture.fracture_mesh
+    fracture_ms: float     # fracture + validation + colliders on the main thread (or the wait for the worker)
     spawn_ms: float        # physics bodies + entities
     upload_ms: float       # renderer.add_meshes (0 without a renderer)
     entity: int = -1
     method: str = ""
     seeds: int = 0
+    impact_time: float | None = None   # simulated s of the physics step whose contact broke it (None: scripted)
+    requested_time: float | None = None  # simulated s when the break was decided (detection / request)
+    started_time: float | None = None  # simulated s when its work began (earlier when anticipated)
+    worker_ms: float = 0.0             # fracture time inside the worker process (0: fractured on the main thread)
+    frames: int = 1                    # frames over which its main-thread work ran
+    stage_frames: dict = field(default_factory=dict)  # stage -> [first, last] frame index of its work
+    stage_ms: dict = field(default_factory=dict)      # stage -> main-thread ms over all its frames
+    anticipated: bool = False          # fractured before the impact (a projectile on its way)
 
 
 @dataclass
@@ -41,6 +56,8 @@ class FrameStats:
     vertices: int = 0
     shadow_casters: int = 0
     bodies: int = 0              # pybullet dynamic bodies after the frame
+    awake_bodies: int = 0        # ... of which moving (a sleeping body's velocity is exactly zero)
+    break_ms: float = 0.0        # main-thread break work this frame (anticipation, fracture, bodies, upload, swap)
     fragments: int = 0           # live fragment entities after the frame
     errors: int = 0              # systems that failed this frame
     breaks: list = field(default_factory=list)

@@ -56,6 +56,7 @@ class FakeRenderer:
 
     def __init__(self):
         self.live = set()
+        self.hidden = set()
         self.n = 0
         self.batches = []
 
@@ -64,9 +65,19 @@ class FakeRenderer:
         self.live.add(self.n)
         return self.n
 
-    def add_meshes(self, items):
+    def add_meshes(self, items, visible=True):
         self.batches.append(len(items))
-        return [self.add_mesh(**it) for it in items]
+        hs = [self.add_mesh(**it) for it in items]
+        if not visible:
+            self.hidden.update(hs)
+        return hs
+
+    def set_visible(self, handles, flag):
+        (self.hidden.difference_update if flag else self.hidden.update)(handles)
+
+    def has_mesh(self, h):
+        return h in self.live
 
     def remove_mesh(self, h):
         self.live.remove(h)
+        self.hidden.discard(h)

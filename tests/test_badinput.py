@@ -514,7 +514,7 @@ def test_unusable_fracture_in_the_loop_leaves_the_object_intact(result, monkeypa
         monkeypatch.setattr(fracture, "fracture_mesh", real)
         w.get(e, Destructible).seeds = 10
         w.events.post(BreakRequest(e))
-        g.run(2)
+        g.run(20)                  # budgeted breaking: a few frames of planning and parking, then the swap
         assert not w.alive(e) and len(w.resources.breaks) == 1
     finally:
         release(w)

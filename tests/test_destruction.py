@@ -104,7 +104,8 @@ def test_no_explosion_at_release(shape, seeds):
 
 def test_the_thesis_setup_does_explode():
     """Control: without non-overlapping colliders and ghosting the fragments push apart (thesis 6.3)."""
-    v = release_max_speed("cube", 10, settings={"hull_shrink_m": 0.0, "ghost_siblings": False, "collider_pieces": 1})
+    v = release_max_speed("cube", 10, settings={"hull_shrink_m": 0.0, "ghost_siblings": False, "collider_pieces": 1,
+                                                "break_mode": "immediate"})
     assert v > 0.5
 
 
@@ -146,7 +147,10 @@ def test_break_then_reset_leaves_nothing_behind(world):
         e = spawn_body(world, mesh, (0.0, 1.0, 0.0), destructible=Destructible(seeds=10))
         spawn_projectile(world, (3.0, 1.0, 0.0), (-1.0, 0.0, 0.0))
         world.events.post(BreakRequest(e))
-        g.frame(1 / 60)
+        for _ in range(30):                  # budgeted breaking may take a few frames
+            g.frame(1 / 60)
+            if not world.alive(e):
+                break
         assert not world.alive(e)
         reset(world)
         assert ph.body_count() == bodies0
@@ -165,20 +169,26 @@ def test_rebreak_depth_is_limited(world):
     assert all(world.get(f, FragmentOf).parent == frags[0] for f in grand)
 
 
-def test_scripted_break_request_and_one_upload_per_break():
+@pytest.mark.parametrize("mode", ["immediate", "budgeted"])
+def test_scripted_break_request_and_one_upload_per_break(mode):
     r = FakeRenderer()
-    w = make_world(renderer=r)
+    w = make_world(renderer=r, settings={"break_mode": mode})
     try:
         e = spawn_body(w, cylinder(), (0, 1, 0), name="target", destructible=Destructible(seeds=50))
         w.resources.script.add(0.1, BreakRequest(find_entity(w, "target")))
         g = Game(w, order=[s for s in ORDER if s != "render"])
-        g.run_for(0.2)
+        g.run_for(0.3)
         assert not w.alive(e)
         n = len(list(w.query(FragmentOf)))
-        assert r.batches == [n]
-        assert len(r.live) == n  # the intact mesh was removed
+        if mode == "immediate":
+            assert r.batches == [n]         # one upload, in the frame of the break
+        else:
+            assert sum(r.batches) == n and len(r.batches) < n    # a few slices, each one upload
+        assert len(r.live) == n and not r.hidden  # the intact mesh was removed, every fragment shown
         rec = w.resources.breaks[0]
-        assert rec.time == pytest.approx(0.1, abs=1 / 60)
+        slack = 1 / 60 if mode == "immediate" else 0.15
+        assert rec.time == pytest.approx(0.1 + slack / 2, abs=slack / 2 + 1 / 60)
+        assert rec.requested_time == pytest.approx(0.1, abs=1 / 60) or mode == "immediate"
         reset(w)
         assert not r.live
     finally:

@@ -9,7 +9,10 @@ from game.play.hud import (ACCENT, GOOD, WARN, WARNING_CHARS, Hud, clip_warning,
 from game.render import RenderStats
 
 BREAK = SimpleNamespace(object="cylinder", fragments=47, method="surface", seeds=50, fracture_ms=2.04,
-                        spawn_ms=11.8, upload_ms=1.1)
+                        spawn_ms=11.8, upload_ms=1.1, stage_frames={}, stage_ms={}, worker_ms=0.0)
+BUDGETED = SimpleNamespace(object="cylinder", fragments=47, method="volume", seeds=50, fracture_ms=0.3,
+                           spawn_ms=6.0, upload_ms=1.0, stage_frames={"submit": [3, 3], "park": [5, 8], "swap": [9, 9]},
+                           stage_ms={"submit": 0.31, "park": 5.2, "swap": 0.8}, worker_ms=12.4)
 
 
 def lines(**kw):
@@ -41,6 +44,8 @@ def test_stats_lines():
     assert text(ls[4]) == "last break cylinder 47 pieces surface 50"
     assert text(ls[5]) == "  fracture 2.0  spawn 11.8  upload 1.1 ms"
     assert text(ls[6]) == "next seeds per object  surface  cleanup off  PAUSED"
+    ls = lines(last_break=BUDGETED)     # a budgeted break: its stages and the frames each took
+    assert text(ls[5]) == "  submit 0.3/1f  park 5.2/4f  swap 0.8/1f  worker 12 ms"
     assert text(lines(overlay_calls=0)[1]) == "batches 5 (+2 overlay)  shadow casters 9"
 
 

@@ -71,7 +71,7 @@ def test_the_schedule_fires_the_projectile_and_the_break(world):
     game = Game(world)
     game.run_for(0.06)
     assert len(list(world.query(Projectile))) == 1 and world.alive(ids["box"])
-    game.run_for(0.06)
+    game.run_for(0.2)                    # budgeted breaking: a few frames to the swap
     assert not world.alive(ids["box"])
     assert [b.object for b in world.resources.breaks] == ["box"]
     assert all(f.parent == ids["box"] for _, f in world.query(FragmentOf))

@@ -65,7 +65,7 @@ def test_fragments_identical_across_processes():
 
 
 def _strip(metrics: dict) -> dict:
-    timing = {"fracture_ms", "spawn_ms", "upload_ms"}
+    timing = {"fracture_ms", "spawn_ms", "upload_ms", "worker_ms"}
     return {
         "events": [{k: v for k, v in e.items() if k not in timing} for e in metrics["events"]],
         "bodies": [(b["entity"], b["name"], b["kind"]) for b in metrics["bodies_final"]],

@@ -61,6 +61,10 @@ def soak(ctx, cycles: int, check_every: int, frames: int = 3, volume_every: int 
                            destructible=Destructible(seeds=20, method=method))
             world.events.post(BreakRequest(e, impact=(0.0, 1.2, 0.3)))
             game.run(frames)
+            for _ in range(30):          # budgeted breaking: planning and parking take a few frames
+                if not world.alive(e):
+                    break
+                game.run(1)
             assert not world.alive(e), f"cycle {i}: the cylinder did not break ({method})"
             fragments += world.resources.breaks[-1].fragments
             peak_bodies = ph.body_count()

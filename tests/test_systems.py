@@ -92,7 +92,12 @@ def test_breaking_conserves_volume_mass_and_momentum(world):
     world.events.deliver()
     frame = advance(world, 0)
     break_detection.run(world, frame)
-    breaking.run(world, frame)
+    for k in range(1, 20):                   # budgeted: a few frames of planning and parking, then the swap
+        breaking.run(world, frame)
+        if not world.resources.breaking.jobs:
+            break
+        frame = advance(world, 0)
+        frame.index = k
     assert not world.resources.breaking.pending and not world.has(e, RigidBody)
     frags = [f for f, _ in world.query(FragmentOf)]
     masses = np.array([world.get(f, RigidBody).mass for f in frags])

@@ -23,6 +23,8 @@ def add_arguments(p):
     p.add_argument("--size", default=DEFAULT_SIZE, help=f"framebuffer WxH (default {DEFAULT_SIZE})")
     p.add_argument("--no-render", action="store_true", help="physics and fracture only (no GL, no screenshots)")
     p.add_argument("--progress", action="store_true", help="show a progress bar")
+    p.add_argument("--no-worker", action="store_true",
+                   help="fracture on the main thread instead of the warm worker process")
 
 
 def parse_times(text: str) -> list[float]:
@@ -48,7 +50,7 @@ def run(args) -> int:
         raise UsageError("--shots needs rendering; drop --no-render")
     out = args.out or f"out/{sc.name}"
     m = run_scenario(sc, out, shots=shots, render=not args.no_render, size=parse_size(args.size),
-                     duration=args.duration, progress=args.progress)
+                     duration=args.duration, progress=args.progress, worker=not getattr(args, "no_worker", False))
     s = m["summary"]
     print(f"{sc.name}: {s['frames']} frames, {s['breaks']} breaks, {s['fragments']} fragments, "
           f"{s['bodies_final']} bodies at the end; frame ms median {s['frame_ms_median']:.2f} "

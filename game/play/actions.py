@@ -47,6 +47,9 @@ class PlayActions:
         # system counts impacts above each contact's resting baseline only.
         populate(self.world, self.scenario)
         self.apply_overrides()
+        from game.break_jobs import prepare_worker
+
+        prepare_worker(self.world)           # the worker has every breakable mesh before the first shot
 
     def destructibles(self) -> list:
         from game.components import Destructible

@@ -55,6 +55,9 @@ class PlayApp:
         settings = {"rest_despawn_s": cfg.cleanup_seconds}
         self.world = make_world(renderer=self.renderer, gravity=self.sc.gravity, seed=self.sc.seed, settings=settings)
         self.world.resources.camera = self.camera
+        from game.fracture_worker import FractureWorker
+
+        self.world.resources.worker = FractureWorker()     # fracture off the frame, for as long as the window
         self.game = Game(self.world)
         self.actions = PlayActions(self.world, self.sc, self.camera, lambda: self.backend.window_size, cfg,
                                    self.hud.say)
@@ -174,6 +177,8 @@ class PlayApp:
         logging.getLogger("game").removeHandler(self.hud.tap)
         try:
             release(self.world)
+            if self.world.resources.worker is not None:
+                self.world.resources.worker.close()
         finally:
             try:
                 self.hud.overlay.release()

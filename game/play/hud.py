@@ -80,9 +80,18 @@ def stats_lines(*, fps: float, median_ms: float, worst_ms: float, render, overla
     if b is not None:
         lines.append([("last break ", DIM), (f"{b.object[:18]}", ACCENT), (f" {b.fragments} pieces", TEXT),
                       (f" {b.method} {b.seeds}", DIM)])
-        lines.append([("  fracture ", DIM), (f"{b.fracture_ms:.1f}", TEXT), ("  spawn ", DIM),
-                      (f"{b.spawn_ms:.1f}", TEXT), ("  upload ", DIM), (f"{b.upload_ms:.1f}", TEXT),
-                      (" ms", DIM)])
+        if b.stage_frames:       # a budgeted break: each stage's main-thread ms and the frames it spanned
+            row = []
+            for stage, (first, last) in b.stage_frames.items():
+                row += [(f"  {stage} ", DIM), (f"{b.stage_ms.get(stage, 0.0):.1f}", TEXT),
+                        (f"/{last - first + 1}f", DIM)]
+            if b.worker_ms:
+                row += [("  worker ", DIM), (f"{b.worker_ms:.0f}", TEXT)]
+            lines.append(row + [(" ms", DIM)])
+        else:
+            lines.append([("  fracture ", DIM), (f"{b.fracture_ms:.1f}", TEXT), ("  spawn ", DIM),
+                          (f"{b.spawn_ms:.1f}", TEXT), ("  upload ", DIM), (f"{b.upload_ms:.1f}", TEXT),
+                          (" ms", DIM)])
     else:
         lines.append([("last break ", DIM), ("none yet - click to fire", TEXT)])
         lines.append([])

@@ -83,13 +83,13 @@ class BodyTable:
         return tuple(self._free)
 
     # -- writing ----------------------------------------------------------------------
-    def init(self, slots: np.ndarray, colors, casts_shadow, radius: np.ndarray) -> None:
-        """New bodies: visible, at the origin, identity rotation.
+    def init(self, slots: np.ndarray, colors, casts_shadow, radius: np.ndarray, visible: bool = True) -> None:
+        """New bodies: visible (or not), at the origin, identity rotation.
 
         ``slots`` (K,) intp; ``colors`` (K, 3); ``casts_shadow`` (K,) 1/0; ``radius`` (K,) bounding radii."""
         b = self._data
         b[slots] = 0.0
-        b[slots, 0, 3] = 1.0                     # visible
+        b[slots, 0, 3] = 1.0 if visible else 0.0
         b[slots, 1, 3] = 1.0                     # identity quaternion (x, y, z, w)
         b[slots, 2, :3] = colors
         b[slots, 2, 3] = casts_shadow
@@ -105,6 +105,10 @@ class BodyTable:
             return False
         self.dirty = True
         return True
+
+    def set_visible(self, slots: np.ndarray, flag: bool) -> None:
+        self._data[slots, 0, 3] = 1.0 if flag else 0.0
+        self.dirty = True
 
     def set_color(self, slot: int, color) -> None:
         self._data[slot, 2, :3] = color

@@ -189,12 +189,14 @@ class Renderer:
         return self.add_meshes([dict(vertices=vertices, faces=faces, interior=interior, uv=uv,
                                      color=color, casts_shadow=casts_shadow)])[0]
 
-    def add_meshes(self, meshes, depth_prepass: bool | None = None) -> list[int]:
+    def add_meshes(self, meshes, depth_prepass: bool | None = None, visible: bool = True) -> list[int]:
         """Upload many meshes with a single buffer write (one contiguous range); returns their handles.
 
         ``depth_prepass``: draw these meshes in the depth pre-pass (worth it where they
         overlap on screen, as a break's fragments do); None: when there are several
-        (a break hands its fragments over in one call).
+        (a break hands its fragments over in one call). ``visible`` False: uploaded
+        now, drawn (and casting shadows) only after :meth:`set_visible` (a break's
+        fragments waiting to replace the intact object).
 
         All meshes are packed in one pass (:func:`pack_meshes`); body slots, colours and
         bounding radii are set with array writes."""
@@ -209,7 +211,7 @@ class Renderer:
             block[:, 9] = np.repeat(slots, counts).astype(np.float32)
         colors = [d.get("color") if d.get("color") is not None else DEFAULTS.body_color for d in meshes]
         casts = [1.0 if d.get("casts_shadow", True) else 0.0 for d in meshes]
-        self._bodies.init(slots, colors, casts, bounding_radii([d["vertices"] for d in meshes]))
+        self._bodies.init(slots, colors, casts, bounding_radii([d["vertices"] for d in meshes]), visible)
         self._pool.add(handles, block, counts)
         self._shadow.stale = True
         if (m > 1) if depth_prepass is None else depth_prepass:
@@ -244,6 +246,13 @@ class Renderer:
         """The bodies' poses as last set: positions (K, 3) and quaternions (K, 4, x y z w), float32 copies."""
         rows = self._bodies.rows(handles)
         return rows[:, 0, :3], rows[:, 1, :]
+
+    def set_visible(self, handles, flag: bool) -> None:
+        """Show or hide meshes (a hidden mesh is not drawn and casts no shadow)."""
+        h = np.asarray(handles, dtype=np.intp)
+        if h.size:
+            self._bodies.set_visible(h, flag)
+            self._shadow.stale = True
 
     def set_color(self, handle: int, color) -> None:
         self._bodies.set_color(handle, color)

@@ -12,12 +12,14 @@ Each module has one entry point ``run(world, frame)``; ``frame`` is a
 4. ``break_detection`` - **the delivery point**: the loop calls ``world.events.deliver()`` right before it,
                          so the contacts and break requests posted so far this frame become readable here
                          and nowhere earlier; decides which entities break this frame.
-5. ``breaking``        - fractures them and spawns their fragments (same frame).
-6. ``cleanup``         - despawns resting/fallen/far fragments, then ``world.flush()`` (the only point
+5. ``breaking``        - carries the breaks out: at once (``break_mode`` "immediate"), or as jobs spread
+                         over frames within ``break_budget_ms`` that replace the object in one swap.
+6. ``sleep``           - puts bodies at rest for ``sleep_after_s`` to sleep; counts the awake ones.
+7. ``cleanup``         - despawns resting/fallen/far fragments, then ``world.flush()`` (the only point
                          where entities disappear).
-7. ``render``          - interpolates transforms and draws; imported lazily, run only with a renderer.
+8. ``render``          - interpolates transforms and draws; imported lazily, run only with a renderer.
 """
 
-ORDER = ("script", "physics", "ghosts", "break_detection", "breaking", "cleanup", "render")
+ORDER = ("script", "physics", "ghosts", "break_detection", "breaking", "sleep", "cleanup", "render")
 #: The system before which queued events are delivered.
 DELIVERY_POINT = "break_detection"

@@ -27,24 +27,26 @@ from ..resources import PendingBreak
 
 
 def run(world, frame) -> None:
-    todo: dict[int, tuple[np.ndarray | None, float, str]] = {}
+    todo: dict[int, tuple[np.ndarray | None, float, str, float | None]] = {}
     for req in world.events.read(BreakRequest):
         if world.alive(req.entity) and req.entity not in todo:
             todo[req.entity] = (None if req.impact is None else np.asarray(req.impact, dtype=np.float64),
-                                float(req.impulse), req.reason)
+                                float(req.impulse), req.reason, None)
     contacts = world.events.read(Contact)
     clock = world.resources.clock
     now = clock.time if clock is not None else frame.time
     if contacts:
-        for e, (excess, point) in impact_excess(world, contacts, now).items():
+        step = world.resources.physics.step_size
+        for e, (excess, point, at_step) in impact_excess(world, contacts, now).items():
             if excess > world.store(Destructible)[e].threshold and e not in todo and world.alive(e):
-                todo[e] = (point, excess, "contact")
+                todo[e] = (point, excess, "contact", at_step * step)
     # insertion order: requests first, then contacts by entity id
     world.resources.breaking.pending.extend(PendingBreak(e, *todo[e]) for e in todo)
 
 
 def impact_excess(world, contacts, now: float) -> dict[int, tuple[float, np.ndarray]]:
-    """Per destructible entity: the largest per-step *impact* impulse this frame and where it acted.
+    """Per destructible entity: the largest per-step *impact* impulse this frame, where it acted and the
+    physics step (``Physics.steps`` count) it acted in: ``{entity: (impulse, point, step)}``.
 
     A resting load is not an impact: for every contact pair (entity, other body)
     a baseline follows the pair's recent impulse (a peak that decays by
@@ -73,7 +75,7 @@ def impact_excess(world, contacts, now: float) -> dict[int, tuple[float, np.ndar
     ph = world.resources.physics
     g = float(np.linalg.norm(ph.gravity))
     subtract = settings.subtract_weight
-    best: dict[int, tuple[float, np.ndarray]] = {}
+    best: dict[int, tuple[float, np.ndarray, int]] = {}
     steps = sorted({k[0] for k in per_pair})
     for step in steps:
         rows = [(k, v) for k, v in per_pair.items() if k[0] == step]
@@ -102,7 +104,7 @@ def impact_excess(world, contacts, now: float) -> dict[int, tuple[float, np.ndar
             if subtract and rb is not None:
                 x -= rb.mass * g * ph.step_size
             if x > 0 and (e not in best or x > best[e][0]):
-                best[e] = (x, point[e] / weight[e])
+                best[e] = (x, point[e] / weight[e], step)
     for pair in [p for p in base if not world.alive(p[0])]:
         del base[pair]
     return best

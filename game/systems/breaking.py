@@ -1,7 +1,16 @@
 """Breaking system: carry out the frame's breaks - fracture, validated fragments, spawn.
 
 Runs right after break detection (game/systems/break_detection.py), which
-leaves this frame's breaks in ``world.resources.breaking.pending``.
+leaves this frame's breaks in ``world.resources.breaking.pending``. Two modes
+(setting ``break_mode``):
+
+``budgeted`` (default)
+    Each break is a job of game/break_jobs.py: plan (in the fracture worker
+    where one runs), fragments parked a slice per frame within
+    ``break_budget_ms``, then one swap; projectiles' paths are looked ahead so
+    that a shot object is usually parked before the shot arrives.
+``immediate`` (the thesis)
+    :func:`break_entity` below, every fragment a body in this frame.
 
 Breaking (:func:`break_entity`, thesis 5.4)
     1. fracture: ``fracture.fracture_mesh`` on the body-frame mesh (method,
@@ -34,16 +43,15 @@ from __future__ import annotations
 
 import logging
 import time
-import warnings
-from typing import NamedTuple
 
 import numpy as np
 
 import fracture
 
+from .. import break_jobs
+from ..break_plan import fracture_quietly, validated_fragments
 from ..colliders import collider_pieces_batch, colliders_disjoint
 from ..components import Destructible, FragmentOf, Name, RenderMesh, RigidBody, Shape, Transform, Velocity
-from ..fracture_cost import estimate_fracture_ms, seeds_within_budget
 from ..physics import Physics
 from ..quat import quat_to_matrix
 from ..scene import NewBody, shape_mesh, spawn_bodies
@@ -51,117 +59,25 @@ from ..stats import BreakRecord
 
 log = logging.getLogger("game.systems.breaking")
 
-#: Fragments below this fraction of the parent volume, or with a flat hull, are dropped as dust.
-DUST_RELATIVE = 1e-7
-#: Fragments below this fraction of the parent volume get the (SVD) flat-hull test.
-_FLAT_CHECK_RELATIVE = 1e-3
-#: A fracture whose fragment volumes do not sum to the parent's within this fraction is degenerate.
-VOLUME_SUM_TOLERANCE = 0.25
-
 
 def run(world, frame) -> None:
-    state = world.resources.breaking
+    res = world.resources
+    state = res.breaking
     pending, state.pending = state.pending, []
+    if res.settings.destruction.break_mode == "immediate":
+        for p in pending:
+            break_entity(world, p.entity, impact=p.impact, reason=p.reason, frame=frame)
+        return
+    t0 = time.perf_counter()
+    index = frame.index if frame is not None else 0
+    if res.settings.destruction.anticipate:
+        break_jobs.anticipate(world, index)
     for p in pending:
-        break_entity(world, p.entity, impact=p.impact, reason=p.reason, frame=frame)
-
-
-class FragmentGeometry(NamedTuple):
-    """The kept fragments of a fracture and their geometry (each list/array row is one fragment)."""
-
-    fragments: list                 # fracture.Fragment
-    vertices: list[np.ndarray]      # (V, 3) body frame of the parent
-    faces: list[np.ndarray]         # (F, 3)
-    volumes: np.ndarray             # (N,)
-    centers: np.ndarray             # (N, 3) centres of mass, parent body frame
-    inertia: np.ndarray             # (N, 3, 3) unit-density inertia about each centre
-
-
-def validated_fragments(frags, parent_mesh) -> FragmentGeometry:
-    """Validate a fracture result; returns the kept fragments and their geometry or raises ValueError.
-
-    The checks run on all fragments at once (one concatenation, no per-fragment numpy calls
-    but the flat-hull SVD, which only tiny fragments get)."""
-    if frags is None or len(frags) == 0:
-        raise ValueError("the fracture produced no fragments")
-    parent_volume = float(abs(parent_mesh.volume))
-    arrays = [f.arrays() for f in frags]
-    verts = [np.asarray(v, dtype=np.float64) for v, _ in arrays]
-    faces = [np.asarray(fc, dtype=np.int64) for _, fc in arrays]
-    vols = np.array([float(f.volume) for f in frags])
-    coms = np.array([np.asarray(f.center_mass, dtype=np.float64).reshape(3) for f in frags])
-    finite = np.isfinite(np.concatenate(verts)).all() and np.isfinite(vols).all() and np.isfinite(coms).all()
-    if not finite or min(len(fc) for fc in faces) < 4:
-        raise ValueError("a fragment has non-finite geometry or fewer than 4 faces")
-    if (vols <= 0).any():
-        raise ValueError(f"a fragment has non-positive volume {vols[vols <= 0][0]}")
-    keep_mask = vols >= DUST_RELATIVE * parent_volume       # below: dust, too small to simulate
-    for i in np.nonzero(keep_mask)[0]:
-        h = np.asarray(frags[i].hull_vertices, dtype=np.float64)    # collider points: lazy, dust never pays
-        # flat hull (rank < 3): only possible for a tiny volume, so the SVD runs only there
-        if len(h) < 4 or (vols[i] < _FLAT_CHECK_RELATIVE * parent_volume
-                          and np.linalg.matrix_rank(h - h.mean(0), 1e-9) < 3):
-            keep_mask[i] = False
-    idx = np.nonzero(keep_mask)[0]
-    if len(idx) == 0:
-        raise ValueError("every fragment was degenerate")
-    keep = [frags[i] for i in idx]
-    verts = [verts[i] for i in idx]
-    faces = [faces[i] for i in idx]
-    vols, coms = vols[idx], coms[idx]
-    if parent_volume > 0 and abs(vols.sum() - parent_volume) > VOLUME_SUM_TOLERANCE * parent_volume:
-        raise ValueError(f"fragment volumes sum to {vols.sum():.6g}, the object has {parent_volume:.6g}")
-    _, _, inertia = fracture.mass_properties_batch(verts, faces, refs=coms)
-    return FragmentGeometry(keep, verts, faces, vols, coms, inertia)
-
-
-def _fracture_logged(mesh, seeds, method, rng, kw, name):
-    """``fracture.fracture_mesh`` with its FractureWarnings turned into this module's log records.
-
-    In the game they are not the caller's mistakes: an impact point is a contact
-    point, which lies on the inset collider or inside the projectile's
-    penetration, so a few centimetres outside the mesh is normal (the library
-    moves it onto the surface; logged at debug level). Anything else it repairs
-    is logged as a warning naming the object, instead of a Python warning
-    printed in the middle of the frame's output.
-    """
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", fracture.FractureWarning)
-        frags = fracture.fracture_mesh(mesh, seeds, method=method, seed=rng, **kw)
-    for w in caught:
-        if not issubclass(w.category, fracture.FractureWarning):
-            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
-            continue
-        level = logging.DEBUG if issubclass(w.category, fracture.ImpactSnapWarning) else logging.WARNING
-        log.log(level, "fracture of %s: %s", name, w.message)
-    return frags
-
-
-def _budget_seeds(world, eid: int, name: str, mesh, seeds: int, method: str) -> int | None:
-    """The seed count to fracture with under the ``fracture_budget_ms`` setting.
-
-    Within budget: ``seeds``. Over it: the largest seed count the cost model
-    fits in the budget (one warning). If even one seed does not fit: None, the
-    object stays intact (one warning per object; later attempts are refused
-    silently).
-    """
-    budget = world.resources.settings.destruction.fracture_budget_ms
-    tris = len(mesh.faces)
-    fit = seeds_within_budget(tris, seeds, method, budget, mesh)
-    if fit == seeds:
-        return seeds
-    est = estimate_fracture_ms(tris, seeds, method, mesh)
-    if fit < 1:
-        warned = world.resources.breaking.budget_warned
-        if eid not in warned:
-            warned.add(eid)
-            log.warning("fracture of %s refused: %d triangles x %d seeds (%s) is estimated at %.1f ms, over the "
-                        "%.1f ms fracture budget even with one seed; it stays intact", name, tris, seeds, method, est,
-                        budget)
-        return None
-    log.warning("fracture of %s reduced from %d to %d seeds: %d triangles x %d seeds (%s) is estimated at %.1f ms, "
-                "over the %.1f ms fracture budget", name, seeds, fit, tris, seeds, method, est, budget)
-    return fit
+        break_jobs.trigger(world, p.entity, p.impact, p.impact_time, p.reason, index)
+    if state.jobs:
+        break_jobs.advance(world, frame, index)
+    if frame is not None and getattr(frame, "stats", None) is not None:
+        frame.stats.break_ms += (time.perf_counter() - t0) * 1000.0
 
 
 def _body_frame(tr: Transform, point):
@@ -196,14 +112,16 @@ def break_entity(world, eid: int, impact=None, reason: str = "script", frame=Non
     # -- fracture, then validated fragments -------------------------------------------
     t0 = time.perf_counter()
     mesh = shape_mesh(shape)
-    seeds = _budget_seeds(world, eid, name, mesh, d.seeds, d.method)
+    seeds = break_jobs.budget_seeds(world, eid, name, mesh, d.seeds, d.method)
     if seeds is None:
         return None
     try:
         kw = {}
         if d.method == "volume":
             kw = {"impact": _body_frame(tr, impact), "radius": d.radius}
-        frags = _fracture_logged(mesh, seeds, d.method, res.rng, kw, name)
+        frags, notes = fracture_quietly(mesh, seeds, d.method, res.rng, kw)
+        for level, msg in notes:
+            log.log(level, "fracture of %s: %s", name, msg)
         geo = validated_fragments(frags, mesh)
     except Exception as exc:
         log.warning("fracture of %s failed (%s: %s); it stays intact", name, type(exc).__name__, exc)

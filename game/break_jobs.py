@@ -1,0 +1,415 @@
+"""Budgeted breaking: a break's main-thread work spread over frames, then one swap.
+
+A :class:`BreakJob` goes through three stages (``world.resources.breaking.jobs``):
+
+1. **plan**: :func:`game.break_plan.plan_break` - in the fracture worker
+   process where one runs, else on the main thread; either way it is taken
+   ``worker_frames`` frames after the job started (waiting for the worker
+   only if it is not done by then), so a scenario gives the same result every
+   run (with the worker or without it; the two differ, since a fracture on
+   the main thread spends that frame's budget and one in the worker does not);
+2. **park**: the fragments' pybullet bodies and hidden GPU meshes are made a
+   slice per frame, nearest the impact first (:func:`game.scene.park_bodies`);
+   parked bodies collide with nothing and sleep, so the scene does not change;
+3. **swap**: once every fragment is parked and the break has happened, the
+   intact object is removed and every fragment enters the simulation at its
+   place in the object's *current* pose, with the object's velocity at that
+   point (:func:`game.scene.unpark_bodies`), in one step: the object is never
+   half broken, no fragment overlaps it while both exist, nothing pops in late.
+
+The frame's budget (``break_budget_ms``) is shared by every job, in the order
+they started; it is spent in *estimated* ms (:mod:`game.fracture_cost`), so
+which work falls in which frame does not depend on the machine's speed. Each
+frame does at least one unit of work, so every break completes.
+
+Anticipation (``anticipate``): a projectile's path is known before it hits.
+Each new projectile's ballistic path is ray-tested ``anticipate_s`` ahead;
+if it meets a destructible object it can break, a job starts at once,
+untriggered, with the ray's hit as impact point. When the contact then breaks
+the object, its fragments are usually parked already and the swap happens in
+the frame of the impact. A job whose break does not come by its deadline is
+discarded with its parked bodies.
+"""
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .break_plan import BreakPlan, ColliderOptions, plan_break
+from .components import Destructible, FragmentOf, Name, Projectile, RenderMesh, RigidBody, Shape, Transform, Velocity
+from .fracture_cost import estimate_fracture_ms, estimate_park_ms, estimate_swap_ms, seeds_within_budget
+from .physics import Physics
+from .quat import quat_to_matrix
+from .scene import NewBody, ParkedBodies, discard_parked, extend_parked, park_bodies, shape_mesh, unpark_bodies
+from .stats import BreakRecord
+
+log = logging.getLogger("game.break_jobs")
+
+#: An anticipated break that has not happened this long after the projectile's predicted arrival is dropped.
+ANTICIPATION_SLACK_S = 0.5
+#: Ray segments along a projectile's predicted (ballistic) path.
+PATH_SEGMENTS = 6
+
+
+@dataclass
+class BreakJob:
+    """One break on its way (plain data; :mod:`game.break_jobs` advances it)."""
+
+    entity: int
+    name: str
+    seeds: int
+    method: str
+    seed: int                              # the fracture's seed, drawn from the world's rng when it started
+    impact_world: np.ndarray | None        # (3,) where it is (or will be) hit
+    impact_body: np.ndarray | None         # (3,) the same in the object's body frame when the job started
+    started_time: float
+    started_frame: int
+    triggered: bool                        # the break has happened (anticipated jobs wait for it)
+    reason: str = "contact"
+    requested_time: float | None = None
+    impact_time: float | None = None
+    deadline: float | None = None          # anticipated: drop the job if not triggered by then
+    future: object = None                  # worker Future of the plan
+    plan: BreakPlan | None = None
+    order: np.ndarray | None = None        # fragment indices, nearest the impact first
+    parked: ParkedBodies | None = None
+    stage_ms: dict = field(default_factory=dict)
+    stage_frames: dict = field(default_factory=dict)
+    worker_ms: float = 0.0
+
+    @property
+    def fully_parked(self) -> bool:
+        return self.plan is not None and self.parked is not None and len(self.parked.ids) == len(self.plan)
+
+
+def _note(job: BreakJob, stage: str, frame_index: int, ms: float) -> None:
+    job.stage_ms[stage] = job.stage_ms.get(stage, 0.0) + ms
+    span = job.stage_frames.setdefault(stage, [frame_index, frame_index])
+    span[1] = frame_index
+
+
+def _now(world) -> float:
+    clock = world.resources.clock
+    return clock.time if clock is not None else 0.0
+
+
+def _job_for(state, entity: int) -> BreakJob | None:
+    for job in state.jobs:
+        if job.entity == entity:
+            return job
+    return None
+
+
+def start_job(world, entity: int, impact_world, frame_index: int, *, triggered: bool, reason: str,
+              deadline: float | None = None) -> BreakJob | None:
+    """A new job for ``entity`` (None if it cannot break: no shape or body, or over the fracture budget).
+
+    The fracture is sent to the worker right away where one runs."""
+    res = world.resources
+    tr, shape, rb = world.get(entity, Transform), world.get(entity, Shape), world.get(entity, RigidBody)
+    if tr is None or shape is None or rb is None:
+        return None
+    d = world.get(entity, Destructible) or Destructible(density=rb.density)
+    name_c = world.get(entity, Name)
+    name = name_c.value if name_c and name_c.value else f"entity {entity}"
+    t0 = time.perf_counter()
+    mesh = shape_mesh(shape)
+    seeds = budget_seeds(world, entity, name, mesh, d.seeds, d.method)
+    if seeds is None:
+        return None
+    impact_world = None if impact_world is None else np.asarray(impact_world, dtype=np.float64)
+    impact_body = None
+    if impact_world is not None:
+        impact_body = quat_to_matrix(tr.orientation).T @ (impact_world - tr.position)
+    now = _now(world)
+    job = BreakJob(entity, name, int(seeds), d.method, int(res.rng.integers(0, 2**63 - 1)), impact_world,
+                   impact_body, now, frame_index, triggered, reason, requested_time=now if triggered else None,
+                   deadline=deadline)
+    if res.worker is not None:
+        job.future = res.worker.submit(shape.vertices, shape.faces, job.seeds, job.method, job.seed,
+                                       job.impact_body if job.method == "volume" else None, d.radius,
+                                       ColliderOptions.from_settings(res.settings.destruction))
+        _note(job, "submit", frame_index, (time.perf_counter() - t0) * 1e3)
+    res.breaking.jobs.append(job)
+    return job
+
+
+def trigger(world, entity: int, impact_world, impact_time: float | None, reason: str, frame_index: int) -> None:
+    """The break of ``entity`` happens now: its job (anticipated, or a new one) may swap once parked."""
+    state = world.resources.breaking
+    job = _job_for(state, entity)
+    now = _now(world)
+    if job is None:
+        job = start_job(world, entity, impact_world, frame_index, triggered=True, reason=reason)
+        if job is None:
+            return
+    elif not job.triggered:
+        job.triggered, job.reason, job.deadline = True, reason, None
+    if job.requested_time is None:
+        job.requested_time = now
+    if job.impact_time is None:
+        job.impact_time = impact_time
+
+
+def anticipate(world, frame_index: int) -> None:
+    """Start the break of whatever each new projectile's path meets (see the module docstring)."""
+    res = world.resources
+    settings = res.settings.destruction
+    state = res.breaking
+    ph: Physics = res.physics
+    horizon = float(settings.anticipate_s)
+    g = np.asarray(ph.gravity, dtype=np.float64)
+    be = res.body_entity
+    for eid, proj, rb, tr, vel in world.query(Projectile, RigidBody, Transform, Velocity):
+        if eid in state.looked_at:
+            continue
+        state.looked_at.add(eid)
+        p0, v0 = np.asarray(tr.position, np.float64), np.asarray(vel.linear, np.float64)
+        ts = np.linspace(0.0, horizon, PATH_SEGMENTS + 1)
+        path = p0 + ts[:, None] * v0 + 0.5 * ts[:, None] ** 2 * g
+        for k in range(PATH_SEGMENTS):
+            hit = ph.ray_test(path[k], path[k + 1])
+            if hit is None or hit[0] == rb.body_id:
+                continue
+            target = be.get(hit[0])
+            d = None if target is None else world.get(target, Destructible)
+            if d is not None and _job_for(state, target) is None \
+                    and proj.mass * float(np.linalg.norm(v0 + ts[k] * g)) > d.threshold:
+                start_job(world, target, hit[1], frame_index, triggered=False, reason="contact",
+                          deadline=_now(world) + ts[k + 1] + ANTICIPATION_SLACK_S)
+            break
+
+
+def budget_seeds(world, eid: int, name: str, mesh, seeds: int, method: str) -> int | None:
+    """The seed count to fracture with under the ``fracture_budget_ms`` setting.
+
+    Within budget: ``seeds``. Over it: the largest seed count the cost model
+    fits in the budget (one warning). If even one seed does not fit: None, the
+    object stays intact (one warning per object; later attempts are refused
+    silently).
+    """
+    budget = world.resources.settings.destruction.fracture_budget_ms
+    tris = len(mesh.faces)
+    fit = seeds_within_budget(tris, seeds, method, budget, mesh)
+    if fit == seeds:
+        return seeds
+    est = estimate_fracture_ms(tris, seeds, method, mesh)
+    if fit < 1:
+        warned = world.resources.breaking.budget_warned
+        if eid not in warned:
+            warned.add(eid)
+            log.warning("fracture of %s refused: %d triangles x %d seeds (%s) is estimated at %.1f ms, over the "
+                        "%.1f ms fracture budget even with one seed; it stays intact", name, tris, seeds, method, est,
+                        budget)
+        return None
+    log.warning("fracture of %s reduced from %d to %d seeds: %d triangles x %d seeds (%s) is estimated at %.1f ms, "
+                "over the %.1f ms fracture budget", name, seeds, fit, tris, seeds, method, est, budget)
+    return fit
+
+
+def _order(plan: BreakPlan, impact_body) -> np.ndarray:
+    if impact_body is None:
+        return np.arange(len(plan))
+    return np.argsort(np.linalg.norm(plan.centers - impact_body, axis=1), kind="stable")
+
+
+def _take_plan(world, job: BreakJob, frame_index: int) -> bool:
+    """Get the job's plan (from the worker when due, else computed here); False if the job failed."""
+    res = world.resources
+    t0 = time.perf_counter()
+    try:
+        if job.future is not None:
+            plan = job.future.result(timeout=float(res.settings.destruction.worker_timeout_s))
+            _note(job, "wait", frame_index, (time.perf_counter() - t0) * 1e3)
+            job.worker_ms = plan.total_ms
+        else:
+            shape, d = world.get(job.entity, Shape), world.get(job.entity, Destructible)
+            plan = plan_break(shape_mesh(shape), job.seeds, job.method, job.seed,
+                              job.impact_body if job.method == "volume" else None,
+                              None if d is None else d.radius, ColliderOptions.from_settings(res.settings.destruction))
+            _note(job, "fracture", frame_index, (time.perf_counter() - t0) * 1e3)
+    except Exception as exc:     # the worker's exception, a timeout (TimeoutError), a broken worker
+        if job.triggered:
+            log.warning("fracture of %s failed (%s: %s); it stays intact", job.name, type(exc).__name__,
+                        exc or "no result in time")
+        return False
+    for level, msg in plan.warnings or ():
+        log.log(level, "fracture of %s: %s", job.name, msg)
+    job.plan, job.order = plan, _order(plan, job.impact_body)
+    return True
+
+
+def _new_bodies(world, job: BreakJob, idx) -> list[NewBody]:
+    """NewBody records of fragments ``idx`` at the object's current pose (positions, velocities)."""
+    tr, rb, vel = world.get(job.entity, Transform), world.get(job.entity, RigidBody), world.get(job.entity, Velocity)
+    d = world.get(job.entity, Destructible) or Destructible(density=rb.density)
+    plan = job.plan
+    density = d.density if d.density > 0 else rb.density
+    R = quat_to_matrix(tr.orientation)
+    v0 = np.zeros(3) if vel is None else np.asarray(vel.linear, np.float64)
+    w0 = np.zeros(3) if vel is None else np.asarray(vel.angular, np.float64)
+    now = _now(world)
+    child_depth = d.depth + 1
+    out = []
+    for i in idx:
+        r = R @ plan.centers[i]
+        extra = [FragmentOf(job.entity, 0, now)]
+        if d.rebreak and child_depth < d.max_depth and plan.volumes[i] >= d.min_volume:
+            extra.append(Destructible(seeds=d.seeds, method=d.method, threshold=d.threshold, density=density,
+                                      rebreak=True, max_depth=d.max_depth, min_volume=d.min_volume,
+                                      radius=d.radius, depth=child_depth))
+        out.append(NewBody(plan.vertices[i], plan.faces[i], collider=plan.pieces[i],
+                           mass=float(density * plan.volumes[i]), inertia=plan.inertia[i] * density,
+                           position=tr.position + r, velocity=v0 + np.cross(w0, r), density=density,
+                           name=f"{job.name}/{int(i)}", interior=plan.interior[i], uv=plan.uv[i], hull=plan.hulls[i],
+                           components=tuple(extra)))
+    return out
+
+
+def _park_some(world, job: BreakJob, budget_left: float, first: bool, frame_index: int) -> float:
+    """Park as many of the job's next fragments as the budget allows (at least one if ``first``);
+    returns the estimated ms spent."""
+    plan = job.plan
+    done = 0 if job.parked is None else len(job.parked.ids)
+    take, spent = [], 0.0
+    for k in range(done, len(plan)):
+        i = int(job.order[k])
+        cost = estimate_park_ms(plan.pieces[i], len(plan.faces[i]))
+        if take and spent + cost > budget_left:
+            break
+        if not take and not first and cost > budget_left:
+            break
+        take.append(i)
+        spent += cost
+    if not take:
+        return 0.0
+    t0 = time.perf_counter()
+    timings: dict = {}
+    bodies = _new_bodies(world, job, take)
+    tr, rb, shape = world.get(job.entity, Transform), world.get(job.entity, RigidBody), world.get(job.entity, Shape)
+    if job.parked is None:
+        job.parked = park_bodies(world, bodies, orientation=tr.orientation, friction=rb.friction,
+                                 restitution=rb.restitution, kind="fragment", color=shape.color, timings=timings)
+    else:
+        extend_parked(world, job.parked, bodies, orientation=tr.orientation, timings=timings)
+    ms = (time.perf_counter() - t0) * 1e3
+    upload = timings.get("upload_s", 0.0) * 1e3
+    _note(job, "park", frame_index, ms - upload)
+    if upload:
+        _note(job, "upload", frame_index, upload)
+    return spent
+
+
+def _swap(world, job: BreakJob, frame, frame_index: int) -> None:
+    """The object is replaced by its parked fragments in one step (see the module docstring)."""
+    res = world.resources
+    t0 = time.perf_counter()
+    eid = job.entity
+    tr, vel = world.get(eid, Transform), world.get(eid, Velocity)
+    parked = job.parked
+    # the object's pose and velocity now: every fragment at its place in it
+    R = quat_to_matrix(tr.orientation)
+    v0 = np.zeros(3) if vel is None else np.asarray(vel.linear, np.float64)
+    w0 = np.zeros(3) if vel is None else np.asarray(vel.angular, np.float64)
+    order = [int(i) for i in job.order]
+    for b, i in zip(parked.bodies, order):
+        r = R @ job.plan.centers[i]
+        b.position = tr.position + r
+        b.velocity = v0 + np.cross(w0, r)
+    state = res.breaking
+    state.break_count += 1
+    for b in parked.bodies:
+        for c in b.components:
+            if isinstance(c, FragmentOf):
+                c.break_id, c.born_time = state.break_count, _now(world)
+    bit = res.ghosts.free_bit()
+    group, mask = Physics.ghost_filter(bit) if job.plan.ghosts else (None, None)
+    world.remove_component(eid, Destructible)
+    world.remove_component(eid, RigidBody)
+    world.remove_component(eid, RenderMesh)
+    world.despawn(eid)
+    out = unpark_bodies(world, parked, orientation=tr.orientation, angular_velocity=w0, group=group, mask=mask)
+    if job.plan.ghosts:
+        res.ghosts.add(bit, set(out), _now(world))
+    _note(job, "swap", frame_index, (time.perf_counter() - t0) * 1e3)
+    sm = job.stage_ms
+    rec = BreakRecord(time=_now(world), object=job.name, fragments=len(out),
+                      fracture_ms=sm.get("fracture", 0.0) + sm.get("wait", 0.0) + sm.get("submit", 0.0),
+                      spawn_ms=sm.get("park", 0.0) + sm.get("swap", 0.0), upload_ms=sm.get("upload", 0.0),
+                      entity=eid, method=job.method, seeds=job.seeds, impact_time=job.impact_time,
+                      requested_time=job.requested_time, started_time=job.started_time, worker_ms=job.worker_ms,
+                      frames=frame_index - min(s[0] for s in job.stage_frames.values()) + 1,
+                      stage_frames={k: list(v) for k, v in job.stage_frames.items()}, stage_ms=dict(sm),
+                      anticipated=job.started_time < (job.requested_time or job.started_time))
+    res.breaks.append(rec)
+    if frame is not None and getattr(frame, "stats", None) is not None:
+        frame.stats.breaks.append(rec)
+
+
+def prepare_worker(world) -> None:
+    """Send every destructible object's mesh to the fracture worker now (where one runs), so that
+    its first break is not the one that ships and prepares it."""
+    worker = world.resources.worker
+    if worker is None:
+        return
+    for _eid, d, shape in world.query(Destructible, Shape):
+        worker.prepare(shape.vertices, shape.faces, d.method)
+
+
+def drop_job(world, job: BreakJob) -> None:
+    """Forget a job: its parked bodies and meshes go, a pending worker plan is cancelled."""
+    if job.parked is not None:
+        discard_parked(world, job.parked)
+    if job.future is not None:
+        job.future.cancel()
+    state = world.resources.breaking
+    if job in state.jobs:
+        state.jobs.remove(job)
+
+
+def drop_all(world) -> None:
+    """Drop every job (a reset, the end of the world)."""
+    for job in list(world.resources.breaking.jobs):
+        drop_job(world, job)
+
+
+def advance(world, frame, frame_index: int) -> None:
+    """Spend this frame's break budget on the jobs, oldest first (see the module docstring)."""
+    res = world.resources
+    settings = res.settings.destruction
+    state = res.breaking
+    budget = float(settings.break_budget_ms)
+    spent = 0.0
+    now = _now(world)
+    for job in list(state.jobs):
+        if not world.alive(job.entity) or world.get(job.entity, RigidBody) is None:
+            drop_job(world, job)                          # despawned meanwhile: nothing to break
+            continue
+        if not job.triggered and job.deadline is not None and now > job.deadline:
+            drop_job(world, job)                          # the anticipated hit did not come
+            continue
+        if job.plan is None:
+            if frame_index < job.started_frame + int(settings.worker_frames):
+                continue    # not due yet: a fixed frame, so runs repeat exactly
+            if job.future is None:                        # no worker: the fracture runs here, whole
+                est = estimate_fracture_ms(len(world.get(job.entity, Shape).faces), job.seeds, job.method)
+                if spent > 0 and spent + est > budget:
+                    continue
+                spent += est
+            if not _take_plan(world, job, frame_index):
+                drop_job(world, job)
+                continue
+        if not job.fully_parked:
+            if spent >= budget:
+                continue
+            spent += _park_some(world, job, budget - spent, spent == 0.0, frame_index)
+        if job.fully_parked and job.triggered:
+            est = estimate_swap_ms(len(job.plan))
+            if spent > 0 and spent + est > budget:
+                continue                                  # the swap goes first next frame
+            spent += est
+            _swap(world, job, frame, frame_index)
+            state.jobs.remove(job)

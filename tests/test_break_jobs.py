@@ -1,0 +1,219 @@
+"""game.break_jobs: budgeted breaking - parked fragments, one swap, anticipation, the worker, sleep."""
+import json
+import logging
+import os
+import subprocess
+import sys
+from concurrent.futures import Future
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import fracture
+from conftest import FakeRenderer
+from game.components import Destructible, FragmentOf, Projectile, RigidBody, Transform, Velocity
+from game.events import BreakRequest
+from game.loop import Game
+from game.scene import make_world, release, spawn_body, spawn_projectile
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture
+def world():
+    w = make_world(renderer=FakeRenderer(), gravity=False, settings={"rest_despawn_s": None})
+    yield w
+    release(w)
+
+
+def _fragments(w):
+    return [e for e, _ in w.query(FragmentOf)]
+
+
+def _run_until_broken(g, w, e, frames=60):
+    for _ in range(frames):
+        g.frame(1 / 60)
+        if not w.alive(e):
+            return
+    raise AssertionError("the object never broke")
+
+
+def test_budgeted_break_conserves_mass_momentum_and_volume(world):
+    mesh = fracture.cylinder()
+    e = spawn_body(world, mesh, (0, 2, 0), velocity=(1.0, 0.0, -0.5), destructible=Destructible(seeds=60))
+    m0 = world.get(e, RigidBody).mass
+    world.events.post(BreakRequest(e))
+    g = Game(world)
+    _run_until_broken(g, world, e)
+    frags = _fragments(world)
+    masses = np.array([world.get(f, RigidBody).mass for f in frags])
+    assert masses.sum() == pytest.approx(m0, rel=1e-6)
+    mom = sum(world.get(f, RigidBody).mass * world.get(f, Velocity).linear for f in frags)
+    assert np.allclose(mom, m0 * np.array([1.0, 0.0, -0.5]), rtol=1e-6)
+    rec = world.resources.breaks[-1]
+    assert rec.fragments == len(frags) and rec.frames > 1            # the work was spread over frames
+    assert set(rec.stage_frames) >= {"fracture", "park", "swap"}
+
+
+def test_parked_fragments_touch_nothing_until_the_swap(world):
+    """While the intact object exists its fragments are parked: asleep, colliding with nothing, hidden."""
+    w = world
+    r = w.resources.renderer
+    e = spawn_body(w, fracture.cube(), (0, 0.5, 0), destructible=Destructible(seeds=80, method="volume"))
+    ph = w.resources.physics
+    w.events.post(BreakRequest(e))
+    g = Game(w)
+    parked_seen = 0
+    for _ in range(60):
+        g.frame(1 / 60)
+        jobs = w.resources.breaking.jobs
+        if not jobs:
+            break
+        job = jobs[0]
+        if job.parked is not None and job.parked.ids:
+            parked_seen = max(parked_seen, len(job.parked.ids))
+            assert w.alive(e)                                   # the object stays until the swap
+            pc = ph.client
+            for b in job.parked.ids:
+                assert not pc.getContactPoints(bodyA=b)          # no contact with the object or anything
+                assert pc.getBaseVelocity(b) == ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+            assert set(job.parked.handles) <= r.hidden
+    assert parked_seen > 0 and not w.alive(e)
+    frags = _fragments(w)
+    assert len(frags) == w.resources.breaks[-1].fragments and not r.hidden   # every fragment a shown body
+
+
+def test_every_fragment_becomes_a_body_for_several_breaks_sharing_the_budget(world):
+    w = world
+    es = [spawn_body(w, fracture.cube(0.8), (3.0 * k, 0.5, 0), destructible=Destructible(seeds=40)) for k in range(3)]
+    for e in es:
+        w.events.post(BreakRequest(e))
+    g = Game(w)
+    for _ in range(120):
+        g.frame(1 / 60)
+        if not w.resources.breaking.jobs:
+            break
+    assert not any(w.alive(e) for e in es)
+    recs = w.resources.breaks
+    assert len(recs) == 3 and sum(r.fragments for r in recs) == len(_fragments(w))
+    assert w.resources.physics.dynamic_count() == len(_fragments(w))          # no parked body left over
+
+
+def test_anticipated_projectile_breaks_within_two_frames_of_the_impact():
+    w = make_world(renderer=None, gravity=True)
+    try:
+        e = spawn_body(w, fracture.cylinder(), (0, 1, 0), destructible=Destructible(seeds=50, method="volume"))
+        w.resources.script.add(0.5, lambda w_: spawn_projectile(w_, (0, 1.2, 2.6), (0, 0, -20.0), 0.1, 2.0))
+        g = Game(w)
+        started = None
+        for _ in range(120):
+            g.frame(1 / 60)
+            jobs = w.resources.breaking.jobs
+            if jobs and started is None:
+                started = (jobs[0].triggered, w.resources.clock.time)
+            if not w.alive(e):
+                break
+        assert started is not None and started[0] is False      # it began before any contact
+        rec = w.resources.breaks[-1]
+        assert rec.anticipated and rec.impact_time is not None
+        assert rec.time - rec.impact_time <= 2 / 60 + 1e-9       # the fragments are bodies within two frames
+    finally:
+        release(w)
+
+
+def test_an_anticipated_break_that_never_comes_is_dropped():
+    w = make_world(renderer=FakeRenderer(), gravity=False)
+    try:
+        e = spawn_body(w, fracture.cube(), (0, 1, 0), destructible=Destructible(seeds=30, threshold=1e6))
+        spawn_projectile(w, (0, 1, 3.0), (0, 0, -20.0), 0.1, 1e5)   # heavy enough to look like a break
+        g = Game(w)
+        g.frame(1 / 60)
+        assert w.resources.breaking.jobs                          # anticipated
+        for _ in range(90):
+            g.frame(1 / 60)
+        assert w.alive(e) and not w.resources.breaking.jobs       # threshold too high: nothing broke
+        assert w.resources.physics.dynamic_count() == 2           # the cube and the projectile, nothing parked
+        assert len(w.resources.renderer.live) == 2 and not w.resources.renderer.hidden   # parked meshes gone
+    finally:
+        release(w)
+
+
+def test_a_failed_worker_fracture_leaves_the_object_intact(world, caplog):
+    class BrokenWorker:
+        def submit(self, *a, **k):
+            f = Future()
+            f.set_exception(RuntimeError("injected"))
+            return f
+
+    world.resources.worker = BrokenWorker()
+    e = spawn_body(world, fracture.cube(), (0, 1, 0), destructible=Destructible(seeds=20))
+    world.events.post(BreakRequest(e))
+    g = Game(world)
+    with caplog.at_level(logging.WARNING):
+        g.run(10)
+    assert world.alive(e) and world.has(e, RigidBody) and not world.resources.breaking.jobs
+    warns = [r for r in caplog.records if r.levelno >= logging.WARNING]
+    assert len(warns) == 1 and "injected" in warns[0].getMessage() and "stays intact" in warns[0].getMessage()
+    world.resources.worker = None
+
+
+def test_the_worker_gives_the_plan_the_main_thread_gives():
+    from game.break_plan import ColliderOptions, plan_break
+    from game.fracture_worker import FractureWorker
+    from game.settings import DestructionSettings
+
+    mesh = fracture.cylinder()
+    opts = ColliderOptions.from_settings(DestructionSettings())
+    here = plan_break(mesh, 30, "volume", 7, np.array([0.0, 0.2, 0.5]), None, opts)
+    with FractureWorker() as wk:
+        there = wk.submit(mesh.vertices, mesh.faces, 30, "volume", 7, np.array([0.0, 0.2, 0.5]), None, opts).result()
+    assert len(here) == len(there)
+    assert all(np.array_equal(a, b) for a, b in zip(here.vertices, there.vertices))
+    assert np.array_equal(here.centers, there.centers) and here.ghosts == there.ghosts
+
+
+def test_a_settled_pile_sleeps_and_a_projectile_wakes_it():
+    w = make_world(renderer=None, gravity=True, settings={"rest_despawn_s": None})
+    try:
+        for k in range(6):
+            spawn_body(w, fracture.cube(0.3), (0.05 * k, 0.2 + 0.35 * k, 0.0))
+        g = Game(w)
+        awake = [g.frame(1 / 60).awake_bodies for _ in range(300)]
+        assert awake[0] == 6 and awake[-1] == 0                        # the stack fell asleep
+        asleep_at = awake.index(0) / 60.0
+        assert asleep_at < 4.0
+        spawn_projectile(w, (0.0, 0.5, 3.0), (0.0, 0.0, -15.0), 0.1, 2.0)
+        woke = max(g.frame(1 / 60).awake_bodies for _ in range(30))
+        assert woke >= 3                                               # the shot woke the pile, not just itself
+    finally:
+        release(w)
+
+
+def test_sleep_policy_off_keeps_bullets_own_behaviour():
+    w = make_world(renderer=None, gravity=True, settings={"sleep": False})
+    try:
+        spawn_body(w, fracture.cube(0.3), (0.0, 0.16, 0.0))
+        g = Game(w)
+        awake = [g.frame(1 / 60).awake_bodies for _ in range(60)]
+        assert awake[-1] == 1                 # 1 s: Bullet's own 2 s timer has not run out
+    finally:
+        release(w)
+
+
+def test_determinism_across_processes_with_the_worker(tmp_path):
+    """The same scenario twice, each in a fresh process with the worker on: same events and final poses."""
+    outs = []
+    for k in range(2):
+        out = tmp_path / f"r{k}"
+        env = dict(os.environ, PYTHONPATH=str(ROOT))
+        r = subprocess.run([sys.executable, "-m", "game", "run", "cube", "--no-render", "--duration", "2.0",
+                            "--out", str(out)], cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, r.stderr
+        outs.append(json.loads((out / "metrics.json").read_text()))
+    a, b = outs
+    key = lambda m: [(e["time"], e["object"], e["fragments"], e["frames"], e["anticipated"]) for e in m["events"]]
+    assert key(a) == key(b) and len(a["events"]) == 1
+    pa = np.array([x["position"] + x["orientation"] for x in a["bodies_final"]])
+    pb = np.array([x["position"] + x["orientation"] for x in b["bodies_final"]])
+    assert pa.shape == pb.shape and np.abs(pa - pb).max() <= 1e-9
