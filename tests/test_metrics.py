@@ -131,15 +131,15 @@ def test_impact_of_prefers_the_first_records_impact_step():
     assert metrics.impact_of(recs, 1.0) == pytest.approx(0.9958)
 
 
-@pytest.mark.parametrize("kw, fallback, expected", [
-    ({"impact_time": 1.0, "requested_time": 1.004}, 0.5, 25.0),   # the impact step wins
-    ({"requested_time": 1.0}, 0.5, 25.0),                          # else the request
-    ({}, 1.0 - 1 / 60, 25.0 + 1000 / 60),                          # else the scripted impact
-    ({}, None, 0.0),                                               # else the record's own time
+@pytest.mark.parametrize("kw, fallback, expected, source", [
+    ({"impact_time": 1.0, "requested_time": 1.004}, 0.5, 25.0, "impact_time"),   # the impact step wins
+    ({"requested_time": 1.0}, 0.5, 25.0, "requested_time"),                       # else the request
+    ({}, 1.0 - 1 / 60, 25.0 + 1000 / 60, "scripted"),                             # else the scripted impact
+    ({}, None, 0.0, "time"),                                                      # else the record's own time
 ])
-def test_break_latency_reference(kw, fallback, expected):
+def test_break_latency_reference(kw, fallback, expected, source):
     m = metrics.latency_metrics([record(time=1.025, **kw)], impact=fallback)
-    assert m["break_latency_ms"] == ms_approx(expected)
+    assert m["break_latency_ms"] == ms_approx(expected) and m["latency_from"] == source
     assert m["release_all_ms"] == ms_approx(expected)
 
 
@@ -152,7 +152,8 @@ def test_release_all_takes_the_last_fragments_over_every_record():
     assert m["release_all_ms"] == ms_approx(50.0)                 # second: 1.1 - 1.05 s beats 63/60 - 1
     m = metrics.latency_metrics([first], frames, impact=1.0)
     assert m["release_all_ms"] == ms_approx((63 / 60 - 1.0) * 1000)
-    assert metrics.latency_metrics([], frames, impact=1.0) == {"break_latency_ms": None, "release_all_ms": None}
+    assert metrics.latency_metrics([], frames, impact=1.0) == {"break_latency_ms": None, "release_all_ms": None,
+                                                               "latency_from": None}
 
 
 def test_row_metrics_has_every_row_key():

@@ -17,7 +17,8 @@ def test_surface_z_meets_the_side_the_projectile_hits():
         table1.surface_z(cube.vertices, cube.faces, 0.0, 0.7)
 
 
-@pytest.mark.parametrize("shape, position, hit_y", [("cube", (0.0, 0.5, 0.0), 0.6), ("cylinder", (0.0, 1.0, 0.0), 1.2)])
+@pytest.mark.parametrize("shape, position, hit_y",
+                         [("cube", (0.0, 0.5, 0.0), 0.6), ("cylinder", (0.0, 1.0, 0.0), 1.2)])
 def test_placement_keeps_the_convex_scenes(shape, position, hit_y):
     pos, surface, y = table1.placement(fracture.shape_by_name(shape), table1.SHAPES[shape])
     assert pos == pytest.approx(position, abs=1e-6) and y == pytest.approx(hit_y)

@@ -54,9 +54,10 @@ SPLIT_FIELDS = ("physics_ms", "break_ms", "render_ms", "gpu_ms")
 
 #: every key :func:`row_metrics` returns, in this order
 ROW_KEYS = ("hitch_ratio", "fps_ratio_after", "settled_ratio", "physics_ms_settled", "awake_bodies_settled",
-            "break_latency_ms", "release_all_ms", "main_thread_break_ms", "frame_ms_hitch", "hitch_at_ms",
-            "physics_ms_hitch", "break_ms_hitch", "render_ms_hitch", "work_lead_ms", "frame_ms_after", "physics_ms_before", "physics_ms_after", "break_ms_before", "break_ms_after",
-            "render_ms_before", "render_ms_after", "gpu_ms_before", "gpu_ms_after")
+            "break_latency_ms", "release_all_ms", "latency_from", "main_thread_break_ms", "frame_ms_hitch",
+            "hitch_at_ms", "physics_ms_hitch", "break_ms_hitch", "render_ms_hitch", "work_lead_ms", "frame_ms_after",
+            "physics_ms_before", "physics_ms_after", "break_ms_before", "break_ms_after", "render_ms_before",
+            "render_ms_after", "gpu_ms_before", "gpu_ms_after")
 
 
 def median(values) -> float | None:
@@ -207,12 +208,13 @@ def hitch_metrics(frames, breaks: Sequence, impact: float, ms=None) -> dict:
     return out
 
 
-def _reference(r, impact: float | None) -> float:
-    """The impact a record's latency counts from: its impact step, else its request, else ``impact``, else its time."""
-    for t in (r.impact_time, r.requested_time, impact):
+def _reference(r, impact: float | None) -> tuple[float, str]:
+    """The impact a record's latency counts from, and which it is: its impact step, else its request,
+    else ``impact`` (the scripted impact), else its own time."""
+    for t, name in ((r.impact_time, "impact_time"), (r.requested_time, "requested_time"), (impact, "scripted")):
         if t is not None:
-            return float(t)
-    return float(r.time)
+            return float(t), name
+    return float(r.time), "time"
 
 
 def _release_end(r, frames) -> float:
@@ -235,15 +237,19 @@ def latency_metrics(breaks: Sequence, frames=(), impact: float | None = None) ->
     scripted impact, else its own time) to its first fragment body
     (``time``). ``release_all_ms``: the largest, over the breaks, from that
     reference to the last fragment body (``time``, or the last frame of a
-    ``release`` / ``swap`` stage where it ends later). Both None without breaks.
+    ``release`` / ``swap`` stage where it ends later). ``latency_from``: which
+    reference the first break's latency counts from (``impact_time``,
+    ``requested_time``, ``scripted`` or ``time``). All None without breaks.
     """
     if not breaks:
-        return {"break_latency_ms": None, "release_all_ms": None}
+        return {"break_latency_ms": None, "release_all_ms": None, "latency_from": None}
     first = min(breaks, key=lambda r: r.time)
+    ref, name = _reference(first, impact)
     # rounded to the microsecond: differences of sums of 1/240 s steps leave 1e-12 of noise
     return {
-        "break_latency_ms": round((float(first.time) - _reference(first, impact)) * 1000.0, 3),
-        "release_all_ms": round(max((_release_end(r, frames) - _reference(r, impact)) * 1000.0 for r in breaks), 3),
+        "break_latency_ms": round((float(first.time) - ref) * 1000.0, 3),
+        "release_all_ms": round(max((_release_end(r, frames) - _reference(r, impact)[0]) * 1000.0 for r in breaks), 3),
+        "latency_from": name,
     }
 
 

@@ -68,7 +68,7 @@ def main_table(rows: list[dict]) -> list[str]:
 def break_table(rows: list[dict]) -> list[str]:
     """The frame-rate cost of each break against the targets, one verdict per target."""
     order = ("hitch_ratio", "fps_ratio_after", "settled_ratio", "physics_ms_settled", "break_latency_ms")
-    titles = CASE + ["hitch", "FPS after", "settled", "physics settled ms", "awake settled", "latency ms",
+    titles = CASE + ["hitch", "FPS after", "settled", "physics settled ms", "awake settled", "latency ms (from)",
                      "release all ms", "main-thread break ms", "work lead ms",
                      "verdicts (hitch / FPS / settled / physics / latency)"]
     body = []
@@ -78,7 +78,8 @@ def break_table(rows: list[dict]) -> list[str]:
         verdicts = [verdict(t[k]) + (" (stretch)" if k == "hitch_ratio" and stretch else "") for k in order]
         body.append(_case(r) + [
             fmt(r["hitch_ratio"]), fmt(r["fps_ratio_after"]), fmt(r["settled_ratio"]), fmt(r["physics_ms_settled"]),
-            fmt(r["awake_bodies_settled"], 0), fmt(r["break_latency_ms"], 1), fmt(r["release_all_ms"], 1),
+            fmt(r["awake_bodies_settled"], 0), f"{fmt(r['break_latency_ms'], 1)} ({r['latency_from'] or '-'})",
+            fmt(r["release_all_ms"], 1),
             fmt(r["main_thread_break_ms"], 1), fmt(r["work_lead_ms"], 1), " / ".join(verdicts)])
     return table(titles, body)
 
@@ -217,9 +218,9 @@ def plot_frametimes(curves: list[dict], path: Path, title: str, impact_frame: in
                 Line2D([], [], color="k", ls="--", lw=0.7, label="impact (scripted)"),
                 Line2D([], [], color="r", ls=":", lw=0.7, label="16.7 ms (60 FPS)")]
     fig.legend(handles=handles, loc="lower center", ncol=min(len(handles), 5), fontsize=7)
-    fig.suptitle(title, fontsize=10)
     height = fig.get_figheight()
-    fig.subplots_adjust(left=0.06, right=0.98, top=1 - 0.6 / height, bottom=1.0 / height)
+    fig.suptitle(title, fontsize=10, y=1 - 0.15 / height, va="top")
+    fig.subplots_adjust(left=0.06, right=0.98, top=1 - 0.75 / height, bottom=1.0 / height)
     fig.savefig(path)
     plt.close(fig)
 
