@@ -4,8 +4,9 @@ A :class:`BreakJob` goes through three stages (``world.resources.breaking.jobs``
 
 1. **plan**: :func:`game.break_plan.plan_break` - in the fracture worker
    process where one runs, else on the main thread; either way it is taken
-   ``worker_frames`` frames after the job started (waiting for the worker
-   only if it is not done by then), so a scenario gives the same result every
+   at a frame fixed when the job starts - ``worker_frames`` later, or with the
+   worker later still where the cost model expects a long fracture - waiting
+   for the worker only if it is not done by then, so a scenario gives the same result every
    run (with the worker or without it; the two differ, since a fracture on
    the main thread spends that frame's budget and one in the worker does not);
 2. **park**: the fragments' pybullet bodies and hidden GPU meshes are made a
@@ -52,6 +53,11 @@ log = logging.getLogger("game.break_jobs")
 ANTICIPATION_SLACK_S = 0.5
 #: Ray segments along a projectile's predicted (ballistic) path.
 PATH_SEGMENTS = 6
+#: A worker fracture is taken no sooner than its estimated cost (game/fracture_cost.py) times this, in
+#: frames of a 60 Hz game: the worker shares the cores with the game (and llvmpipe's threads), so its
+#: wall time runs over the estimate; taking it later costs latency, taking it too early a stalled frame.
+WORKER_SLOWDOWN = 2.5
+NOMINAL_FRAME_MS = 1000.0 / 60.0
 
 
 @dataclass
@@ -67,6 +73,7 @@ class BreakJob:
     impact_body: np.ndarray | None         # (3,) the same in the object's body frame when the job started
     started_time: float
     started_frame: int
+    due_frame: int                         # when the plan is taken (a fixed frame: repeatable runs)
     triggered: bool                        # the break has happened (anticipated jobs wait for it)
     reason: str = "contact"
     requested_time: float | None = None
@@ -125,8 +132,12 @@ def start_job(world, entity: int, impact_world, frame_index: int, *, triggered: 
     if impact_world is not None:
         impact_body = quat_to_matrix(tr.orientation).T @ (impact_world - tr.position)
     now = _now(world)
+    due = frame_index + int(res.settings.destruction.worker_frames)
+    if res.worker is not None:
+        est = estimate_fracture_ms(len(mesh.faces), seeds, d.method, mesh)
+        due = max(due, frame_index + int(np.ceil(WORKER_SLOWDOWN * est / NOMINAL_FRAME_MS)))
     job = BreakJob(entity, name, int(seeds), d.method, int(res.rng.integers(0, 2**63 - 1)), impact_world,
-                   impact_body, now, frame_index, triggered, reason, requested_time=now if triggered else None,
+                   impact_body, now, frame_index, due, triggered, reason, requested_time=now if triggered else None,
                    deadline=deadline)
     if res.worker is not None:
         job.future = res.worker.submit(shape.vertices, shape.faces, job.seeds, job.method, job.seed,
@@ -392,7 +403,7 @@ def advance(world, frame, frame_index: int) -> None:
             drop_job(world, job)                          # the anticipated hit did not come
             continue
         if job.plan is None:
-            if frame_index < job.started_frame + int(settings.worker_frames):
+            if frame_index < job.due_frame:
                 continue    # not due yet: a fixed frame, so runs repeat exactly
             if job.future is None:                        # no worker: the fracture runs here, whole
                 est = estimate_fracture_ms(len(world.get(job.entity, Shape).faces), job.seeds, job.method)

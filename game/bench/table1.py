@@ -107,8 +107,12 @@ def placement(mesh, hit_fraction: float) -> tuple[np.ndarray, float, float]:
 
 
 def run_row(ctx, shape: str, method: str, seeds: int, size, out: Path, shots: bool, pbar=None,
-            mode: str = "budgeted") -> tuple[dict, dict]:
-    """One Table 1 row; returns (the results.json row, the plot's curve: see game/bench/report.py)."""
+            mode: str = "budgeted", worker=None) -> tuple[dict, dict]:
+    """One Table 1 row; returns (the results.json row, the plot's curve: see game/bench/report.py).
+
+    ``worker``: a :class:`game.fracture_worker.FractureWorker` the row's world fractures in (the game's
+    default; shared by the rows of one bench so its start-up is paid once), None: on the main thread."""
+    from game.break_jobs import prepare_worker
     from game.components import Destructible, FragmentOf, Transform
     from game.loop import Game, freeze_heap
     from game.render.camera import Camera
@@ -121,10 +125,12 @@ def run_row(ctx, shape: str, method: str, seeds: int, size, out: Path, shots: bo
     camera = Camera(eye=(3.2, 2.2, 3.6), target=(0.0, position[1] * 0.8, 0.0), aspect=size[0] / size[1])
     world = make_world(renderer=renderer, gravity=True, seed=seeds, settings={"break_mode": mode})
     world.resources.camera = camera
+    world.resources.worker = worker
     shot = f"{shape}_{method}_{seeds}" + ("" if mode == BREAK_MODES[0] else f"_{mode}")
     try:
         spawn_body(world, mesh, tuple(position), density=500.0, name=shape, kind=shape,
                    destructible=Destructible(seeds=seeds, method=method, threshold=5.0, density=500.0))
+        prepare_worker(world)          # the mesh is sent and prepared at load, as a game would
         launch = IMPACT_TIME - PROJECTILE_LEAD / PROJECTILE_SPEED
         z0 = surface + 0.1 + PROJECTILE_LEAD
         world.resources.script.add(
@@ -254,15 +260,20 @@ def main(shapes, seeds, methods, size=RENDER_DEFAULTS.size, out="out/bench", sho
     combos = [(m, s, n, mode) for m in methods for s in shapes for n in seeds for mode in modes]
     frames_per_row = int(round(END_TIME / FRAME_DELTA))
     rows, curves = [], []
+    from game.fracture_worker import FractureWorker
+
     backend = HeadlessBackend(size=size)
+    worker = FractureWorker()
     try:
         with tqdm(total=len(combos) * frames_per_row, desc="table1", unit="frame") as pbar:
             for method, shape, n, mode in combos:
                 pbar.set_postfix_str(f"{shape}/{method}/{n}/{mode}")
-                row, curve = run_row(backend.ctx, shape, method, n, size, out, shots, pbar, mode=mode)
+                row, curve = run_row(backend.ctx, shape, method, n, size, out, shots, pbar, mode=mode,
+                                     worker=worker if mode == "budgeted" else None)
                 rows.append({k: row[k] for k in KEYS})
                 curves.append(curve)
     finally:
+        worker.close()
         backend.close()
     (out / "results.json").write_text(json.dumps(rows, indent=1))
     write_report(rows, curves, out, size, machine_description(), IMPACT_TIME, FRAME_DELTA)
