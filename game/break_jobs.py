@@ -86,6 +86,8 @@ class BreakJob:
     stage_ms: dict = field(default_factory=dict)
     stage_frames: dict = field(default_factory=dict)
     worker_ms: float = 0.0
+    hit_by: int | None = None              # the projectile that broke it (its impulse goes local at the swap)
+    hit_impulse: np.ndarray = field(default_factory=lambda: np.zeros(3))   # what the object got from it so far
 
     @property
     def fully_parked(self) -> bool:
@@ -148,8 +150,12 @@ def start_job(world, entity: int, impact_world, frame_index: int, *, triggered: 
     return job
 
 
-def trigger(world, entity: int, impact_world, impact_time: float | None, reason: str, frame_index: int) -> None:
-    """The break of ``entity`` happens now: its job (anticipated, or a new one) may swap once parked."""
+def trigger(world, entity: int, impact_world, impact_time: float | None, reason: str, frame_index: int,
+            hit_by: int | None = None) -> None:
+    """The break of ``entity`` happens now: its job (anticipated, or a new one) may swap once parked.
+
+    ``hit_by``: the projectile whose contact broke it; from now to the swap, the impulses it gives the
+    object are summed (:func:`collect_hits`) and handed to the fragments near the contact instead."""
     state = world.resources.breaking
     job = _job_for(state, entity)
     now = _now(world)
@@ -163,6 +169,19 @@ def trigger(world, entity: int, impact_world, impact_time: float | None, reason:
         job.requested_time = now
     if job.impact_time is None:
         job.impact_time = impact_time
+    if job.hit_by is None and hit_by is not None:
+        job.hit_by = hit_by
+        if impact_world is not None:
+            job.impact_world = np.asarray(impact_world, dtype=np.float64)   # the contact, not the ray's guess
+
+
+def collect_hits(world, contacts) -> None:
+    """Add this frame's impulses from each triggered job's projectile to the job (see :func:`trigger`)."""
+    from .systems.break_detection import impulse_between
+
+    for job in world.resources.breaking.jobs:
+        if job.triggered and job.hit_by is not None:
+            job.hit_impulse = job.hit_impulse + impulse_between(contacts, job.entity, job.hit_by)
 
 
 def anticipate(world, frame_index: int) -> None:
@@ -330,6 +349,7 @@ def _swap(world, job: BreakJob, frame, frame_index: int) -> None:
         r = R @ job.plan.centers[i]
         b.position = tr.position + r
         b.velocity = v0 + np.cross(w0, r)
+    _local_impact(world, job, parked.bodies, v0)
     state = res.breaking
     state.break_count += 1
     for b in parked.bodies:
@@ -368,6 +388,28 @@ def prepare_worker(world) -> None:
         return
     for _eid, d, shape in world.query(Destructible, Shape):
         worker.prepare(shape.vertices, shape.faces, d.method)
+
+
+def _local_impact(world, job: BreakJob, bodies, object_velocity) -> None:
+    """Hand the projectile's impulse to the fragments near the contact (game/impact.py)."""
+    from .impact import local_transfer
+
+    settings = world.resources.settings.destruction
+    p = job.hit_by
+    if p is None or not settings.impact_transfer or not world.alive(p) or job.impact_world is None:
+        return
+    rb, vel = world.get(p, RigidBody), world.get(p, Velocity)
+    if rb is None or vel is None or not np.any(job.hit_impulse):
+        return
+    masses = np.array([b.mass for b in bodies])
+    centers = np.array([b.position for b in bodies])
+    object_dv, frag_dv, vp = local_transfer(masses, centers, job.impact_world, job.hit_impulse, rb.mass,
+                                            vel.linear, object_velocity, settings.impact_radius_m,
+                                            settings.impact_restitution)
+    for b, dv in zip(bodies, frag_dv):
+        b.velocity = b.velocity + object_dv + dv
+    vel.linear = vp
+    world.resources.physics.set_velocity(rb.body_id, vp, vel.angular)
 
 
 def drop_job(world, job: BreakJob) -> None:

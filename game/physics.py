@@ -368,6 +368,11 @@ class Physics:
             change(b, -1, activationState=p.ACTIVATION_STATE_WAKE_UP)
             reset_vel(b, lin, ang)
 
+    def set_velocity(self, body: int, linear, angular) -> None:
+        """Set one body's linear and angular velocity (world, m/s and rad/s)."""
+        self.client.resetBaseVelocity(int(body), [float(x) for x in np.asarray(linear).reshape(3)],
+                                      [float(x) for x in np.asarray(angular).reshape(3)])
+
     def sleep(self, body_ids) -> None:
         """Put bodies to sleep now; they stay asleep until something touches them (Bullet wakes them then)."""
         change = self.client.changeDynamics

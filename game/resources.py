@@ -60,6 +60,7 @@ class PendingBreak:
     impulse: float
     reason: str
     impact_time: float | None = None   # simulated s of the physics step of the contact (None: a request)
+    hit_by: int | None = None          # the projectile entity whose contact broke it (None: none)
 
 
 @dataclass

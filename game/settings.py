@@ -48,6 +48,9 @@ class DestructionSettings:
     worker_frames: int = 2                 # a fracture sent to the worker is taken this many frames later (waiting
                                            # if it is not done: the same frame every run, so results are repeatable)
     worker_timeout_s: float = 2.0          # a worker fracture not back this long after it is due: the object stays intact
+    impact_transfer: bool = True           # budgeted mode: a projectile's impulse goes to the fragments it hits
+    impact_radius_m: float = 0.25          # ... those within about this distance of the contact (game/impact.py)
+    impact_restitution: float = 0.1        # ... in a collision with this restitution
     anticipate: bool = True                # start the break of what a flying projectile is about to hit
     anticipate_s: float = 0.5              # ... looking this far ahead along its path
     # colliders

@@ -27,11 +27,11 @@ from ..resources import PendingBreak
 
 
 def run(world, frame) -> None:
-    todo: dict[int, tuple[np.ndarray | None, float, str, float | None]] = {}
+    todo: dict[int, tuple[np.ndarray | None, float, str, float | None, int | None]] = {}
     for req in world.events.read(BreakRequest):
         if world.alive(req.entity) and req.entity not in todo:
             todo[req.entity] = (None if req.impact is None else np.asarray(req.impact, dtype=np.float64),
-                                float(req.impulse), req.reason, None)
+                                float(req.impulse), req.reason, None, None)
     contacts = world.events.read(Contact)
     clock = world.resources.clock
     now = clock.time if clock is not None else frame.time
@@ -39,9 +39,32 @@ def run(world, frame) -> None:
         step = world.resources.physics.step_size
         for e, (excess, point, at_step) in impact_excess(world, contacts, now).items():
             if excess > world.store(Destructible)[e].threshold and e not in todo and world.alive(e):
-                todo[e] = (point, excess, "contact", at_step * step)
+                todo[e] = (point, excess, "contact", at_step * step, _projectile_of(world, contacts, e))
     # insertion order: requests first, then contacts by entity id
     world.resources.breaking.pending.extend(PendingBreak(e, *todo[e]) for e in todo)
+
+
+def _projectile_of(world, contacts, entity: int) -> int | None:
+    """The projectile among the bodies touching ``entity`` in ``contacts`` (the largest impulse), or None."""
+    from ..components import Projectile
+
+    best, best_imp = None, 0.0
+    for c in contacts:
+        other = c.entity_b if c.entity_a == entity else c.entity_a if c.entity_b == entity else None
+        if other is not None and c.impulse > best_imp and world.get(other, Projectile) is not None:
+            best, best_imp = other, c.impulse
+    return best
+
+
+def impulse_between(contacts, entity: int, other: int) -> np.ndarray:
+    """(3,) the impulse ``entity`` received from ``other`` over ``contacts`` (normals point from B to A)."""
+    total = np.zeros(3)
+    for c in contacts:
+        if c.entity_a == entity and c.entity_b == other:
+            total += c.impulse * np.asarray(c.normal, dtype=np.float64)
+        elif c.entity_b == entity and c.entity_a == other:
+            total -= c.impulse * np.asarray(c.normal, dtype=np.float64)
+    return total
 
 
 def impact_excess(world, contacts, now: float) -> dict[int, tuple[float, np.ndarray]]:

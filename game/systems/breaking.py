@@ -52,6 +52,7 @@ from .. import break_jobs
 from ..break_plan import fracture_quietly, validated_fragments
 from ..colliders import collider_pieces_batch, colliders_disjoint
 from ..components import Destructible, FragmentOf, Name, RenderMesh, RigidBody, Shape, Transform, Velocity
+from ..events import Contact
 from ..physics import Physics
 from ..quat import quat_to_matrix
 from ..scene import NewBody, shape_mesh, spawn_bodies
@@ -73,7 +74,9 @@ def run(world, frame) -> None:
     if res.settings.destruction.anticipate:
         break_jobs.anticipate(world, index)
     for p in pending:
-        break_jobs.trigger(world, p.entity, p.impact, p.impact_time, p.reason, index)
+        break_jobs.trigger(world, p.entity, p.impact, p.impact_time, p.reason, index, p.hit_by)
+    if state.jobs:
+        break_jobs.collect_hits(world, world.events.read(Contact))
     if state.jobs:
         break_jobs.advance(world, frame, index)
     if frame is not None and getattr(frame, "stats", None) is not None:
