@@ -92,7 +92,7 @@ def _populate_checked(world, sc: Scenario) -> None:
 
 def run_scenario(sc: Scenario, out: str | Path | None = None, shots=(), render: bool = True,
                  size=RENDER_DEFAULTS.size, duration: float | None = None, progress: bool = False,
-                 worker: bool = True) -> dict:
+                 worker: bool = True, video=None) -> dict:
     """Run ``sc`` for ``duration`` (default ``sc.duration``) simulated seconds.
 
     ``worker``: fracture in a warm worker process (game/fracture_worker.py), started
@@ -103,6 +103,10 @@ def run_scenario(sc: Scenario, out: str | Path | None = None, shots=(), render: 
     Writes ``out/metrics.json`` and ``out/shot_<t>.png`` for each time in ``shots``
     (needs ``render``). Returns the metrics dict: ``frames`` (per-frame ms),
     ``events`` (one per break), ``bodies_final`` and a ``summary``.
+
+    ``video``: a :class:`game.video.VideoSpec` (needs ``render``): every frame is encoded as it is
+    rendered (after the screenshots, so they never show the overlay). Where the encoder fails the
+    run goes on without it, writes metrics.json, then raises :class:`game.video.VideoError`.
     """
     from .render.camera import Camera
 
@@ -120,7 +124,13 @@ def run_scenario(sc: Scenario, out: str | Path | None = None, shots=(), render: 
         out_dir.mkdir(parents=True, exist_ok=True)
     pending_shots = sorted(float(t) for t in shots)
     shot_files = []
+    recorder = overlay = video_error = None
     try:
+        if video is not None and view is not None:
+            from .video import StatsOverlay, VideoRecorder
+
+            recorder = VideoRecorder(video, size)
+            overlay = StatsOverlay(view.backend.ctx, size) if video.overlay else None
         if worker:
             from .fracture_worker import FractureWorker
 
@@ -146,6 +156,25 @@ def run_scenario(sc: Scenario, out: str | Path | None = None, shots=(), render: 
                     path = out_dir / f"shot_{t:.2f}s.png"
                     view.renderer.screenshot(str(path))
                     shot_files.append(str(path))
+            if recorder is not None:
+                try:
+                    if overlay is not None:
+                        overlay.draw(view.renderer.fbo, view.renderer, world, fs, clock.time)
+                    recorder.add(view.renderer.fbo)
+                except Exception as exc:  # the encoder's failure: finish the run, report it at the end
+                    from .video import VideoError
+
+                    video_error = exc if isinstance(exc, VideoError) else VideoError(f"video: {exc}")
+                    recorder.abort()
+                    recorder = None
+                if progress and recorder is not None and recorder.frames % 15 == 0:
+                    frames_iter.set_postfix_str(recorder.postfix(), refresh=False)
+        if recorder is not None:
+            try:
+                recorder.close()
+            except Exception as exc:
+                video_error = exc
+            recorder = None
         breaks = world.resources.breaks
         events = [
             {"time": round(b.time, 6), "object": b.object, "fragments": b.fragments, "fracture_ms": b.fracture_ms,
@@ -173,12 +202,19 @@ def run_scenario(sc: Scenario, out: str | Path | None = None, shots=(), render: 
                 "system_errors": int(game.error_count),
                 "rendered": bool(view),
                 "screenshots": shot_files,
+                **({"video": str(video.path) if video_error is None else None} if video is not None else {}),
             },
         }
         if out_dir:
             (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=1))
+        if video_error is not None:
+            raise video_error
         return metrics
     finally:
+        if recorder is not None:
+            recorder.abort()
+        if overlay is not None:
+            overlay.release()
         release(world)
         if world.resources.worker is not None:
             world.resources.worker.close()

@@ -62,9 +62,10 @@ def frame_figures(recent_ms) -> tuple[float, float, float]:
 
 def stats_lines(*, fps: float, median_ms: float, worst_ms: float, render, overlay_calls: int, live_fragments: int,
                 fragments_made: int, bodies: int, last_break, seeds, method: str, cleanup_seconds: float | None,
-                paused: bool) -> list[Line]:
+                paused: bool, show_next: bool = True) -> list[Line]:
     """The stats panel's text lines. ``render``: the frame's :class:`game.render.RenderStats`;
-    ``last_break``: a :class:`game.stats.BreakRecord` or None; ``seeds``: a count or a word."""
+    ``last_break``: a :class:`game.stats.BreakRecord` or None; ``seeds``: a count or a word;
+    ``show_next``: the line of the next breaks' settings (a recorded run has no player to pick them)."""
     rs = render
     lines = [
         [("FPS ", DIM), (f"{fps:5.1f}", GOOD if fps >= 55 else (ACCENT if fps >= 25 else WARN)),
@@ -93,8 +94,10 @@ def stats_lines(*, fps: float, median_ms: float, worst_ms: float, render, overla
                           (f"{b.spawn_ms:.1f}", TEXT), ("  upload ", DIM), (f"{b.upload_ms:.1f}", TEXT),
                           (" ms", DIM)])
     else:
-        lines.append([("last break ", DIM), ("none yet - click to fire", TEXT)])
+        lines.append([("last break ", DIM), ("none yet - click to fire" if show_next else "none yet", TEXT)])
         lines.append([])
+    if not show_next:
+        return lines
     lines.append([("next ", DIM), (f"{seeds} seeds" if isinstance(seeds, int) else "seeds per object", TEXT),
                   (f"  {method}", TEXT),
                   ("  cleanup ", DIM), ("off" if cleanup_seconds is None else f"{cleanup_seconds:g} s", TEXT)]

@@ -1,0 +1,146 @@
+"""Videos of breaks (game/video.py, `shatter run --video`): frames, size, pixels, memory, GIF, bad input.
+
+imageio and imageio-ffmpeg are dependencies: imported at the top, so a missing
+package fails the collection loudly (on CI and off it), never skips.
+"""
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import imageio.v3 as iio
+import imageio_ffmpeg  # noqa: F401  (the ffmpeg binary's wheel must be installed)
+import numpy as np
+import pytest
+from PIL import Image
+
+from game import scenario
+from game.runner import run_scenario
+from game.video import GIF_WIDTH, VideoError, VideoRecorder, output_size, video_spec
+
+ROOT = Path(__file__).resolve().parent.parent
+CUBE = ROOT / "scenarios" / "cube.toml"
+SIZE = (320, 180)
+#: mean |difference| per channel (0-255) between a decoded H.264 frame and the PNG of the same frame: libx264
+#: at crf 18 with yuv420p (chroma at half resolution) measures about 1; edges of the checkerboard cost most
+MEAN_TOLERANCE = 4.0
+#: resident-memory growth from 2 s to 10 s of recording: 480 frames of 320x180 RGB kept in a list would be
+#: 83 MB; the pipe to ffmpeg keeps none (what remains is allocator noise and the per-frame ms list)
+RSS_GROWTH_BOUND_MB = 20.0
+
+
+def _rss_mb() -> float:
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 1e6
+
+
+def test_mp4_has_one_frame_per_60th_of_a_second_at_the_requested_size(gl_ctx, tmp_path):
+    sc = scenario.load(CUBE)
+    path = tmp_path / "cube.mp4"
+    m = run_scenario(sc, tmp_path, shots=[0.5], size=(640, 360), duration=1.0, worker=False,
+                     video=video_spec(path, "320x180"))
+    assert m["summary"]["video"] == str(path)
+    frames = iio.imread(path, index=None)
+    assert frames.shape == (60, 180, 320, 3)          # 1 s x 60, H x W as asked (ffmpeg scaled 640x360)
+    assert "h264" in iio.immeta(path).get("codec", "")
+
+
+def test_a_frame_equals_the_screenshot_of_the_same_simulated_time(gl_ctx, tmp_path):
+    sc = scenario.load(CUBE)
+    shot_t = 1.5                          # after the break at ~1.07 s: fragments in view
+    path = tmp_path / "cube.mp4"
+    run_scenario(sc, tmp_path, shots=[shot_t], size=SIZE, duration=2.0, worker=False, video=video_spec(path))
+    shot = np.asarray(Image.open(tmp_path / f"shot_{shot_t:.2f}s.png").convert("RGB"), np.float64)
+    # frame i is rendered at simulated time (i + 1) / 60; the shot is taken after the first frame at >= shot_t
+    index = int(round(shot_t * 60)) - 1
+    frames = iio.imread(path, index=None)
+    diff = np.abs(frames[index].astype(np.float64) - shot)
+    assert diff.mean() < MEAN_TOLERANCE, diff.mean()
+    # and it is that frame, not a neighbour: the projectile and fragments move between frames
+    others = [np.abs(frames[j].astype(np.float64) - shot).mean() for j in (index - 3, index + 3)]
+    assert diff.mean() < min(others)
+
+
+def test_resident_memory_stays_flat_during_a_10s_recording(gl_ctx, tmp_path, monkeypatch):
+    sc = scenario.load(CUBE)
+    rss = {}
+    add = VideoRecorder.add
+
+    def sampling_add(self, fbo):
+        add(self, fbo)
+        if self.frames in (120, 600):              # 2 s and 10 s of simulated time
+            rss[self.frames] = _rss_mb()
+
+    monkeypatch.setattr(VideoRecorder, "add", sampling_add)
+    path = tmp_path / "long.mp4"
+    run_scenario(sc, tmp_path, size=SIZE, duration=10.0, worker=False, video=video_spec(path))
+    assert set(rss) == {120, 600}
+    growth = rss[600] - rss[120]
+    print(f"RSS at 2 s {rss[120]:.1f} MB, at 10 s {rss[600]:.1f} MB: growth {growth:.2f} MB")
+    assert growth < RSS_GROWTH_BOUND_MB, f"RSS grew {growth:.1f} MB from 2 s to 10 s of recording"
+    assert sum(1 for _ in iio.imiter(path)) == 600
+
+
+def test_gif_is_scaled_down_and_keeps_every_third_frame(gl_ctx, tmp_path):
+    sc = scenario.load(CUBE)
+    path = tmp_path / "cube.gif"
+    run_scenario(sc, tmp_path, size=SIZE, duration=1.0, worker=False, video=video_spec(path, "160x90"))
+    frames = iio.imread(path, index=None)
+    assert frames.shape[:3] == (20, 90, 160)       # 20 fps: 1 s -> 20 frames
+    assert frames[..., :3].std() > 5               # a picture, not a blank
+    # without a size a GIF is GIF_WIDTH wide (aspect kept); an MP4 keeps the framebuffer's size, sides even
+    assert output_size(video_spec(tmp_path / "a.gif"), (1280, 720)) == (GIF_WIDTH, 270)
+    assert output_size(video_spec(tmp_path / "a.gif"), SIZE) == SIZE
+    assert output_size(video_spec(tmp_path / "a.mp4"), (321, 181)) == (320, 180)
+
+
+def _cli(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "game", "run", str(CUBE), *args], capture_output=True, text=True,
+                          timeout=120, cwd=cwd)
+
+
+@pytest.mark.parametrize("video, extra, expected", [
+    ("{tmp}/clip.avi", [], "unknown extension '.avi'"),
+    ("{tmp}/clip", [], "unknown extension '(none)'"),
+    ("{tmp}/afile/clip.mp4", [], "cannot write there"),        # a parent that is a file
+    ("{tmp}", [], "unknown extension"),
+    ("{tmp}/clip.mp4", ["--video-size", "0x180"], "--video-size must be positive"),
+    ("{tmp}/clip.mp4", ["--video-size=-320x180"], "--video-size must be positive"),
+    ("{tmp}/clip.mp4", ["--video-size", "big"], "--video-size must look like"),
+    ("{tmp}/clip.mp4", ["--no-render"], "--video needs rendering"),
+    (None, ["--video-overlay"], "need --video"),
+])
+def test_bad_video_input_is_one_error_line_before_any_simulation(tmp_path, video, extra, expected):
+    (tmp_path / "afile").write_text("not a folder")
+    out = tmp_path / "out"
+    args = ["--out", str(out), *extra] + (["--video", video.format(tmp=tmp_path)] if video else [])
+    r = _cli(*args)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and expected in lines[0], r.stderr
+    assert not out.exists()                        # nothing ran: no output folder, no metrics
+
+
+def test_an_encoder_failure_leaves_metrics_and_exits_nonzero_with_one_line(gl_ctx, tmp_path):
+    # a real failure inside ffmpeg: the file is a link to /dev/full, so its first write fails (ENOSPC)
+    link = tmp_path / "full.mp4"
+    link.symlink_to("/dev/full")
+    out = tmp_path / "out"
+    r = _cli("--out", str(out), "--duration", "1", "--size", "320x180", "--video", str(link), "--no-worker")
+    assert r.returncode == 1, (r.returncode, r.stderr)
+    lines = [ln for ln in r.stderr.strip().splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error: video failed"), r.stderr
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["summary"]["frames"] == 60 and m["summary"]["video"] is None
+
+
+def test_recorder_reports_a_dead_encoder_as_a_video_error(tmp_path):
+    rec = VideoRecorder(video_spec(tmp_path / "x.mp4"), (64, 64))
+    rec.add_bytes(bytes(64 * 64 * 3))
+    rec._proc.kill()                               # the encoder dies mid-recording
+    rec._proc.wait()
+    with pytest.raises(VideoError, match="encoder failed"):
+        for _ in range(200):                       # the pipe breaks at the first write after ffmpeg is gone
+            rec.add_bytes(bytes(64 * 64 * 3))
+    rec.abort()
