@@ -32,7 +32,14 @@ def sphere(radius: float = 0.5) -> trimesh.Trimesh:
 
 
 def by_name(name: str) -> trimesh.Trimesh:
-    """``cube`` | ``cylinder`` | ``sphere`` | ``icosphere20k`` with default sizes."""
+    """``cube`` | ``cylinder`` | ``sphere`` | ``icosphere20k`` with default sizes, or a size sweep:
+    ``cylinder<segments>`` (radius 0.5, height 2, e.g. ``cylinder128``) and ``icosphere<subdivisions>``
+    (radius 0.5, subdivisions 1..5, e.g. ``icosphere3``)."""
+    head, digits = name.rstrip("0123456789"), name[len(name.rstrip("0123456789")):]
+    if digits and head == "cylinder" and 3 <= int(digits) <= 4096:
+        return cylinder(segments=int(digits))
+    if digits and head == "icosphere" and 1 <= int(digits) <= 5:
+        return icosphere(0.5, int(digits))
     table = {
         "cube": cube,
         "cylinder": cylinder,

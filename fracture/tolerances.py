@@ -55,14 +55,22 @@ MIRROR_REACH = 1.0
 CHUNK_MIN_USES = 3
 #: Convex fast path (fracture.volume.convexity): solids with at most this many triangles are tested for convexity ...
 CONVEX_MAX_FACES = 1024
-#: ... and use it when their faces lie on at most this many distinct planes.
-CONVEX_MAX_PLANES = 64
+#: ... and use it when their faces lie on at most this many distinct planes (any count up to the
+#: face limit: which convex path runs is the cost model's choice, ``CONVEX_FEW_COST_MS`` below).
+CONVEX_MAX_PLANES = 1024
 #: Distance (relative to the diagonal) within which a vertex counts as on a plane (coplanar faces, convexity, clipping).
 CONVEX_PLANE_RELATIVE = 1e-9
 #: Convex fast path: cell vertices come from all seed triples (no Delaunay triangulation) while
 #: C(seeds, 3) * (seeds + planes) stays below this (its cost): the measured crossover on the
 #: 22-plane thesis cylinder (docs/performance.md).
 CONVEX_FEW_SEEDS_WORK = 16_000
+#: Cost model of the two convex paths at 100 seeds (ms on the 2-core development machine, fitted on
+#: cylinders of 20..256 segments and icospheres of subdivision 1..5, docs/performance.md): the few-plane
+#: path costs about ``a + b * faces``; the many-plane path ``a + b * faces * (1 + edge / cell)**2``
+#: (``edge`` the longest input edge, ``cell`` the cell size ``(volume / seeds)**(1/3)``: how many
+#: cells a triangle spans). The cheaper estimate picks the path.
+CONVEX_FEW_COST_MS = (7.0, 0.03)
+CONVEX_MANY_COST_MS = (12.0, 0.005)
 #: ... where a Voronoi edge counts as parallel to a solid plane when the sine of their angle is below this.
 EDGE_PARALLEL_SINE = 1e-12
 #: Convex many-plane path (fracture.volume.convex_many): a clipped polygon's point counts as on a cell plane (an

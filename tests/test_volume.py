@@ -365,6 +365,17 @@ def _tri_area(fr):
     return _area(v, f)
 
 
+def _assert_same_piece(a, b, solid, area_scale):
+    """Fragments ``a``, ``b`` of one cell: same volume, centre of mass, exterior and interior area
+    and source faces, to rounding."""
+    assert abs(a.volume - b.volume) <= 1e-9 * solid.prep.volume
+    np.testing.assert_allclose(a.center_mass, b.center_mass, atol=1e-9 * solid.prep.diagonal)
+    ta, tb = _tri_area(a), _tri_area(b)
+    assert abs(ta[~a.interior].sum() - tb[~b.interior].sum()) <= 1e-9 * area_scale
+    assert abs(ta[a.interior].sum() - tb[b.interior].sum()) <= 1e-9 * area_scale
+    np.testing.assert_array_equal(a.source_faces, b.source_faces)
+
+
 @pytest.mark.parametrize("name", ["cube", "cylinder"])
 @pytest.mark.parametrize("n", [2, 10, 50, 100])
 def test_convex_fast_path_equals_manifold_path(name, n):
@@ -378,20 +389,45 @@ def test_convex_fast_path_equals_manifold_path(name, n):
     slow = fracture_volume_detailed(m, 0, None, points=pts, convex_path=False)
     assert fast.stats.get("convex") and not slow.stats.get("convex")
     np.testing.assert_array_equal(fast.cell, slow.cell)
-    scale = solid.prep.volume
     area_scale = _area(solid.prep.vertices, solid.prep.faces).sum()
     for a, b in zip(fast.fragments, slow.fragments):
-        assert abs(a.volume - b.volume) <= 1e-9 * scale
-        np.testing.assert_allclose(a.center_mass, b.center_mass, atol=1e-9 * solid.prep.diagonal)
-        ta, tb = _tri_area(a), _tri_area(b)
-        assert abs(ta[~a.interior].sum() - tb[~b.interior].sum()) <= 1e-9 * area_scale
-        assert abs(ta[a.interior].sum() - tb[b.interior].sum()) <= 1e-9 * area_scale
-        np.testing.assert_array_equal(a.source_faces, b.source_faces)
+        _assert_same_piece(a, b, solid, area_scale)
         assert a.convex is True
         # collider points: the fragment's own vertices (all of them, or support points)
         v = a.arrays()[0]
         assert len(a.hull_vertices) <= tol.MAX_HULL_VERTICES
         assert np.isin(a.hull_vertices.view([("", float)] * 3), v.view([("", float)] * 3)).all()
+
+
+@pytest.mark.parametrize("name", ["cylinder20", "cylinder64", "cylinder80", "cylinder128", "cylinder256",
+                                  "icosphere1", "icosphere2", "icosphere3"])
+@pytest.mark.parametrize("n", [10, 100])
+def test_size_sweep_convex_paths_equal_manifold_path(name, n):
+    """Issue 15's size sweep: whichever convex path the cost model picks (the few-plane path
+    beyond 64 planes included), closed fragments equal to the manifold3d path's cell by cell."""
+    m = fracture.shape_by_name(name)
+    solid = solid_for(m)
+    pts = fracture.sample_seeds(m, n, np.random.default_rng(200 + n))
+    fast = fracture_volume_detailed(m, 0, None, points=pts)
+    slow = fracture_volume_detailed(m, 0, None, points=pts, convex_path=False)
+    assert fast.stats.get("convex") or fast.stats.get("convex_many")
+    assert fast.stats["booleans"] == 0 and slow.stats["booleans"] > 0
+    if name.startswith("cylinder"):  # > 64 planes: the few-plane path (planes packed into bytes)
+        assert fast.stats.get("convex")
+    np.testing.assert_array_equal(fast.cell, slow.cell)
+    scale = solid.prep.volume
+    area_scale = _area(solid.prep.vertices, solid.prep.faces).sum()
+    assert abs(sum(f.volume for f in fast.fragments) - scale) <= VOL_REL * scale
+    for a, b in zip(fast.fragments, slow.fragments):
+        assert a.mesh.is_watertight and a.mesh.is_winding_consistent
+        _assert_same_piece(a, b, solid, area_scale)
+
+
+def test_convex_path_cost_model():
+    """Few planes and small meshes: the few-plane path; many small triangles: the many-plane path."""
+    assert solid_for(fracture.shape_by_name("cylinder256")).few_plane_cheaper(100)
+    assert solid_for(fracture.shape_by_name("icosphere2")).few_plane_cheaper(100)
+    assert solid_for(fracture.shape_by_name("icosphere2")).convex_local
 
 
 def test_convex_fast_path_used_only_where_it_applies():

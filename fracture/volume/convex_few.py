@@ -154,9 +154,10 @@ def _convex_enumerate(cells: VoronoiCells, cs: _ConvexSolid, eps: float):
     # the part of each edge inside the solid (Cyrus-Beck): it enters at the last entering plane
     # and leaves at the first leaving one; those two crossings are its records
     # Cohen-Sutherland: edges with both ends inside, or both outside one plane, have no records
-    out_bits = (centre_dist > 0).astype(np.uint64) @ (np.uint64(1) << np.arange(G, dtype=np.uint64))
+    # (outside bits packed 8 planes a byte: any plane count)
+    out_bits = np.packbits(centre_dist > 0, axis=1)
     out1, out2 = out_bits[e1], out_bits[e2]
-    cut = ((out1 | out2) != 0) & ((out1 & out2) == 0)
+    cut = (out1 | out2).any(axis=1) & ~(out1 & out2).any(axis=1)
     e1, e2, ecell, ecode = e1[cut], e2[cut], ecell[cut], ecode[cut]
     d1, d2 = centre_dist[e1], centre_dist[e2]                                        # (E, G)
     t_cross = d1 / (d1 - d2)

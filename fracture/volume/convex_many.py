@@ -175,27 +175,31 @@ def _clip_pairs(V, F, pair_tri, vrow, vplane, bis_normal, bis_offset):
     for r in range(int(n_viol.max()) if n_pairs else 0):
         sel = np.flatnonzero(n_viol > r)
         plane = vplane[viol_start[sel] + r]
-        ring_pts = poly[sel]
-        ring_vid = poly_vid[sel]
         ring_size = poly_size[sel]
+        # only the columns in use this round (a polygon grows by at most one point a plane)
+        w_in = int(ring_size.max())
+        ring_pts = poly[sel, :w_in]
+        ring_vid = poly_vid[sel, :w_in]
+        c_in = cols[:w_in]
         dist = _plane_dist(ring_pts, bis_normal[plane][:, None, :], bis_offset[plane][:, None])
-        valid = cols[None, :] < ring_size[:, None]
-        next_col = np.where(cols[None, :] + 1 < ring_size[:, None], cols[None, :] + 1, 0)
+        valid = c_in[None, :] < ring_size[:, None]
+        next_col = np.where(c_in[None, :] + 1 < ring_size[:, None], c_in[None, :] + 1, 0)
         dist_next = np.take_along_axis(dist, next_col, axis=1)
         keep_pt = valid & (dist <= 0)
         crossing = valid & (((dist < 0) & (dist_next > 0)) | ((dist > 0) & (dist_next < 0)))
-        flags = np.stack([keep_pt, crossing], axis=2).reshape(len(sel), 2 * width)
+        flags = np.stack([keep_pt, crossing], axis=2).reshape(len(sel), 2 * w_in)
         slot = np.cumsum(flags, axis=1) - 1
         new_size = flags.sum(axis=1)
-        out_pts = np.zeros_like(ring_pts)
-        out_vid = np.full_like(ring_vid, -1)
+        w_out = min(width, max(w_in, int(new_size.max())))
+        out_pts = np.zeros((len(sel), w_out, 3))
+        out_vid = np.full((len(sel), w_out), -1, np.int64)
         rs, js = np.nonzero(keep_pt)
         out_pts[rs, slot[rs, 2 * js]] = ring_pts[rs, js]
         out_vid[rs, slot[rs, 2 * js]] = ring_vid[rs, js]
         rs, js = np.nonzero(crossing)
         jn = next_col[rs, js]
         out_pts[rs, slot[rs, 2 * js + 1]] = _lerp_canonical(ring_pts[rs, js], ring_pts[rs, jn], dist[rs, js], dist[rs, jn])
-        poly[sel], poly_vid[sel], poly_size[sel] = out_pts, out_vid, new_size
+        poly[sel, :w_out], poly_vid[sel, :w_out], poly_size[sel] = out_pts, out_vid, new_size
     return poly, poly_vid, poly_size
 
 

@@ -7,7 +7,8 @@
 that takes them:
 
 1. the convex few-plane path (:mod:`fracture.volume.convex_few`) on a convex
-   solid with few face planes;
+   solid with at most ``CONVEX_MAX_FACES`` faces, where its estimated cost is
+   the lower (:meth:`~fracture.volume.solid._Solid.few_plane_cheaper`);
 2. the convex many-plane path (:mod:`fracture.volume.convex_many`) on any
    other convex solid;
 3. the boolean path (:mod:`fracture.volume.boolean`) everywhere else, and
@@ -153,6 +154,9 @@ def fracture_volume_detailed(
     # box-bounded cells (smaller hulls) pay off only where booleans are expensive
     big = solid.prep.faces.shape[0] > tol.CHUNK_MIN_TRIANGLES
     cs = solid.convex if radius is None and convex_path else None
+    many = radius is None and convex_path and solid.convex_many
+    if cs is not None and not solid.few_plane_cheaper(len(seeds)) and solid.convex_local:
+        cs, many = None, True  # the cost model prefers clipping the triangles
     # the convex few-seed path needs no triangulation: qhull runs only if something reads it
     lazy = cs is not None and _few_seeds(len(seeds), cs)
     cells = voronoi_cells(seeds, solid.lo, solid.hi, extra=extra, mirror=big, lazy=lazy)
@@ -161,7 +165,7 @@ def fracture_volume_detailed(
         if got is not None:
             return VolumeFracture(got[0], np.asarray(got[1], np.int64), seeds, cells, c, radius,
                                   {**_NO_BOOLEANS, "convex": True})
-    elif radius is None and convex_path and solid.convex_many:
+    elif many:
         got = _fracture_convex_many(solid, cells)
         if got is not None:
             return VolumeFracture(got[0], np.asarray(got[1], np.int64), seeds, cells, c, radius,

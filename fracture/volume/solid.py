@@ -70,6 +70,7 @@ class _Solid:
     _coarse: tuple | None = None
     _convex: "_ConvexSolid | bool | None" = None
     _convex_many: bool | None = None
+    _convex_local: bool | None = None
     _support_ids: np.ndarray | None = None
     _edge_max: float | None = None
 
@@ -196,6 +197,24 @@ class _Solid:
         if self._convex_many is None:
             self._convex_many = self.convex is None and _convex_many(self.prep)
         return self._convex_many
+
+    @property
+    def convex_local(self) -> bool:
+        """Whether the solid is convex by the many-plane path's local edge test, whatever its plane
+        count (cached): the many-plane path may also take a few-plane solid when it is cheaper there."""
+        if self._convex_local is None:
+            self._convex_local = bool(self.convex_many) or _convex_many(self.prep)
+        return self._convex_local
+
+    def few_plane_cheaper(self, n_seeds: int) -> bool:
+        """Whether the convex few-plane path's estimated cost at ``n_seeds`` seeds is at most the
+        many-plane path's (``CONVEX_FEW_COST_MS``, ``CONVEX_MANY_COST_MS``)."""
+        faces = len(self.prep.faces)
+        cell = (abs(self.prep.volume) / max(n_seeds, 1)) ** (1.0 / 3.0)
+        span = 1.0 + self.edge_max / max(cell, 1e-300)
+        fa, fb = tol.CONVEX_FEW_COST_MS
+        ma, mb = tol.CONVEX_MANY_COST_MS
+        return fa + fb * faces <= ma + mb * faces * span * span
 
     @property
     def edge_max(self) -> float:

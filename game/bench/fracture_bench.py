@@ -22,6 +22,13 @@ import time
 import numpy as np
 
 SHAPES = ("cylinder", "icosphere20k")
+#: Issue 15's size sweep (volume method, 100 seeds): the time should grow with the triangle
+#: count, without jumps (``sweep`` rows of results.json, ratio to the 20-segment cylinder).
+SWEEP = tuple(f"cylinder{s}" for s in (20, 24, 32, 48, 64, 96, 128, 256)) + tuple(f"icosphere{k}" for k in range(1, 6))
+SWEEP_SEEDS = 100
+#: Non-convex pybullet_data meshes compared with one boolean per cell (issue 15).
+NONCONVEX = ("bunny.obj", "teddy2_VHACD_CHs.obj", "random_urdfs/000/000.obj", "random_urdfs/014/014.obj",
+             "random_urdfs/023/023.obj")
 
 
 def _time(fn, repeat: int) -> float:
@@ -90,6 +97,25 @@ def main(seeds, methods, repeat: int = 20, out: str = "out/bench-fracture") -> i
                     f"{shape:14s} {method:8s} {n:6d} {row['fragments']:6d} {row['ms_game']:9.3f} {row['ms_lazy']:9.3f} "
                     f"{row['ms_full']:9.3f} {row['ms_cold']:9.3f}"
                 )
+    sweep = []
+    if "volume" in methods:
+        print(f"\nsize sweep: volume method, {SWEEP_SEEDS} seeds, ms_lazy (fracture_mesh on a prepared mesh)")
+        for shape in SWEEP:
+            mesh = fracture.shape_by_name(shape)
+            fracture.precompute(mesh, "volume")
+            st: dict = {}
+            fracture.fracture_mesh(mesh, n_seeds=SWEEP_SEEDS, method="volume", seed=0, stats=st)  # warm-up
+            ms = _time(lambda i: fracture.fracture_mesh(mesh, n_seeds=SWEEP_SEEDS, method="volume", seed=i), repeat)
+            path = "convex" if st.get("convex") else "convex_many" if st.get("convex_many") else "manifold"
+            sweep.append({"shape": shape, "triangles": int(len(mesh.faces)), "seeds": SWEEP_SEEDS, "ms_lazy": ms, "path": path})
+        tri = np.array([r["triangles"] for r in sweep], float)
+        ms = np.array([r["ms_lazy"] for r in sweep])
+        fit = np.polyval(np.polyfit(tri, ms, 1), tri)
+        for r, f in zip(sweep, fit):
+            r["fit_ratio"] = float(r["ms_lazy"] / f) if f > 0 else float("inf")
+            r["ratio_to_cylinder20"] = float(r["ms_lazy"] / sweep[0]["ms_lazy"])
+            print(f"{r['shape']:14s} {r['triangles']:6d} tris {r['ms_lazy']:8.2f} ms  x{r['ratio_to_cylinder20']:5.2f} "
+                  f"of cylinder20  {r['fit_ratio']:5.2f} of the line fit  {r['path']}")
     baseline = []
     if "volume" in methods:
         # Issue 5's comparison, in the same process: each cell's hull intersected with
@@ -98,6 +124,12 @@ def main(seeds, methods, repeat: int = 20, out: str = "out/bench-fracture") -> i
 
         print("\nvolume method against the straightforward approach (same seed points):")
         baseline = compare(SHAPES, seeds, repeat=min(repeat, 5))
+        try:
+            import pybullet_data  # noqa: F401
+        except ImportError:
+            pass
+        else:  # issue 15: non-convex meshes, at 50 and 100 seeds
+            baseline += compare(NONCONVEX, (50, 100), repeat=min(repeat, 3))
         print(format_table(baseline))
     os.makedirs(out, exist_ok=True)
     path = os.path.join(out, "results.json")
@@ -109,6 +141,6 @@ def main(seeds, methods, repeat: int = 20, out: str = "out/bench-fracture") -> i
             "ms_lazy": "fracture_mesh only, lazy fragment parts not built",
             "ms_full": "ms_game + every fragment.mesh trimesh object",
             "ms_cold": "ms_game on a fresh unprepared copy (preparation included)"}, "rows": rows,
-            "volume_vs_naive": baseline}, fh, indent=2)
+            "volume_vs_naive": baseline, "sweep": sweep}, fh, indent=2)
     print(f"wrote {path}")
     return 0

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import statistics
 import time
+import warnings
 
 import manifold3d as m3
 import numpy as np
@@ -89,6 +90,18 @@ def naive_volume_fracture(mesh: trimesh.Trimesh, points: np.ndarray, manifold: m
     return out
 
 
+def load_shape(name: str) -> trimesh.Trimesh:
+    """A mesh by name: :func:`fracture.shape_by_name`, or a path in pybullet_data for ``*.obj``
+    (``bunny.obj``, ``teddy2_VHACD_CHs.obj``, ``random_urdfs/000/000.obj``, ...)."""
+    if name.endswith(".obj"):
+        import os
+
+        import pybullet_data
+
+        return trimesh.load(os.path.join(pybullet_data.getDataPath(), name), force="mesh", process=False)
+    return fracture.shape_by_name(name)
+
+
 def _time(fn, repeat: int) -> float:
     ts = []
     for _ in range(repeat):
@@ -104,7 +117,7 @@ def compare(shapes=("cylinder", "icosphere20k"), seeds=(10, 50, 100), repeat: in
     Parameters
     ----------
     shapes : sequence of str
-        Names for :func:`fracture.shape_by_name`.
+        Names for :func:`load_shape`.
     seeds : sequence of int
     repeat : int
         Timed runs per measurement (median reported; one untimed warm-up).
@@ -120,8 +133,10 @@ def compare(shapes=("cylinder", "icosphere20k"), seeds=(10, 50, 100), repeat: in
     """
     rows = []
     for name in shapes:
-        mesh = fracture.shape_by_name(name)
-        fracture.precompute(mesh, "volume")
+        mesh = load_shape(name)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", fracture.FractureWarning)  # teddy: bodies merged
+            fracture.precompute(mesh, "volume")
         for n in seeds:
             pts = fracture.sample_seeds(mesh, n, np.random.default_rng(n))
             M = _mesh_manifold(mesh)
