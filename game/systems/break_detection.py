@@ -8,8 +8,9 @@ breaking system (game/systems/breaking.py) right after it, in the same frame.
 Breaking rule
     For each destructible entity and each physics step, the normal impulses of
     that step's contact points on it are summed; when the sum, less the
-    body's own weight support ``m |g| dt`` (so an object resting on the ground
-    never breaks itself; setting ``subtract_weight``), exceeds
+    body's own weight support ``m |g| dt`` on its contacts with the ground or a
+    static body (so an object landing or resting there does not break itself;
+    setting ``subtract_weight``), exceeds
     ``Destructible.threshold`` (N s) the entity breaks. A BreakRequest breaks
     it unconditionally. Each entity breaks at most once per frame. Contacts
     while an entity's :class:`BreakGrace` lasts (``break_grace_s`` after its
@@ -67,6 +68,15 @@ def impulse_between(contacts, entity: int, other: int) -> np.ndarray:
     return total
 
 
+def _supports(world, other: int) -> bool:
+    """Whether ``other`` (an entity, or -1: a body of no entity, the ground) can carry a body's weight:
+    the ground, or a static body."""
+    if other == -1:
+        return True
+    rb = world.get(other, RigidBody)
+    return rb is not None and rb.mass <= 0
+
+
 def impact_excess(world, contacts, now: float) -> dict[int, tuple[float, np.ndarray]]:
     """Per destructible entity: the largest per-step *impact* impulse this frame, where it acted and the
     physics step (``Physics.steps`` count) it acted in: ``{entity: (impulse, point, step)}``.
@@ -77,7 +87,9 @@ def impact_excess(world, contacts, now: float) -> dict[int, tuple[float, np.ndar
     above the pair's baseline counts. A new contact (a projectile, a landing)
     counts in full; a stack resting on a cube, or the ground under it, does not,
     however heavy. The body's own weight support ``m |g| dt`` is subtracted as
-    well (setting ``subtract_weight``), so the first touch of the ground after
+    well from a new contact with the ground or a static body (setting
+    ``subtract_weight``; not from a projectile's, so how heavy an object is
+    and how long the physics step is do not decide whether a shot breaks it), so the first touch of the ground after
     a spawn settles instead of breaking.
     """
     dstore = world.store(Destructible)
@@ -110,8 +122,12 @@ def impact_excess(world, contacts, now: float) -> dict[int, tuple[float, np.ndar
             pair = (e, other)
             seen.add(pair)
             previous = base.get(pair, 0.0)
-            if imp > previous:
-                excess[e] += imp - previous
+            gain = imp - previous
+            if subtract and gain > 0 and _supports(world, other):
+                rb = world.get(e, RigidBody)
+                gain -= 0.0 if rb is None else rb.mass * g * ph.step_size
+            if gain > 0:
+                excess[e] += gain
                 point[e] = point[e] + where[(s_, e, other)]
                 weight[e] += imp
             base[pair] = max(imp, previous * decay)
@@ -123,9 +139,6 @@ def impact_excess(world, contacts, now: float) -> dict[int, tuple[float, np.ndar
             grace = graces.get(e)
             if grace is not None and grace.until > now:
                 continue
-            rb = world.get(e, RigidBody)
-            if subtract and rb is not None:
-                x -= rb.mass * g * ph.step_size
             if x > 0 and (e not in best or x > best[e][0]):
                 best[e] = (x, point[e] / weight[e], step)
     for pair in [p for p in base if not world.alive(p[0])]:
