@@ -542,6 +542,13 @@ def _source_pairs_faces(cs: _ConvexSolid, face_index, P, cv, size, fcell, flabel
     hit = plane_ntri[pair_face] == 1                                              # the plane's only input triangle
     m = np.flatnonzero(~hit)
     if len(m):
+        # boxes in the plane frame apart by more than eps: disjoint (an edge axis separates them too)
+        e, f = pair_face[m], pair_tri[m]
+        tlo, thi = cs.tri2d[f].min(axis=1), cs.tri2d[f].max(axis=1)             # (M, 2)
+        apart = ((tlo[:, 0] > px.max(axis=1)[e] + eps) | (thi[:, 0] < px.min(axis=1)[e] - eps)
+                 | (tlo[:, 1] > py.max(axis=1)[e] + eps) | (thi[:, 1] < py.min(axis=1)[e] - eps))
+        m = m[~apart]
+    if len(m):
         e, f = pair_face[m], pair_tri[m]
         # a triangle with one edge inside its plane's polygon (the others on the polygon's
         # boundary, which the face cannot cross) is that polygon cut by the edge's line: the face
