@@ -145,15 +145,17 @@ class VideoRecorder:
             self._log.close()
             raise VideoError(f"could not start the encoder for {spec.path}: {_one_line(exc)}") from None
 
-    def add(self, fbo) -> None:
-        """Append the current colour of ``fbo`` (a moderngl Framebuffer of ``frame_size``) as the next frame."""
-        keep = self.frames % self._every == 0
-        self.frames += 1
-        if not keep:
+    def add(self, fbo, copies: int = 1) -> None:
+        """Append the current colour of ``fbo`` (a moderngl Framebuffer of ``frame_size``) as the next
+        ``copies`` frames (a window that drew slower than 60 Hz repeats a frame to keep real speed)."""
+        kept = sum(1 for i in range(self.frames, self.frames + copies) if i % self._every == 0)
+        self.frames += copies
+        if not kept:
             return
         w, h = self.frame_size
         data = fbo.read(viewport=(0, 0, w, h), components=3, alignment=1)  # bottom row first: ffmpeg flips
-        self.add_bytes(data)
+        for _ in range(kept):
+            self.add_bytes(data)
 
     def add_bytes(self, data: bytes) -> None:
         """Send one raw RGB24 frame, bottom row first."""
@@ -239,15 +241,20 @@ class StatsOverlay:
         self.last_break = None
         self.fragments_made = 0
 
-    def draw(self, fbo, renderer, world, fs, sim_time: float) -> None:
-        """Record frame ``fs`` (a :class:`game.loop.FrameStats`) and draw the panel over ``fbo``."""
-        from .components import FragmentOf
-        from .play.hud import frame_figures, stats_lines
-
+    def note(self, fs, sim_time: float, frame_ms: float | None = None) -> None:
+        """Remember frame ``fs`` (a :class:`game.loop.FrameStats`) for the graph and the last break without
+        drawing (the frames before a clip starts); ``frame_ms``: the time to show, default ``fs.frame_ms``."""
         for b in fs.breaks:
             self.last_break = b
             self.fragments_made += int(b.fragments)
-        self.hud.record(sim_time, fs.frame_ms, bool(fs.breaks))
+        self.hud.record(sim_time, fs.frame_ms if frame_ms is None else frame_ms, bool(fs.breaks))
+
+    def draw(self, fbo, renderer, world, fs, sim_time: float, frame_ms: float | None = None) -> None:
+        """:meth:`note` frame ``fs``, then draw the panel over ``fbo``."""
+        from .components import FragmentOf
+        from .play.hud import frame_figures, stats_lines
+
+        self.note(fs, sim_time, frame_ms)
         fps, med, worst = frame_figures(self.hud.recent(1.0))
         lines = stats_lines(fps=fps, median_ms=med, worst_ms=worst, render=renderer.stats,
                             overlay_calls=self.hud.overlay.draw_calls, live_fragments=len(world.store(FragmentOf)),

@@ -144,3 +144,73 @@ def test_recorder_reports_a_dead_encoder_as_a_video_error(tmp_path):
         for _ in range(200):                       # the pipe breaks at the first write after ffmpeg is gone
             rec.add_bytes(bytes(64 * 64 * 3))
     rec.abort()
+
+
+def test_headless_demo_also_records_demo_mp4(monkeypatch, tmp_path):
+    import argparse
+
+    from game.commands import demo
+    from game.commands import run as run_cmd
+
+    seen = {}
+    monkeypatch.setattr(run_cmd, "run", lambda ns: seen.setdefault("ns", ns) and 0)
+    demo.run(argparse.Namespace(headless=True, out=str(tmp_path / "demo"), no_video=False))
+    ns = seen["ns"]
+    assert ns.video == f"{tmp_path / 'demo'}/demo.mp4" and ns.video_overlay
+    assert run_cmd.video_request(ns).kind == "mp4"
+
+
+def test_bench_video_writes_a_clip_per_row_linked_from_the_report(gl_ctx, tmp_path):
+    from game.bench import table1
+
+    assert table1.main(["cube"], [10], ["surface"], size=(160, 90), out=tmp_path, modes=["budgeted"],
+                       video=True) == 0
+    clip = tmp_path / "cube_surface_10.mp4"
+    frames = iio.imread(clip, index=None)
+    # 0.5 s before the impact to 2.5 s after, 60 frames a second
+    assert frames.shape == (int(round((table1.CLIP_BEFORE + table1.CLIP_AFTER) * 60)), 90, 160, 3)
+    rows = json.loads((tmp_path / "results.json").read_text())
+    assert rows[0]["video"] == clip.name
+    assert f"| [{clip.name}]({clip.name}) |" in (tmp_path / "report.md").read_text()
+
+
+def test_bench_video_is_only_for_table1():
+    from game.cli import main
+
+    assert main(["bench", "--fracture-only", "--video"]) == 2
+
+
+PLAY_F9 = """
+import sys
+from game.commands import play
+from game.play.app import PlayApp
+args = play.default_args()
+args.size, args.frames, args.no_help, args.screenshot = "320x180", 30, True, sys.argv[1]
+app = PlayApp(play.config(args))
+try:
+    app.controls.on_key(app.controls.glfw.KEY_F9, 0, app.controls.glfw.PRESS, 0)   # F9, as a player presses it
+    app.run()
+    print("recorded", app.recorder.frames, app.stop_recording())
+finally:
+    app.close()
+"""
+
+
+@pytest.mark.window
+def test_play_f9_records_what_the_window_shows_with_a_red_dot(xvfb_display, tmp_path):
+    shot = tmp_path / "last.png"
+    env = dict(os.environ, DISPLAY=xvfb_display, LIBGL_ALWAYS_SOFTWARE="1", PYTHONPATH=str(ROOT))
+    env.pop("WAYLAND_DISPLAY", None)
+    r = subprocess.run([sys.executable, "-c", PLAY_F9, str(shot)], cwd=tmp_path, env=env, capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+    words = r.stdout.split()
+    assert words[:2] == ["recorded", "30"], r.stdout
+    clip = tmp_path / words[2]
+    assert clip.parent == tmp_path / "out" and clip.suffix == ".mp4"
+    frames = iio.imread(clip, index=None)
+    assert frames.shape == (30, 180, 320, 3)          # --frames: one video frame per fixed step
+    img = np.asarray(Image.open(shot).convert("RGB")).astype(int)
+    corner = img[4:40, 230:320]                        # the REC panel, top right
+    red = (corner[..., 0] > 180) & (corner[..., 1] < 80) & (corner[..., 2] < 80)
+    assert red.sum() >= 10, "no red dot in the top right corner while recording"

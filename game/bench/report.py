@@ -52,12 +52,20 @@ def _case(r: dict) -> list[str]:
     return [r["shape"], r["method"], str(r["seeds"]), r["mode"]]
 
 
+def clip_cell(r: dict) -> list[str]:
+    """The row's clip as a link (``shatter bench --video``), or nothing where no row has one."""
+    return [f"[{r['video']}]({r['video']})" if r.get("video") else "-"]
+
+
 def main_table(rows: list[dict]) -> list[str]:
-    """The Table 1 columns of every row (scene totals, frame times, break costs, release checks)."""
-    titles = CASE + ["fragments", "batches", "tris", "verts", "shadow casters", "ms before", "impact ms", "p99 after",
+    """The Table 1 columns of every row (scene totals, frame times, break costs, release checks); with
+    ``shatter bench --video`` a clip column beside the row's name links its MP4."""
+    clips = any(r.get("video") for r in rows)
+    cell = clip_cell if clips else (lambda r: [])
+    titles = CASE + (["clip"] if clips else []) + ["fragments", "batches", "tris", "verts", "shadow casters", "ms before", "impact ms", "p99 after",
                      "max after", "FPS before", "FPS after", "fracture ms", "spawn ms", "upload ms",
                      "release max speed m/s", "below ground"]
-    return table(titles, [_case(r) + [
+    return table(titles, [_case(r) + cell(r) + [
         str(r["fragments"]), str(r["batches"]), str(r["triangles"]), str(r["vertices"]), str(r["shadow_casters"]),
         fmt(r["frame_ms_before"]), fmt(r["impact_frame_ms"]), fmt(r["frame_ms_p99_after"]),
         fmt(r["frame_ms_max_after"]), fmt(r["fps_before"], 0), fmt(r["fps_after"], 0), fmt(r["fracture_ms"]),
@@ -242,7 +250,10 @@ def write_report(rows: list[dict], curves: list[dict], out: Path, size, machine:
         "'before' = median of the second before the impact (before the break's first work where it was anticipated); "
         "'after' = 0-2 s after the impact (p99 / max after: the second after the frame the fragments appeared in); "
         "'settled' = 2-3 s after. mode: 'budgeted' spreads a break's main-thread work over frames; 'immediate' is "
-        "the thesis's behaviour, every fragment a body in the impact frame.",
+        "the thesis's behaviour, every fragment a body in the impact frame."
+        + (" clip: the row's video, 0.5 s before the impact to 2.5 s after, with the stats overlay; recorded "
+           "outside each frame's timing, but ffmpeg encodes it on the same CPU, so time a bench without --video."
+           if any(r.get("video") for r in rows) else ""),
         "",
         *main_table(rows),
         "",

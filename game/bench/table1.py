@@ -30,6 +30,8 @@ END_TIME = 4.0
 PROJECTILE_SPEED = 20.0
 PROJECTILE_LEAD = 2.0      # metres between projectile and object surface at launch
 BUNNY_HEIGHT = 1.0         # m: pybullet's bunny (1.44 m tall in its file) scaled to the 1 m cube's size
+CLIP_BEFORE = 0.5          # s of a --video clip before the impact ...
+CLIP_AFTER = 2.5           # ... and after it
 
 #: the existing keys first, in their order; then the break mode and game.bench.metrics.ROW_KEYS
 KEYS = ("shape", "method", "seeds", "fragments", "batches", "triangles", "vertices", "shadow_casters",
@@ -107,11 +109,13 @@ def placement(mesh, hit_fraction: float) -> tuple[np.ndarray, float, float]:
 
 
 def run_row(ctx, shape: str, method: str, seeds: int, size, out: Path, shots: bool, pbar=None,
-            mode: str = "budgeted", worker=None) -> tuple[dict, dict]:
+            mode: str = "budgeted", worker=None, video: bool = False) -> tuple[dict, dict]:
     """One Table 1 row; returns (the results.json row, the plot's curve: see game/bench/report.py).
 
     ``worker``: a :class:`game.fracture_worker.FractureWorker` the row's world fractures in (the game's
-    default; shared by the rows of one bench so its start-up is paid once), None: on the main thread."""
+    default; shared by the rows of one bench so its start-up is paid once), None: on the main thread.
+    ``video``: also write ``out/<row>.mp4``, ``CLIP_BEFORE`` s before the impact to ``CLIP_AFTER`` s after,
+    with the stats overlay (outside the timed part of each frame; the row's ``video`` names the file)."""
     from game.break_jobs import prepare_worker
     from game.components import Destructible, FragmentOf, Transform
     from game.loop import Game, freeze_heap
@@ -127,7 +131,13 @@ def run_row(ctx, shape: str, method: str, seeds: int, size, out: Path, shots: bo
     world.resources.camera = camera
     world.resources.worker = worker
     shot = f"{shape}_{method}_{seeds}" + ("" if mode == BREAK_MODES[0] else f"_{mode}")
+    recorder = overlay = None
     try:
+        if video:
+            from game.video import StatsOverlay, VideoRecorder, video_spec
+
+            recorder = VideoRecorder(video_spec(out / f"{shot}.mp4", overlay=True), size)
+            overlay = StatsOverlay(ctx, size)
         spawn_body(world, mesh, tuple(position), density=500.0, name=shape, kind=shape,
                    destructible=Destructible(seeds=seeds, method=method, threshold=5.0, density=500.0))
         prepare_worker(world)          # the mesh is sent and prepared at load, as a game would
@@ -148,10 +158,19 @@ def run_row(ctx, shape: str, method: str, seeds: int, size, out: Path, shots: bo
             stats.append(fs)
             if shots and abs(clock.time - (IMPACT_TIME - 0.05)) < FRAME_DELTA / 2:
                 renderer.screenshot(str(out / f"{shot}_before.png"))
+            if recorder is not None:   # after the timing and the shots: neither sees the clip's work
+                if IMPACT_TIME - CLIP_BEFORE - 1e-9 <= clock.time < IMPACT_TIME + CLIP_AFTER - 1e-9:  # 3 s x 60
+                    overlay.draw(renderer.fbo, renderer, world, fs, clock.time, ms[-1])
+                    recorder.add(renderer.fbo)
+                else:
+                    overlay.note(fs, clock.time, ms[-1])
             if pbar is not None:
                 pbar.update(1)
         if shots:
             renderer.screenshot(str(out / f"{shot}_after.png"))
+        if recorder is not None:
+            recorder.close()
+            recorder = None
         breaks = list(world.resources.breaks)
         ms_a, times_a = np.asarray(ms), metrics.frame_times(stats)
         m = metrics.row_metrics(stats, breaks, metrics.impact_of(breaks, IMPACT_TIME), ms_a)
@@ -196,8 +215,14 @@ def run_row(ctx, shape: str, method: str, seeds: int, size, out: Path, shots: bo
                        for r in breaks],
         }
     finally:
+        if recorder is not None:
+            recorder.abort()
+        if overlay is not None:
+            overlay.release()
         release(world)
         renderer.release()
+    if video:
+        row["video"] = f"{shot}.mp4"
     row["release_max_speed"] = float(release_max_speed(shape, seeds, method, settings={"break_mode": mode}))
     return row, curve
 
@@ -238,8 +263,9 @@ def release_max_speed(shape, seeds: int, method: str = "surface", seed: int = 0,
 
 
 def main(shapes, seeds, methods, size=RENDER_DEFAULTS.size, out="out/bench", shots: bool = True,
-         modes=BREAK_MODES) -> int:
-    """Run every shape x method x seeds x mode row; write results.json, report.md, frametime.png, screenshots.
+         modes=BREAK_MODES, video: bool = False) -> int:
+    """Run every shape x method x seeds x mode row; write results.json, report.md, frametime.png, screenshots
+    (``video``: and one clip per row, linked from report.md).
 
     The two modes of one case run back to back, so that the machine's drift
     between them is as small as it can be.
@@ -269,8 +295,8 @@ def main(shapes, seeds, methods, size=RENDER_DEFAULTS.size, out="out/bench", sho
             for method, shape, n, mode in combos:
                 pbar.set_postfix_str(f"{shape}/{method}/{n}/{mode}")
                 row, curve = run_row(backend.ctx, shape, method, n, size, out, shots, pbar, mode=mode,
-                                     worker=worker if mode == "budgeted" else None)
-                rows.append({k: row[k] for k in KEYS})
+                                     worker=worker if mode == "budgeted" else None, video=video)
+                rows.append({k: row[k] for k in (*KEYS, "video") if k in row})
                 curves.append(curve)
     finally:
         worker.close()

@@ -39,11 +39,16 @@ def add_arguments(p):
                         "the impact frame) or both (default)")
     p.add_argument("--bodies", default="100,1000", help="body counts for --scene bodies (default 100,1000)")
     p.add_argument("--size", default=DEFAULT_SIZE, help=f"framebuffer WxH (default {DEFAULT_SIZE})")
+    p.add_argument("--video", action="store_true",
+                   help="Table 1: also write one MP4 per row (0.5 s before the impact to 2.5 s after, with the "
+                        "stats overlay), linked from report.md; ffmpeg shares the CPU, so time without it")
     p.add_argument("--repeat", type=int, default=20, help="repetitions per timing for --fracture-only (default 20)")
 
 
 def run(args) -> int:
     seeds = _int_list(args.seeds, "--seeds")
+    if getattr(args, "video", False) and (args.fracture_only or args.scene != "table1"):
+        raise UsageError("--video records the Table 1 rows; drop --fracture-only / --scene bodies")
     methods = list(fracture.METHODS) if args.method == "both" else [args.method]
     if args.fracture_only:
         from game.bench.fracture_bench import main as bench_main
@@ -59,4 +64,4 @@ def run(args) -> int:
     shapes = [s.strip() for s in args.shapes.split(",") if s.strip()]
     modes = list(BREAK_MODES) if args.mode == "both" else [args.mode]
     return bench_main(shapes=shapes, seeds=seeds, methods=methods, size=size, out=args.out or "out/bench",
-                      modes=modes)
+                      modes=modes, video=getattr(args, "video", False))

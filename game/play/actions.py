@@ -35,6 +35,7 @@ class PlayActions:
         self.paused = False
         self.quit_requested = False
         self.shot_requested = False
+        self.record_requested = False
         self.projectiles = 0
         self.resets = 0
 
@@ -129,6 +130,15 @@ class PlayActions:
     def take_screenshot_request(self) -> bool:
         """Whether a screenshot was asked for since the last call."""
         asked, self.shot_requested = self.shot_requested, False
+        return asked
+
+    def toggle_recording(self) -> None:
+        """F9: the app starts or stops a video recording at its next frame."""
+        self.record_requested = True
+
+    def take_record_request(self) -> bool:
+        """Whether F9 was pressed since the last call."""
+        asked, self.record_requested = self.record_requested, False
         return asked
 
     def quit(self) -> None:

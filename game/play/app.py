@@ -6,8 +6,9 @@ One frame (``PlayApp.step``):
 2. ``Game.frame(delta)`` - script, physics, destruction, cleanup, render (into the window);
    ``delta`` is the wall-clock time since the previous frame (glfw.get_time), or a
    fixed 1/60 s with ``--frames`` so test runs are reproducible; 0 while paused;
-3. the HUD (stats panel + frame-time graph, help panel): two draw calls;
-4. screenshots due this frame (they include the HUD), then swap and poll events.
+3. the HUD (stats panel + frame-time graph, help panel, a red dot while recording): two draw calls;
+4. screenshots due this frame (they include the HUD), the video frame while F9 records (what the
+   window shows, into out/play_<time>.mp4 at 60 frames per wall-clock second), then swap and poll events.
 
 What the player can do lives in game/play/actions.py, what the HUD shows in
 game/play/hud.py, the key table in game/play/controls.py.
@@ -34,7 +35,7 @@ class PlayApp:
         from game.render.renderer import Renderer
         from game.scene import make_world
 
-        from .controls import Controls
+        from .controls import CONTROLS, RECORD, Controls
         from .overlay import Overlay
 
         self.cfg = cfg
@@ -61,7 +62,9 @@ class PlayApp:
         self.game = Game(self.world)
         self.actions = PlayActions(self.world, self.sc, self.camera, lambda: self.backend.window_size, cfg,
                                    self.hud.say)
-        self.controls = Controls(self.camera, self.actions)
+        self.controls = Controls(self.camera, self.actions, controls=CONTROLS + (RECORD,))
+        self.recorder = None               # a game.video.VideoRecorder while F9 records
+        self._rec_start = 0.0
         self.controls.attach(self.backend)
         self.frame_index = 0
         self.breaks = 0
@@ -73,6 +76,8 @@ class PlayApp:
         self.actions.spawn_scene()
 
     def _on_resize(self, width: int, height: int) -> None:
+        if self.recorder is not None:      # a video has one frame size: end it where the window changes
+            self.stop_recording("window resized")
         self.renderer.resize(width, height)
         self.camera.set_viewport(width, height)
         self.hud.overlay.resize(width, height)
@@ -101,7 +106,12 @@ class PlayApp:
                 self.broken.append(b.object)
         self._broke = bool(fs.breaks)
         a = self.actions
-        if a.show_stats or a.show_help:
+        if a.take_record_request():
+            if self.recorder is None:
+                self.start_recording()
+            else:
+                self.stop_recording()
+        if a.show_stats or a.show_help or self.hud.recording:
             lines = self._stats_lines(fs) if a.show_stats else None
             self.hud.draw(self.renderer.fbo, self.backend.size, lines, a.show_help)
         paths = list(self.cfg.screenshots_at.get(self.frame_index, ()))
@@ -109,6 +119,63 @@ class PlayApp:
             paths.append(f"out/play_{time.strftime('%Y%m%d-%H%M%S')}_{self.frame_index}.png")
         for p in paths:
             self.save_screenshot(p)
+        if self.recorder is not None:
+            self._record_frame()
+
+    # -- recording (F9) ----------------------------------------------------------------
+    def start_recording(self, path=None) -> str | None:
+        """Start recording what the window shows into ``path`` (default ``out/play_<time>.mp4``)."""
+        from game.errors import UsageError
+        from game.video import VideoError, VideoRecorder, video_spec
+
+        path = path or f"out/play_{time.strftime('%Y%m%d-%H%M%S')}.mp4"
+        try:
+            self.recorder = VideoRecorder(video_spec(path), self.backend.size)
+        except (UsageError, VideoError) as exc:
+            self.hud.say(f"cannot record: {exc}", (1.0, 0.45, 0.35, 1.0))
+            return None
+        self._rec_start = time.perf_counter()
+        self.hud.recording = True
+        self.hud.say(f"recording {path} (F9 stops)")
+        return path
+
+    def _record_frame(self) -> None:
+        """This frame as as many video frames as 60 Hz of wall-clock time owes (one each with ``--frames``,
+        whose steps are fixed); a frame drawn faster than 1/60 s adds none, a slow one repeats."""
+        from game.video import FPS, VideoError
+
+        rec = self.recorder
+        if self.cfg.frames is not None:
+            copies = 1
+        else:
+            due = int((time.perf_counter() - self._rec_start) * FPS) + 1
+            copies = min(max(due - rec.frames, 0), FPS)    # a stall of more than 1 s is not replayed in full
+        try:
+            rec.add(self.renderer.fbo, copies)
+        except VideoError as exc:
+            self.recorder = None
+            self.hud.recording = False
+            rec.abort()
+            self.hud.say(f"recording failed: {exc}", (1.0, 0.45, 0.35, 1.0))
+            print(f"video: {exc}", file=sys.stderr)
+
+    def stop_recording(self, why: str = "") -> str | None:
+        """Finish the recording; returns its path (None where there was none or it failed)."""
+        from game.video import VideoError
+
+        rec, self.recorder = self.recorder, None
+        self.hud.recording = False
+        if rec is None:
+            return None
+        try:
+            rec.close()
+        except VideoError as exc:
+            self.hud.say(f"recording failed: {exc}", (1.0, 0.45, 0.35, 1.0))
+            print(f"video: {exc}", file=sys.stderr)
+            return None
+        self.hud.say(f"saved {rec.spec.path} ({rec.frames / 60:.1f} s)" + (f": {why}" if why else ""))
+        print(f"video: {rec.spec.path}", file=sys.stderr)
+        return str(rec.spec.path)
 
     def _stats_lines(self, fs):
         from game.components import FragmentOf
@@ -176,6 +243,7 @@ class PlayApp:
 
         logging.getLogger("game").removeHandler(self.hud.tap)
         try:
+            self.stop_recording("window closed")
             release(self.world)
             if self.world.resources.worker is not None:
                 self.world.resources.worker.close()

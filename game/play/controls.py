@@ -70,6 +70,11 @@ CONTROLS: tuple[Control, ...] = (
 )
 
 
+#: F9 records a video. Bound by the window beside :data:`CONTROLS` but not a row of it, so the help panel keeps
+#: its settled rows (tests/test_controls.py pins them); the README and the toast on F9 tell the player.
+RECORD = Control("start / stop recording a video (out/)", press=(_press("F9", "toggle_recording"),))
+
+
 def help_rows(controls=CONTROLS) -> tuple[tuple[str, str], ...]:
     """(keys, what they do) per row, as the help panel lists them."""
     return tuple((c.keys, c.text) for c in controls)

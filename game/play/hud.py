@@ -125,6 +125,7 @@ class Hud:
         self.history: deque = deque(maxlen=HISTORY_FRAMES)
         self._toast: tuple[float, str, tuple] | None = None
         self.tap = WarningTap()
+        self.recording = False         # a video is being recorded: a red dot in the top right corner
 
     def say(self, text: str, color=ACCENT) -> None:
         """Show ``text`` as a toast."""
@@ -159,15 +160,35 @@ class Hud:
                 ov.text(W - tw - pad - 8, H - lh - pad / 2 - 8, msg, col)
             else:
                 self._toast = None
+        top = 8
+        if self.recording:
+            self._draw_recording(W, lh, pad)
+            top += lh + pad + 6            # the warning goes below the dot
         warn = self.tap.last
         if warn is not None and time.perf_counter() - warn[0] < WARNING_SECONDS and (lines is not None or show_help):
             msg = clip_warning(warn[1])
             tw = f.text_width(msg)
-            ov.panel(W - tw - 2 * pad - 8, 8, tw + 2 * pad, lh + pad, PANEL)
-            ov.text(W - tw - pad - 8, 8 + pad / 2, msg, WARN)
+            ov.panel(W - tw - 2 * pad - 8, top, tw + 2 * pad, lh + pad, PANEL)
+            ov.text(W - tw - pad - 8, top + pad / 2, msg, WARN)
         if show_help:
             self._draw_help(H, lh, pad)
         ov.draw(fbo)
+
+    def _draw_recording(self, W, lh, pad) -> None:
+        """A red dot and "REC" in a panel at the top right: the overlay's sign that F9 is recording."""
+        ov = self.overlay
+        label = "REC"
+        r = max(3.0, 0.32 * lh)
+        tw = ov.font.text_width(label)
+        pw = tw + 2 * r + 3 * pad
+        x0 = W - pw - 8
+        ov.panel(x0, 8, pw, lh + pad, PANEL)
+        cx, cy = x0 + pad + r, 8 + (lh + pad) / 2
+        # the dot as one-pixel bars (the graph batch draws bars, not circles): half-height sqrt(r^2 - dx^2)
+        xs = np.arange(np.floor(cx - r), np.ceil(cx + r), dtype=np.float32)
+        half = np.sqrt(np.clip(r * r - (xs + 0.5 - cx) ** 2, 0.0, None)).astype(np.float32)
+        ov.bars(xs, cy + half, 1.0, 2 * half, np.tile(np.array([[0.92, 0.12, 0.10, 1.0]], np.float32), (len(xs), 1)))
+        ov.text(x0 + 2 * pad + 2 * r, 8 + pad / 2, label, WARN)
 
     def _draw_stats(self, lines: list[Line], lh: int, pad: int) -> None:
         ov = self.overlay
