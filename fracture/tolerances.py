@@ -53,9 +53,6 @@ CELL_BOX_PAD = 0.01
 MIRROR_REACH = 1.0
 #: A missing piece of the tree is built only when at least this many cells of one call can use it.
 CHUNK_MIN_USES = 3
-#: Boolean path: a cell is tested for missing the surface (then taken whole, no boolean) only while
-#: at most this many triangles' boxes overlap its box.
-FREE_CELL_MAX_TRIANGLES = 512
 #: Convex fast path (fracture.volume.convexity): solids with at most this many triangles are tested for convexity ...
 CONVEX_MAX_FACES = 1024
 #: ... and use it when their faces lie on at most this many distinct planes (any count up to the

@@ -423,25 +423,6 @@ def test_size_sweep_convex_paths_equal_manifold_path(name, n):
         _assert_same_piece(a, b, solid, area_scale)
 
 
-@pytest.mark.parametrize("name", ["bunny.obj", "random_urdfs/014/014.obj"])
-def test_cells_off_surface_taken_whole_equal_boolean(name, monkeypatch):
-    """Non-convex meshes: cells whose nearby triangles are all beyond one of their planes are
-    taken whole (no boolean), the same fragments as the booleans give, cell by cell."""
-    m = _mesh(name)
-    solid = solid_for(m)
-    pts = fracture.sample_seeds(m, 100, np.random.default_rng(100))
-    fast = fracture_volume_detailed(m, 0, None, points=pts)
-    monkeypatch.setattr("fracture.volume.boolean._cells_off_surface", lambda s, c, w, lo, hi, ask: np.zeros(len(w), bool))
-    slow = fracture_volume_detailed(m, 0, None, points=pts)
-    assert fast.stats["free_cells"] > 0 and slow.stats["free_cells"] == 0
-    assert fast.stats["booleans"] + fast.stats["free_cells"] == slow.stats["booleans"]
-    np.testing.assert_array_equal(fast.cell, slow.cell)
-    area_scale = _area(solid.prep.vertices, solid.prep.faces).sum()
-    for a, b in zip(fast.fragments, slow.fragments):
-        assert a.mesh.is_watertight and a.mesh.is_winding_consistent
-        _assert_same_piece(a, b, solid, area_scale)
-
-
 def test_convex_path_cost_model():
     """Few planes and small meshes: the few-plane path; many small triangles: the many-plane path."""
     assert solid_for(fracture.shape_by_name("cylinder256")).few_plane_cheaper(100)

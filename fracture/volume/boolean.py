@@ -3,11 +3,9 @@
 Each cell (``Manifold.hull_points`` of its vertices) is intersected with the
 solid (:func:`_clip_cells`), except:
 
-* cells that surely miss the surface (on big meshes a voxel occupancy table
-  of the surface triangles' boxes; on every mesh, each triangle near the cell
-  separated from it by one of its bisector planes, :func:`_cells_off_surface`)
-  and whose seed is inside are wholly inside the solid: their hull is the
-  fragment, no boolean;
+* on big meshes, cells that surely miss the surface (a voxel occupancy table
+  of the surface triangles' boxes) and whose seed is inside are wholly inside
+  the solid: their hull is the fragment, no boolean;
 * on big meshes (more than ``CHUNK_MIN_TRIANGLES``) a cell is intersected with
   the smallest piece ``solid ∩ box`` of a lazily built, cached tree of
   overlapping boxes that contains the cell's conservative material box
@@ -231,9 +229,12 @@ def _clip_cells(solid: _Solid, cells: VoronoiCells, which: np.ndarray, seed_insi
     boxes_hi = np.array([np.minimum(cells.vertices[i].max(axis=0), hi_all) for i in which]).reshape(-1, 3)
     if big:  # worth tightening: a smaller box finds a smaller piece of the solid
         boxes_lo, boxes_hi = solid.material_boxes(cells, np.asarray(which), boxes_lo, boxes_hi)
-    free = solid.surface_free(boxes_lo, boxes_hi) if big else np.zeros(len(which), bool)
+    if big:
+        free = solid.surface_free(boxes_lo, boxes_hi)
+    else:
+        # small meshes: a boolean is cheap, cheaper than an exact "cell misses the surface" test
+        free = np.zeros(len(which), bool)
     free &= seed_inside[which]
-    free |= _cells_off_surface(solid, cells, which, boxes_lo, boxes_hi, seed_inside & ~_scatter(free, which, len(seed_inside)))
     root = solid.root
     todo = []
     for k, i in enumerate(which):
@@ -289,52 +290,6 @@ def _clip_cells(solid: _Solid, cells: VoronoiCells, which: np.ndarray, seed_insi
             stats["boolean_triangles"] += root.ntri
             pieces.extend((i, part) for part in _islands(root.piece ^ hulls[i]))
     return pieces, hulls, stats
-
-
-def _scatter(flags: np.ndarray, which: np.ndarray, n: int) -> np.ndarray:
-    """(n,) bool: ``flags`` (K,) placed at positions ``which`` (K,), False elsewhere."""
-    out = np.zeros(n, bool)
-    out[np.asarray(which, np.int64)] = flags
-    return out
-
-
-def _cells_off_surface(solid: _Solid, cells: VoronoiCells, which: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-                       ask: np.ndarray) -> np.ndarray:
-    """Which cells ``which`` (K,) surely meet no surface triangle (so, with their seed inside, lie
-    wholly inside the solid: the cell is its fragment, no boolean).
-
-    Parameters
-    ----------
-    lo, hi : (K, 3)
-        Each cell's box (clipped to the solid's box: every triangle lies in it).
-    ask : (S,) bool
-        Cells to test (by seed index; the others are answered False).
-
-    Returns
-    -------
-    (K,) bool
-        True where every input triangle whose box overlaps the cell's box has all three corners
-        strictly beyond one of the cell's bisector planes (a conservative separation test).
-    """
-    t = solid.tri_corners
-    tlo, thi = t.min(axis=1), t.max(axis=1)
-    out = np.zeros(len(which), bool)
-    for k, i in enumerate(which):
-        i = int(i)
-        if not ask[i] or (lo[k] > hi[k]).any():
-            continue
-        cand = np.flatnonzero(((tlo <= hi[k]) & (thi >= lo[k])).all(axis=1))
-        if len(cand) > tol.FREE_CELL_MAX_TRIANGLES:
-            continue  # a cell with this many triangles near it straddles the surface anyway
-        if len(cand) == 0:
-            out[k] = True
-            continue
-        nrm, off = cells.planes(i)
-        if not len(nrm):
-            continue
-        dist = _dots(t[cand].reshape(-1, 3), nrm).reshape(len(cand), 3, -1) - off
-        out[k] = bool((dist > 0).all(axis=1).any(axis=1).all())
-    return out
 
 
 def _fracture_cells(solid: _Solid, cells: VoronoiCells, seed_inside: np.ndarray):

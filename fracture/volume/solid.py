@@ -71,7 +71,6 @@ class _Solid:
     _convex: "_ConvexSolid | bool | None" = None
     _convex_many: bool | None = None
     _convex_local: bool | None = None
-    _tri_corners: np.ndarray | None = None
     _support_ids: np.ndarray | None = None
     _edge_max: float | None = None
 
@@ -216,13 +215,6 @@ class _Solid:
         fa, fb = tol.CONVEX_FEW_COST_MS
         ma, mb = tol.CONVEX_MANY_COST_MS
         return fa + fb * faces <= ma + mb * faces * span * span
-
-    @property
-    def tri_corners(self) -> np.ndarray:
-        """(F, 3, 3) the prepared triangles' corners (cached)."""
-        if self._tri_corners is None:
-            self._tri_corners = self.prep.vertices[self.prep.faces]
-        return self._tri_corners
 
     @property
     def edge_max(self) -> float:
