@@ -111,6 +111,8 @@ def run_scenario(sc: Scenario, out: str | Path | None = None, shots=(), render: 
     from .render.camera import Camera
 
     duration = float(sc.duration if duration is None else duration)
+    if video is not None and not render:
+        raise UsageError("a video needs rendering (render=False draws nothing to record)")
     check_meshes(sc)  # before any GL context or pybullet client exists
     view = None
     if render:

@@ -63,5 +63,13 @@ def run(args) -> int:
 
     shapes = [s.strip() for s in args.shapes.split(",") if s.strip()]
     modes = list(BREAK_MODES) if args.mode == "both" else [args.mode]
-    return bench_main(shapes=shapes, seeds=seeds, methods=methods, size=size, out=args.out or "out/bench",
-                      modes=modes, video=getattr(args, "video", False))
+    from game.video import VideoError
+
+    try:
+        return bench_main(shapes=shapes, seeds=seeds, methods=methods, size=size, out=args.out or "out/bench",
+                          modes=modes, video=getattr(args, "video", False))
+    except VideoError as exc:        # one line, as `shatter run --video` reports it
+        import sys
+
+        print(f"error: video failed: {exc}", file=sys.stderr)
+        return 1
