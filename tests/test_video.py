@@ -25,6 +25,9 @@ SIZE = (320, 180)
 #: mean |difference| per channel (0-255) between a decoded H.264 frame and the PNG of the same frame: libx264
 #: at crf 18 with yuv420p (chroma at half resolution) measures about 1; edges of the checkerboard cost most
 MEAN_TOLERANCE = 4.0
+#: ... and no more than FAR_PIXELS pixels (of 57,600) differ by more than FAR_LEVELS in a channel (measured: none;
+#: the frame before or after differs in several hundred, where the projectile was and is)
+FAR_LEVELS, FAR_PIXELS = 48, 10
 #: resident-memory growth from 2 s to 10 s of recording: 480 frames of 320x180 RGB kept in a list would be
 #: 83 MB; the pipe to ffmpeg keeps none (what remains is allocator noise and the per-frame ms list)
 RSS_GROWTH_BOUND_MB = 20.0
@@ -48,18 +51,22 @@ def test_mp4_has_one_frame_per_60th_of_a_second_at_the_requested_size(gl_ctx, tm
 
 def test_a_frame_equals_the_screenshot_of_the_same_simulated_time(gl_ctx, tmp_path):
     sc = scenario.load(CUBE)
-    shot_t = 1.5                          # after the break at ~1.07 s: fragments in view
+    shot_t = 1.0                          # the projectile in flight (launched 0.9 s, 20 m/s): frames differ
     path = tmp_path / "cube.mp4"
-    run_scenario(sc, tmp_path, shots=[shot_t], size=SIZE, duration=2.0, worker=False, video=video_spec(path))
+    run_scenario(sc, tmp_path, shots=[shot_t], size=SIZE, duration=1.5, worker=False, video=video_spec(path))
     shot = np.asarray(Image.open(tmp_path / f"shot_{shot_t:.2f}s.png").convert("RGB"), np.float64)
     # frame i is rendered at simulated time (i + 1) / 60; the shot is taken after the first frame at >= shot_t
     index = int(round(shot_t * 60)) - 1
-    frames = iio.imread(path, index=None)
-    diff = np.abs(frames[index].astype(np.float64) - shot)
-    assert diff.mean() < MEAN_TOLERANCE, diff.mean()
-    # and it is that frame, not a neighbour: the projectile and fragments move between frames
-    others = [np.abs(frames[j].astype(np.float64) - shot).mean() for j in (index - 3, index + 3)]
-    assert diff.mean() < min(others)
+    frames = iio.imread(path, index=None).astype(np.float64)
+
+    def far(j):
+        """Pixels of frame j more than FAR_LEVELS off the shot in some channel (what the encoder never does)."""
+        return int((np.abs(frames[j] - shot).max(axis=2) > FAR_LEVELS).sum())
+
+    assert np.abs(frames[index] - shot).mean() < MEAN_TOLERANCE
+    assert far(index) <= FAR_PIXELS
+    # and it is that frame, not a neighbour: the projectile has moved a third of a metre in a frame
+    assert min(far(index - 1), far(index + 1)) > 20 * max(FAR_PIXELS, 1)
 
 
 def test_resident_memory_stays_flat_during_a_10s_recording(gl_ctx, tmp_path, monkeypatch):
