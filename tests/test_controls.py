@@ -17,6 +17,7 @@ HELP_PANEL = (
     ("R", "reset the scene"),
     ("P", "pause"),
     ("F12", "save a screenshot (out/)"),
+    ("F9", "start / stop recording a video (out/)"),
     ("F1 / H", "stats overlay / this help"),
     ("Esc", "quit"),
 )

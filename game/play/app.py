@@ -35,7 +35,7 @@ class PlayApp:
         from game.render.renderer import Renderer
         from game.scene import make_world
 
-        from .controls import CONTROLS, RECORD, Controls
+        from .controls import Controls
         from .overlay import Overlay
 
         self.cfg = cfg
@@ -62,7 +62,7 @@ class PlayApp:
         self.game = Game(self.world)
         self.actions = PlayActions(self.world, self.sc, self.camera, lambda: self.backend.window_size, cfg,
                                    self.hud.say)
-        self.controls = Controls(self.camera, self.actions, controls=CONTROLS + (RECORD,))
+        self.controls = Controls(self.camera, self.actions)
         self.recorder = None               # a game.video.VideoRecorder while F9 records
         self._rec_start = 0.0
         self.controls.attach(self.backend)

@@ -65,14 +65,10 @@ CONTROLS: tuple[Control, ...] = (
     Control("reset the scene", press=(_press("R", "reset"),)),
     Control("pause", press=(_press("P", "toggle_pause"),)),
     Control("save a screenshot (out/)", press=(_press("F12", "request_screenshot"),)),
+    Control("start / stop recording a video (out/)", press=(_press("F9", "toggle_recording"),)),
     Control("stats overlay / this help", press=(_press("F1", "toggle_stats"), _press("H", "toggle_help"))),
     Control("quit", press=(_press("ESCAPE", "quit"),)),
 )
-
-
-#: F9 records a video. Bound by the window beside :data:`CONTROLS` but not a row of it, so the help panel keeps
-#: its settled rows (tests/test_controls.py pins them); the README and the toast on F9 tell the player.
-RECORD = Control("start / stop recording a video (out/)", press=(_press("F9", "toggle_recording"),))
 
 
 def help_rows(controls=CONTROLS) -> tuple[tuple[str, str], ...]:
