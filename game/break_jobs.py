@@ -132,7 +132,7 @@ def start_job(world, entity: int, impact_world, frame_index: int, *, triggered: 
     impact_world = None if impact_world is None else np.asarray(impact_world, dtype=np.float64)
     impact_body = None
     if impact_world is not None:
-        impact_body = quat_to_matrix(tr.orientation).T @ (impact_world - tr.position)
+        impact_body = body_frame_point(tr, impact_world)
     now = _now(world)
     due = frame_index + int(res.settings.destruction.worker_frames)
     if res.worker is not None:
@@ -272,11 +272,20 @@ def _take_plan(world, job: BreakJob, frame_index: int) -> bool:
     return True
 
 
-def _new_bodies(world, job: BreakJob, idx) -> list[NewBody]:
-    """NewBody records of fragments ``idx`` at the object's current pose (positions, velocities)."""
-    tr, rb, vel = world.get(job.entity, Transform), world.get(job.entity, RigidBody), world.get(job.entity, Velocity)
-    d = world.get(job.entity, Destructible) or Destructible(density=rb.density)
-    plan = job.plan
+def body_frame_point(tr: Transform, point) -> np.ndarray | None:
+    """A world point (3,) in the body frame of ``tr`` (None stays None)."""
+    if point is None:
+        return None
+    return quat_to_matrix(tr.orientation).T @ (np.asarray(point, dtype=np.float64) - tr.position)
+
+
+def fragment_bodies(world, entity: int, name: str, plan: BreakPlan, idx, break_id: int = 0) -> list[NewBody]:
+    """NewBody records of the plan's fragments ``idx``, at the object's current pose and velocity.
+
+    Each carries :class:`FragmentOf` and, where the object may break again (``rebreak``, depth and
+    ``min_volume``), a child :class:`Destructible`."""
+    tr, rb, vel = world.get(entity, Transform), world.get(entity, RigidBody), world.get(entity, Velocity)
+    d = world.get(entity, Destructible) or Destructible(density=rb.density)
     density = d.density if d.density > 0 else rb.density
     R = quat_to_matrix(tr.orientation)
     v0 = np.zeros(3) if vel is None else np.asarray(vel.linear, np.float64)
@@ -286,7 +295,7 @@ def _new_bodies(world, job: BreakJob, idx) -> list[NewBody]:
     out = []
     for i in idx:
         r = R @ plan.centers[i]
-        extra = [FragmentOf(job.entity, 0, now)]
+        extra = [FragmentOf(entity, break_id, now)]
         if d.rebreak and child_depth < d.max_depth and plan.volumes[i] >= d.min_volume:
             extra.append(Destructible(seeds=d.seeds, method=d.method, threshold=d.threshold, density=density,
                                       rebreak=True, max_depth=d.max_depth, min_volume=d.min_volume,
@@ -294,7 +303,7 @@ def _new_bodies(world, job: BreakJob, idx) -> list[NewBody]:
         out.append(NewBody(plan.vertices[i], plan.faces[i], collider=plan.pieces[i],
                            mass=float(density * plan.volumes[i]), inertia=plan.inertia[i] * density,
                            position=tr.position + r, velocity=v0 + np.cross(w0, r), density=density,
-                           name=f"{job.name}/{int(i)}", interior=plan.interior[i], uv=plan.uv[i], hull=plan.hulls[i],
+                           name=f"{name}/{int(i)}", interior=plan.interior[i], uv=plan.uv[i], hull=plan.hulls[i],
                            components=tuple(extra)))
     return out
 
@@ -318,7 +327,7 @@ def _park_some(world, job: BreakJob, budget_left: float, first: bool, frame_inde
         return 0.0
     t0 = time.perf_counter()
     timings: dict = {}
-    bodies = _new_bodies(world, job, take)
+    bodies = fragment_bodies(world, job.entity, job.name, job.plan, take)
     tr, rb, shape = world.get(job.entity, Transform), world.get(job.entity, RigidBody), world.get(job.entity, Shape)
     if job.parked is None:
         job.parked = park_bodies(world, bodies, orientation=tr.orientation, friction=rb.friction,
@@ -358,10 +367,7 @@ def _swap(world, job: BreakJob, frame, frame_index: int) -> None:
                 c.break_id, c.born_time = state.break_count, _now(world)
     bit = res.ghosts.free_bit()
     group, mask = Physics.ghost_filter(bit) if job.plan.ghosts else (None, None)
-    world.remove_component(eid, Destructible)
-    world.remove_component(eid, RigidBody)
-    world.remove_component(eid, RenderMesh)
-    world.despawn(eid)
+    remove_intact(world, eid)
     out = unpark_bodies(world, parked, orientation=tr.orientation, angular_velocity=w0, group=group, mask=mask)
     if job.plan.ghosts:
         res.ghosts.add(bit, set(out), _now(world))
@@ -410,6 +416,14 @@ def _local_impact(world, job: BreakJob, bodies, object_velocity) -> None:
         b.velocity = b.velocity + object_dv + dv
     vel.linear = vp
     world.resources.physics.set_velocity(rb.body_id, vp, vel.angular)
+
+
+def remove_intact(world, eid: int) -> None:
+    """The broken object goes: its body and GPU mesh now, the entity at the frame's flush."""
+    world.remove_component(eid, Destructible)
+    world.remove_component(eid, RigidBody)
+    world.remove_component(eid, RenderMesh)
+    world.despawn(eid)
 
 
 def drop_job(world, job: BreakJob) -> None:

@@ -170,7 +170,7 @@ def fracture_quietly(mesh, seeds, method, seed, kw) -> tuple[list, list]:
     return frags, notes
 
 
-def plan_break(mesh: trimesh.Trimesh, seeds: int, method: str, seed: int, impact, radius,
+def plan_break(mesh: trimesh.Trimesh, seeds: int, method: str, seed, impact, radius,
                options: ColliderOptions) -> BreakPlan:
     """Fracture ``mesh`` (body frame) and build every fragment's arrays and colliders.
 
@@ -181,8 +181,8 @@ def plan_break(mesh: trimesh.Trimesh, seeds: int, method: str, seed: int, impact
     seeds : int
     method : str
         One of ``fracture.METHODS``.
-    seed : int
-        The fracture's random seed (the same seed gives the same plan in any process).
+    seed : int or numpy.random.Generator
+        The fracture's random seed (an int gives the same plan in any process; the worker gets one).
     impact : (3,) float or None
         Impact point in the body frame (volume method).
     radius : float or None

@@ -5,7 +5,7 @@ from scipy.spatial import ConvexHull
 
 import fracture
 from game.colliders import collider_pieces, collider_pieces_batch, colliders_disjoint, shrink_piece
-from game.systems.breaking import validated_fragments
+from game.break_plan import validated_fragments
 
 
 def _pieces_of(pc):

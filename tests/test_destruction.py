@@ -304,7 +304,7 @@ def test_collider_pieces_respect_cap_and_tolerance(seeds, options):
 
     from game.colliders import collider_pieces_batch
     from game.settings import DestructionSettings
-    from game.systems.breaking import validated_fragments
+    from game.break_plan import validated_fragments
 
     mesh = cylinder()
     frags = fracture.fracture_mesh(mesh, seeds, seed=np.random.default_rng(seeds))
@@ -344,7 +344,7 @@ def test_ghost_filter_only_where_colliders_may_overlap():
     import pybullet_data
 
     from game.colliders import collider_pieces_batch, colliders_disjoint
-    from game.systems.breaking import validated_fragments
+    from game.break_plan import validated_fragments
 
     def paths_for(mesh, method, seeds):
         fr = fracture.fracture_mesh(mesh, seeds, method=method, seed=3)

@@ -17,7 +17,7 @@ Breaking (:func:`break_entity`, thesis 5.4)
        seeds within the fracture budget (game/fracture_cost.py), a seed drawn
        from ``world.resources.rng``; impact point in the body frame and radius
        for the volume method);
-    2. validated fragments (:func:`validated_fragments`): finite geometry,
+    2. validated fragments (:func:`game.break_plan.validated_fragments`): finite geometry,
        positive volumes that add up to the object's, dust dropped;
     3. spawn: the intact body is removed and one entity per fragment is spawned
        (:func:`game.scene.spawn_bodies`) at the parent's transform: fragment COM
@@ -46,16 +46,12 @@ import time
 
 import numpy as np
 
-import fracture
-
 from .. import break_jobs
-from ..break_plan import fracture_quietly, validated_fragments
-from ..colliders import collider_pieces_batch, colliders_disjoint
-from ..components import Destructible, FragmentOf, Name, RenderMesh, RigidBody, Shape, Transform, Velocity
+from ..break_plan import ColliderOptions, plan_break
+from ..components import Destructible, Name, RigidBody, Shape, Transform, Velocity
 from ..events import Contact
 from ..physics import Physics
-from ..quat import quat_to_matrix
-from ..scene import NewBody, shape_mesh, spawn_bodies
+from ..scene import shape_mesh, spawn_bodies
 from ..stats import BreakRecord
 
 log = logging.getLogger("game.systems.breaking")
@@ -83,13 +79,6 @@ def run(world, frame) -> None:
         frame.stats.break_ms += (time.perf_counter() - t0) * 1000.0
 
 
-def _body_frame(tr: Transform, point):
-    if point is None:
-        return None
-    R = quat_to_matrix(tr.orientation)
-    return R.T @ (np.asarray(point, dtype=np.float64) - tr.position)
-
-
 def break_entity(world, eid: int, impact=None, reason: str = "script", frame=None) -> list[int] | None:
     """Fracture entity ``eid`` now; returns the fragment entities, or None if it did not break.
 
@@ -112,76 +101,38 @@ def break_entity(world, eid: int, impact=None, reason: str = "script", frame=Non
     settings = res.settings.destruction
     now = res.clock.time if res.clock is not None else 0.0
 
-    # -- fracture, then validated fragments -------------------------------------------
+    # -- plan: fracture, validated fragments, colliders ----------------------------------
     t0 = time.perf_counter()
     mesh = shape_mesh(shape)
     seeds = break_jobs.budget_seeds(world, eid, name, mesh, d.seeds, d.method)
     if seeds is None:
         return None
     try:
-        kw = {}
-        if d.method == "volume":
-            kw = {"impact": _body_frame(tr, impact), "radius": d.radius}
-        frags, notes = fracture_quietly(mesh, seeds, d.method, res.rng, kw)
-        for level, msg in notes:
-            log.log(level, "fracture of %s: %s", name, msg)
-        geo = validated_fragments(frags, mesh)
+        plan = plan_break(mesh, seeds, d.method, res.rng, break_jobs.body_frame_point(tr, impact)
+                          if d.method == "volume" else None, d.radius, ColliderOptions.from_settings(settings))
     except Exception as exc:
         log.warning("fracture of %s failed (%s: %s); it stays intact", name, type(exc).__name__, exc)
         return None
+    for level, msg in plan.warnings or ():
+        log.log(level, "fracture of %s: %s", name, msg)
     t1 = time.perf_counter()
 
     # -- spawn --------------------------------------------------------------------------
-    frags, verts, faces, vols, coms, inertia = geo
-    n = len(frags)
-    R = quat_to_matrix(tr.orientation)
-    r_world = coms @ R.T                      # COM offsets in world (parent COM is the body origin)
-    pos = tr.position + r_world
-    v0 = vel.linear if vel is not None else np.zeros(3)
-    w0 = vel.angular if vel is not None else np.zeros(3)
-    lin = v0 + np.cross(w0, r_world)
-    density = d.density if d.density > 0 else rb.density
-    masses = density * vols
-    inertia = inertia * density
-
-    # the intact object: its body and GPU mesh go now, the entity at the frame's flush
-    world.remove_component(eid, Destructible)
-    world.remove_component(eid, RigidBody)
-    world.remove_component(eid, RenderMesh)
-    world.despawn(eid)
-
     state = res.breaking
     state.break_count += 1
-    break_id = state.break_count
-    child_depth = d.depth + 1
-    can_rebreak = d.rebreak and child_depth < d.max_depth
-
-    hulls = [np.asarray(f.hull_vertices, dtype=np.float64) - coms[i] for i, f in enumerate(frags)]
-    pieces, paths = collider_pieces_batch(frags, verts, faces, vols, coms, hulls, int(settings.collider_pieces),
-                                          float(settings.hull_shrink_m), float(settings.hull_shrink_min_scale),
-                                          float(settings.collider_convex_tolerance), with_paths=True)
-    use_ghosts = bool(settings.ghost_siblings) and not colliders_disjoint(frags, d.method, paths)
+    bodies = break_jobs.fragment_bodies(world, eid, name, plan, range(len(plan)), state.break_count)
+    w0 = vel.angular if vel is not None else np.zeros(3)
+    break_jobs.remove_intact(world, eid)
     bit = res.ghosts.free_bit()
-    group, mask = Physics.ghost_filter(bit) if use_ghosts else (None, None)
-
-    bodies = []
-    for i, f in enumerate(frags):
-        extra = [FragmentOf(eid, break_id, now)]
-        if can_rebreak and vols[i] >= d.min_volume:
-            extra.append(Destructible(seeds=d.seeds, method=d.method, threshold=d.threshold, density=density,
-                                      rebreak=True, max_depth=d.max_depth, min_volume=d.min_volume,
-                                      radius=d.radius, depth=child_depth))
-        bodies.append(NewBody(verts[i] - coms[i], faces[i], collider=pieces[i], mass=float(masses[i]),
-                              inertia=inertia[i], position=pos[i], velocity=lin[i], density=density,
-                              name=f"{name}/{i}", interior=None if f.interior is None else np.asarray(f.interior, bool),
-                              uv=f.uv, hull=hulls[i], components=tuple(extra)))
+    group, mask = Physics.ghost_filter(bit) if plan.ghosts else (None, None)
     timings: dict = {}
     out = spawn_bodies(world, bodies, orientation=tr.orientation, angular_velocity=w0, friction=rb.friction,
                        restitution=rb.restitution, kind="fragment", color=shape.color, group=group, mask=mask,
                        timings=timings)
-    if use_ghosts:
+    if plan.ghosts:
         res.ghosts.add(bit, set(out), now)
     t2 = time.perf_counter()
+    n = len(out)
 
     upload = timings["upload_s"] if res.renderer is not None else 0.0
     rec = BreakRecord(time=now, object=name, fragments=n, fracture_ms=(t1 - t0) * 1000.0,
