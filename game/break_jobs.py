@@ -193,7 +193,10 @@ def anticipate(world, frame_index: int) -> None:
     horizon = float(settings.anticipate_s)
     g = np.asarray(ph.gravity, dtype=np.float64)
     be = res.body_entity
-    for eid, proj, rb, tr, vel in world.query(Projectile, RigidBody, Transform, Velocity):
+    rows = list(world.query(Projectile, RigidBody, Transform, Velocity))
+    if len(state.looked_at) > 2 * len(rows) + 64:              # forget projectiles that are gone
+        state.looked_at &= {row[0] for row in rows}
+    for eid, proj, rb, tr, vel in rows:
         if eid in state.looked_at:
             continue
         state.looked_at.add(eid)

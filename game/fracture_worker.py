@@ -22,15 +22,19 @@ from concurrent.futures import Future, ProcessPoolExecutor
 
 import numpy as np
 
-#: meshes kept prepared inside the worker (least recently used dropped first)
+#: meshes kept prepared inside the worker by default (least recently used dropped first)
 WORKER_MESHES = 32
 
 _meshes: OrderedDict = OrderedDict()     # lives in the worker process only: key -> trimesh.Trimesh
+_capacity = WORKER_MESHES                # ... and how many it keeps
 
 
-def _warm() -> None:
-    """Worker initializer: import the library and run one tiny fracture of each method."""
+def _warm(capacity: int) -> None:
+    """Worker initializer: the cache size, the library imported, one tiny fracture of each method."""
     import fracture
+
+    global _capacity
+    _capacity = int(capacity)
 
     for method in fracture.METHODS:
         fracture.fracture_mesh(fracture.cube(), 4, method=method, seed=0)
@@ -44,10 +48,10 @@ def _mesh(key: str, arrays, method: str):
     mesh = _meshes.get(key)
     if mesh is None:
         if arrays is None:
-            raise KeyError(key)                   # the client resends with the arrays
+            raise KeyError(key)                   # cannot happen: the client mirrors this cache
         mesh = trimesh.Trimesh(arrays[0], arrays[1], process=False, validate=False)
         _meshes[key] = mesh
-        while len(_meshes) > WORKER_MESHES:
+        while len(_meshes) > _capacity:
             _meshes.popitem(last=False)
     else:
         _meshes.move_to_end(key)
@@ -82,17 +86,24 @@ class FractureWorker:
     :class:`game.break_plan.BreakPlan` (its exception if the fracture failed).
     """
 
-    def __init__(self, start_method: str = "forkserver"):
+    def __init__(self, start_method: str = "forkserver", max_meshes: int = WORKER_MESHES):
         ctx = multiprocessing.get_context(start_method)
-        self._pool = ProcessPoolExecutor(max_workers=1, mp_context=ctx, initializer=_warm)
-        self._sent: set[str] = set()
+        self.max_meshes = int(max_meshes)
+        self._pool = ProcessPoolExecutor(max_workers=1, mp_context=ctx, initializer=_warm,
+                                         initargs=(self.max_meshes,))
+        # The worker's mesh cache, mirrored: every request goes through this client in order, so an LRU
+        # of the same size here knows exactly which meshes the worker holds and when to send the arrays.
+        self._sent: OrderedDict = OrderedDict()
         self.submitted = 0
         self._pool.submit(int, 0).result()        # start it now (the initializer runs first)
 
     def _arrays(self, vertices, faces):
         key = mesh_key(vertices, faces)
         arrays = None if key in self._sent else (np.asarray(vertices, np.float64), np.asarray(faces, np.int64))
-        self._sent.add(key)
+        self._sent[key] = True
+        self._sent.move_to_end(key)
+        while len(self._sent) > self.max_meshes:
+            self._sent.popitem(last=False)
         return key, arrays
 
     def prepare(self, vertices, faces, method: str) -> Future:
@@ -105,11 +116,6 @@ class FractureWorker:
         self.submitted += 1
         return self._pool.submit(_plan, key, arrays, int(seeds), method, int(seed),
                                  None if impact is None else np.asarray(impact, np.float64), radius, options)
-
-    def resend(self, vertices, faces, seeds, method, seed, impact, radius, options) -> Future:
-        """Submit with the mesh arrays (after the worker forgot the mesh: a KeyError result)."""
-        self._sent.discard(mesh_key(vertices, faces))
-        return self.submit(vertices, faces, seeds, method, seed, impact, radius, options)
 
     def close(self) -> None:
         """Stop the process (idempotent); pending plans are cancelled."""

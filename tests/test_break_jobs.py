@@ -267,3 +267,19 @@ def test_a_projectile_hit_goes_into_the_fragments_it_hits_and_adds_no_energy():
     ke_engine_before = 0.5 * 2.0 * float(np.sum((np.array([0.0, 0.0, -5.0]) + J / 2.0) ** 2))
     ke_model = 0.5 * 2.0 * float(vp @ vp) + 0.5 * float((m * ((v_obj + dv0 + dv) ** 2).sum(1)).sum())
     assert ke_model <= ke_engine_before                             # restitution <= 1: no energy made
+
+
+def test_the_worker_client_mirrors_the_workers_mesh_cache():
+    """More meshes than the worker keeps, used in turn: every plan arrives, so the client resent each
+    mesh the worker had dropped (a client that did not know would get the worker's KeyError)."""
+    from game.break_plan import ColliderOptions
+    from game.fracture_worker import FractureWorker
+    from game.settings import DestructionSettings
+
+    opts = ColliderOptions.from_settings(DestructionSettings())
+    boxes = [fracture.cube(0.5 + 0.1 * k) for k in range(4)]
+    with FractureWorker(max_meshes=2) as wk:
+        for _ in range(2):
+            for b in boxes:
+                plan = wk.submit(b.vertices, b.faces, 6, "surface", 1, None, None, opts).result()
+                assert len(plan) >= 1 and np.isclose(plan.volumes.sum(), b.volume)
