@@ -44,7 +44,8 @@ from .components import Destructible, FragmentOf, Name, Projectile, RenderMesh, 
 from .fracture_cost import estimate_fracture_ms, estimate_park_ms, estimate_swap_ms, seeds_within_budget
 from .physics import Physics
 from .quat import quat_to_matrix
-from .scene import NewBody, ParkedBodies, discard_parked, extend_parked, park_bodies, shape_mesh, unpark_bodies
+from .scene import (NewBody, ParkedBodies, discard_parked, extend_parked, park_bodies, shape_mesh, sim_time,
+                    unpark_bodies)
 from .stats import BreakRecord
 
 log = logging.getLogger("game.break_jobs")
@@ -100,11 +101,6 @@ def _note(job: BreakJob, stage: str, frame_index: int, ms: float) -> None:
     span[1] = frame_index
 
 
-def _now(world) -> float:
-    clock = world.resources.clock
-    return clock.time if clock is not None else 0.0
-
-
 def _job_for(state, entity: int) -> BreakJob | None:
     for job in state.jobs:
         if job.entity == entity:
@@ -133,7 +129,7 @@ def start_job(world, entity: int, impact_world, frame_index: int, *, triggered: 
     impact_body = None
     if impact_world is not None:
         impact_body = body_frame_point(tr, impact_world)
-    now = _now(world)
+    now = sim_time(world)
     due = frame_index + int(res.settings.destruction.worker_frames)
     if res.worker is not None:
         est = estimate_fracture_ms(len(mesh.faces), seeds, d.method, mesh)
@@ -158,7 +154,7 @@ def trigger(world, entity: int, impact_world, impact_time: float | None, reason:
     object are summed (:func:`collect_hits`) and handed to the fragments near the contact instead."""
     state = world.resources.breaking
     job = _job_for(state, entity)
-    now = _now(world)
+    now = sim_time(world)
     if job is None:
         job = start_job(world, entity, impact_world, frame_index, triggered=True, reason=reason)
         if job is None:
@@ -212,7 +208,7 @@ def anticipate(world, frame_index: int) -> None:
             if d is not None and _job_for(state, target) is None \
                     and proj.mass * float(np.linalg.norm(v0 + ts[k] * g)) > d.threshold:
                 start_job(world, target, hit[1], frame_index, triggered=False, reason="contact",
-                          deadline=_now(world) + ts[k + 1] + ANTICIPATION_SLACK_S)
+                          deadline=sim_time(world) + ts[k + 1] + ANTICIPATION_SLACK_S)
             break
 
 
@@ -293,7 +289,7 @@ def fragment_bodies(world, entity: int, name: str, plan: BreakPlan, idx, break_i
     R = quat_to_matrix(tr.orientation)
     v0 = np.zeros(3) if vel is None else np.asarray(vel.linear, np.float64)
     w0 = np.zeros(3) if vel is None else np.asarray(vel.angular, np.float64)
-    now = _now(world)
+    now = sim_time(world)
     child_depth = d.depth + 1
     out = []
     for i in idx:
@@ -367,16 +363,16 @@ def _swap(world, job: BreakJob, frame, frame_index: int) -> None:
     for b in parked.bodies:
         for c in b.components:
             if isinstance(c, FragmentOf):
-                c.break_id, c.born_time = state.break_count, _now(world)
+                c.break_id, c.born_time = state.break_count, sim_time(world)
     bit = res.ghosts.free_bit()
     group, mask = Physics.ghost_filter(bit) if job.plan.ghosts else (None, None)
     remove_intact(world, eid)
     out = unpark_bodies(world, parked, orientation=tr.orientation, angular_velocity=w0, group=group, mask=mask)
     if job.plan.ghosts:
-        res.ghosts.add(bit, set(out), _now(world))
+        res.ghosts.add(bit, set(out), sim_time(world))
     _note(job, "swap", frame_index, (time.perf_counter() - t0) * 1e3)
     sm = job.stage_ms
-    rec = BreakRecord(time=_now(world), object=job.name, fragments=len(out),
+    rec = BreakRecord(time=sim_time(world), object=job.name, fragments=len(out),
                       fracture_ms=sm.get("fracture", 0.0) + sm.get("wait", 0.0) + sm.get("submit", 0.0),
                       spawn_ms=sm.get("park", 0.0) + sm.get("swap", 0.0), upload_ms=sm.get("upload", 0.0),
                       entity=eid, method=job.method, seeds=job.seeds, impact_time=job.impact_time,
@@ -453,7 +449,7 @@ def advance(world, frame, frame_index: int) -> None:
     state = res.breaking
     budget = float(settings.break_budget_ms)
     spent = 0.0
-    now = _now(world)
+    now = sim_time(world)
     for job in list(state.jobs):
         if not world.alive(job.entity) or world.get(job.entity, RigidBody) is None:
             drop_job(world, job)                          # despawned meanwhile: nothing to break

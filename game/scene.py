@@ -124,7 +124,8 @@ def find_entity(world: World, name: str) -> int | None:
     return None
 
 
-def _now(world: World) -> float:
+def sim_time(world: World) -> float:
+    """The world's simulated time in s (0 without a clock)."""
     clock = world.resources.clock
     return clock.time if clock is not None else 0.0
 
@@ -221,7 +222,7 @@ def _attach(world, bodies, ids, handles, orientation, angular_velocity, friction
     res = world.resources
     q = np.asarray(orientation, dtype=np.float64).reshape(4)
     w = np.asarray(angular_velocity, dtype=np.float64).reshape(3)
-    grace_until = _now(world) + float(res.settings.destruction.break_grace_s)
+    grace_until = sim_time(world) + float(res.settings.destruction.break_grace_s)
     color = tuple(color)
     be = res.body_entity
     out = []
@@ -373,5 +374,5 @@ def spawn_projectile(world: World, position, velocity, radius: float = 0.1, mass
     body = NewBody(np.asarray(mesh.vertices), np.asarray(mesh.faces), collider=r, mass=m, inertia=None,
                    position=np.asarray(position, dtype=np.float64).reshape(3),
                    velocity=np.asarray(velocity, dtype=np.float64).reshape(3), density=m / (4.0 / 3.0 * np.pi * r ** 3),
-                   name=name, mesh=mesh, components=(Projectile(r, m, _now(world)),))
+                   name=name, mesh=mesh, components=(Projectile(r, m, sim_time(world)),))
     return spawn_bodies(world, [body], friction=0.6, restitution=0.1, kind="sphere", color=color)[0]
