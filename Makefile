@@ -5,7 +5,7 @@ STAMP := $(VENV)/.installed
 LOCK := requirements.lock
 LATEST := .venv-latest
 # The one command that wrote $(LOCK) (uv also records it in the file's header).
-COMPILE := $(BIN)/uv pip compile pyproject.toml requirements-tools.in --extra test \
+COMPILE := $(BIN)/uv pip compile pyproject.toml requirements-tools.in --extra test --extra bake \
 	--python-version 3.11 --python-platform linux --generate-hashes -q -o $(LOCK)
 
 .PHONY: setup test demo bench lock test-latest clean
