@@ -21,7 +21,7 @@ from fracture import FractureError
 from .errors import UsageError
 
 #: Sub-commands in --help order; each module defines ``HELP``, ``add_arguments(parser)`` and ``run(args) -> int``.
-COMMANDS = ("fracture", "bench", "run", "play", "demo")
+COMMANDS = ("fracture", "bake", "bench", "run", "play", "demo")
 #: Exit status of a user-facing error (bad input).
 EXIT_USAGE = 2
 #: Exit status of an unexpected internal error.
@@ -97,7 +97,7 @@ def main(argv=None) -> int:
     if not getattr(args, "_run", None):
         parser.print_help()
         return EXIT_USAGE
-    if args.command != "fracture":  # every other command runs the engine
+    if args.command not in ("fracture", "bake"):  # every other command runs the engine
         _quiet_import("pybullet")
     with warnings.catch_warnings():
         warnings.showwarning = _show_warning
