@@ -172,23 +172,71 @@ def fracture_mesh(
 
 def _dispatch(mesh, n, method, rng, pts, impact, radius, stats):
     if method == "surface":
-        from .surface import fracture_surface
+        return _surface_or_volume(mesh, n, rng, pts, impact, radius, stats)
+    return _volume(mesh, n, rng, pts, impact, radius, stats, fallback=True)
 
-        return fracture_surface(mesh, n, rng, points=pts)
-    from .volume import fracture_volume
+
+def _volume(mesh, n, rng, pts, impact, radius, stats, *, fallback: bool):
+    from .volume import fracture_volume, solid_for
 
     try:
-        return fracture_volume(mesh, n, rng, points=pts, impact=impact, radius=radius, stats=stats)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", FractureWarning)  # warned again by the fracture below
+            capped = solid_for(mesh).prep.cap is not None
+        # the convex paths take every solid face as original surface; an open mesh's caps are
+        # interior material, which only the boolean path marks
+        options = {"convex_path": False} if capped else {}
+        return fracture_volume(mesh, n, rng, points=pts, impact=impact, radius=radius, stats=stats, **options)
     except UnrepairableMeshError as exc:
+        if not fallback:
+            raise
         reason = str(exc)
     from .surface import fracture_surface
 
     warnings.warn(
         f"volume method needs a closed solid: {reason}; falling back to the surface method",
         FractureWarning,
-        stacklevel=2,
+        stacklevel=3,
     )
     return fracture_surface(mesh, n, rng, points=pts)
+
+
+def _surface_or_volume(mesh, n, rng, pts, impact, radius, stats):
+    """The surface method, or the volume method where the thesis closure cannot make valid solids.
+
+    That is (issue 18) a mesh only the volume method can make one solid of (closed bodies
+    touching along edges), and an open mesh closed by its winding-number solid where the
+    fragments' fans do not tile it (their volumes miss the solid's by more than
+    ``OPEN_SURFACE_VOLUME_RELATIVE``: fans overlap or leave gaps). Each falls back with one
+    FractureWarning saying why; closed meshes are never checked (today's results, unchanged).
+    """
+    from .surface import fracture_surface, surface_data
+
+    state = rng.bit_generator.state if rng is not None else None  # the fallback places the seeds the volume method would
+    try:
+        frags = fracture_surface(mesh, n, rng, points=pts)
+    except UnrepairableMeshError as exc:
+        if not exc.closed_bodies:
+            raise
+        why = f"the surface method cannot make one solid of this mesh ({exc})"
+    else:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", FractureWarning)
+            prep = surface_data(mesh).prep
+        if prep.cap is None:
+            return frags
+        vols = np.array([f.volume for f in frags])
+        total = float(vols.sum())
+        if np.isfinite(vols).all() and (vols > 0).all() and abs(total - prep.volume) <= tol.OPEN_SURFACE_VOLUME_RELATIVE * prep.volume:
+            return frags
+        why = (f"the thesis closure does not tile this open mesh's solid (fragment volumes sum to "
+               f"{total:.6g} of its {prep.volume:.6g} m^3: the fans overlap)")
+    if pts is not None and pts.shape[1] != 3:
+        raise FractureError(f"{why}; the volume method it would fall back to needs (S, 3) seed points, got {pts.shape}")
+    warnings.warn(f"{why}; falling back to the volume method", FractureWarning, stacklevel=4)
+    if state is not None:
+        rng.bit_generator.state = state
+    return _volume(mesh, n, rng, pts, impact, radius, stats, fallback=False)
 
 
 def precompute(mesh: trimesh.Trimesh, method: str = "surface") -> None:

@@ -12,11 +12,16 @@ clean, closed, outward-wound indexed triangle set:
 4. closure: every undirected edge must be shared by exactly two faces with
    opposite directions. Open or inconsistently wound meshes are repaired with
    trimesh (merge_vertices, fill_holes, fix_normals) and a FractureWarning;
-   meshes that stay open raise UnrepairableMeshError (a FractureError);
+   meshes that stay open become the solid where their generalized winding
+   number exceeds 1/2 (:mod:`fracture.solid_repair`: shells capped and
+   merged, caps marked in ``PreparedMesh.cap``), with a FractureWarning;
+   meshes that enclose no volume that way (a plane, loose triangles, flat
+   panels) and closed bodies touching along edges (which the volume method
+   merges itself) raise UnrepairableMeshError (a FractureError);
 5. orientation: bodies with negative signed volume (inverted winding) are
    flipped, with a FractureWarning; zero volume raises FractureError.
 
-Only numpy, scipy and trimesh are used.
+Only numpy, scipy and trimesh are used here (manifold3d in :mod:`fracture.solid_repair`).
 """
 from __future__ import annotations
 
@@ -25,11 +30,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import trimesh
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
 from . import tolerances as tol
 from .errors import FractureError, FractureWarning, UnrepairableMeshError
+from .topology import components as _components, edge_topology, signed_volumes
 
 __all__ = ["PreparedMesh", "prepare_mesh", "weld", "edge_topology", "signed_volumes", "n_bodies"]
 
@@ -71,6 +75,11 @@ class PreparedMesh:
     warned : list of str
         The entries of ``repairs`` that were announced with a FractureWarning,
         in order (dropping degenerate triangles is recorded but not warned about).
+    cap : (F,) bool or None
+        True on faces that close an open input where its solid's boundary
+        does not lie on it (hole rims, shells through shells; see
+        :mod:`fracture.solid_repair`): fracture methods give them interior
+        material. None when the mesh needed no such closure.
     """
 
     vertices: np.ndarray
@@ -84,6 +93,7 @@ class PreparedMesh:
     edge_neighbour: np.ndarray
     repairs: list = field(default_factory=list)
     warned: list = field(default_factory=list)
+    cap: np.ndarray | None = None
 
     @property
     def face_neighbours(self) -> np.ndarray:
@@ -143,88 +153,6 @@ def weld(vertices: np.ndarray, eps: float) -> tuple[np.ndarray, np.ndarray]:
     inverse = np.empty(n, np.int64)
     inverse[order] = rank[gid]
     return first[srt].astype(np.int64), inverse
-
-
-def edge_topology(faces: np.ndarray, n_vertices: int):
-    """Half-edge pairing of a triangle mesh.
-
-    Parameters
-    ----------
-    faces : (F, 3) int
-    n_vertices : int
-
-    Returns
-    -------
-    edges_sorted : (3F,) int64
-        Undirected key of half-edge ``3f + k`` (edge ``faces[f,k] -> faces[f,(k+1)%3]``).
-    neighbour : (3F,) int64
-        Partner half-edge index, or -1 where the undirected edge is not shared
-        by exactly two half-edges.
-    closed : bool
-        Every undirected edge is shared by exactly two faces.
-    consistent : bool
-        ``closed`` and the two half-edges of every edge run in opposite
-        directions (consistent winding).
-    """
-    f = np.asarray(faces, dtype=np.int64)
-    a = f.reshape(-1)
-    b = f[:, [1, 2, 0]].reshape(-1)
-    lo = np.minimum(a, b)
-    hi = np.maximum(a, b)
-    key = lo * np.int64(n_vertices) + hi
-    m = len(key)
-    neighbour = np.full(m, -1, dtype=np.int64)
-    if m == 0:
-        return key, neighbour, False, False
-    order = np.argsort(key, kind="stable")
-    ks = key[order]
-    start = np.empty(m, dtype=bool)
-    start[0] = True
-    np.not_equal(ks[1:], ks[:-1], out=start[1:])
-    idx = np.flatnonzero(start)
-    counts = np.diff(np.append(idx, m))
-    closed = bool((counts == 2).all())
-    two = idx[counts == 2]
-    e0, e1 = order[two], order[two + 1]
-    neighbour[e0] = e1
-    neighbour[e1] = e0
-    consistent = False
-    if closed:
-        consistent = bool((a[e0] == b[e1]).all())
-    return key, neighbour, closed, consistent
-
-
-def signed_volumes(vertices: np.ndarray, faces: np.ndarray, labels: np.ndarray | None = None, n_labels: int = 1):
-    """Signed enclosed volume, optionally per face label.
-
-    Parameters
-    ----------
-    vertices : (V, 3) float
-    faces : (F, 3) int
-    labels : (F,) int, optional
-        Body label per face; None means one body.
-    n_labels : int
-
-    Returns
-    -------
-    (n_labels,) float64
-        Sum of ``det[a, b, c] / 6`` per label (divergence theorem).
-    """
-    t = vertices[faces]
-    ref = vertices.mean(axis=0) if len(vertices) else np.zeros(3)
-    t = t - ref
-    det = np.einsum("ij,ij->i", t[:, 0], np.cross(t[:, 1], t[:, 2])) / 6.0
-    if labels is None:
-        return np.array([det.sum()])
-    return np.bincount(labels, weights=det, minlength=n_labels)
-
-
-def _components(neighbour: np.ndarray, n_faces: int) -> tuple[int, np.ndarray]:
-    src = np.repeat(np.arange(n_faces, dtype=np.int64), 3)
-    ok = neighbour >= 0
-    dst = neighbour[ok] // 3
-    g = coo_matrix((np.ones(len(dst), dtype=np.int8), (src[ok], dst)), shape=(n_faces, n_faces))
-    return connected_components(g, directed=False)
 
 
 def n_bodies(prep: PreparedMesh) -> int:
@@ -357,11 +285,18 @@ def prepare_mesh(mesh: trimesh.Trimesh) -> PreparedMesh:
         f2 = np.asarray(m.faces, dtype=np.int64)
         key, nb, closed, consistent = edge_topology(f2, len(v2))
         if not consistent:
-            raise UnrepairableMeshError(
+            err = UnrepairableMeshError(
                 f"mesh is {what} and trimesh could not repair it "
                 f"({int((nb < 0).sum())} unpaired half-edges remain); a closed (watertight) mesh is needed",
                 open_edges=was_open,
             )
+            if not was_open:
+                raise err
+            if _closed_bodies(mesh, inverse):
+                # closed bodies touching along edges: the volume method unions them as before
+                err.closed_bodies = True
+                raise err
+            return _prepare_open(v, f, face_index, uv, diag, what, repairs, warned, err)
         added = len(f2) - n0
         if added < 0 or len(v2) != len(v):
             # repair changed the vertex set or removed faces: per-vertex data is no longer aligned
@@ -413,3 +348,80 @@ def prepare_mesh(mesh: trimesh.Trimesh) -> PreparedMesh:
         warned=warned,
     )
 
+
+def _closed_bodies(mesh: trimesh.Trimesh, inverse: np.ndarray) -> bool:
+    """Whether the mesh is several bodies (by stored vertex index) that are each closed once welded.
+
+    Those are what the volume method merges with a boolean union
+    (``fracture.volume.solid``): they keep that path.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+        The input (its faces define the bodies by shared vertex indices).
+    inverse : (N,) int64
+        Welded index of every input vertex (:func:`weld`).
+    """
+    try:
+        body = trimesh.graph.connected_component_labels(mesh.face_adjacency, node_count=len(mesh.faces))
+    except Exception:  # pragma: no cover - trimesh internals
+        return False
+    n_body = int(body.max()) + 1 if len(body) else 0
+    if n_body < 2 or n_body > tol.MAX_UNION_BODIES:
+        return False
+    f = inverse[np.asarray(mesh.faces, dtype=np.int64)]
+    n_v = int(inverse.max()) + 1
+    key = edge_topology(f, n_v)[0]
+    # every (body, edge) pair must occur exactly twice: each body closed on its own
+    pair = np.repeat(body, 3) * np.int64(n_v) ** 2 + key
+    _, counts = np.unique(pair, return_counts=True)
+    return bool((counts == 2).all())
+
+
+def _prepare_open(v, f, face_index, uv, diag, what, repairs, warned, err) -> PreparedMesh:
+    """The PreparedMesh of an open mesh: its generalized-winding-number solid (:mod:`fracture.solid_repair`).
+
+    Parameters
+    ----------
+    v : (V, 3) float64
+        Welded vertices.
+    f : (F, 3) int64
+        Welded, non-degenerate, duplicate-free faces.
+    face_index : (F,) int64
+        Input face of every face.
+    uv : (V, 2) float64 or None
+    diag : float
+    what : str
+        How the mesh is broken, for the warning.
+    repairs, warned : list of str
+        Appended to (and returned in the PreparedMesh).
+    err : UnrepairableMeshError
+        Raised when the mesh encloses no volume (today's message).
+    """
+    from .solid_repair import solidify  # on first use: it imports manifold3d, closed meshes never need it
+
+    rs = solidify(v, f, uv, diag)
+    if rs is None:
+        raise err
+    key, nb, _, consistent = edge_topology(rs.faces, len(rs.vertices))
+    if not consistent:  # pragma: no cover - solidify checks this
+        raise err
+    fi = np.where(rs.cap, -1, face_index[np.maximum(rs.face_index, 0)])
+    msg = f"mesh is {what}; {rs.message}"
+    repairs.append(msg)
+    warned.append(msg)
+    warnings.warn(msg, FractureWarning, stacklevel=3)
+    return PreparedMesh(
+        vertices=rs.vertices,
+        faces=rs.faces,
+        uv=rs.uv,
+        corner_uv=None if rs.uv is None else np.where(rs.cap[:, None, None], np.nan, rs.uv[rs.faces]),
+        face_index=fi,
+        volume=rs.volume,
+        diagonal=diag,
+        edges_sorted=key,
+        edge_neighbour=nb,
+        repairs=repairs,
+        warned=warned,
+        cap=rs.cap,
+    )

@@ -80,3 +80,18 @@ CONVEX_ON_PLANE_RELATIVE = 1e-12
 #: the surface silently: physics contact points sit on the collision margin, a few mm out.
 #: Farther out, the move comes with a FractureWarning.
 IMPACT_SNAP_RELATIVE = 1e-2
+
+# --- open meshes (fracture.solid_repair, fracture.winding) ---
+#: A mesh whose solid (``w > 1/2``) has less volume than this fraction of its bounding box's encloses
+#: no volume (a plane, loose triangles, flat panels) and is refused.
+SOLID_MIN_VOLUME_RELATIVE = 1e-6
+#: The winding number is sampled this far (relative to the diagonal) off both sides of a face.
+WINDING_OFFSET_RELATIVE = 1e-5
+#: Faces are sampled to tell which shells bound the solid (at least 4 per shell) until this many
+#: solid angles (sample points x triangles) are spent: about 0.5 s on the 2-core machine.
+WINDING_SAMPLE_WORK = 16_000_000
+#: A shell bounds the solid when at least this fraction of its sampled faces separate w < 1/2 from w > 1/2.
+WINDING_SHELL_FRACTION = 0.05
+#: Surface method on an open mesh's solid: its fragments must sum to the solid's volume within this
+#: (relative), else the fans overlap and the volume method is used instead (with a FractureWarning).
+OPEN_SURFACE_VOLUME_RELATIVE = 1e-3

@@ -143,14 +143,43 @@ def test_duplicate_repair_keeps_results_deterministic():
         np.testing.assert_array_equal(x.mesh.vertices, y.mesh.vertices)
 
 
-def test_unrepairable_open_mesh_is_refused():
-    # a box cut open by a plane is a single sheet with a big hole trimesh's fill_holes cannot close
-    mesh = trimesh.creation.icosphere(2)
-    mesh = _mesh(mesh.vertices, mesh.faces[mesh.triangles_center[:, 1] > -0.2])
+def _volumeless():
+    """Open meshes that enclose no volume (issue 18: still refused): a plane, loose triangles, flat panels."""
+    plane = _mesh([[0, 0, 0], [1, 0, 0], [1, 0, 1], [0, 0, 1]], [[0, 1, 2], [0, 2, 3]])
+    loose = _mesh([[0, 0, 0], [1, 0, 0], [0, 1, 0], [3, 0, 0], [4, 0, 1], [3, 1, 0], [0, 3, 3], [1, 3, 3], [0, 4, 2]],
+                  [[0, 1, 2], [3, 4, 5], [6, 7, 8]])
+    # flat panels: two coplanar unit squares with a gap, and a parallel pair facing each other 1 m apart
+    # (between them the winding number is about 0.33: no inside)
+    sq = np.array([[0, 0, 0], [1, 0, 0], [1, 0, 1], [0, 0, 1]], float)
+    quads = [sq, sq + [1.5, 0, 0], sq + [0, 3, 0], (sq + [0, 4, 0])[::-1]]
+    panels = _mesh(np.vstack(quads), np.vstack([np.array([[0, 1, 2], [0, 2, 3]]) + 4 * k for k in range(4)]))
+    return {"plane": plane, "three loose triangles": loose, "flat panels": panels}
+
+
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("name", ["plane", "three loose triangles", "flat panels"])
+def test_open_meshes_without_volume_are_refused(name, method):
+    # open meshes with a volume become a solid (fracture.solid_repair); these have none
+    mesh = _volumeless()[name]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", FractureWarning)
-        with pytest.raises(FractureError, match="closed \\(watertight\\) mesh is needed"):
-            fracture.fracture_mesh(mesh, 8, "surface", seed=0)
+        # today's one-line errors: no closed mesh can be made, or what closing gives has no volume
+        with pytest.raises(FractureError, match="closed \\(watertight\\) mesh is needed|encloses zero volume") as exc:
+            fracture.fracture_mesh(mesh, 8, method, seed=0)
+    assert "\n" not in str(exc.value)
+
+
+def test_an_open_mesh_with_a_volume_is_broken():
+    # a sphere cut open by a plane (a hole trimesh's fill_holes cannot close): its cap is interior material
+    mesh = trimesh.creation.icosphere(2)
+    mesh = _mesh(mesh.vertices, mesh.faces[mesh.triangles_center[:, 1] > -0.2])
+    with pytest.warns(FractureWarning, match="generalized winding number"):
+        pieces = fracture.fracture_mesh(mesh, 8, "volume", seed=0)
+    for p in pieces:
+        m = p.mesh
+        assert m.is_watertight and m.is_winding_consistent and p.volume > 0
+    cap = np.concatenate([p.mesh.triangles_center[p.interior] for p in pieces])
+    assert (np.abs(cap[:, 1] + 0.2) < 0.1).any()  # the cap at y ~ -0.2 is among the interior faces
 
 
 def test_million_triangles_fracture_in_time():

@@ -113,13 +113,14 @@ def test_repairs_record_what_was_warned():
 
 
 def test_unrepairable_meshes_raise_the_typed_error():
-    cut = trimesh.creation.icosphere(2)
-    cut = trimesh.Trimesh(cut.vertices, cut.faces[cut.triangles_center[:, 1] > -0.2], process=False)
+    # an open strip encloses no volume: no solid can be made of it (issue 18 closes open meshes that do)
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0], [2, 0, 0], [2, 1, 0.3]], float)
+    strip = trimesh.Trimesh(v, [[0, 1, 2], [1, 3, 2], [1, 4, 3], [4, 5, 3]], process=False)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", FractureWarning)
         with pytest.raises(UnrepairableMeshError, match=r"open or non-manifold .* a closed \(watertight\) mesh is needed") as exc:
-            prepare_mesh(cut)
-    assert isinstance(exc.value, FractureError) and exc.value.open_edges
+            prepare_mesh(strip)
+    assert isinstance(exc.value, FractureError) and exc.value.open_edges and not exc.value.closed_bodies
     # other bad input stays a plain FractureError
     with pytest.raises(FractureError) as exc:
         prepare_mesh(trimesh.Trimesh(np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]]), [[0, 1, 2], [0, 2, 1]], process=False))

@@ -43,6 +43,8 @@ def _piece_geometry(g, solid: _Solid, plane_n: np.ndarray | None, plane_d: np.nd
     v, f, ext, fid, vp, tri, rep = _unpack(g, solid.run_id)
     if len(f) < 4:
         return None
+    if solid.prep.cap is not None:  # caps closing an open input are interior material (issue 18)
+        ext = ext & ~solid.prep.cap[np.maximum(fid, 0)]
     interior = ~ext
     src = solid.prep.face_index[fid[ext]] if ext.any() else np.zeros(0, np.int64)
     src = np.unique(src[src >= 0])
