@@ -61,7 +61,7 @@ RECORD_KEY = "shatter_bake"
 #: Fields of the bake record that must match for a job to be skipped.
 PARAM_KEYS = ("sha256", "method", "seeds", "variant", "variant_seed")
 #: Row fields compared by :func:`comparable_rows` (everything but ``ms`` and ``status``).
-_TIMING_KEYS = ("ms", "status")
+_TIMING_KEYS = ("ms", "cpu_ms", "status")
 OUT_OF_MEMORY = "out of memory (try fewer seeds or a smaller mesh)"
 INSTALL_HINT = "pip install shatter[bake]"
 
@@ -232,6 +232,18 @@ def _one_line(text) -> str:
     return " ".join(str(text).split())
 
 
+#: Results a job's row and its GLB's record share.
+RESULT_KEYS = ("fragments", "triangles", "volume_error")
+
+
+def job_row(job: dict, **fields) -> dict:
+    """A manifest row of ``job`` in the manifest's column order: no results, ``failed``, unless ``fields`` say otherwise."""
+    row = {"input": job["input"], **{k: job.get(k) for k in PARAM_KEYS}, **dict.fromkeys(RESULT_KEYS),
+           "output": job["output"], "ms": None, "cpu_ms": None, "status": "failed", "error": None, "warnings": []}
+    row.update(fields)
+    return row
+
+
 def run_job(job: dict) -> dict:
     """Fracture one asset as ``shatter fracture`` would; the Dask work unit.
 
@@ -254,13 +266,8 @@ def run_job(job: dict) -> dict:
     from game.assets import load_mesh
     from game.export import fragments_gltf
 
-    t0 = time.perf_counter()
-    row = {
-        "input": job["input"], "sha256": job["sha256"], "method": job["method"], "seeds": job["seeds"],
-        "variant": job["variant"], "variant_seed": job["variant_seed"],
-        "fragments": None, "triangles": None, "volume_error": None,
-        "output": job["output"], "ms": None, "status": "failed", "error": None, "warnings": [],
-    }
+    t0, c0 = time.perf_counter(), time.process_time()
+    row = job_row(job)
     glb = None
     try:
         if job.get("changed"):
@@ -291,7 +298,7 @@ def run_job(job: dict) -> dict:
         row["triangles"] = int(sum(len(p.mesh.faces) for p in pieces))
         row["volume_error"] = abs(total - whole) / whole
         doc = fragments_gltf(pieces)
-        doc.asset.extras = {RECORD_KEY: {k: row[k] for k in (*PARAM_KEYS, "fragments", "triangles", "volume_error")}}
+        doc.asset.extras = {RECORD_KEY: {k: row[k] for k in (*PARAM_KEYS, *RESULT_KEYS)}}
         glb = b"".join(doc.save_to_bytes())
         row["status"] = "ok"
     except (UsageError, fracture.FractureError) as exc:
@@ -304,6 +311,7 @@ def run_job(job: dict) -> dict:
     except Exception as exc:  # a bug: it stays in this job too, named as one
         row["error"] = _one_line(f"internal error: {type(exc).__name__}: {exc}")
     row["ms"] = round((time.perf_counter() - t0) * 1e3, 2)
+    row["cpu_ms"] = round((time.process_time() - c0) * 1e3, 2)
     return {"row": row, "glb": glb}
 
 
@@ -513,12 +521,100 @@ class _Dask:
                 self.cluster.close()
 
 
-def _progress(total: int, initial: int, enabled: bool):
-    from tqdm import tqdm
+class _LogProgress:
+    """Progress for a log file (stderr not a terminal, a nightly bake): a line every ``every`` seconds and one per failed job."""
 
-    # disable=None: a bar on a terminal, nothing in a log file (the summary says it all there)
-    return tqdm(total=total, initial=initial, unit="job", desc="bake", file=sys.stderr,
-                disable=None if enabled else True, dynamic_ncols=True)
+    def __init__(self, total: int, initial: int, every: float = 60.0):
+        self.total, self.n, self.initial, self.every = total, initial, initial, every
+        self.t0 = self.last = time.perf_counter()
+
+    def update(self, row: dict) -> None:
+        self.n += 1
+        if row["status"] == "failed":
+            print(f"failed: {row['input']} ({row['seeds']} seeds, variant {row['variant']}): {row['error']}",
+                  file=sys.stderr, flush=True)
+        now = time.perf_counter()
+        if now - self.last >= self.every:
+            self.last = now
+            rate = (self.n - self.initial) / (now - self.t0)
+            print(f"bake: {self.n}/{self.total} jobs, {rate:.2f} jobs/s", file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        pass
+
+
+class _BarProgress:
+    """A tqdm bar on a terminal: jobs done / total, the rate, the failures so far."""
+
+    def __init__(self, total: int, initial: int, failed: int):
+        from tqdm import tqdm
+
+        self.failed = failed
+        self.bar = tqdm(total=total, initial=initial, unit="job", desc="bake", file=sys.stderr, dynamic_ncols=True)
+        self.bar.set_postfix(failed=failed, refresh=False)
+
+    def update(self, row: dict) -> None:
+        self.failed += row["status"] == "failed"
+        self.bar.set_postfix(failed=self.failed, refresh=False)
+        self.bar.update(1)
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+class _NoProgress:
+    def update(self, row: dict) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+def _progress(total: int, initial: int, failed: int, enabled: bool):
+    if not enabled:
+        return _NoProgress()
+    try:
+        tty = sys.stderr.isatty()
+    except (AttributeError, ValueError):  # stderr replaced or closed
+        tty = False
+    return _BarProgress(total, initial, failed) if tty else _LogProgress(total, initial)
+
+
+def _plan(assets, outdir, seeds, variants, method, seed, previous):
+    """Every job of the bake in order, and the manifest rows already known: skipped and unreadable jobs.
+
+    Every input is hashed here (its variant seeds and the skip test need the
+    hash), but its bytes are not kept: they are read again when its jobs are
+    submitted, so the client's memory does not grow with the library.
+    """
+    jobs, rows = [], []
+    for asset in assets:
+        try:
+            with open(asset.path, "rb") as fh:
+                digest, why = hashlib.sha256(fh.read()).hexdigest(), None
+        except OSError as exc:
+            digest, why = None, exc
+        for n in seeds:
+            for k in range(variants):
+                job = {"index": len(jobs), "input": asset.path, "filename": os.path.basename(asset.path),
+                       "sha256": digest, "method": method, "seeds": n, "variant": k,
+                       "variant_seed": None if digest is None else variant_seed(seed, digest, k),
+                       "output": output_name(asset, method, n, k)}
+                jobs.append(job)
+                if why is not None:
+                    rows.append(job_row(job, error=_one_line(f"{asset.path}: cannot read: {why.strerror or why}")))
+                    continue
+                rec = read_record(os.path.join(outdir, job["output"]))
+                if rec is None or any(rec.get(key) != job[key] for key in PARAM_KEYS):
+                    rows.append(None)
+                    continue
+                # ms and warnings from the run that baked it, where its manifest still has the row
+                old = previous.get(job["output"], {})
+                same = old.get("sha256") == digest and old.get("variant_seed") == job["variant_seed"]
+                rows.append(job_row(job, **{k: rec.get(k) for k in RESULT_KEYS}, status="skipped",
+                                    **{k: old.get(k) for k in ("ms", "cpu_ms")} if same else {},
+                                    warnings=old.get("warnings", []) if same else []))
+    return jobs, rows
 
 
 def bake(inputs, outdir, *, seeds=(50,), variants: int = 1, method: str = "surface", seed: int = 0,
@@ -545,7 +641,8 @@ def bake(inputs, outdir, *, seeds=(50,), variants: int = 1, method: str = "surfa
         Worker processes of the local cluster (default: the core count);
         0 runs the jobs serially in this process, without Dask.
     progress : bool
-        Show a tqdm bar on stderr when it is a terminal.
+        Report progress on stderr: a tqdm bar on a terminal; otherwise (a log
+        file) one line per failed job as it fails and a progress line a minute.
 
     Returns
     -------
@@ -569,45 +666,10 @@ def bake(inputs, outdir, *, seeds=(50,), variants: int = 1, method: str = "surfa
         raise UsageError(f"cannot create the output folder {outdir}: {exc.strerror or exc}") from None
     previous = load_manifest(outdir)
 
-    # Plan: hash every input (the variant seeds and the skip test need it), then
-    # skip the jobs whose GLB already holds the same record.
-    jobs, skipped, unreadable = [], [], []
-    for asset in assets:
-        try:
-            with open(asset.path, "rb") as fh:
-                digest = hashlib.sha256(fh.read()).hexdigest()
-        except OSError as exc:
-            digest, why = None, exc
-        for n in seeds:
-            for k in range(variants):
-                job = {"index": len(jobs), "input": asset.path, "filename": os.path.basename(asset.path),
-                       "sha256": digest, "method": method, "seeds": n, "variant": k,
-                       "variant_seed": None if digest is None else variant_seed(seed, digest, k),
-                       "output": output_name(asset, method, n, k)}
-                jobs.append(job)
-                if digest is None:
-                    unreadable.append((job, why))
-                    continue
-                rec = read_record(os.path.join(outdir, job["output"]))
-                if rec is not None and all(rec.get(key) == job[key] for key in PARAM_KEYS):
-                    skipped.append((job, rec))
-
+    jobs, rows = _plan(assets, outdir, seeds, variants, method, seed, previous)
     header = {"format": FORMAT, "method": method, "seeds": list(seeds), "variants": variants, "seed": seed}
     manifest = _Manifest(outdir, header, len(jobs))
-    for job, rec in skipped:
-        old = previous.get(job["output"], {})
-        manifest.rows[job["index"]] = {
-            "input": job["input"], **{k: rec.get(k) for k in (*PARAM_KEYS, "fragments", "triangles", "volume_error")},
-            "output": job["output"], "ms": old.get("ms") if old.get("sha256") == job["sha256"] else None,
-            "status": "skipped", "error": None, "warnings": old.get("warnings", []),
-        }
-    for job, exc in unreadable:
-        manifest.rows[job["index"]] = {
-            "input": job["input"], "sha256": None, "method": method, "seeds": job["seeds"], "variant": job["variant"],
-            "variant_seed": None, "fragments": None, "triangles": None, "volume_error": None,
-            "output": job["output"], "ms": None, "status": "failed",
-            "error": _one_line(f"{job['input']}: cannot read: {exc.strerror or exc}"), "warnings": [],
-        }
+    manifest.rows = rows
     todo = [j for j in jobs if manifest.rows[j["index"]] is None]
     manifest.write(force=True)
 
@@ -621,26 +683,32 @@ def bake(inputs, outdir, *, seeds=(50,), variants: int = 1, method: str = "surfa
 
     result = BakeResult()
     runner = _Serial() if workers == 0 and scheduler is None else None
-    bar = _progress(len(jobs), len(jobs) - len(todo), progress)
     n_failed = sum(r is not None and r["status"] == "failed" for r in manifest.rows)
+    bar = _NoProgress()
     t0 = time.perf_counter()
     try:
         if runner is None:
             runner = _Dask(scheduler, workers)
         result.where = runner.where
+        # the bar and the wall time start once the cluster is up: they measure the jobs, not its start
+        bar = _progress(len(jobs), len(jobs) - len(todo), n_failed, progress)
         t0 = time.perf_counter()
         for job, out, err in runner.run(todo, read):
             if out is None:
-                row = run_job_failed(job, err)
+                row = job_row(job, error=err)
             else:
                 row = out["row"]
                 if out["glb"] is not None:
                     _write_atomic(os.path.join(outdir, row["output"]), out["glb"])
             manifest.rows[job["index"]] = row
             manifest.write()
-            n_failed += row["status"] == "failed"
-            bar.set_postfix(failed=n_failed, refresh=False)
-            bar.update(1)
+            bar.update(row)
+    except KeyboardInterrupt:
+        bar.close()
+        done = sum(r is not None for r in manifest.rows)
+        print(f"bake interrupted: {done} of {len(jobs)} jobs are in {manifest.path}; "
+              "run the same command again to resume", file=sys.stderr)
+        raise
     finally:
         result.wall_s = time.perf_counter() - t0
         bar.close()
@@ -649,12 +717,3 @@ def bake(inputs, outdir, *, seeds=(50,), variants: int = 1, method: str = "surfa
             runner.close()
     result.rows = [r for r in manifest.rows if r is not None]
     return result
-
-
-def run_job_failed(job: dict, error: str) -> dict:
-    """The manifest row of a job that did not come back from its worker."""
-    return {
-        "input": job["input"], "sha256": job["sha256"], "method": job["method"], "seeds": job["seeds"],
-        "variant": job["variant"], "variant_seed": job["variant_seed"], "fragments": None, "triangles": None,
-        "volume_error": None, "output": job["output"], "ms": None, "status": "failed", "error": error, "warnings": [],
-    }
