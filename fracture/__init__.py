@@ -14,6 +14,7 @@ from .prepare import PreparedMesh, prepare_mesh
 from .finish import capped_hull_vertices, fragment_arrays, mass_properties, mass_properties_batch
 from .shapes import by_name as shape_by_name, cube, cylinder, icosphere, sphere
 from .tolerances import MAX_SEEDS, MAX_TRIANGLES
+from .adjacency import Bonds, bonds, bonds_from_arrays
 
 # The public surface: game/ and other users import these names only, never a submodule.
 __all__ = [
@@ -22,4 +23,5 @@ __all__ = [
     "FractureError", "UnrepairableMeshError", "FractureWarning", "ImpactSnapWarning",
     "capped_hull_vertices", "fragment_arrays", "mass_properties", "mass_properties_batch",
     "shape_by_name", "cube", "cylinder", "icosphere", "sphere",
+    "Bonds", "bonds", "bonds_from_arrays",
 ]

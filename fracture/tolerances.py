@@ -81,6 +81,14 @@ CONVEX_ON_PLANE_RELATIVE = 1e-12
 #: Farther out, the move comes with a FractureWarning.
 IMPACT_SNAP_RELATIVE = 1e-2
 
+# --- bonds between fragments (fracture.adjacency) ---
+#: Two cut faces lie on one plane when their offsets differ by at most this (relative to the diagonal) ...
+BOND_PLANE_RELATIVE = 1e-6
+#: ... and their normals are opposite to within this sine.
+BOND_NORMAL_SINE = 1e-4
+#: Shared areas (and triangles) below this times diagonal**2 are no bond.
+BOND_MIN_AREA_RELATIVE = 1e-10
+
 # --- open meshes (fracture.solid_repair, fracture.winding) ---
 #: A mesh whose solid (``w > 1/2``) has less volume than this fraction of its bounding box's encloses
 #: no volume (a plane, loose triangles, flat panels) and is refused.

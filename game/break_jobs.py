@@ -33,6 +33,7 @@ discarded with its parked bodies.
 """
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from dataclasses import dataclass, field
@@ -40,13 +41,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .break_plan import BreakPlan, ColliderOptions, plan_break
-from .components import Destructible, FragmentOf, Name, Projectile, RenderMesh, RigidBody, Shape, Transform, Velocity
-from .fracture_cost import estimate_fracture_ms, estimate_park_ms, estimate_swap_ms, seeds_within_budget
+from .components import (Destructible, FragmentOf, Island, Name, Projectile, RenderMesh, RigidBody, Shape, Transform,
+                         Velocity)
+from .fracture_cost import estimate_bonds_ms, estimate_fracture_ms, estimate_park_ms, estimate_swap_ms, seeds_within_budget
 from .physics import Physics
 from .quat import quat_to_matrix
 from .scene import (NewBody, ParkedBodies, discard_parked, extend_parked, park_bodies, shape_mesh, sim_time,
                     unpark_bodies)
 from .stats import BreakRecord
+from .support import Partition, anchored_boxes, bond_damage, bond_distance, island_plan, merge_members, partition
 
 log = logging.getLogger("game.break_jobs")
 
@@ -89,10 +92,20 @@ class BreakJob:
     worker_ms: float = 0.0
     hit_by: int | None = None              # the projectile that broke it (its impulse goes local at the swap)
     hit_impulse: np.ndarray = field(default_factory=lambda: np.zeros(3))   # what the object got from it so far
+    graph: bool = False                    # support graph (game/support.py): bodies are decided at the trigger
+    impulse: float = 0.0                   # the triggering impulse (N s): the bonds' damage
+    script_radius: float | None = None     # a scripted break: bonds this close to its point break (None: all)
+    units: list | None = None              # fragment index arrays, one per body, in parking order
+    unit_static: list | None = None        # per unit: a static island
+    partition: Partition | None = None
+    anchored: np.ndarray | None = None     # (N,) bool, static objects
+    damage_point: np.ndarray | None = None  # (3,) body frame: where the triggering hit was
+    predicted_impulse: float = 0.0         # anticipation: the projectile's momentum on arrival (N s)
+    speculative: bool = False              # units decided from the prediction, confirmed at the hit
 
     @property
     def fully_parked(self) -> bool:
-        return self.plan is not None and self.parked is not None and len(self.parked.ids) == len(self.plan)
+        return self.units is not None and self.parked is not None and len(self.parked.ids) == len(self.units)
 
 
 def _note(job: BreakJob, stage: str, frame_index: int, ms: float) -> None:
@@ -121,37 +134,49 @@ def start_job(world, entity: int, impact_world, frame_index: int, *, triggered: 
     name_c = world.get(entity, Name)
     name = name_c.value if name_c and name_c.value else f"entity {entity}"
     t0 = time.perf_counter()
-    mesh = shape_mesh(shape)
-    seeds = budget_seeds(world, entity, name, mesh, d.seeds, d.method)
-    if seeds is None:
-        return None
+    island = world.get(entity, Island)
+    graph = island is not None or d.support == "graph"
+    if island is not None:
+        seeds, mesh = island.seeds, None
+    else:
+        mesh = shape_mesh(shape)
+        seeds = budget_seeds(world, entity, name, mesh, d.seeds, d.method)
+        if seeds is None:
+            return None
     impact_world = None if impact_world is None else np.asarray(impact_world, dtype=np.float64)
     impact_body = None
     if impact_world is not None:
         impact_body = body_frame_point(tr, impact_world)
     now = sim_time(world)
     due = frame_index + int(res.settings.destruction.worker_frames)
-    if res.worker is not None:
-        est = estimate_fracture_ms(len(mesh.faces), seeds, d.method, mesh)
+    if island is not None:
+        due = frame_index                                  # nothing to fracture: the plan is the island's
+    elif res.worker is not None:
+        est = estimate_fracture_ms(len(mesh.faces), seeds, d.method, mesh) + (estimate_bonds_ms(seeds) if graph else 0.0)
         due = max(due, frame_index + int(np.ceil(WORKER_SLOWDOWN * est / NOMINAL_FRAME_MS)))
     job = BreakJob(entity, name, int(seeds), d.method, int(res.rng.integers(0, 2**63 - 1)), impact_world,
                    impact_body, now, frame_index, due, triggered, reason, requested_time=now if triggered else None,
-                   deadline=deadline)
-    if res.worker is not None:
+                   deadline=deadline, graph=graph)
+    if island is not None:
+        job.plan = island_plan(island, bool(res.settings.destruction.ghost_siblings))
+    elif res.worker is not None:
         job.future = res.worker.submit(shape.vertices, shape.faces, job.seeds, job.method, job.seed,
                                        job.impact_body if job.method == "volume" else None, d.radius,
-                                       ColliderOptions.from_settings(res.settings.destruction))
+                                       ColliderOptions.from_settings(res.settings.destruction, bonds=graph))
         _note(job, "submit", frame_index, (time.perf_counter() - t0) * 1e3)
     res.breaking.jobs.append(job)
     return job
 
 
 def trigger(world, entity: int, impact_world, impact_time: float | None, reason: str, frame_index: int,
-            hit_by: int | None = None) -> None:
+            hit_by: int | None = None, impulse: float = 0.0, radius: float | None = None) -> None:
     """The break of ``entity`` happens now: its job (anticipated, or a new one) may swap once parked.
 
     ``hit_by``: the projectile whose contact broke it; from now to the swap, the impulses it gives the
-    object are summed (:func:`collect_hits`) and handed to the fragments near the contact instead."""
+    object are summed (:func:`collect_hits`) and handed to the fragments near the contact instead.
+    ``impulse`` (N s) damages the support graph's bonds around ``impact_world``; a break that is not a
+    contact breaks every bond, or with ``radius`` those that near ``impact_world`` (the object's centre
+    if None)."""
     state = world.resources.breaking
     job = _job_for(state, entity)
     now = sim_time(world)
@@ -161,6 +186,12 @@ def trigger(world, entity: int, impact_world, impact_time: float | None, reason:
             return
     elif not job.triggered:
         job.triggered, job.reason, job.deadline = True, reason, None
+    if job.units is None or job.speculative:   # the bodies are not decided yet (or only predicted): this hit decides them
+        job.impulse = max(job.impulse, float(impulse))
+        job.script_radius = radius if reason != "contact" else None
+        job.reason = reason
+        if impact_world is not None:
+            job.damage_point = body_frame_point(world.get(entity, Transform), impact_world)
     if job.requested_time is None:
         job.requested_time = now
     if job.impact_time is None:
@@ -207,8 +238,10 @@ def anticipate(world, frame_index: int) -> None:
             d = None if target is None else world.get(target, Destructible)
             if d is not None and _job_for(state, target) is None \
                     and proj.mass * float(np.linalg.norm(v0 + ts[k] * g)) > d.threshold:
-                start_job(world, target, hit[1], frame_index, triggered=False, reason="contact",
-                          deadline=sim_time(world) + ts[k + 1] + ANTICIPATION_SLACK_S)
+                job = start_job(world, target, hit[1], frame_index, triggered=False, reason="contact",
+                                deadline=sim_time(world) + ts[k + 1] + ANTICIPATION_SLACK_S)
+                if job is not None:
+                    job.predicted_impulse = proj.mass * float(np.linalg.norm(v0 + ts[k] * g))
             break
 
 
@@ -258,7 +291,8 @@ def _take_plan(world, job: BreakJob, frame_index: int) -> bool:
             shape, d = world.get(job.entity, Shape), world.get(job.entity, Destructible)
             plan = plan_break(shape_mesh(shape), job.seeds, job.method, job.seed,
                               job.impact_body if job.method == "volume" else None,
-                              None if d is None else d.radius, ColliderOptions.from_settings(res.settings.destruction))
+                              None if d is None else d.radius,
+                              ColliderOptions.from_settings(res.settings.destruction, bonds=job.graph))
             _note(job, "fracture", frame_index, (time.perf_counter() - t0) * 1e3)
     except Exception as exc:     # the worker's exception, a timeout (TimeoutError), a broken worker
         if job.triggered:
@@ -268,6 +302,104 @@ def _take_plan(world, job: BreakJob, frame_index: int) -> bool:
     for level, msg in plan.warnings or ():
         log.log(level, "fracture of %s: %s", job.name, msg)
     job.plan, job.order = plan, _order(plan, job.impact_body)
+    if not job.graph:                  # every fragment its own body: decided now, parked before the hit
+        job.units = [np.array([i]) for i in job.order]
+        job.unit_static = [False] * len(job.units)
+    return True
+
+
+def fragment_anchors(world, entity: int, plan: BreakPlan) -> np.ndarray:
+    """(N,) bool: the plan's fragments that touch the ground or another static body, at the object's pose."""
+    tr = world.get(entity, Transform)
+    R = quat_to_matrix(tr.orientation)
+    lo = np.empty((len(plan), 3))
+    hi = np.empty((len(plan), 3))
+    for i in range(len(plan)):          # one box per fragment (ragged vertex arrays)
+        w = (np.asarray(plan.vertices[i]) + plan.centers[i]) @ R.T + tr.position
+        lo[i], hi[i] = w.min(0), w.max(0)
+    ph: Physics = world.resources.physics
+    others = [rb.body_id for e, rb in world.query(RigidBody) if e != entity and rb.mass <= 0 and rb.body_id >= 0]
+    slo, shi = ph.aabbs(others) if others else (np.zeros((0, 3)), np.zeros((0, 3)))
+    return anchored_boxes(lo, hi, slo, shi, 0.0 if ph.ground else None)
+
+
+def decide_units(world, job: BreakJob, speculative: bool = False) -> bool:
+    """Support graph: the hit's damage breaks bonds, what stays bonded is one body (game/support.py).
+
+    Sets ``job.units``; False when nothing splits off (an island's bonds only lost health).
+    ``speculative``: before the hit, from the projectile's predicted impulse and the ray's hit point
+    (anticipation), so the bodies can be parked ahead; :func:`confirm_units` redoes it at the hit."""
+    plan = job.plan
+    d = world.get(job.entity, Destructible) or Destructible()
+    rb = world.get(job.entity, RigidBody)
+    pairs = np.zeros((0, 2), np.int64) if plan.bond_pairs is None else plan.bond_pairs
+    area = np.zeros(0) if plan.bond_area is None else plan.bond_area
+    health = plan.bond_health if plan.bond_health is not None else float(d.bond_strength) * area
+    if speculative:
+        point, impulse, reason = job.impact_body, job.predicted_impulse, "contact"
+    else:
+        point = job.damage_point if job.damage_point is not None else job.impact_body
+        impulse, reason = job.impulse, job.reason
+    if not len(pairs):
+        damage = None
+    elif reason == "contact":
+        damage = bond_damage(plan.bond_lo, plan.bond_hi, point, impulse, d.damage_radius)
+    elif job.script_radius is not None:
+        at = np.zeros(3) if point is None else point
+        damage = np.where(bond_distance(plan.bond_lo, plan.bond_hi, at) <= job.script_radius, np.inf, 0.0)
+    else:
+        damage = None                                      # a scripted break: every bond
+    anchored = job.anchored if job.anchored is not None else plan.anchored
+    if anchored is None and rb is not None and rb.mass <= 0:
+        anchored = fragment_anchors(world, job.entity, plan)
+    part = partition(len(plan), pairs, health, damage, plan.centers, point, anchored)
+    if len(part.groups) == 1 and (plan.island or speculative):
+        if not speculative:
+            island = world.get(job.entity, Island)
+            if island is not None:
+                island.health = part.health               # damaged, not broken: the next hit adds to it
+        return False
+    job.partition, job.anchored = part, anchored
+    job.units, job.unit_static = part.groups, part.static
+    job.speculative = speculative
+    return True
+
+
+def confirm_units(world, job: BreakJob) -> bool:
+    """The hit came: decide the units again from it and keep the parked bodies whose unit did not change.
+
+    Returns False when nothing splits off after all (the job is then dropped by the caller)."""
+    old_units, old_static, parked = job.units, job.unit_static, job.parked
+    job.units = job.unit_static = job.partition = None
+    job.speculative = False
+    if not decide_units(world, job):
+        return False
+    if parked is None:
+        return True
+    new_key = {(frozenset(int(i) for i in u), s): k for k, (u, s) in enumerate(zip(job.units, job.unit_static))}
+    keep, drop = [], []
+    for k in range(len(parked.ids)):
+        key = (frozenset(int(i) for i in old_units[k]), old_static[k])
+        (keep if key in new_key else drop).append((k, new_key.get(key)))
+    if drop:
+        discard_parked(world, ParkedBodies([parked.bodies[k] for k, _ in drop], [parked.ids[k] for k, _ in drop],
+                                           None if parked.handles is None else [parked.handles[k] for k, _ in drop],
+                                           parked.friction, parked.restitution, parked.kind, parked.color))
+    # the kept bodies first, in the new order's terms; the rest of the new units are parked after them
+    kept_new = [nk for _, nk in keep]
+    rest = [k for k in range(len(job.units)) if k not in set(kept_new)]
+    order = kept_new + rest
+    units, statics = job.units, job.unit_static
+    job.units, job.unit_static = [units[k] for k in order], [statics[k] for k in order]
+    parked.bodies = [parked.bodies[k] for k, _ in keep]
+    parked.ids = [parked.ids[k] for k, _ in keep]
+    if parked.handles is not None:
+        parked.handles = [parked.handles[k] for k, _ in keep]
+    for body, unit, static in zip(parked.bodies, job.units, job.unit_static):
+        if len(unit) > 1:                                  # the same members; the bonds' health is the hit's
+            island = merge_members(job.plan, unit, job.partition, job.anchored, static)[4]
+            island.method = job.method
+            body.components = tuple(island if isinstance(c, Island) else c for c in body.components)
     return True
 
 
@@ -278,11 +410,21 @@ def body_frame_point(tr: Transform, point) -> np.ndarray | None:
     return quat_to_matrix(tr.orientation).T @ (np.asarray(point, dtype=np.float64) - tr.position)
 
 
-def fragment_bodies(world, entity: int, name: str, plan: BreakPlan, idx, break_id: int = 0) -> list[NewBody]:
-    """NewBody records of the plan's fragments ``idx``, at the object's current pose and velocity.
+def unit_bodies(world, job: BreakJob, take) -> list[NewBody]:
+    """NewBody records of the job's units ``take`` (indices into ``job.units``)."""
+    return bodies_of_units(world, job.entity, job.name, job.plan, [job.units[k] for k in take],
+                           [job.unit_static[k] for k in take], job.partition, job.anchored)
 
-    Each carries :class:`FragmentOf` and, where the object may break again (``rebreak``, depth and
-    ``min_volume``), a child :class:`Destructible`."""
+
+def bodies_of_units(world, entity: int, name: str, plan: BreakPlan, units, statics, part: Partition | None,
+                    anchored, break_id: int = 0) -> list[NewBody]:
+    """NewBody records of ``units`` (fragment index arrays) of ``plan``, at the object's current pose and velocity.
+
+    A unit of one fragment is a free fragment: :class:`FragmentOf` and, where it may break again
+    (``rebreak``, depth and ``min_volume``), a child :class:`Destructible`. A larger unit is an
+    island (game/support.py): one body with its members' pieces as a compound, their summed mass and
+    inertia, an :class:`Island` to split again and a :class:`Destructible` so that hits reach it;
+    mass 0 where ``statics`` says it is held by an anchor."""
     tr, rb, vel = world.get(entity, Transform), world.get(entity, RigidBody), world.get(entity, Velocity)
     d = world.get(entity, Destructible) or Destructible(density=rb.density)
     density = d.density if d.density > 0 else rb.density
@@ -290,21 +432,38 @@ def fragment_bodies(world, entity: int, name: str, plan: BreakPlan, idx, break_i
     v0 = np.zeros(3) if vel is None else np.asarray(vel.linear, np.float64)
     w0 = np.zeros(3) if vel is None else np.asarray(vel.angular, np.float64)
     now = sim_time(world)
-    child_depth = d.depth + 1
+    depth = d.depth if plan.island else d.depth + 1        # an island's members are already fragments
     out = []
-    for i in idx:
-        r = R @ plan.centers[i]
-        extra = [FragmentOf(entity, break_id, now)]
-        if d.rebreak and child_depth < d.max_depth and plan.volumes[i] >= d.min_volume:
-            extra.append(Destructible(seeds=d.seeds, method=d.method, threshold=d.threshold, density=density,
-                                      rebreak=True, max_depth=d.max_depth, min_volume=d.min_volume,
-                                      radius=d.radius, depth=child_depth))
-        out.append(NewBody(plan.vertices[i], plan.faces[i], collider=plan.pieces[i],
-                           mass=float(density * plan.volumes[i]), inertia=plan.inertia[i] * density,
-                           position=tr.position + r, velocity=v0 + np.cross(w0, r), density=density,
-                           name=f"{name}/{int(i)}", interior=plan.interior[i], uv=plan.uv[i], hull=plan.hulls[i],
+    for unit, static in zip(units, statics):
+        if len(unit) == 1:
+            i = int(unit[0])
+            c, vol, inertia = plan.centers[i], float(plan.volumes[i]), plan.inertia[i]
+            geo = dict(vertices=plan.vertices[i], faces=plan.faces[i], interior=plan.interior[i], uv=plan.uv[i],
+                       hull=plan.hulls[i], pieces=plan.pieces[i])
+            extra = [FragmentOf(entity, break_id, now, index=i if plan.source is None else int(plan.source[i]))]
+            if d.rebreak and depth < d.max_depth and vol >= d.min_volume:
+                extra.append(dataclasses.replace(d, density=density, depth=depth))
+            label = f"{name}/{i}"
+        else:
+            c, vol, inertia, geo, island = merge_members(plan, unit, part, anchored, static)
+            island.method = d.method
+            extra = [FragmentOf(entity, break_id, now), island, dataclasses.replace(d, density=density, depth=depth)]
+            label = f"{name}/island{int(unit[0])}"
+        r = R @ c
+        out.append(NewBody(geo["vertices"], geo["faces"], collider=geo["pieces"],
+                           mass=0.0 if static else float(density * vol), inertia=inertia * density,
+                           position=tr.position + r, velocity=np.zeros(3) if static else v0 + np.cross(w0, r),
+                           density=density, name=label, interior=geo["interior"], uv=geo["uv"], hull=geo["hull"],
                            components=tuple(extra)))
     return out
+
+
+def unit_center(plan: BreakPlan, unit) -> np.ndarray:
+    """(3,) centre of mass of a unit of ``plan``'s fragments, the parent's body frame."""
+    if len(unit) == 1:
+        return plan.centers[int(unit[0])]
+    w = plan.volumes[unit]
+    return (w[:, None] * plan.centers[unit]).sum(0) / w.sum()
 
 
 def _park_some(world, job: BreakJob, budget_left: float, first: bool, frame_index: int) -> float:
@@ -313,20 +472,19 @@ def _park_some(world, job: BreakJob, budget_left: float, first: bool, frame_inde
     plan = job.plan
     done = 0 if job.parked is None else len(job.parked.ids)
     take, spent = [], 0.0
-    for k in range(done, len(plan)):
-        i = int(job.order[k])
-        cost = estimate_park_ms(plan.pieces[i], len(plan.faces[i]))
+    for k in range(done, len(job.units)):
+        cost = sum(estimate_park_ms(plan.pieces[int(i)], len(plan.faces[int(i)])) for i in job.units[k])
         if take and spent + cost > budget_left:
             break
         if not take and not first and cost > budget_left:
             break
-        take.append(i)
+        take.append(k)
         spent += cost
     if not take:
         return 0.0
     t0 = time.perf_counter()
     timings: dict = {}
-    bodies = fragment_bodies(world, job.entity, job.name, job.plan, take)
+    bodies = unit_bodies(world, job, take)
     tr, rb, shape = world.get(job.entity, Transform), world.get(job.entity, RigidBody), world.get(job.entity, Shape)
     if job.parked is None:
         job.parked = park_bodies(world, bodies, orientation=tr.orientation, friction=rb.friction,
@@ -352,11 +510,10 @@ def _swap(world, job: BreakJob, frame, frame_index: int) -> None:
     R = quat_to_matrix(tr.orientation)
     v0 = np.zeros(3) if vel is None else np.asarray(vel.linear, np.float64)
     w0 = np.zeros(3) if vel is None else np.asarray(vel.angular, np.float64)
-    order = [int(i) for i in job.order]
-    for b, i in zip(parked.bodies, order):
-        r = R @ job.plan.centers[i]
+    for b, unit in zip(parked.bodies, job.units):
+        r = R @ unit_center(job.plan, unit)
         b.position = tr.position + r
-        b.velocity = v0 + np.cross(w0, r)
+        b.velocity = np.zeros(3) if b.mass <= 0 else v0 + np.cross(w0, r)
     _local_impact(world, job, parked.bodies, v0)
     state = res.breaking
     state.break_count += 1
@@ -372,9 +529,13 @@ def _swap(world, job: BreakJob, frame, frame_index: int) -> None:
         res.ghosts.add(bit, set(out), sim_time(world))
     _note(job, "swap", frame_index, (time.perf_counter() - t0) * 1e3)
     sm = job.stage_ms
-    rec = BreakRecord(time=sim_time(world), object=job.name, fragments=len(out),
+    part = job.partition
+    rec = BreakRecord(time=sim_time(world), object=job.name, fragments=len(job.plan),
                       fracture_ms=sm.get("fracture", 0.0) + sm.get("wait", 0.0) + sm.get("submit", 0.0),
-                      spawn_ms=sm.get("park", 0.0) + sm.get("swap", 0.0), upload_ms=sm.get("upload", 0.0),
+                      spawn_ms=sm.get("park", 0.0) + sm.get("swap", 0.0) + sm.get("partition", 0.0),
+                      upload_ms=sm.get("upload", 0.0), bodies_created=len(out),
+                      islands=0 if part is None else part.islands,
+                      bonds_broken=0 if part is None else part.bonds_broken, island=job.plan.island,
                       entity=eid, method=job.method, seeds=job.seeds, impact_time=job.impact_time,
                       requested_time=job.requested_time, started_time=job.started_time, worker_ms=job.worker_ms,
                       frames=frame_index - min(s[0] for s in job.stage_frames.values()) + 1,
@@ -405,6 +566,9 @@ def _local_impact(world, job: BreakJob, bodies, object_velocity) -> None:
         return
     rb, vel = world.get(p, RigidBody), world.get(p, Velocity)
     if rb is None or vel is None or not np.any(job.hit_impulse):
+        return
+    bodies = [b for b in bodies if b.mass > 0]      # a static island takes the hit as the ground would
+    if not bodies:
         return
     masses = np.array([b.mass for b in bodies])
     centers = np.array([b.position for b in bodies])
@@ -468,12 +632,27 @@ def advance(world, frame, frame_index: int) -> None:
             if not _take_plan(world, job, frame_index):
                 drop_job(world, job)
                 continue
+        if job.units is None or (job.speculative and job.triggered):
+            t0 = time.perf_counter()
+            if job.triggered:
+                split = confirm_units(world, job) if job.speculative else decide_units(world, job)
+            elif job.predicted_impulse > 0:               # anticipated: park what the predicted hit breaks
+                split = decide_units(world, job, speculative=True)
+            else:
+                continue                                  # support graph: the hit decides the bodies
+            _note(job, "partition", frame_index, (time.perf_counter() - t0) * 1e3)
+            if not split:
+                if job.triggered:
+                    drop_job(world, job)                  # nothing split off: an island only lost bond health
+                    continue
+                job.predicted_impulse = 0.0               # predicted to break nothing: wait for the hit
+                continue
         if not job.fully_parked:
             if spent >= budget:
                 continue
             spent += _park_some(world, job, budget - spent, spent == 0.0, frame_index)
         if job.fully_parked and job.triggered:
-            est = estimate_swap_ms(len(job.plan))
+            est = estimate_swap_ms(len(job.units))
             if spent > 0 and spent + est > budget:
                 continue                                  # the swap goes first next frame
             spent += est

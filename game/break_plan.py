@@ -89,13 +89,14 @@ class ColliderOptions:
     shrink_min_scale: float
     convex_tolerance: float
     ghost_siblings: bool
+    bonds: bool = False        # also find the fragments' bonds (the support graph, game/support.py)
 
     @classmethod
-    def from_settings(cls, settings) -> ColliderOptions:
-        """From a :class:`game.settings.DestructionSettings`."""
+    def from_settings(cls, settings, bonds: bool = False) -> ColliderOptions:
+        """From a :class:`game.settings.DestructionSettings`; ``bonds`` for a destructible with ``support = "graph"``."""
         return cls(int(settings.collider_pieces), float(settings.hull_shrink_m),
                    float(settings.hull_shrink_min_scale), float(settings.collider_convex_tolerance),
-                   bool(settings.ghost_siblings))
+                   bool(settings.ghost_siblings), bool(bonds))
 
 
 @dataclass
@@ -126,6 +127,22 @@ class BreakPlan:
         Wall time of ``fracture_mesh`` and of the whole plan where it ran.
     warnings : list of (int, str)
         Logging level and message of each repair the library warned about.
+    bond_pairs : (B, 2) int or None
+        Bonded fragment pairs (:func:`fracture.bonds`); None when bonds were not asked for.
+    bond_area : (B,) float or None
+        Shared face area per bond (m^2).
+    bond_centroid : (B, 3) float or None
+        Where each bond is, parent body frame.
+    bond_lo, bond_hi : (B, 3) float or None
+        Box of each bond's shared faces, parent body frame.
+    bond_health : (B,) float or None
+        What each bond can still take (N s); None: ``bond_strength * bond_area`` (a fresh fracture).
+    anchored : (N,) bool or None
+        Anchored fragments, when already known (an island's); None: found at the break.
+    island : bool
+        The plan splits an island (game/support.py): no fracture ran.
+    source : (N,) int or None
+        Each fragment's index in the fracture that made it (None: its index here).
     """
 
     vertices: list
@@ -142,6 +159,15 @@ class BreakPlan:
     fracture_ms: float = 0.0
     total_ms: float = 0.0
     warnings: list = None
+    bond_pairs: np.ndarray | None = None
+    bond_area: np.ndarray | None = None
+    bond_centroid: np.ndarray | None = None
+    bond_lo: np.ndarray | None = None
+    bond_hi: np.ndarray | None = None
+    bond_health: np.ndarray | None = None
+    anchored: np.ndarray | None = None
+    island: bool = False
+    source: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.volumes)
@@ -205,9 +231,13 @@ def plan_break(mesh: trimesh.Trimesh, seeds: int, method: str, seed, impact, rad
                                           options.shrink_m, options.shrink_min_scale, options.convex_tolerance,
                                           with_paths=True)
     ghosts = options.ghost_siblings and not colliders_disjoint(frags, method, paths)
+    bonds = fracture.bonds_from_arrays(verts, faces, [f.interior for f in frags]) if options.bonds else None
     return BreakPlan(
         vertices=[v - c for v, c in zip(verts, coms)], faces=faces,
         interior=[None if f.interior is None else np.asarray(f.interior, bool) for f in frags],
         uv=[f.uv for f in frags], volumes=vols, centers=coms, inertia=inertia, hulls=hulls, pieces=pieces,
         ghosts=bool(ghosts), seeds=int(seeds), fracture_ms=(t1 - t0) * 1e3,
-        total_ms=(time.perf_counter() - t0) * 1e3, warnings=notes)
+        total_ms=(time.perf_counter() - t0) * 1e3, warnings=notes,
+        bond_pairs=None if bonds is None else bonds.pairs, bond_area=None if bonds is None else bonds.area,
+        bond_centroid=None if bonds is None else bonds.centroid, bond_lo=None if bonds is None else bonds.lo,
+        bond_hi=None if bonds is None else bonds.hi)

@@ -85,6 +85,43 @@ class Destructible:
     min_volume: float = 1e-4   # fragments smaller than this (m^3) never break again
     radius: float | None = None  # volume method: localised breaking radius
     depth: int = 0             # generation of this object (0 = original)
+    support: str = "graph"     # graph: bonded fragments stay one body (game/support.py) | none: every fragment free
+    damage_radius: float = 0.5   # m; an impact damages bonds this far from its point, falling off to 0
+    bond_strength: float = 100.0  # N s per m^2 of shared face: a bond breaks when its damage exceeds this x area
+
+
+@dataclass
+class Island:
+    """A body made of bonded fragments (game/support.py): what it needs to split again without a fracture.
+
+    Per member ``k`` (K members), in the island's body frame (centre of mass at the origin):
+    ``vertices[k]`` (V_k, 3) relative to the member's own centre, ``faces[k]`` (F_k, 3),
+    ``interior[k]`` (F_k,) bool or None, ``uv[k]`` (V_k, 2) or None, ``hulls[k]`` (H_k, 3) and
+    ``pieces[k]`` (a convex piece or a list of them) relative to the member's centre.
+    Bonds (B of them) join members ``pairs`` (B, 2); ``health`` (B,) is the impulse (N s) each can
+    still take; ``centroids`` (B, 3) where they are.
+    """
+
+    vertices: list
+    faces: list
+    interior: list
+    uv: list
+    hulls: list
+    pieces: list
+    volumes: np.ndarray           # (K,)
+    centers: np.ndarray           # (K, 3) member centres of mass
+    inertia: np.ndarray           # (K, 3, 3) unit-density inertia about each member's centre
+    anchored: np.ndarray          # (K,) bool: touches the ground or a static body (static parents only)
+    pairs: np.ndarray             # (B, 2) int
+    area: np.ndarray              # (B,) m^2
+    centroids: np.ndarray         # (B, 3)
+    lo: np.ndarray                # (B, 3) box of each bond's shared faces
+    hi: np.ndarray                # (B, 3)
+    health: np.ndarray            # (B,) N s
+    source: np.ndarray | None = None  # (K,) int: each member's index among the fragments of the fracture
+    static: bool = False          # held by its anchors (mass 0)
+    method: str = "volume"
+    seeds: int = 0
 
 
 @dataclass
@@ -95,6 +132,7 @@ class FragmentOf:
     break_id: int
     born_time: float           # simulated seconds
     rest_time: float = 0.0     # seconds spent (nearly) at rest
+    index: int = -1            # its index among the fragments of the fracture (-1: an island of several)
 
 
 @dataclass

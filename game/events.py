@@ -27,6 +27,7 @@ class BreakRequest:
     impact: np.ndarray | None = None   # (3,) world point
     impulse: float = 0.0
     reason: str = "script"
+    radius: float | None = None        # support graph: break only the bonds within this of ``impact`` (None: all)
 
 
 @dataclass

@@ -49,6 +49,16 @@ def cost_key(method: str, mesh=None) -> str:
     return method if method in COST_MODEL else "volume_nonconvex"
 
 
+#: ms per bond-search candidate of :func:`fracture.bonds` per seed (the support graph's plan, game/support.py):
+#: measured 12 ms for the 100-seed volume cylinder, 4-34 ms for 66-203 surface fragments (2-core box)
+BONDS_MS_PER_SEED = 0.15
+
+
+def estimate_bonds_ms(seeds: int) -> float:
+    """Predicted cost of finding a fracture's bonds (:func:`fracture.bonds`), ms."""
+    return BONDS_MS_PER_SEED * seeds
+
+
 def estimate_fracture_ms(triangles: int, seeds: int, method: str = "surface", mesh=None) -> float:
     """Predicted fracture cost in ms (see :data:`COST_MODEL`); ``mesh`` tells convex from not."""
     m = COST_MODEL[cost_key(method, mesh)]

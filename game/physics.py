@@ -280,12 +280,13 @@ class Physics:
             self._tmpdir = tempfile.mkdtemp(prefix="shatter-hulls-", dir=base)
         chunks = []
         base_index = 1
-        for k, h in enumerate(pieces):
+        for k, h in enumerate(pieces):   # one %-format per piece (an island has ~100 pieces, ~1500 points)
+            h = np.asarray(h, dtype=np.float64)
             n = len(h)
             idx = np.arange(base_index, base_index + n - 2)
             chunks.append(f"o p{k}\n")
-            chunks.append("".join("v %.9g %.9g %.9g\n" % (x, y, z) for x, y, z in h))
-            chunks.append("".join("f %d %d %d\n" % (i, i + 1, i + 2) for i in idx))
+            chunks.append(("v %.9g %.9g %.9g\n" * n) % tuple(h.ravel().tolist()))
+            chunks.append(("f %d %d %d\n" * len(idx)) % tuple(np.column_stack([idx, idx + 1, idx + 2]).ravel().tolist()))
             base_index += n
         path = os.path.join(self._tmpdir, f"c{next(self._names)}.obj")
         with open(path, "w") as fh:

@@ -7,7 +7,7 @@ from scipy.spatial.transform import Rotation
 
 import fracture
 
-from .components import Destructible
+from .components import Destructible, Transform
 from .events import BreakRequest
 from .scenario import ObjectSpec, ProjectileSpec, Scenario
 from .scene import find_entity, spawn_body, spawn_projectile
@@ -37,7 +37,8 @@ def destructible_from(spec: ObjectSpec) -> Destructible | None:
     if d is None:
         return None
     return Destructible(seeds=d.seeds, method=d.method, threshold=d.threshold, density=spec.density,
-                        rebreak=d.rebreak, max_depth=d.max_depth, min_volume=d.min_volume, radius=d.radius)
+                        rebreak=d.rebreak, max_depth=d.max_depth, min_volume=d.min_volume, radius=d.radius,
+                        support=d.support, damage_radius=d.damage_radius, bond_strength=d.bond_strength)
 
 
 def spawn_object(world, spec: ObjectSpec) -> int:
@@ -58,17 +59,20 @@ def schedule_scenario(world, sc: Scenario) -> None:
     def shoot(p: ProjectileSpec):
         return lambda w: spawn_projectile(w, p.position, p.velocity, p.radius, p.mass)
 
-    def request(name: str):
+    def request(b):
         def fire(w):
-            eid = find_entity(w, name)
+            eid = find_entity(w, b.object)
             if eid is not None:
-                w.events.post(BreakRequest(eid, reason="scenario"))
+                point = None if b.point is None else np.asarray(b.point, dtype=np.float64)
+                if point is None and b.radius is not None:
+                    point = np.asarray(w.get(eid, Transform).position, dtype=np.float64)
+                w.events.post(BreakRequest(eid, impact=point, reason="scenario", radius=b.radius))
         return fire
 
     for p in sc.projectiles:
         script.add(p.time, shoot(p))
     for b in sc.breaks:
-        script.add(b.time, request(b.object))
+        script.add(b.time, request(b))
 
 
 def populate(world, sc: Scenario) -> dict[str, int]:

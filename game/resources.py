@@ -61,6 +61,7 @@ class PendingBreak:
     reason: str
     impact_time: float | None = None   # simulated s of the physics step of the contact (None: a request)
     hit_by: int | None = None          # the projectile entity whose contact broke it (None: none)
+    radius: float | None = None        # a request's bond-breaking radius (support graph; None: every bond)
 
 
 @dataclass

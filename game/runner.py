@@ -181,7 +181,9 @@ def run_scenario(sc: Scenario, out: str | Path | None = None, shots=(), render: 
         events = [
             {"time": round(b.time, 6), "object": b.object, "fragments": b.fragments, "fracture_ms": b.fracture_ms,
              "spawn_ms": b.spawn_ms, "upload_ms": b.upload_ms, "method": b.method, "seeds": b.seeds,
-             "frames": b.frames, "anticipated": b.anticipated, "worker_ms": b.worker_ms}
+             "frames": b.frames, "anticipated": b.anticipated, "worker_ms": b.worker_ms,
+             "bodies_created": b.bodies_created if b.bodies_created >= 0 else b.fragments, "islands": b.islands,
+             "bonds_broken": b.bonds_broken, "island_split": b.island}
             for b in breaks
         ]
         bodies = bodies_snapshot(world)
@@ -196,7 +198,8 @@ def run_scenario(sc: Scenario, out: str | Path | None = None, shots=(), render: 
             "summary": {
                 "frames": len(frame_ms),
                 "breaks": len(events),
-                "fragments": int(sum(e["fragments"] for e in events)),
+                "fragments": int(sum(e["fragments"] for e in events if not e["island_split"])),
+                "bodies_created": int(sum(e["bodies_created"] for e in events)),
                 "bodies_final": len(bodies),
                 "frame_ms_median": float(np.median(ms)),
                 "frame_ms_p99": float(np.percentile(ms, 99)),

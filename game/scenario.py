@@ -20,6 +20,7 @@ from .errors import ScenarioError
 from .render.settings import DEFAULTS as RENDER_DEFAULTS
 
 SHAPES = ("cube", "cylinder", "sphere", "mesh")
+SUPPORT_MODES = ("graph", "none")
 
 
 @dataclass
@@ -31,6 +32,9 @@ class DestructibleSpec:
     max_depth: int = 1
     min_volume: float = 1e-3
     radius: float | None = None
+    support: str = "graph"          # graph | none (game/support.py)
+    damage_radius: float = 0.5      # m
+    bond_strength: float = 100.0    # N s per m^2 of shared face
 
 
 @dataclass
@@ -62,6 +66,8 @@ class BreakSpec:
 
     time: float = 1.0
     object: str = ""
+    radius: float | None = None     # support graph: only bonds within this of ``point`` break (None: all)
+    point: tuple | None = None      # world point of a radius break (None: the object's centre of mass)
 
 
 @dataclass
@@ -240,7 +246,8 @@ def parse(text: str, source: str = "<scenario>", base_dir: Path | None = None) -
         if "destructible" in o:
             d = chk.table(o, "destructible", w)
             dw = f"{w}destructible."
-            chk.keys(d, ("seeds", "method", "threshold", "rebreak", "max_depth", "min_volume", "radius"), f"{w}destructible")
+            chk.keys(d, ("seeds", "method", "threshold", "rebreak", "max_depth", "min_volume", "radius", "support",
+                         "damage_radius", "bond_strength"), f"{w}destructible")
             spec.destructible = DestructibleSpec(
                 seeds=chk.number(d, "seeds", dw, 50, minimum=1, integer=True, maximum=MAX_SEEDS),
                 method=chk.string(d, "method", dw, "surface", METHODS),
@@ -249,6 +256,9 @@ def parse(text: str, source: str = "<scenario>", base_dir: Path | None = None) -
                 max_depth=chk.number(d, "max_depth", dw, 1, minimum=1, integer=True, maximum=8),
                 min_volume=chk.number(d, "min_volume", dw, 1e-3, minimum=0.0),
                 radius=chk.number(d, "radius", dw, None, minimum=0.0, exclusive=True),
+                support=chk.string(d, "support", dw, "graph", SUPPORT_MODES),
+                damage_radius=chk.number(d, "damage_radius", dw, 0.5, minimum=0.0, exclusive=True),
+                bond_strength=chk.number(d, "bond_strength", dw, 100.0, minimum=0.0),
             )
         sc.objects.append(spec)
     for i, pr in enumerate(chk.array_of_tables(data, "projectiles")):
@@ -265,8 +275,12 @@ def parse(text: str, source: str = "<scenario>", base_dir: Path | None = None) -
         )
     for i, b in enumerate(chk.array_of_tables(data, "breaks")):
         w = f"breaks[{i}]."
-        chk.keys(b, ("time", "object"), f"breaks[{i}]")
-        spec = BreakSpec(time=chk.number(b, "time", w, 1.0, minimum=0.0), object=chk.string(b, "object", w, ""))
+        chk.keys(b, ("time", "object", "radius", "point"), f"breaks[{i}]")
+        spec = BreakSpec(time=chk.number(b, "time", w, 1.0, minimum=0.0), object=chk.string(b, "object", w, ""),
+                         radius=chk.number(b, "radius", w, None, minimum=0.0, exclusive=True),
+                         point=chk.vec(b, "point", w, None) if "point" in b else None)
+        if spec.point is not None and spec.radius is None:
+            chk.fail(f"{w}point", "only used with radius (a break of the bonds within radius of point)")
         if spec.object not in names:
             chk.fail(f"{w}object", f"no object named {spec.object!r}; objects are: {', '.join(sorted(names)) or 'none'}")
         sc.breaks.append(spec)

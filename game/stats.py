@@ -23,7 +23,7 @@ class BreakRecord:
 
     time: float            # simulated seconds when the fragments replaced the object
     object: str            # name (or "entity <id>") of the broken object
-    fragments: int         # fragments created
+    fragments: int         # fragments the new bodies are made of (an island's split: its members)
     fracture_ms: float     # fracture + validation + colliders on the main thread (or the wait for the worker)
     spawn_ms: float        # physics bodies + entities
     upload_ms: float       # renderer.add_meshes (0 without a renderer)
@@ -38,6 +38,10 @@ class BreakRecord:
     stage_frames: dict = field(default_factory=dict)  # stage -> [first, last] frame index of its work
     stage_ms: dict = field(default_factory=dict)      # stage -> main-thread ms over all its frames
     anticipated: bool = False          # fractured before the impact (a projectile on its way)
+    bodies_created: int = -1           # bodies that replaced the object (-1: not counted, = fragments)
+    islands: int = 0                   # ... of which islands of bonded fragments (game/support.py)
+    bonds_broken: int = 0              # bonds the break broke (support graph)
+    island: bool = False               # an island split again (no fracture ran)
 
 
 @dataclass

@@ -110,7 +110,8 @@ def test_public_names():
     expected = {"fracture_mesh", "precompute", "sample_seeds", "clear_caches", "prepare_mesh", "PreparedMesh",
                 "Fragment", "FractureError", "UnrepairableMeshError", "FractureWarning", "ImpactSnapWarning",
                 "METHODS", "MAX_SEEDS", "MAX_TRIANGLES", "capped_hull_vertices", "fragment_arrays",
-                "mass_properties", "mass_properties_batch", "shape_by_name", "cube", "cylinder", "icosphere", "sphere"}
+                "mass_properties", "mass_properties_batch", "shape_by_name", "cube", "cylinder", "icosphere", "sphere",
+                "Bonds", "bonds", "bonds_from_arrays"}
     assert set(fracture.__all__) == expected
     for name in fracture.__all__:
         assert getattr(fracture, name) is not None

@@ -224,8 +224,9 @@ def test_a_projectile_hit_goes_into_the_fragments_it_hits_and_adds_no_energy():
     from game.impact import local_transfer
 
     w = make_world(renderer=None, gravity=False, seed=50, settings={"rest_despawn_s": None})
-    try:
-        e = spawn_body(w, fracture.cylinder(), (0, 1, 0), destructible=Destructible(seeds=50, method="volume"))
+    try:   # every fragment free (the thesis): the support graph's version is in tests/test_support.py
+        e = spawn_body(w, fracture.cylinder(), (0, 1, 0),
+                       destructible=Destructible(seeds=50, method="volume", support="none"))
         w.resources.script.add(0.3, lambda w_: spawn_projectile(w_, (0, 1.2, 2.6), (0, 0, -20.0), 0.1, 2.0))
         g = Game(w)
 

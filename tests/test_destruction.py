@@ -35,7 +35,8 @@ def test_projectile_above_threshold_breaks_the_cylinder(world):
     frags = list(world.query(FragmentOf))
     assert len(frags) > 1
     recs = world.resources.breaks
-    assert len(recs) == 1 and recs[0].object == "cyl" and recs[0].fragments == len(frags)
+    assert len(recs) == 1 and recs[0].object == "cyl" and recs[0].bodies_created == len(frags)
+    assert recs[0].fragments >= len(frags)          # the support graph keeps some of them together
     assert recs[0].upload_ms == 0.0
     stats = [s for s in world.resources.stats.frames if s.breaks]
     assert len(stats) == 1 and stats[0].breaks[0] is recs[0]

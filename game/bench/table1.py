@@ -37,10 +37,15 @@ CLIP_AFTER = 2.5           # ... and after it
 KEYS = ("shape", "method", "seeds", "fragments", "batches", "triangles", "vertices", "shadow_casters",
         "frame_ms_before", "impact_frame_ms", "frame_ms_p99_after", "frame_ms_max_after", "fps_before",
         "fps_after", "fracture_ms", "spawn_ms", "upload_ms", "release_max_speed", "below_ground",
-        "mode", *metrics.ROW_KEYS)
+        "mode", *metrics.ROW_KEYS, "support", "bodies_created", "islands", "bonds_broken")
 
 #: shape -> height of the impact as a fraction of the object's height (the bunny: its middle)
-SHAPES = {"cylinder": 0.6, "cube": 0.6, "bunny": 0.5}
+SHAPES = {"cylinder": 0.6, "cube": 0.6, "bunny": 0.5, "wall": 0.5}
+#: static shapes: anchored where they stand (the support graph keeps what is not cut off)
+STATIC_SHAPES = ("wall",)
+WALL_SIZE = (3.0, 1.6, 0.25)     # m: a wall standing on the ground, its face to the projectile
+#: the support modes (game/support.py): every fragment free (the thesis), or bonded islands
+SUPPORTS = ("none", "graph")
 
 
 def machine_description() -> str:
@@ -71,6 +76,10 @@ def shape_mesh(name: str):
     """The mesh of a Table 1 shape: ``bunny`` (:func:`bunny_mesh`) or a :func:`fracture.shape_by_name` shape."""
     import fracture
 
+    if name == "wall":
+        import trimesh
+
+        return trimesh.creation.box(WALL_SIZE)
     return bunny_mesh() if name == "bunny" else fracture.shape_by_name(name)
 
 
@@ -109,7 +118,7 @@ def placement(mesh, hit_fraction: float) -> tuple[np.ndarray, float, float]:
 
 
 def run_row(ctx, shape: str, method: str, seeds: int, size, out: Path, shots: bool, pbar=None,
-            mode: str = "budgeted", worker=None, video: bool = False) -> tuple[dict, dict]:
+            mode: str = "budgeted", worker=None, video: bool = False, support: str = "none") -> tuple[dict, dict]:
     """One Table 1 row; returns (the results.json row, the plot's curve: see game/bench/report.py).
 
     ``worker``: a :class:`game.fracture_worker.FractureWorker` the row's world fractures in (the game's
@@ -130,7 +139,8 @@ def run_row(ctx, shape: str, method: str, seeds: int, size, out: Path, shots: bo
     world = make_world(renderer=renderer, gravity=True, seed=seeds, settings={"break_mode": mode})
     world.resources.camera = camera
     world.resources.worker = worker
-    shot = f"{shape}_{method}_{seeds}" + ("" if mode == BREAK_MODES[0] else f"_{mode}")
+    shot = f"{shape}_{method}_{seeds}" + ("" if mode == BREAK_MODES[0] else f"_{mode}") \
+        + ("" if support == SUPPORTS[0] else f"_{support}")
     recorder = overlay = None
     try:
         if video:
@@ -138,8 +148,10 @@ def run_row(ctx, shape: str, method: str, seeds: int, size, out: Path, shots: bo
 
             recorder = VideoRecorder(video_spec(out / f"{shot}.mp4", overlay=True), size)
             overlay = StatsOverlay(ctx, size)
-        spawn_body(world, mesh, tuple(position), density=500.0, name=shape, kind=shape,
-                   destructible=Destructible(seeds=seeds, method=method, threshold=5.0, density=500.0))
+        spawn_body(world, mesh, tuple(position), density=500.0, name=shape, kind=shape if shape != "wall" else "cube",
+                   static=shape in STATIC_SHAPES,
+                   destructible=Destructible(seeds=seeds, method=method, threshold=5.0, density=500.0,
+                                             support=support))
         prepare_worker(world)          # the mesh is sent and prepared at load, as a game would
         launch = IMPACT_TIME - PROJECTILE_LEAD / PROJECTILE_SPEED
         z0 = surface + 0.1 + PROJECTILE_LEAD
@@ -205,10 +217,14 @@ def run_row(ctx, shape: str, method: str, seeds: int, size, out: Path, shots: bo
             "below_ground": int(below),
             "mode": mode,
             **{k: m[k] for k in metrics.ROW_KEYS},
+            "support": support,
+            "bodies_created": (b.bodies_created if b.bodies_created >= 0 else b.fragments) if b else 0,
+            "islands": b.islands if b else 0,
+            "bonds_broken": b.bonds_broken if b else 0,
         }
         curve = {
-            "label": f"{shape} {method} {seeds} {mode}", "shape": shape, "method": method, "seeds": seeds,
-            "mode": mode, "ms": ms,
+            "label": f"{shape} {method} {seeds} {mode}" + ("" if support == SUPPORTS[0] else f" {support}"),
+            "shape": shape, "method": method, "seeds": seeds, "mode": mode, "support": support, "ms": ms,
             "stages": [(name, int(span[0]), int(span[1])) for r in breaks
                        for name, span in (r.stage_frames or {}).items()],
             "breaks": [stats[min(int(np.searchsorted(times_a, r.time - metrics.EPS)), len(stats) - 1)].index
@@ -263,11 +279,11 @@ def release_max_speed(shape, seeds: int, method: str = "surface", seed: int = 0,
 
 
 def main(shapes, seeds, methods, size=RENDER_DEFAULTS.size, out="out/bench", shots: bool = True,
-         modes=BREAK_MODES, video: bool = False) -> int:
-    """Run every shape x method x seeds x mode row; write results.json, report.md, frametime.png, screenshots
-    (``video``: and one clip per row, linked from report.md).
+         modes=BREAK_MODES, video: bool = False, supports=SUPPORTS) -> int:
+    """Run every shape x method x seeds x mode x support row; write results.json, report.md, frametime.png,
+    screenshots (``video``: and one clip per row, linked from report.md).
 
-    The two modes of one case run back to back, so that the machine's drift
+    The modes and supports of one case run back to back, so that the machine's drift
     between them is as small as it can be.
     """
     from tqdm import tqdm
@@ -281,9 +297,13 @@ def main(shapes, seeds, methods, size=RENDER_DEFAULTS.size, out="out/bench", sho
     bad = [m for m in modes if m not in BREAK_MODES]
     if bad:
         raise UsageError(f"unknown break mode {bad[0]!r}; expected one of {', '.join(BREAK_MODES)}")
+    bad = [s for s in supports if s not in SUPPORTS]
+    if bad:
+        raise UsageError(f"unknown support {bad[0]!r}; expected one of {', '.join(SUPPORTS)}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    combos = [(m, s, n, mode) for m in methods for s in shapes for n in seeds for mode in modes]
+    combos = [(m, s, n, mode, sup) for m in methods for s in shapes for n in seeds for mode in modes
+              for sup in supports]
     frames_per_row = int(round(END_TIME / FRAME_DELTA))
     rows, curves = [], []
     from game.fracture_worker import FractureWorker
@@ -292,10 +312,10 @@ def main(shapes, seeds, methods, size=RENDER_DEFAULTS.size, out="out/bench", sho
     worker = FractureWorker()
     try:
         with tqdm(total=len(combos) * frames_per_row, desc="table1", unit="frame") as pbar:
-            for method, shape, n, mode in combos:
-                pbar.set_postfix_str(f"{shape}/{method}/{n}/{mode}")
+            for method, shape, n, mode, sup in combos:
+                pbar.set_postfix_str(f"{shape}/{method}/{n}/{mode}/{sup}")
                 row, curve = run_row(backend.ctx, shape, method, n, size, out, shots, pbar, mode=mode,
-                                     worker=worker if mode == "budgeted" else None, video=video)
+                                     worker=worker if mode == "budgeted" else None, video=video, support=sup)
                 rows.append({k: row[k] for k in (*KEYS, "video") if k in row})
                 curves.append(curve)
     finally:

@@ -32,11 +32,15 @@ def add_arguments(p):
     p.add_argument("--scene", choices=["table1", "bodies"], default="table1", help="which engine benchmark scene")
     p.add_argument("--seeds", default="10,50,100", help="seed counts, comma separated (default 10,50,100)")
     p.add_argument("--shapes", default="cylinder,cube,bunny",
-                   help="shapes, comma separated: cylinder, cube, bunny (default all three)")
+                   help="shapes, comma separated: cylinder, cube, bunny, wall (a static wall on the ground) "
+                        "(default cylinder,cube,bunny)")
     p.add_argument("--method", default="both", choices=[*fracture.METHODS, "both"], help="fracture method rows (default both)")
     p.add_argument("--mode", default="both", choices=[*BREAK_MODES, "both"],
                    help="break mode rows: budgeted (the game's), immediate (the thesis's: every fragment a body in "
                         "the impact frame) or both (default)")
+    p.add_argument("--support", default="both", choices=["none", "graph", "both"],
+                   help="support rows: none (every fragment a free body, the thesis), graph (bonded fragments stay "
+                        "one body until damage breaks the bonds) or both (default)")
     p.add_argument("--bodies", default="100,1000", help="body counts for --scene bodies (default 100,1000)")
     p.add_argument("--size", default=DEFAULT_SIZE, help=f"framebuffer WxH (default {DEFAULT_SIZE})")
     p.add_argument("--video", action="store_true",
@@ -67,7 +71,8 @@ def run(args) -> int:
 
     try:
         return bench_main(shapes=shapes, seeds=seeds, methods=methods, size=size, out=args.out or "out/bench",
-                          modes=modes, video=getattr(args, "video", False))
+                          modes=modes, video=getattr(args, "video", False),
+                          supports=["none", "graph"] if args.support == "both" else [args.support])
     except VideoError as exc:        # one line, as `shatter run --video` reports it
         import sys
 

@@ -28,11 +28,11 @@ from ..resources import PendingBreak
 
 
 def run(world, frame) -> None:
-    todo: dict[int, tuple[np.ndarray | None, float, str, float | None, int | None]] = {}
+    todo: dict[int, tuple] = {}
     for req in world.events.read(BreakRequest):
         if world.alive(req.entity) and req.entity not in todo:
             todo[req.entity] = (None if req.impact is None else np.asarray(req.impact, dtype=np.float64),
-                                float(req.impulse), req.reason, None, None)
+                                float(req.impulse), req.reason, None, None, req.radius)
     contacts = world.events.read(Contact)
     clock = world.resources.clock
     now = clock.time if clock is not None else frame.time

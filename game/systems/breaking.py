@@ -48,11 +48,12 @@ import numpy as np
 
 from .. import break_jobs
 from ..break_plan import ColliderOptions, plan_break
-from ..components import Destructible, Name, RigidBody, Shape, Transform, Velocity
+from ..components import Destructible, Island, Name, RigidBody, Shape, Transform, Velocity
 from ..events import Contact
 from ..physics import Physics
 from ..scene import shape_mesh, spawn_bodies
 from ..stats import BreakRecord
+from ..support import island_plan
 
 log = logging.getLogger("game.systems.breaking")
 
@@ -63,14 +64,15 @@ def run(world, frame) -> None:
     pending, state.pending = state.pending, []
     if res.settings.destruction.break_mode == "immediate":
         for p in pending:
-            break_entity(world, p.entity, impact=p.impact, reason=p.reason, frame=frame)
+            break_entity(world, p.entity, impact=p.impact, reason=p.reason, frame=frame, impulse=p.impulse,
+                         radius=p.radius)
         return
     t0 = time.perf_counter()
     index = frame.index if frame is not None else 0
     if res.settings.destruction.anticipate:
         break_jobs.anticipate(world, index)
     for p in pending:
-        break_jobs.trigger(world, p.entity, p.impact, p.impact_time, p.reason, index, p.hit_by)
+        break_jobs.trigger(world, p.entity, p.impact, p.impact_time, p.reason, index, p.hit_by, p.impulse, p.radius)
     if state.jobs:
         break_jobs.collect_hits(world, world.events.read(Contact))
     if state.jobs:
@@ -79,12 +81,18 @@ def run(world, frame) -> None:
         frame.stats.break_ms += (time.perf_counter() - t0) * 1000.0
 
 
-def break_entity(world, eid: int, impact=None, reason: str = "script", frame=None) -> list[int] | None:
-    """Fracture entity ``eid`` now; returns the fragment entities, or None if it did not break.
+def break_entity(world, eid: int, impact=None, reason: str = "script", frame=None, impulse: float = 0.0,
+                 radius: float | None = None) -> list[int] | None:
+    """Fracture entity ``eid`` now; returns the new bodies' entities, or None if it did not break.
 
     ``impact`` is a world-space point (used by the volume method). The entity
     needs Transform, Velocity, Shape and RigidBody; without a Destructible the
-    defaults of :class:`Destructible` are used.
+    defaults of :class:`Destructible` are used. With the support graph
+    (``support = "graph"``, game/support.py) a ``"contact"`` break's
+    ``impulse`` damages the bonds around ``impact``; any other break breaks
+    every bond, or with ``radius`` those within it of ``impact``. An island
+    (:class:`game.components.Island`) splits without a fracture; None if
+    nothing split off.
     """
     if not world.alive(eid):
         return None
@@ -103,24 +111,39 @@ def break_entity(world, eid: int, impact=None, reason: str = "script", frame=Non
 
     # -- plan: fracture, validated fragments, colliders ----------------------------------
     t0 = time.perf_counter()
-    mesh = shape_mesh(shape)
-    seeds = break_jobs.budget_seeds(world, eid, name, mesh, d.seeds, d.method)
-    if seeds is None:
-        return None
-    try:
-        plan = plan_break(mesh, seeds, d.method, res.rng, break_jobs.body_frame_point(tr, impact)
-                          if d.method == "volume" else None, d.radius, ColliderOptions.from_settings(settings))
-    except Exception as exc:
-        log.warning("fracture of %s failed (%s: %s); it stays intact", name, type(exc).__name__, exc)
-        return None
-    for level, msg in plan.warnings or ():
-        log.log(level, "fracture of %s: %s", name, msg)
+    island = world.get(eid, Island)
+    graph = island is not None or d.support == "graph"
+    impact_body = break_jobs.body_frame_point(tr, impact)
+    if island is not None:
+        plan = island_plan(island, bool(settings.ghost_siblings))
+    else:
+        mesh = shape_mesh(shape)
+        seeds = break_jobs.budget_seeds(world, eid, name, mesh, d.seeds, d.method)
+        if seeds is None:
+            return None
+        try:
+            plan = plan_break(mesh, seeds, d.method, res.rng, impact_body if d.method == "volume" else None, d.radius,
+                              ColliderOptions.from_settings(settings, bonds=graph))
+        except Exception as exc:
+            log.warning("fracture of %s failed (%s: %s); it stays intact", name, type(exc).__name__, exc)
+            return None
+        for level, msg in plan.warnings or ():
+            log.log(level, "fracture of %s: %s", name, msg)
+    part = anchored = None
+    units, statics = [np.array([i]) for i in range(len(plan))], [False] * len(plan)
+    if graph:
+        job = break_jobs.BreakJob(eid, name, plan.seeds, d.method, 0, impact, impact_body, now, 0, 0, True, reason,
+                                  graph=True, impulse=float(impulse), script_radius=radius)
+        job.plan, job.damage_point = plan, impact_body
+        if not break_jobs.decide_units(world, job):
+            return None
+        units, statics, part, anchored = job.units, job.unit_static, job.partition, job.anchored
     t1 = time.perf_counter()
 
     # -- spawn --------------------------------------------------------------------------
     state = res.breaking
     state.break_count += 1
-    bodies = break_jobs.fragment_bodies(world, eid, name, plan, range(len(plan)), state.break_count)
+    bodies = break_jobs.bodies_of_units(world, eid, name, plan, units, statics, part, anchored, state.break_count)
     w0 = vel.angular if vel is not None else np.zeros(3)
     break_jobs.remove_intact(world, eid)
     bit = res.ghosts.free_bit()
@@ -135,9 +158,11 @@ def break_entity(world, eid: int, impact=None, reason: str = "script", frame=Non
     n = len(out)
 
     upload = timings["upload_s"] if res.renderer is not None else 0.0
-    rec = BreakRecord(time=now, object=name, fragments=n, fracture_ms=(t1 - t0) * 1000.0,
+    rec = BreakRecord(time=now, object=name, fragments=len(plan), fracture_ms=(t1 - t0) * 1000.0,
                       spawn_ms=((t2 - t1) - upload) * 1000.0, upload_ms=upload * 1000.0,
-                      entity=eid, method=d.method, seeds=d.seeds)
+                      entity=eid, method=d.method, seeds=d.seeds, bodies_created=n,
+                      islands=0 if part is None else part.islands,
+                      bonds_broken=0 if part is None else part.bonds_broken, island=plan.island)
     res.breaks.append(rec)
     if frame is None:
         frame = res.frame
