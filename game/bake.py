@@ -64,6 +64,8 @@ PARAM_KEYS = ("sha256", "method", "seeds", "variant", "variant_seed")
 _TIMING_KEYS = ("ms", "cpu_ms", "status")
 OUT_OF_MEMORY = "out of memory (try fewer seeds or a smaller mesh)"
 INSTALL_HINT = "pip install shatter[bake]"
+#: Environment variable naming an input file whose job kills its worker process: how the tests kill a worker.
+CRASH_HOOK = "SHATTER_BAKE_CRASH"
 
 
 # ---------------------------------------------------------------- options
@@ -266,6 +268,8 @@ def run_job(job: dict) -> dict:
     from game.assets import load_mesh
     from game.export import fragments_gltf
 
+    if os.environ.get(CRASH_HOOK) == job["filename"]:
+        os._exit(70)  # test hook: a worker killed in the middle of this job (tests/test_bake.py)
     t0, c0 = time.perf_counter(), time.process_time()
     row = job_row(job)
     glb = None
@@ -442,7 +446,7 @@ def _import_distributed():
 
 
 class _Serial:
-    """Jobs one after another in this process (``--workers 0``): no Dask needed."""
+    """Jobs one after another in this process (``--workers 0``, or no job left to run): no Dask needed."""
 
     where = "serial"
 
@@ -507,7 +511,10 @@ class _Dask:
             job = owner.pop(fut.key)
             try:
                 result, err = fut.result(), None
-            except Exception as exc:  # the worker died, or could not run the job at all
+            except self.distributed.KilledWorker as exc:
+                # Dask already re-ran it on other workers (distributed.scheduler.allowed-failures) and they died too
+                result, err = None, _one_line(f"the workers running this job died (killed, or out of memory): {exc}")
+            except Exception as exc:  # the job could not run at all (a worker without shatter, ...)
                 result, err = None, _one_line(f"worker failed: {type(exc).__name__}: {exc}")
             fut.release()
             submit()
@@ -682,7 +689,10 @@ def bake(inputs, outdir, *, seeds=(50,), variants: int = 1, method: str = "surfa
         return dict(job, data=data)
 
     result = BakeResult()
-    runner = _Serial() if workers == 0 and scheduler is None else None
+    # Nothing left to bake (a rerun of a finished bake): no cluster to start or reach.
+    runner = _Serial() if (workers == 0 and scheduler is None) or not todo else None
+    if not todo:
+        runner.where = "nothing left to bake"
     n_failed = sum(r is not None and r["status"] == "failed" for r in manifest.rows)
     bar = _NoProgress()
     t0 = time.perf_counter()

@@ -133,6 +133,18 @@ def test_second_run_skips_everything(local, library, capsys):
     assert "failed: " in out.out and "nan.obj" in out.out
 
 
+def test_finished_bake_reruns_without_a_cluster(tmp_path, capsys):
+    lib = tmp_path / "lib"
+    lib.mkdir()
+    shutil.copy(DATA / "bunny.obj", lib / "bunny.obj")
+    out = tmp_path / "o"
+    assert _bake([lib, "-o", out, "--workers", "0", *OPTS])[0] == 0
+    t = time.perf_counter()
+    rc, res = _bake([lib, "-o", out, "--workers", "2", *OPTS], capsys)  # would start a cluster if it had work
+    assert rc == 0 and "nothing left to bake" in res.out and "2 skipped, 0 failed" in res.out
+    assert time.perf_counter() - t < 2.0
+
+
 def test_changed_input_or_parameters_are_baked_again(serial, library, tmp_path):
     out = tmp_path / "o"
     shutil.copytree(serial, out)
@@ -177,6 +189,33 @@ def test_killed_bake_resumes_to_the_same_manifest(library, serial, tmp_path):
     assert {r["output"] for r in first if r["status"] == "ok"} <= skipped
     assert _glbs(out) == _glbs(serial)
     assert not list(out.rglob("*.part"))  # no temporary file left behind
+
+
+def test_killed_worker_fails_its_job_only(library, serial, tmp_path, monkeypatch, capsys):
+    """A job that kills its worker process fails alone; the cluster's other jobs finish (a restarted worker too)."""
+    _dask()
+    import dask
+
+    from game.bake import CRASH_HOOK
+
+    monkeypatch.setenv(CRASH_HOOK, "duck.obj")  # the workers inherit it: duck's job kills its worker
+    lib = tmp_path / "lib"
+    lib.mkdir()
+    for name in ("bunny.obj", "duck.obj", "teddy2_VHACD_CHs.obj"):
+        shutil.copy(library / name, lib / name)
+    out = tmp_path / "o"
+    opts = [o if o != "2" else "1" for o in OPTS]  # one variant: one kill, one worker restart
+    assert opts[opts.index("--variants") + 1] == "1"
+    # Dask re-runs a task whose worker died; once is enough to show it (the scheduler runs in this process)
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+        rc, res = _bake([lib, "-o", out, "--workers", "2", *opts], capsys)
+    assert rc == 1
+    rows = _manifest(out)["jobs"]
+    assert [r["input"].split("/")[-1] for r in rows] == ["bunny.obj", "duck.obj", "teddy2_VHACD_CHs.obj"]
+    assert rows[1]["status"] == "failed" and "died" in rows[1]["error"]
+    assert [r["status"] for r in rows[::2]] == ["ok", "ok"]
+    assert all((out / r["output"]).read_bytes() == (serial / r["output"]).read_bytes() for r in rows[::2])
+    assert "duck.obj" in res.out
 
 
 @pytest.fixture
