@@ -41,6 +41,7 @@ import glob
 import hashlib
 import json
 import os
+import struct
 import sys
 import tempfile
 import time
@@ -323,15 +324,23 @@ def run_job(job: dict) -> dict:
 
 
 def read_record(path: str) -> dict | None:
-    """The bake record of a GLB written by a bake, or None (no file, not a GLB, no record)."""
-    import pygltflib
+    """The bake record of a GLB written by a bake, or None (no file, not a GLB, no record).
 
+    Reads the GLB header and its JSON chunk only, not the binary buffer: a
+    rerun checks every output of the library this way, and the geometry is
+    most of each file's bytes. A file whose length is not the one its header
+    gives (cut short) has no record.
+    """
     try:
-        doc = pygltflib.GLTF2.load_binary(path)
-    except Exception:  # missing, truncated or foreign file: it is simply baked again
+        with open(path, "rb") as fh:
+            magic, version, length = struct.unpack("<4sII", fh.read(12))
+            chunk, kind = struct.unpack("<I4s", fh.read(8))
+            if magic != b"glTF" or version != 2 or kind != b"JSON" or length != os.fstat(fh.fileno()).st_size:
+                return None
+            doc = json.loads(fh.read(chunk))
+        rec = doc["asset"]["extras"][RECORD_KEY]
+    except (OSError, struct.error, ValueError, KeyError, TypeError):  # missing, foreign or cut short: baked again
         return None
-    extras = getattr(doc.asset, "extras", None) or {}
-    rec = extras.get(RECORD_KEY) if isinstance(extras, dict) else None
     return rec if isinstance(rec, dict) else None
 
 

@@ -151,10 +151,13 @@ def test_changed_input_or_parameters_are_baked_again(serial, library, tmp_path):
     lib = tmp_path / "lib"
     shutil.copytree(library, lib)
     (lib / "duck.obj").write_bytes((lib / "duck.obj").read_bytes() + b"\n# edited\n")
+    cut = next(out.glob("bunny/*-v1.glb"))
+    cut.write_bytes(cut.read_bytes()[:-100])                                  # a GLB cut short
     assert _bake([lib, "-o", out, "--workers", "0", *OPTS])[0] == 1
     status = {(r["input"].split("/")[-1], r["variant"]): r["status"] for r in _manifest(out)["jobs"]}
     assert status[("duck.obj", 0)] == status[("duck.obj", 1)] == "ok"        # new content: new hash
     assert status[("bunny.obj", 0)] == "skipped"
+    assert status[("bunny.obj", 1)] == "ok" and cut.read_bytes() == (serial / cut.relative_to(out)).read_bytes()
     # another --seed gives other variant seeds: nothing is skipped
     assert _bake([lib, "-o", out, "--workers", "0", *OPTS, "--seed", "8"])[0] == 1
     assert not any(r["status"] == "skipped" for r in _manifest(out)["jobs"])
