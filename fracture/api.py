@@ -206,9 +206,10 @@ def _surface_or_volume(mesh, n, rng, pts, impact, radius, stats):
 
     That is (issue 18) a mesh only the volume method can make one solid of (closed bodies
     touching along edges), and an open mesh closed by its winding-number solid where the
-    fragments' fans do not tile it (their volumes miss the solid's by more than
-    ``OPEN_SURFACE_VOLUME_RELATIVE``: fans overlap or leave gaps). Each falls back with one
-    FractureWarning saying why; closed meshes are never checked (today's results, unchanged).
+    fragments' fans do not tile it (their volumes, or the volume of their union, miss the
+    solid's by more than ``OPEN_SURFACE_VOLUME_RELATIVE``: fans overlap or leave gaps; see
+    :func:`fracture.solid_repair.tiles`). Each falls back with one FractureWarning saying why;
+    closed meshes are never checked (today's results, unchanged).
     """
     from .surface import fracture_surface, surface_data
 
@@ -225,12 +226,12 @@ def _surface_or_volume(mesh, n, rng, pts, impact, radius, stats):
             prep = surface_data(mesh).prep
         if prep.cap is None:
             return frags
-        vols = np.array([f.volume for f in frags])
-        total = float(vols.sum())
-        if np.isfinite(vols).all() and (vols > 0).all() and abs(total - prep.volume) <= tol.OPEN_SURFACE_VOLUME_RELATIVE * prep.volume:
+        from .solid_repair import tiles
+
+        bad = tiles(frags, prep.volume, tol.OPEN_SURFACE_VOLUME_RELATIVE)
+        if bad is None:
             return frags
-        why = (f"the thesis closure does not tile this open mesh's solid (fragment volumes sum to "
-               f"{total:.6g} of its {prep.volume:.6g} m^3: the fans overlap)")
+        why = f"the thesis closure does not tile this open mesh's solid ({bad}: its fans cross the surface)"
     if pts is not None and pts.shape[1] != 3:
         raise FractureError(f"{why}; the volume method it would fall back to needs (S, 3) seed points, got {pts.shape}")
     warnings.warn(f"{why}; falling back to the volume method", FractureWarning, stacklevel=4)

@@ -296,7 +296,10 @@ def prepare_mesh(mesh: trimesh.Trimesh) -> PreparedMesh:
                 # closed bodies touching along edges: the volume method unions them as before
                 err.closed_bodies = True
                 raise err
-            return _prepare_open(v, f, face_index, uv, diag, what, repairs, warned, err)
+            # from the welded faces before degenerate triangles were dropped: zero-area triangles that
+            # bridge T-junctions (panels meeting mid-edge) carry the connectivity the solid needs
+            return _prepare_open(verts[keep], inverse[faces], uv_in[keep] if uv_in is not None else None,
+                                 diag, what, repairs, warned, err)
         added = len(f2) - n0
         if added < 0 or len(v2) != len(v):
             # repair changed the vertex set or removed faces: per-vertex data is no longer aligned
@@ -378,7 +381,7 @@ def _closed_bodies(mesh: trimesh.Trimesh, inverse: np.ndarray) -> bool:
     return bool((counts == 2).all())
 
 
-def _prepare_open(v, f, face_index, uv, diag, what, repairs, warned, err) -> PreparedMesh:
+def _prepare_open(v, f, uv, diag, what, repairs, warned, err) -> PreparedMesh:
     """The PreparedMesh of an open mesh: its generalized-winding-number solid (:mod:`fracture.solid_repair`).
 
     Parameters
@@ -386,9 +389,7 @@ def _prepare_open(v, f, face_index, uv, diag, what, repairs, warned, err) -> Pre
     v : (V, 3) float64
         Welded vertices.
     f : (F, 3) int64
-        Welded, non-degenerate, duplicate-free faces.
-    face_index : (F,) int64
-        Input face of every face.
+        Welded input faces (one per input face, degenerate ones included).
     uv : (V, 2) float64 or None
     diag : float
     what : str
@@ -398,6 +399,12 @@ def _prepare_open(v, f, face_index, uv, diag, what, repairs, warned, err) -> Pre
     err : UnrepairableMeshError
         Raised when the mesh encloses no volume (today's message).
     """
+    # triangles with a repeated vertex and duplicates carry nothing; zero-area ones with three
+    # distinct vertices stay (manifold3d collapses them once the solid is built)
+    distinct = np.flatnonzero((f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 2] != f[:, 0]))
+    _, first = np.unique(np.sort(f[distinct], axis=1), axis=0, return_index=True)
+    face_index = distinct[np.sort(first)]
+    f = f[face_index]
     from .solid_repair import solidify  # on first use: it imports manifold3d, closed meshes never need it
 
     rs = solidify(v, f, uv, diag)

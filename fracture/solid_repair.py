@@ -39,7 +39,7 @@ from . import tolerances as tol
 from .topology import components as _components, edge_topology, signed_volumes
 from .winding import winding_number
 
-__all__ = ["RepairedSolid", "solidify", "boundary_faces"]
+__all__ = ["RepairedSolid", "solidify", "boundary_faces", "tiles"]
 
 
 @dataclass(eq=False)
@@ -318,6 +318,8 @@ def solidify(vertices: np.ndarray, faces: np.ndarray, uv: np.ndarray | None, dia
     union = m3.Manifold.batch_boolean(parts, m3.OpType.Add) if len(parts) > 1 else parts[0]
     if union.is_empty() or union.status() != m3.Error.NoError:
         return None
+    # zero-area triangles kept to bridge T-junctions are flipped away (same surface, no slivers)
+    union = union.remove_degenerates()
     g = union.to_mesh64()
     vp = np.asarray(g.vert_properties, dtype=np.float64)
     tri = np.asarray(g.tri_verts, dtype=np.int64).reshape(-1, 3)
@@ -351,3 +353,36 @@ def solidify(vertices: np.ndarray, faces: np.ndarray, uv: np.ndarray | None, dia
         volume=volume,
         message=msg,
     )
+
+
+def tiles(fragments: list, volume: float, rel: float) -> str | None:
+    """Whether closed fragments tile a solid of ``volume`` without overlap; None if they do, else why not.
+
+    The fragments tile it when each is a valid 2-manifold and their volumes sum to ``volume``
+    and so does the volume of their union (manifold3d): overlap is exactly sum minus union.
+
+    Parameters
+    ----------
+    fragments : list of Fragment
+    volume : float
+        The solid's volume (m^3).
+    rel : float
+        Relative tolerance on both volumes.
+    """
+    vols = np.array([f.volume for f in fragments], dtype=np.float64)
+    total = float(vols.sum()) if len(vols) else 0.0
+    if not (np.isfinite(vols).all() and (vols > 0).all()):
+        return "some fragments have no positive volume"
+    if abs(total - volume) > rel * volume:
+        return f"fragment volumes sum to {total:.6g} of its {volume:.6g} m^3"
+    parts = []
+    for fr in fragments:  # one Manifold per fragment (tens of them), no loop over triangles
+        v, f = fr.arrays()
+        m = m3.Manifold(m3.Mesh64(np.ascontiguousarray(v), np.ascontiguousarray(f, dtype=np.uint64)))
+        if m.status() != m3.Error.NoError:
+            return "a fragment is not a closed 2-manifold"
+        parts.append(m)
+    union = float(m3.Manifold.batch_boolean(parts, m3.OpType.Add).volume()) if len(parts) > 1 else total
+    if total - union > rel * volume:
+        return f"fragments overlap by {total - union:.3g} m^3 ({(total - union) / volume:.2%} of the solid)"
+    return None
