@@ -65,6 +65,8 @@ PARAM_KEYS = ("sha256", "method", "seeds", "variant", "variant_seed")
 _TIMING_KEYS = ("ms", "cpu_ms", "status")
 OUT_OF_MEMORY = "out of memory (try fewer seeds or a smaller mesh)"
 INSTALL_HINT = "pip install shatter[bake]"
+#: Input files larger than this travel to the workers with ``Client.scatter`` instead of inside their task.
+SCATTER_BYTES = 4 << 20
 #: Environment variable naming an input file whose job kills its worker process: how the tests kill a worker.
 CRASH_HOOK = "SHATTER_BAKE_CRASH"
 
@@ -247,16 +249,19 @@ def job_row(job: dict, **fields) -> dict:
     return row
 
 
-def run_job(job: dict) -> dict:
+def run_job(job: dict, data: bytes | None = None) -> dict:
     """Fracture one asset as ``shatter fracture`` would; the Dask work unit.
 
     Parameters
     ----------
     job : dict
         ``input`` (the path, for messages), ``filename`` (its base name: the
-        format is read from its extension), ``data`` (the file's bytes),
-        ``sha256``, ``method``, ``seeds``, ``variant``, ``variant_seed``,
-        ``output``.
+        format is read from its extension), ``data`` (the file's bytes, unless
+        passed as ``data``), ``sha256``, ``method``, ``seeds``, ``variant``,
+        ``variant_seed``, ``output``.
+    data : bytes, optional
+        The file's bytes, when they travel apart from ``job`` (a large file
+        scattered to the workers).
 
     Returns
     -------
@@ -283,7 +288,7 @@ def run_job(job: dict) -> dict:
         with tempfile.TemporaryDirectory(prefix="shatter-bake-") as tmp:
             local = os.path.join(tmp, job["filename"])
             with open(local, "wb") as fh:
-                fh.write(job["data"])
+                fh.write(job["data"] if data is None else data)
             try:
                 mesh = load_mesh(local)
             except UsageError as exc:
@@ -510,7 +515,13 @@ class _Dask:
             job = next(pending, None)
             if job is None:
                 return
-            fut = self.client.submit(run_job, read(job), pure=False)
+            job = read(job)
+            data = job.pop("data")
+            if len(data) > SCATTER_BYTES:
+                # a large mesh goes to a worker on its own, outside the task graph
+                # (which Dask would warn about past 10 MB, and would route through the scheduler)
+                data = self.client.scatter(data, hash=False)
+            fut = self.client.submit(run_job, job, data, pure=False)
             owner[fut.key] = job
             ac.add(fut)
 

@@ -260,7 +260,11 @@ def cluster(tmp_path):
                 p.kill()
 
 
-def test_existing_cluster_gives_the_same_output(cluster, library, serial, tmp_path, capsys):
+def test_existing_cluster_gives_the_same_output(cluster, library, serial, tmp_path, capsys, monkeypatch):
+    import game.bake
+
+    # every mesh but the 106-byte broken one goes through Client.scatter, the path of large files
+    monkeypatch.setattr(game.bake, "SCATTER_BYTES", 1000)
     out = tmp_path / "o"
     rc, res = _bake([library, "-o", out, "--scheduler", cluster, *OPTS], capsys)
     assert rc == 1, res.err
