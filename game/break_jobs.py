@@ -9,9 +9,17 @@ A :class:`BreakJob` goes through three stages (``world.resources.breaking.jobs``
    for the worker only if it is not done by then, so a scenario gives the same result every
    run (with the worker or without it; the two differ, since a fracture on
    the main thread spends that frame's budget and one in the worker does not);
-2. **park**: the fragments' pybullet bodies and hidden GPU meshes are made a
-   slice per frame, nearest the impact first (:func:`game.scene.park_bodies`);
-   parked bodies collide with nothing and sleep, so the scene does not change;
+2. **park**: the new bodies and their hidden GPU meshes are made a slice per
+   frame, nearest the impact first (:func:`game.scene.park_bodies`); parked
+   bodies collide with nothing and sleep, so the scene does not change. The
+   bodies are the job's *units*: one per fragment with ``support = "none"``;
+   with the support graph (game/support.py) the hit's damage decides them
+   (:func:`decide_units`): each group of still-bonded fragments is one island
+   body, a lone fragment a free one. An anticipated job parks the units its
+   projectile's predicted impulse and hit point give; at the hit
+   :func:`confirm_units` decides them again and only the units that changed
+   are parked anew. An island hit again is a job with no fracture: its plan
+   is its members (:func:`game.support.island_plan`);
 3. **swap**: once every fragment is parked and the break has happened, the
    intact object is removed and every fragment enters the simulation at its
    place in the object's *current* pose, with the object's velocity at that
@@ -570,13 +578,28 @@ def _local_impact(world, job: BreakJob, bodies, object_velocity) -> None:
     bodies = [b for b in bodies if b.mass > 0]      # a static island takes the hit as the ground would
     if not bodies:
         return
-    masses = np.array([b.mass for b in bodies])
-    centers = np.array([b.position for b in bodies])
-    object_dv, frag_dv, vp = local_transfer(masses, centers, job.impact_world, job.hit_impulse, rb.mass,
+    # The collision is resolved per fragment, an island's members each where they are (the projectile
+    # meets the fragments at the contact, not an island's centre); an island then moves by the
+    # momentum its members got, so momentum is conserved body by body.
+    R = quat_to_matrix(world.get(job.entity, Transform).orientation)
+    masses, centers, owner = [], [], []
+    for k, b in enumerate(bodies):
+        island = next((c for c in b.components if isinstance(c, Island)), None)
+        if island is None:
+            masses.append([b.mass])
+            centers.append(np.asarray(b.position, np.float64)[None])
+        else:
+            masses.append(b.mass * island.volumes / island.volumes.sum())
+            centers.append(b.position + island.centers @ R.T)
+        owner.append(np.full(len(masses[-1]), k))
+    m = np.concatenate(masses)
+    own = np.concatenate(owner)
+    object_dv, frag_dv, vp = local_transfer(m, np.concatenate(centers), job.impact_world, job.hit_impulse, rb.mass,
                                             vel.linear, object_velocity, settings.impact_radius_m,
                                             settings.impact_restitution)
-    for b, dv in zip(bodies, frag_dv):
-        b.velocity = b.velocity + object_dv + dv
+    body_p = np.stack([np.bincount(own, weights=m * frag_dv[:, j], minlength=len(bodies)) for j in range(3)], axis=1)
+    for k, b in enumerate(bodies):
+        b.velocity = b.velocity + object_dv + body_p[k] / b.mass
     vel.linear = vp
     world.resources.physics.set_velocity(rb.body_id, vp, vel.angular)
 

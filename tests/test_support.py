@@ -1,0 +1,309 @@
+"""game/support.py: bonds, damage, islands and anchors (the support graph), alone and in the game."""
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+import fracture
+from game import populate
+from game import scenario as scenario_mod
+from game.components import Destructible, FragmentOf, Island, RigidBody, Shape, Transform, Velocity
+from game.events import BreakRequest
+from game.loop import Game
+from game.quat import quat_to_matrix
+from game.scenario import ScenarioError
+from game.scene import make_world, release, spawn_body, spawn_projectile
+from game.support import anchored_boxes, bond_damage, group_mass, partition
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+# -- pure functions ------------------------------------------------------------------------
+def test_damage_falls_off_to_zero_at_the_radius():
+    lo = np.array([[0.0, 0, 0], [0.25, 0, 0], [0.5, 0, 0], [2.0, 0, 0]])
+    d = bond_damage(lo, lo, np.zeros(3), 10.0, 0.5)
+    np.testing.assert_allclose(d, [10.0, 2.5, 0.0, 0.0])
+    # the distance is to the bond's box: a bond reaching to the impact point takes the whole impulse
+    assert bond_damage([[-1.0, 0, 0]], [[1.0, 0, 0]], np.zeros(3), 10.0, 0.5)[0] == 10.0
+
+
+def test_partition_groups_what_stays_bonded():
+    # a chain 0-1-2-3: the middle bond breaks
+    pairs = np.array([[0, 1], [1, 2], [2, 3]])
+    centers = np.array([[0.0, 0, 0], [1, 0, 0], [2, 0, 0], [3, 0, 0]])
+    part = partition(4, pairs, np.array([5.0, 5.0, 5.0]), np.array([1.0, 6.0, 1.0]), centers, impact=[3.0, 0, 0])
+    assert [sorted(g.tolist()) for g in part.groups] == [[2, 3], [0, 1]]       # nearest the impact first
+    assert part.alive.tolist() == [True, False, True] and part.bonds_broken == 1 and part.islands == 2
+    np.testing.assert_allclose(part.health, [4.0, 0.0, 4.0])                   # damage adds up
+    # no damage given: every bond breaks
+    assert len(partition(4, pairs, np.ones(3), None, centers).groups) == 4
+    # anchors: an island with an anchored member is static; a lone anchored fragment is free
+    part = partition(4, pairs, np.ones(3), np.array([0.0, 2.0, 2.0]), centers,
+                     anchored=np.array([True, False, False, True]))
+    assert [(sorted(g.tolist()), s) for g, s in zip(part.groups, part.static)] == [([0, 1], True), ([2], False),
+                                                                                    ([3], False)]
+
+
+def test_anchors_are_boxes_touching_the_ground_or_a_static_box():
+    lo = np.array([[0.0, 0.0, 0.0], [0.0, 1.0, 0.0], [5.0, 1.0, 0.0]])
+    hi = lo + 0.5
+    out = anchored_boxes(lo, hi, np.array([[4.0, 0.0, -1.0]]), np.array([[5.005, 3.0, 1.0]]), 0.0)
+    assert out.tolist() == [True, False, True]
+    assert anchored_boxes(lo, hi, np.zeros((0, 3)), np.zeros((0, 3)), None).tolist() == [False] * 3
+
+
+def test_island_mass_and_centre_are_the_sums_of_its_fragments():
+    frags = fracture.fracture_mesh(fracture.cube(), 12, method="volume", seed=4)
+    idx = np.arange(0, 12, 2)
+    vol = np.array([f.volume for f in frags])
+    com = np.array([f.center_mass for f in frags])
+    _, _, inertia = fracture.mass_properties_batch([f.arrays()[0] for f in frags], [f.arrays()[1] for f in frags],
+                                                   refs=com)
+    v, c, inertia_sum = group_mass(vol, com, inertia, idx)
+    union = trimesh.util.concatenate([frags[i].mesh for i in idx])
+    assert v == pytest.approx(union.volume, rel=1e-9)
+    np.testing.assert_allclose(c, union.center_mass, atol=1e-9)
+    np.testing.assert_allclose(inertia_sum, union.moment_inertia, atol=1e-9)
+
+
+# -- in the game -----------------------------------------------------------------------------
+def _moving(world):
+    rows = list(world.query(RigidBody, Velocity))
+    return (sum(rb.mass * v.linear for _, rb, v in rows if rb.mass > 0),
+            max(float(np.linalg.norm(v.linear)) for _, rb, v in rows))
+
+
+@pytest.mark.parametrize("mode", ["budgeted", "immediate"])
+def test_a_radius_break_leaves_an_island_that_stays_at_rest(mode):
+    w = make_world(renderer=None, gravity=False, seed=2, settings={"rest_despawn_s": None, "break_mode": mode})
+    try:
+        e = spawn_body(w, fracture.cube(), (0, 2, 0), destructible=Destructible(seeds=40, method="volume"))
+        w.events.post(BreakRequest(e, impact=np.array([0.5, 2.5, 0.5]), radius=0.45))
+        g = Game(w)
+        for _ in range(30):
+            g.frame(1 / 60)
+            if not w.alive(e):
+                break
+        assert not w.alive(e)
+        rec = w.resources.breaks[-1]
+        islands = [(eid, isl, rb) for eid, isl, rb in w.query(Island, RigidBody)]
+        assert rec.islands == len(islands) >= 1 and rec.bodies_created < rec.fragments
+        # the island's body: the sum of its members
+        eid, isl, rb = islands[0]
+        assert rb.mass == pytest.approx(500.0 * isl.volumes.sum())
+        np.testing.assert_allclose((isl.volumes[:, None] * isl.centers).sum(0), 0.0, atol=1e-9)  # its COM is its origin
+        g.run_for(1.0)
+        _, fastest = _moving(w)
+        assert fastest < 0.01                               # released with gravity off: nothing pushes it apart
+    finally:
+        release(w)
+
+
+def test_momentum_is_conserved_when_an_island_splits():
+    w = make_world(renderer=None, gravity=False, seed=5, settings={"rest_despawn_s": None})
+    try:
+        e = spawn_body(w, fracture.cylinder(), (0, 2, 0), destructible=Destructible(seeds=40, method="volume"))
+        w.events.post(BreakRequest(e, impact=np.array([0.0, 3.0, 0.0]), radius=0.3))
+        g = Game(w)
+        g.run(10)
+        eid = next(eid for eid, _ in w.query(Island))
+        isl = w.get(eid, Island)
+        rb = w.get(eid, RigidBody)
+        v = np.array([0.5, 0.2, -0.3])
+        w.resources.physics.set_velocity(rb.body_id, v, np.zeros(3))
+        w.get(eid, Velocity).linear = v.copy()
+        g.run(2)
+        p_before, _ = _moving(w)
+        n_members = len(isl.volumes)
+        w.events.post(BreakRequest(eid))                      # scripted: every remaining bond breaks
+        for _ in range(30):
+            g.frame(1 / 60)
+            if not w.alive(eid):
+                break
+        assert not w.alive(eid)
+        rec = w.resources.breaks[-1]
+        assert rec.island and rec.fragments == n_members == rec.bodies_created
+        p_after, _ = _moving(w)
+        np.testing.assert_allclose(p_after, p_before, rtol=1e-6, atol=1e-6)
+    finally:
+        release(w)
+
+
+def test_a_graze_takes_a_chunk_and_a_hard_hit_more():
+    """The same 100-seed volume cylinder hit at its edge, softly and hard: the soft hit leaves one big island
+    and few free fragments; the hard one breaks more bonds, farther out."""
+    out = {}
+    for speed in (6.0, 60.0):
+        w = make_world(renderer=None, gravity=True, seed=3)
+        try:
+            e = spawn_body(w, fracture.cylinder(), (0, 1, 0), destructible=Destructible(seeds=100, method="volume"))
+            w.resources.script.add(0.3, lambda w_: spawn_projectile(w_, (0.35, 1.7, 1.0), (0, 0, -speed), 0.1, 2.0))
+            Game(w).run_for(0.8)
+            assert not w.alive(e)
+            rec = w.resources.breaks[0]
+            big = max(len(i.volumes) for _, i in w.query(Island))
+            out[speed] = (rec.bonds_broken, rec.bodies_created, big)
+        finally:
+            release(w)
+    (soft_broken, soft_bodies, soft_big), (hard_broken, hard_bodies, hard_big) = out[6.0], out[60.0]
+    assert soft_bodies <= 25 and soft_big >= 75           # a chunk: most of it stays one body
+    assert hard_broken > soft_broken and hard_bodies > soft_bodies and hard_big < soft_big
+
+
+def _fragment_centres(world):
+    """Original fragment index -> world centre, for free fragments and island members alike."""
+    out = {}
+    for eid, frag, tr in world.query(FragmentOf, Transform):
+        isl = world.get(eid, Island)
+        if isl is None:
+            out[frag.index] = np.asarray(tr.position, np.float64).copy()
+        else:
+            R = quat_to_matrix(tr.orientation)
+            for k, src in enumerate(isl.source):
+                out[int(src)] = tr.position + R @ isl.centers[k]
+    return out
+
+
+def test_the_wall_loses_a_hole_and_the_rest_stands_then_a_part_falls():
+    sc = scenario_mod.load(ROOT / "scenarios" / "wall.toml")
+    d = next(o.destructible for o in sc.objects if o.destructible is not None)
+    w = make_world(None, seed=sc.seed, gravity=sc.gravity)
+    try:
+        populate.populate(w, sc)
+        g = Game(w)
+        start = None
+        while w.resources.clock.time < sc.projectiles[1].time - 0.05:
+            g.frame(1 / 60)
+            if start is None and w.resources.breaks:
+                start = _fragment_centres(w)                  # the frame of the first break: nothing moved yet
+        assert start is not None
+        first = w.resources.breaks[0]
+        assert first.bodies_created <= 0.25 * first.fragments
+        now = _fragment_centres(w)
+        impact = np.array([sc.projectiles[0].position[0], sc.projectiles[0].position[1], 0.125])
+        dist = {k: float(np.linalg.norm(p - impact)) for k, p in start.items()}
+        far = [k for k in start if dist[k] > d.damage_radius]
+        near = [k for k in start if dist[k] < 0.25 * d.damage_radius]
+        assert far and near
+        moved = {k: float(np.linalg.norm(now[k] - start[k])) for k in start}
+        assert max(moved[k] for k in far) < 0.01             # beyond the damage radius nothing moved
+        assert min(moved[k] for k in near) > 0.05            # every fragment near the impact did
+        static = [isl for _, isl in w.query(Island) if isl.static]
+        assert len(static) == 1                              # the rest stands, in one piece
+        n_static = len(static[0].volumes)
+        # the second shot, below the hole: a part of the wall is cut off from the pillar and falls
+        cut_loose = set()
+        while w.resources.clock.time < sc.duration - 1e-9:
+            g.frame(1 / 60)
+            for _, isl in w.query(Island):
+                if not isl.static and len(isl.volumes) >= 5:
+                    cut_loose |= {int(k) for k in isl.source}
+        still = [isl for _, isl in w.query(Island) if isl.static]
+        assert len(still) == 1 and len(still[0].volumes) < n_static
+        end = _fragment_centres(w)
+        assert cut_loose and all(start[k][1] > 1.0 for k in cut_loose)     # a part of the wall (it spans y 1..2.6)
+        assert all(end[k][1] < 1.0 for k in cut_loose)                      # ... that fell to the ground
+        assert min(p[1] for p in end.values()) > 0.0                        # nothing below the ground
+        for eid, _f, shape, tr in w.query(FragmentOf, Shape, Transform):         # no vertex below it either
+            assert (shape.vertices @ quat_to_matrix(tr.orientation).T + tr.position)[:, 1].min() > -0.02
+    finally:
+        release(w)
+
+
+def test_the_same_seed_gives_the_same_islands_in_a_fresh_process(tmp_path):
+    runs = []
+    for k in range(2):
+        out = tmp_path / f"run{k}"
+        env = dict(os.environ, PYTHONHASHSEED=str(k))
+        subprocess.run([sys.executable, "-m", "game", "run", "wall", "--no-render", "--duration", "2.5",
+                        "--out", str(out)], check=True, capture_output=True, env=env, cwd=ROOT)
+        m = json.loads((out / "metrics.json").read_text())
+        runs.append(([(e["object"], e["fragments"], e["bodies_created"], e["islands"], e["bonds_broken"])
+                      for e in m["events"]],
+                     sorted((b["name"], tuple(np.round(b["position"], 6))) for b in m["bodies_final"])))
+    assert runs[0][0] and any(e[3] for e in runs[0][0])
+    assert runs[0] == runs[1]
+
+
+@pytest.mark.parametrize("key,value,message", [
+    ("damage_radius", "-1.0", "damage_radius"),
+    ("damage_radius", "0.0", "damage_radius"),
+    ("bond_strength", "-5.0", "bond_strength"),
+    ("support", '"glue"', "support"),
+])
+def test_bad_support_settings_are_scenario_errors_naming_the_key(key, value, message):
+    text = f"""
+[[objects]]
+name = "w"
+shape = "cube"
+[objects.destructible]
+{key} = {value}
+"""
+    with pytest.raises(ScenarioError, match=message):
+        scenario_mod.parse(text)
+
+
+def test_support_settings_reach_the_destructible():
+    sc = scenario_mod.parse("""
+[[objects]]
+name = "w"
+shape = "cube"
+[objects.destructible]
+support = "none"
+damage_radius = 0.8
+bond_strength = 40.0
+[[breaks]]
+time = 1.0
+object = "w"
+radius = 0.3
+point = [0.0, 0.5, 0.5]
+""")
+    d = populate.destructible_from(sc.objects[0])
+    assert (d.support, d.damage_radius, d.bond_strength) == ("none", 0.8, 40.0)
+    assert (sc.breaks[0].radius, sc.breaks[0].point) == (0.3, (0.0, 0.5, 0.5))
+    with pytest.raises(ScenarioError, match="point"):
+        scenario_mod.parse('[[objects]]\nname = "w"\n[[breaks]]\nobject = "w"\npoint = [0.0, 0.0, 0.0]\n')
+
+
+def test_support_none_is_the_thesis_every_fragment_free():
+    w = make_world(renderer=None, gravity=True, seed=3)
+    try:
+        e = spawn_body(w, fracture.cylinder(), (0, 1, 0),
+                       destructible=Destructible(seeds=50, method="volume", support="none"))
+        w.resources.script.add(0.3, lambda w_: spawn_projectile(w_, (0.0, 1.2, 1.5), (0, 0, -20.0), 0.1, 2.0))
+        Game(w).run_for(0.8)
+        assert not w.alive(e)
+        rec = w.resources.breaks[0]
+        assert rec.bodies_created == rec.fragments and rec.islands == 0 and not list(w.query(Island))
+    finally:
+        release(w)
+
+
+def test_graph_hit_sends_the_pieces_at_the_contact_flying_and_keeps_the_rest():
+    """Issue 19 on the support graph: the projectile's impulse goes to the free fragments at the contact."""
+    w = make_world(renderer=None, gravity=False, seed=50, settings={"rest_despawn_s": None})
+    try:
+        e = spawn_body(w, fracture.cylinder(), (0, 1, 0), destructible=Destructible(seeds=100, method="volume"))
+        w.resources.script.add(0.3, lambda w_: spawn_projectile(w_, (0, 1.2, 1.5), (0, 0, -20.0), 0.1, 2.0))
+        g = Game(w)
+        for _ in range(90):
+            g.frame(1 / 60)
+            if not w.alive(e):
+                break        # the frame of the swap: the free pieces start with their share of the hit
+        rows = [(rb.mass, tr.position, v.linear, w.get(eid, Island) is not None)
+                for eid, _f, rb, tr, v in w.query(FragmentOf, RigidBody, Transform, Velocity)]
+        m = np.array([r[0] for r in rows])
+        d = np.linalg.norm(np.array([r[1] for r in rows]) - np.array([0.0, 1.2, 0.5]), axis=1)
+        vz = -np.array([r[2][2] for r in rows])
+        island = np.array([r[3] for r in rows])
+        assert np.abs(vz).max() >= 1.0                            # the pieces at the contact fly
+        # the island's members at the contact take their share too (the 742 kg island of this hit: ~40 %)
+        assert (m * vz)[d < 0.3].sum() >= 0.4 * (m * vz).sum()
+        assert np.abs(vz[island]).max() < 0.2                     # the island stays with the object's motion
+    finally:
+        release(w)
