@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import fracture
-from game.components import (BreakGrace, Destructible, FragmentOf, Projectile, RenderMesh, RigidBody, Transform,
+from game.components import (BreakGrace, Destructible, FragmentOf, Island, Projectile, RenderMesh, RigidBody, Transform,
                              Velocity)
 from game.events import BreakRequest, Contact
 from game.loop import Frame
@@ -138,9 +138,14 @@ def test_cleanup_despawns_resting_fallen_and_old(world):
     old = spawn_projectile(world, (3, 1, 0), (0, 0, 0))
     world.get(old, Projectile).born_time = -st.projectile_lifetime_s - 1.0
     keep = spawn_body(world, fracture.cube(0.3), (6, 0.15, 0))
+    island = spawn_body(world, fracture.cube(0.3), (-6, 0.15, 0))   # what stands of an object: never debris
+    world.add(island, FragmentOf(parent=0, break_id=1, born_time=0.0, rest_time=st.rest_despawn_s))
+    world.add(island, Island([], [], [], [], [], [], np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros(0, bool),
+                             np.zeros((0, 2), int), np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)),
+                             np.zeros(0)))
     cleanup.run(world, advance(world))
     assert not world.alive(rest) and not world.alive(fallen) and not world.alive(old)
-    assert world.alive(keep) and world.entity_count == 1
+    assert world.alive(keep) and world.alive(island) and world.entity_count == 2
 
 
 def test_render_draws_with_a_camera_and_records_its_numbers(world):

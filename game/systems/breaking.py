@@ -31,6 +31,13 @@ Breaking (:func:`break_entity`, thesis 5.4)
 
     ``game.bench.table1.release_max_speed`` measures how still the fragments stay at release.
 
+Support graph (``Destructible.support = "graph"``, game/support.py)
+    The fracture also yields its bonds; the hit's damage breaks some, and
+    each group of fragments still bonded becomes one island body instead of
+    one body per fragment (:func:`game.break_jobs.decide_units`, the same in
+    both modes). An island hit again splits along its remaining bonds with no
+    new fracture.
+
 Failure
     Any exception from the fracture, an empty or degenerate result leaves the
     object intact (it also loses nothing), logs one warning and the frame goes on.

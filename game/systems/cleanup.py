@@ -4,7 +4,8 @@ Rules (``world.resources.settings.cleanup``, :class:`game.settings.CleanupSettin
 
 * a fragment whose speed stays below ``rest_speed`` (and angular speed below
   ``rest_angular``) for longer than ``rest_despawn_s`` simulated seconds
-  (None: never);
+  (None: never); not an island of bonded fragments (game/support.py): that is
+  what stands of the object (a wall with a hole), not debris;
 * any body whose centre fell below ``kill_y`` or is farther than
   ``kill_distance`` from the origin;
 * projectiles older than ``projectile_lifetime_s`` (None: never).
@@ -16,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..components import FragmentOf, Projectile, RigidBody, Transform, Velocity
+from ..components import FragmentOf, Island, Projectile, RigidBody, Transform, Velocity
 
 
 def run(world, frame) -> None:
@@ -26,7 +27,10 @@ def run(world, frame) -> None:
     rest_ang = st.rest_angular
     rest_after = st.rest_despawn_s
     if dt > 0:
+        islands = world.store(Island)
         for eid, frag, vel in world.query(FragmentOf, Velocity):
+            if eid in islands:
+                continue
             if np.dot(vel.linear, vel.linear) < rest_speed ** 2 and np.dot(vel.angular, vel.angular) < rest_ang ** 2:
                 frag.rest_time += dt
                 if rest_after is not None and frag.rest_time > rest_after:
