@@ -280,7 +280,10 @@ def prepare_mesh(mesh: trimesh.Trimesh) -> PreparedMesh:
         n0 = len(f)
         m.merge_vertices()
         trimesh.repair.fill_holes(m)
-        trimesh.repair.fix_normals(m, multibody=True)
+        # fix_normals only flips faces: where fill_holes left edges unpaired it cannot close the
+        # mesh, and it is the slow part (seconds on a scanned mesh), so it runs only where it can help
+        if edge_topology(np.asarray(m.faces, dtype=np.int64), len(m.vertices))[2]:
+            trimesh.repair.fix_normals(m, multibody=True)
         v2 = np.asarray(m.vertices, dtype=np.float64)
         f2 = np.asarray(m.faces, dtype=np.int64)
         key, nb, closed, consistent = edge_topology(f2, len(v2))

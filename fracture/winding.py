@@ -16,8 +16,9 @@ import numpy as np
 
 __all__ = ["winding_number", "solid_angles"]
 
-#: Elements (points x triangles) per chunk: small enough that the ~20 temporaries stay in cache (measured 2-3x faster than 1 << 18).
-_CHUNK_ELEMENTS = 1 << 14
+#: Elements (points x triangles) per chunk: small enough that the ~20 temporaries stay in cache
+#: (measured on the 2-core machine: 60-90 ns per element, against 160-300 ns at 1 << 16 and above).
+_CHUNK_ELEMENTS = 1 << 12
 
 
 def solid_angles(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
@@ -37,10 +38,21 @@ def solid_angles(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     """
     p = np.asarray(points, dtype=np.float64)
     t = np.asarray(triangles, dtype=np.float64)
+    return _angles(p, _corners(t))
+
+
+def _corners(t: np.ndarray) -> np.ndarray:
+    """(T, 3, 3) corners -> (9, 1, T) contiguous rows ax, ay, az, bx, ..., cz (for broadcasting)."""
+    return np.ascontiguousarray(t.reshape(-1, 9).T)[:, None, :]
+
+
+def _angles(p: np.ndarray, c9: np.ndarray) -> np.ndarray:
+    """Solid angles (P, T) of points (P, 3) against corners from :func:`_corners`."""
     # one (P, T) array per coordinate: plain elementwise ops, no (P, T, 3) temporaries or einsum
-    ax, ay, az = (t[None, :, 0, k] - p[:, k, None] for k in range(3))
-    bx, by, bz = (t[None, :, 1, k] - p[:, k, None] for k in range(3))
-    cx, cy, cz = (t[None, :, 2, k] - p[:, k, None] for k in range(3))
+    px, py, pz = p[:, 0, None], p[:, 1, None], p[:, 2, None]
+    ax, ay, az = c9[0] - px, c9[1] - py, c9[2] - pz
+    bx, by, bz = c9[3] - px, c9[4] - py, c9[5] - pz
+    cx, cy, cz = c9[6] - px, c9[7] - py, c9[8] - pz
     la = np.sqrt(ax * ax + ay * ay + az * az)
     lb = np.sqrt(bx * bx + by * by + bz * bz)
     lc = np.sqrt(cx * cx + cy * cy + cz * cz)
@@ -75,7 +87,8 @@ def winding_number(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) 
     ref = tri.reshape(-1, 3).mean(axis=0)
     tri = tri - ref
     pts = pts - ref
+    c9 = _corners(tri)
     step = max(1, _CHUNK_ELEMENTS // len(tri))
     for s in range(0, len(pts), step):  # loop over point chunks only, bounded memory
-        out[s:s + step] = solid_angles(pts[s:s + step], tri).sum(axis=1)
+        out[s:s + step] = _angles(pts[s:s + step], c9).sum(axis=1)
     return out / (4.0 * np.pi)

@@ -11,6 +11,9 @@ Numbers per row, all medians over ``repeat`` runs with seeds 0..repeat-1:
   and hulls that are built lazily are not built: a lower bound, not a cost);
 * ``ms_full``: ``ms_game`` plus building every ``fragment.mesh`` trimesh object;
 * ``ms_cold``: a fresh copy of the mesh each run (preparation included), then as ``ms_game``.
+
+Open meshes (issue 18, ``open_meshes`` in results.json): the teapot and the scanned bunny from
+the shared meshes folder, preparation (``ms_prepare``) and fracture (``ms_fracture``) apart.
 """
 from __future__ import annotations
 
@@ -18,6 +21,8 @@ import json
 import os
 import platform
 import time
+import warnings
+from pathlib import Path
 
 import numpy as np
 
@@ -26,6 +31,10 @@ SHAPES = ("cylinder", "icosphere20k")
 #: count, without jumps (``sweep`` rows of results.json, ratio to the 20-segment cylinder).
 SWEEP = tuple(f"cylinder{s}" for s in (20, 24, 32, 48, 64, 96, 128, 256)) + tuple(f"icosphere{k}" for k in range(1, 6))
 SWEEP_SEEDS = 100
+#: Open meshes (issue 18): the solid is built from the generalized winding number at preparation.
+#: Read from ``SHATTER_SHARED_MESHES`` or ``<workspace>/shared/meshes`` (never copied into the project).
+OPEN_MESHES = ("teapot.stl", "bunny.ply")
+OPEN_SEEDS = (10, 50)
 #: Non-convex pybullet_data meshes compared with one boolean per cell (issue 15).
 NONCONVEX = ("bunny.obj", "teddy2_VHACD_CHs.obj", "random_urdfs/000/000.obj", "random_urdfs/014/014.obj",
              "random_urdfs/023/023.obj")
@@ -38,6 +47,63 @@ def _time(fn, repeat: int) -> float:
         fn(i)
         ts.append(time.perf_counter() - t0)
     return float(np.median(ts) * 1e3)
+
+
+def shared_meshes_dir() -> Path:
+    """The folder of the shared open test meshes (``SHATTER_SHARED_MESHES`` overrides)."""
+    return Path(os.environ.get("SHATTER_SHARED_MESHES", Path(__file__).resolve().parents[3] / "shared" / "meshes"))
+
+
+def open_mesh_rows(methods, repeat: int) -> list:
+    """Issue 18's rows: preparation and fracture ms apart, for the open meshes in ``OPEN_MESHES``.
+
+    ``ms_prepare``: ``fracture.precompute`` on a fresh copy with the caches emptied (the winding-number
+    solid built, once per mesh at load); ``ms_fracture``: ``fracture_mesh`` plus every fragment's arrays and
+    collider points on the prepared mesh (as ``ms_game``); ``closed``: fragments that are watertight.
+    Skipped, with a message, when the meshes are not there.
+
+    Returns
+    -------
+    list of dict
+    """
+    import trimesh
+
+    import fracture
+
+    folder = shared_meshes_dir()
+    rows = []
+    print(f"\nopen meshes (issue 18), from {folder}: ms_prepare (winding-number solid, at load) and ms_fracture apart")
+    for name in OPEN_MESHES:
+        path = folder / name
+        if not path.is_file():
+            print(f"  skipped {name}: {path} is missing (set SHATTER_SHARED_MESHES to the shared meshes folder)")
+            continue
+        base = trimesh.load(path, force="mesh")
+        for method in methods:
+            def prepare(i):
+                fracture.clear_caches()
+                fracture.precompute(base.copy(), method)
+
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", fracture.FractureWarning)
+                ms_prepare = _time(prepare, repeat)
+                mesh = base.copy()
+                fracture.precompute(mesh, method)
+                for n in OPEN_SEEDS:
+                    pieces = fracture.fracture_mesh(mesh, n_seeds=n, method=method, seed=0)  # warm-up
+                    closed = sum(p.mesh.is_watertight and p.mesh.is_winding_consistent for p in pieces)
+
+                    def run(i):
+                        for p in fracture.fracture_mesh(mesh, n_seeds=n, method=method, seed=i):
+                            p.arrays(), p.hull_vertices  # noqa: B018
+
+                    ms = _time(run, repeat)
+                    rows.append({"mesh": name, "triangles": int(len(base.faces)), "method": method, "seeds": n,
+                                 "fragments": len(pieces), "closed": int(closed), "ms_prepare": ms_prepare,
+                                 "ms_fracture": ms, "repeat": repeat})
+                    print(f"  {name:12s} {method:8s} {n:4d} seeds  prepare {ms_prepare:8.1f} ms  fracture {ms:8.1f} ms  "
+                          f"{closed}/{len(pieces)} fragments closed")
+    return rows
 
 
 def main(seeds, methods, repeat: int = 20, out: str = "out/bench-fracture") -> int:
@@ -131,6 +197,7 @@ def main(seeds, methods, repeat: int = 20, out: str = "out/bench-fracture") -> i
         else:  # issue 15: non-convex meshes, at 50 and 100 seeds
             baseline += compare(NONCONVEX, (50, 100), repeat=min(repeat, 3))
         print(format_table(baseline))
+    open_rows = open_mesh_rows(methods, min(repeat, 5))
     os.makedirs(out, exist_ok=True)
     path = os.path.join(out, "results.json")
     meta = {"machine": platform.platform(), "cpus": os.cpu_count(), "python": platform.python_version()}
@@ -141,6 +208,6 @@ def main(seeds, methods, repeat: int = 20, out: str = "out/bench-fracture") -> i
             "ms_lazy": "fracture_mesh only, lazy fragment parts not built",
             "ms_full": "ms_game + every fragment.mesh trimesh object",
             "ms_cold": "ms_game on a fresh unprepared copy (preparation included)"}, "rows": rows,
-            "volume_vs_naive": baseline, "sweep": sweep}, fh, indent=2)
+            "volume_vs_naive": baseline, "sweep": sweep, "open_meshes": open_rows}, fh, indent=2)
     print(f"wrote {path}")
     return 0
