@@ -70,6 +70,10 @@ PATH_SEGMENTS = 6
 #: wall time runs over the estimate; taking it later costs latency, taking it too early a stalled frame.
 WORKER_SLOWDOWN = 2.5
 NOMINAL_FRAME_MS = 1000.0 / 60.0
+#: An anticipated hit whose impulse is within this fraction of the predicted one ...
+PREDICTION_IMPULSE_TOLERANCE = 0.25
+#: ... and whose contact is within this of the predicted hit point (m) keeps the parked bodies as predicted.
+PREDICTION_POINT_TOLERANCE_M = 0.15
 
 
 @dataclass
@@ -374,9 +378,22 @@ def decide_units(world, job: BreakJob, speculative: bool = False) -> bool:
 
 
 def confirm_units(world, job: BreakJob) -> bool:
-    """The hit came: decide the units again from it and keep the parked bodies whose unit did not change.
+    """The hit came: keep the predicted units where the hit is the predicted one, else decide them again
+    from it and keep the parked bodies whose unit did not change.
+
+    "The predicted one": an impulse within :data:`PREDICTION_IMPULSE_TOLERANCE` of the prediction and a
+    contact within :data:`PREDICTION_POINT_TOLERANCE_M` of the ray's hit. The damage model is no finer than
+    that, and deciding again moves a few fragments at the edge of the damage from one unit to another,
+    which rebuilds the biggest island (measured: on every one of six anticipated hits on the 100-seed
+    cylinder and wall), in the frame of the impact.
 
     Returns False when nothing splits off after all (the job is then dropped by the caller)."""
+    pred, point = job.predicted_impulse, job.damage_point
+    if pred > 0 and abs(job.impulse - pred) <= PREDICTION_IMPULSE_TOLERANCE * pred and point is not None \
+            and job.impact_body is not None \
+            and float(np.linalg.norm(point - job.impact_body)) <= PREDICTION_POINT_TOLERANCE_M:
+        job.speculative = False
+        return True
     old_units, old_static, parked = job.units, job.unit_static, job.parked
     job.units = job.unit_static = job.partition = None
     job.speculative = False

@@ -307,3 +307,39 @@ def test_graph_hit_sends_the_pieces_at_the_contact_flying_and_keeps_the_rest():
         assert np.abs(vz[island]).max() < 0.2                     # the island stays with the object's motion
     finally:
         release(w)
+
+
+@pytest.mark.parametrize("boost", [1.0, 2.0])
+def test_an_anticipated_hit_keeps_the_bodies_parked_for_it_unless_it_is_not_the_predicted_one(boost):
+    """The projectile's predicted impulse decides the bodies parked before the hit; the hit keeps them
+    when it is the predicted one, and decides them again when it is not (here: twice as fast as it was)."""
+    w = make_world(renderer=None, gravity=True, seed=1)
+    try:
+        e = spawn_body(w, fracture.cylinder(), (0, 1, 0), destructible=Destructible(seeds=100, method="volume"))
+        shot = {}
+        w.resources.script.add(0.5, lambda w_: shot.setdefault("p", spawn_projectile(w_, (0.2, 1.2, 3.0),
+                                                                                   (0, 0, -20.0), 0.1, 2.0)))
+        g = Game(w)
+        while "p" not in shot or w.resources.clock.time < 0.55:
+            g.frame(1 / 60)
+        job = w.resources.breaking.jobs[0]
+        assert not job.triggered and job.predicted_impulse == pytest.approx(40.0, rel=0.05)
+        if boost != 1.0:                                  # after the anticipation looked at it
+            p = shot["p"]
+            v = w.get(p, Velocity).linear * boost
+            w.get(p, Velocity).linear = v
+            w.resources.physics.set_velocity(w.get(p, RigidBody).body_id, v, np.zeros(3))
+        for _ in range(60):
+            g.frame(1 / 60)
+            if not w.alive(e):
+                break
+        rec = w.resources.breaks[-1]
+        parked_until, swapped = rec.stage_frames["park"][1], rec.stage_frames["swap"][0]
+        triggered = rec.stage_frames["partition"][1]
+        if boost == 1.0:
+            assert parked_until < triggered                   # every body was parked before the hit
+        else:
+            assert parked_until >= triggered                  # some were parked again after it
+        assert swapped >= parked_until
+    finally:
+        release(w)
