@@ -332,3 +332,34 @@ def test_damaged_solids_fracture_with_the_invariants(kind, seed, delete, shells,
         assume(prepare_mesh(mesh).cap is not None)
         pieces = fracture.fracture_mesh(mesh, n, method, seed=seed)
     check_invariants(mesh, pieces, n_points=200, seed=seed)
+
+
+def test_local_breaks_and_explicit_points_on_an_open_mesh():
+    mesh = _load("teapot.stl")
+    c = mesh.bounds.mean(axis=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FractureWarning)
+        pieces = fracture.fracture_mesh(mesh, 30, "volume", seed=0, impact=c + [0, 0, 10], radius=8.0)
+        check_invariants(mesh, pieces)
+        # the surface method would fall back, but the volume method needs 3D points: said in one line
+        with pytest.raises(fracture.FractureError, match=r"needs \(S, 3\) seed points"):
+            fracture.fracture_mesh(mesh, 5, "surface", points=np.random.default_rng(0).uniform(-20, 20, (5, 2)))
+
+
+def test_closed_bodies_touching_keep_the_union_and_the_surface_method_falls_back():
+    # pybullet's mug collision mesh: closed bodies touching along edges, merged by the volume method's union
+    mug = trimesh.load(Path(pybullet_data.getDataPath()) / "objects" / "mug_col.obj", force="mesh")
+    fracture.clear_caches()
+    with pytest.warns(FractureWarning, match="falling back to the volume method") as caught:
+        pieces = fracture.fracture_mesh(mug, 8, "surface", seed=0)
+    said = [str(w.message) for w in caught]
+    assert any("closed bodies that touch along edges" in m for m in said)
+    assert not any("generalized winding number" in m for m in said)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FractureWarning)
+        direct = fracture.fracture_mesh(mug, 8, "volume", seed=0)
+    # the fallback places the seeds the volume method places: the same fragments
+    assert len(pieces) == len(direct)
+    for a, b in zip(pieces, direct):
+        np.testing.assert_array_equal(a.arrays()[0], b.arrays()[0])
+    fracture.clear_caches()
