@@ -47,10 +47,14 @@ def _row(mode, seeds=10, **kw):
 def test_the_modes_side_by_side_and_the_summary():
     rows = [_row("budgeted"), _row("immediate", hitch_ratio=3.25, fragments=9), _row("budgeted", seeds=50)]
     lines = report.modes_table(rows)
-    assert lines[0].startswith("| shape | method | seeds | fragments (budgeted) | fragments (immediate) | hitch (budgeted)")
-    assert lines[2] == ("| cube | surface | 10 | 8 | 9 | 1.10 | 3.25 | 0.90 | 0.90 | 1.00 | 1.00 | 12.5 | 12.5 "
+    assert lines[0].startswith("| shape | method | seeds | support | fragments (budgeted) | fragments (immediate) "
+                               "| hitch (budgeted)")
+    assert lines[2] == ("| cube | surface | 10 | none | 8 | 9 | 1.10 | 3.25 | 0.90 | 0.90 | 1.00 | 1.00 | 12.5 | 12.5 "
                         "| 6.0 | 6.0 |")
-    assert lines[3].startswith("| cube | surface | 50 | 8 | - | 1.10 | - |")
+    assert lines[3].startswith("| cube | surface | 50 | none | 8 | - | 1.10 | - |")
+    graph = [_row("budgeted", support="graph", fragments=3), _row("budgeted")]
+    lines = report.modes_table(graph)                     # the supports of one case are rows of their own
+    assert lines[2].startswith("| cube | surface | 10 | graph | 3 |") and lines[3].startswith("| cube | surface | 10 | none | 8 |")
     summary = report.summary_lines(rows)
     assert summary[0].startswith("- **budgeted**: hitch <= 1.5: 2/2 (stretch <= 1.2: 2/2), settled <= 1.2: 2/2")
     assert summary[0].endswith("all 5 targets: 2/2 rows")
@@ -74,6 +78,8 @@ def test_one_row_per_mode_writes_every_output(tmp_path):
         assert row["frame_ms_before"] > 0 and row["impact_frame_ms"] > 0 and row["fps_before"] > 0
         assert row["fracture_ms"] > 0 and row["spawn_ms"] > 0 and row["upload_ms"] > 0
         assert 0 <= row["release_max_speed"] < 0.05 and row["below_ground"] == 0
+        assert 0 < row["energy_ratio"] <= 1.0 and 0 < row["near_momentum_share"] <= 1.0 + 1e-9   # the momentum rows
+        assert row["max_fragment_speed"] > 0 and row["projectile_speed_after"] is not None
         for key in ("hitch_ratio", "fps_ratio_after", "settled_ratio", "physics_ms_settled",
                     "main_thread_break_ms", "frame_ms_after"):
             assert row[key] > 0, key

@@ -45,11 +45,11 @@ def table(titles: list[str], body: list[list[str]]) -> list[str]:
 
 
 #: the columns that name a row
-CASE = ["shape", "method", "seeds", "mode"]
+CASE = ["shape", "method", "seeds", "mode", "support"]
 
 
 def _case(r: dict) -> list[str]:
-    return [r["shape"], r["method"], str(r["seeds"]), r["mode"]]
+    return [r["shape"], r["method"], str(r["seeds"]), r["mode"], r.get("support", "none")]
 
 
 def clip_cell(r: dict) -> list[str]:
@@ -110,21 +110,32 @@ def split_table(rows: list[dict]) -> list[str]:
 def modes_table(rows: list[dict]) -> list[str]:
     """The budgeted break and the thesis's immediate one side by side, per shape x method x seeds."""
     modes = list(dict.fromkeys(r["mode"] for r in rows))
-    by = {(r["shape"], r["method"], r["seeds"], r["mode"]): r for r in rows}
-    cases = list(dict.fromkeys((r["shape"], r["method"], r["seeds"]) for r in rows))
+    by = {(r["shape"], r["method"], r["seeds"], r.get("support", "none"), r["mode"]): r for r in rows}
+    cases = list(dict.fromkeys((r["shape"], r["method"], r["seeds"], r.get("support", "none")) for r in rows))
     cols = [("fragments", "fragments", 0), ("hitch_ratio", "hitch", 2), ("fps_ratio_after", "FPS after", 2),
             ("settled_ratio", "settled", 2), ("break_latency_ms", "latency ms", 1),
             ("main_thread_break_ms", "break ms", 1)]
-    titles = CASE[:3] + [f"{title} ({m})" for _k, title, _d in cols for m in modes]
+    titles = CASE[:3] + ["support"] + [f"{title} ({m})" for _k, title, _d in cols for m in modes]
     body = []
     for case in cases:
-        cells = [case[0], case[1], str(case[2])]
+        cells = [case[0], case[1], str(case[2]), case[3]]
         for k, _title, d in cols:
             for m in modes:
                 r = by.get((*case, m))
                 cells.append("-" if r is None else fmt(r.get(k), d))
         body.append(cells)
     return table(titles, body)
+
+
+def support_table(rows: list[dict]) -> list[str]:
+    """The support graph's bodies and where a shot's momentum went (game.bench.table1.impact_momentum)."""
+    titles = CASE + ["fragments", "bodies", "islands", "bonds broken", "hitch", "near momentum share",
+                     "projectile m/s after", "fastest fragment m/s", "energy ratio"]
+    return table(titles, [_case(r) + [
+        str(r["fragments"]), str(r.get("bodies_created", r["fragments"])), str(r.get("islands", 0)),
+        str(r.get("bonds_broken", 0)), fmt(r["hitch_ratio"]), fmt(r.get("near_momentum_share")),
+        fmt(r.get("projectile_speed_after")), fmt(r.get("max_fragment_speed")), fmt(r.get("energy_ratio"), 3)]
+        for r in rows])
 
 
 def summary_lines(rows: list[dict]) -> list[str]:
@@ -275,6 +286,16 @@ def write_report(rows: list[dict], curves: list[dict], out: Path, size, machine:
         "",
         *modes_table(rows),
         "",
+        "## Support graph and momentum",
+        "",
+        "support: none = every fragment a free body (the thesis), graph = bonded fragments stay one island body "
+        "until damage breaks the bonds (game/support.py). Momentum columns: a separate gravity-off shot "
+        "(2 kg at 20 m/s, side-on): the share of the momentum the object got that the pieces within 0.3 m of "
+        "the contact carry, the projectile's speed and the fastest piece's in the frame of the swap, and the "
+        "largest kinetic energy over the second after it / the projectile's (<= 1: breaking adds no energy).",
+        "",
+        *support_table(rows),
+        "",
         "## Where the frame goes (median ms, the second before vs 0-2 s after; the slowest frame of the hitch "
         "window, when it ended after the impact, and its own split)",
         "",
@@ -289,13 +310,13 @@ def write_report(rows: list[dict], curves: list[dict], out: Path, size, machine:
         lines.append(f"| {s} | {b} | {t} | {v} | {c} | \"No noticeable difference\" |")
     lines += ["", "## Draw calls and release", ""]
     for r in rows:
-        lines.append(f"- {r['shape']}/{r['method']}/{r['seeds']}/{r['mode']}: release max speed "
+        lines.append(f"- {r['shape']}/{r['method']}/{r['seeds']}/{r['mode']}/{r.get('support', 'none')}: release max speed "
                      f"{fmt(r['release_max_speed'], 4)} m/s (target < 0.01), {r['below_ground']} below the ground")
     by: dict = {}
     for r in rows:
-        by.setdefault((r["shape"], r["method"], r["mode"]), set()).add(r["batches"])
-    for (s, m, mode), b in by.items():
-        lines.append(f"- batches across seed counts for {s}/{m}/{mode}: {sorted(b)} "
+        by.setdefault((r["shape"], r["method"], r["mode"], r.get("support", "none")), set()).add(r["batches"])
+    for (s, m, mode, sup), b in by.items():
+        lines.append(f"- batches across seed counts for {s}/{m}/{mode}/{sup}: {sorted(b)} "
                      f"({'constant' if len(b) == 1 else 'NOT constant'}; Unity rose 53 -> 112 -> 189)")
     lines += ["", "![frame time](frametime.png)", ""]
     (out / "report.md").write_text("\n".join(lines))

@@ -37,7 +37,12 @@ CLIP_AFTER = 2.5           # ... and after it
 KEYS = ("shape", "method", "seeds", "fragments", "batches", "triangles", "vertices", "shadow_casters",
         "frame_ms_before", "impact_frame_ms", "frame_ms_p99_after", "frame_ms_max_after", "fps_before",
         "fps_after", "fracture_ms", "spawn_ms", "upload_ms", "release_max_speed", "below_ground",
-        "mode", *metrics.ROW_KEYS, "support", "bodies_created", "islands", "bonds_broken")
+        "mode", *metrics.ROW_KEYS, "support", "bodies_created", "islands", "bonds_broken",
+        "near_momentum_share", "projectile_speed_after", "max_fragment_speed", "energy_ratio")
+#: impact_momentum(): the projectile of the momentum rows (issue 19): 2 kg at 20 m/s, side-on, gravity off
+MOMENTUM_SHOT = (2.0, 20.0)
+#: ... the fragments whose centre is this close to the contact are "near" it (m)
+NEAR_CONTACT_M = 0.3
 
 #: shape -> height of the impact as a fraction of the object's height (the bunny: its middle)
 SHAPES = {"cylinder": 0.6, "cube": 0.6, "bunny": 0.5, "wall": 0.5}
@@ -240,6 +245,7 @@ def run_row(ctx, shape: str, method: str, seeds: int, size, out: Path, shots: bo
     if video:
         row["video"] = f"{shot}.mp4"
     row["release_max_speed"] = float(release_max_speed(shape, seeds, method, settings={"break_mode": mode}))
+    row.update(impact_momentum(shape, seeds, method, settings={"break_mode": mode}, support=support))
     return row, curve
 
 
@@ -274,6 +280,78 @@ def release_max_speed(shape, seeds: int, method: str = "surface", seed: int = 0,
         game.run_for(seconds)
         speeds = [np.linalg.norm(v.linear) for e, v, _ in world.query(Velocity, FragmentOf)]
         return float(max(speeds)) if speeds else 0.0
+    finally:
+        release(world)
+
+
+def impact_momentum(shape, seeds: int, method: str = "surface", seed: int = 0, seconds: float = 1.0,
+                    settings: dict | None = None, support: str = "none") -> dict:
+    """Where a shot's momentum goes (issue 19): ``MOMENTUM_SHOT`` side-on at the Table 1 impact height,
+    gravity off, the object at rest (a static shape stays static).
+
+    Returns
+    -------
+    dict
+        ``near_momentum_share``: of the momentum the object's pieces got (along the shot), the share of the
+        pieces whose centre lies within ``NEAR_CONTACT_M`` of the contact, in the frame of the swap (an
+        island counts by its members, each at its own centre, each with the island's velocity);
+        ``projectile_speed_after`` (m/s) then; ``max_fragment_speed`` (m/s) then; ``energy_ratio``: the
+        largest kinetic energy of all bodies over ``seconds`` after the swap over the kinetic energy before
+        the hit (<= 1: breaking adds no energy). None where the shot broke nothing.
+    """
+    from game.components import Destructible, FragmentOf, Island, Projectile, RigidBody, Transform, Velocity
+    from game.loop import Game
+    from game.quat import quat_to_matrix
+    from game.scene import make_world, release, spawn_body, spawn_projectile
+
+    mesh = shape_mesh(shape) if isinstance(shape, str) else shape
+    position, surface, hit_y = placement(mesh, SHAPES.get(shape, 0.5) if isinstance(shape, str) else 0.5)
+    mass, speed = MOMENTUM_SHOT
+    world = make_world(renderer=None, gravity=False, seed=seed, settings={"rest_despawn_s": None, **(settings or {})})
+    none = {"near_momentum_share": None, "projectile_speed_after": None, "max_fragment_speed": None,
+            "energy_ratio": None}
+    try:
+        eid = spawn_body(world, mesh, tuple(position), static=shape in STATIC_SHAPES,
+                         destructible=Destructible(seeds=int(seeds), method=method, support=support))
+        contact = np.array([0.0, hit_y, surface])
+        world.resources.script.add(0.3, lambda w: spawn_projectile(w, (0.0, hit_y, surface + 1.0), (0, 0, -speed),
+                                                                  0.1, mass))
+        game = Game(world)
+
+        def energy():
+            return sum(0.5 * rb.mass * float(v.linear @ v.linear) for _, rb, v in world.query(RigidBody, Velocity))
+
+        ke_before = 0.5 * mass * speed ** 2
+        for _ in range(120):
+            game.frame(1 / 60)
+            if not world.alive(eid):
+                break
+        if world.alive(eid):
+            return none
+        masses, centres, vz, speeds = [], [], [], []
+        for e, _f, rb, tr, vel in world.query(FragmentOf, RigidBody, Transform, Velocity):
+            if rb.mass <= 0:
+                continue
+            isl = world.get(e, Island)
+            if isl is None:
+                masses.append([rb.mass])
+                centres.append(np.asarray(tr.position)[None])
+            else:
+                masses.append(rb.mass * isl.volumes / isl.volumes.sum())
+                centres.append(tr.position + isl.centers @ quat_to_matrix(tr.orientation).T)
+            vz.append(np.full(len(masses[-1]), -float(vel.linear[2])))
+            speeds.append(float(np.linalg.norm(vel.linear)))
+        proj = [float(np.linalg.norm(v.linear)) for _, _p, v in world.query(Projectile, Velocity)]
+        m, c, v = np.concatenate(masses), np.concatenate(centres), np.concatenate(vz)
+        near = np.linalg.norm(c - contact, axis=1) < NEAR_CONTACT_M
+        total = float((m * v).sum())
+        peak = energy()
+        for _ in range(int(round(seconds * 60))):
+            game.frame(1 / 60)
+            peak = max(peak, energy())
+        return {"near_momentum_share": float((m * v)[near].sum() / total) if total > 0 else None,
+                "projectile_speed_after": proj[0] if proj else None, "max_fragment_speed": max(speeds),
+                "energy_ratio": peak / ke_before}
     finally:
         release(world)
 
@@ -333,11 +411,14 @@ def print_rows(rows: list[dict]) -> None:
     f = lambda v, w, d=2: f"{'-':>{w}}" if v is None else f"{v:{w}.{d}f}"
     print(f"{'shape':8} {'method':7} {'seeds':>5} {'mode':9} {'frags':>5} {'batch':>5} {'tris':>6} {'before':>7} "
           f"{'impact':>7} {'p99':>7} {'frac':>6} {'spawn':>6} {'upl':>5} {'hitch':>6} {'fps':>5} {'settl':>5} "
-          f"{'phys2':>5} {'lat':>5} {'brkms':>6} {'release':>8} {'below':>5}")
+          f"{'phys2':>5} {'lat':>5} {'brkms':>6} {'release':>8} {'below':>5} {'sup':5} {'bodies':>6} {'share':>5} "
+          f"{'vmax':>5}")
     for r in rows:
         print(f"{r['shape']:8} {r['method']:7} {r['seeds']:5d} {r['mode']:9} {r['fragments']:5d} {r['batches']:5d} "
               f"{r['triangles']:6d} {f(r['frame_ms_before'], 7)} {f(r['impact_frame_ms'], 7)} "
               f"{f(r['frame_ms_p99_after'], 7)} {f(r['fracture_ms'], 6)} {f(r['spawn_ms'], 6)} "
               f"{f(r['upload_ms'], 5, 1)} {f(r['hitch_ratio'], 6)} {f(r['fps_ratio_after'], 5)} "
               f"{f(r['settled_ratio'], 5)} {f(r['physics_ms_settled'], 5)} {f(r['break_latency_ms'], 5, 1)} "
-              f"{f(r['main_thread_break_ms'], 6, 1)} {f(r['release_max_speed'], 8, 4)} {r['below_ground']:5d}")
+              f"{f(r['main_thread_break_ms'], 6, 1)} {f(r['release_max_speed'], 8, 4)} {r['below_ground']:5d} "
+              f"{r['support']:5} {r['bodies_created']:6d} {f(r['near_momentum_share'], 5)} "
+              f"{f(r['max_fragment_speed'], 5)}")
