@@ -249,7 +249,9 @@ def precompute(mesh: trimesh.Trimesh, method: str = "surface") -> None:
     or faces change, so a changed mesh is prepared again on its next
     fracture), ``method="volume"`` in the volume method's content-keyed cache
     (:func:`clear_caches` empties it). Calling it again on an unchanged mesh
-    costs a hash.
+    costs a hash. For an open mesh (its winding-number solid, issue 18) and for
+    closed bodies touching along edges, ``method="surface"`` also prepares the
+    volume method's solid, which the surface method falls back to there.
 
     Parameters
     ----------
@@ -266,7 +268,18 @@ def precompute(mesh: trimesh.Trimesh, method: str = "surface") -> None:
 
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", FractureWarning)  # repairs are warned about at fracture time
-            surface_data(mesh)
+            from .volume import solid_for
+
+            try:
+                capped = surface_data(mesh).prep.cap is not None
+            except UnrepairableMeshError as exc:
+                if not exc.closed_bodies:
+                    raise
+                capped = True  # closed bodies touching: the surface method falls back to the volume method
+            if capped:
+                # an open mesh's solid: the surface method may fall back to the volume method, whose
+                # data is then built now too (not in the break frame)
+                solid_for(mesh)
     elif method == "volume":
         from .volume import solid_for
 

@@ -363,3 +363,28 @@ def test_closed_bodies_touching_keep_the_union_and_the_surface_method_falls_back
     for a, b in zip(pieces, direct):
         np.testing.assert_array_equal(a.arrays()[0], b.arrays()[0])
     fracture.clear_caches()
+
+
+def test_precompute_surface_also_prepares_the_fallback_solid():
+    mesh = trimesh.creation.icosphere(2)
+    mesh = trimesh.Trimesh(mesh.vertices, mesh.faces[mesh.triangles_center[:, 1] > -0.3], process=False)
+    fracture.clear_caches()
+    calls = []
+    real = solid_repair.solidify
+
+    def counting(*a, **k):
+        calls.append(1)
+        return real(*a, **k)
+
+    try:
+        solid_repair.solidify = counting
+        fracture.precompute(mesh, "surface")
+        assert len(calls) == 2  # the surface method's preparation and the volume method's solid
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", FractureWarning)
+            fracture.fracture_mesh(mesh, 6, "surface", seed=0)
+            fracture.fracture_mesh(mesh, 6, "volume", seed=0)
+        assert len(calls) == 2  # nothing prepared in the break
+    finally:
+        solid_repair.solidify = real
+        fracture.clear_caches()
