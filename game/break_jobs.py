@@ -150,6 +150,8 @@ def start_job(world, entity: int, impact_world, frame_index: int, *, triggered: 
     graph = island is not None or d.support == "graph"
     if island is not None:
         seeds, mesh = island.seeds, None
+    elif d.baked_plan is not None:
+        seeds, mesh = d.baked_plan.seeds, None
     else:
         mesh = shape_mesh(shape)
         seeds = budget_seeds(world, entity, name, mesh, d.seeds, d.method)
@@ -161,8 +163,8 @@ def start_job(world, entity: int, impact_world, frame_index: int, *, triggered: 
         impact_body = body_frame_point(tr, impact_world)
     now = sim_time(world)
     due = frame_index + int(res.settings.destruction.worker_frames)
-    if island is not None:
-        due = frame_index                                  # nothing to fracture: the plan is the island's
+    if island is not None or d.baked_plan is not None:
+        due = frame_index                                  # nothing to fracture: the plan is the island's or baked
     elif res.worker is not None:
         est = estimate_fracture_ms(len(mesh.faces), seeds, d.method, mesh) + (estimate_bonds_ms(seeds) if graph else 0.0)
         due = max(due, frame_index + int(np.ceil(WORKER_SLOWDOWN * est / NOMINAL_FRAME_MS)))
@@ -171,6 +173,9 @@ def start_job(world, entity: int, impact_world, frame_index: int, *, triggered: 
                    deadline=deadline, graph=graph)
     if island is not None:
         job.plan = island_plan(island, bool(res.settings.destruction.ghost_siblings))
+    elif d.baked_plan is not None:
+        job.plan = dataclasses.replace(d.baked_plan)      # a copy: the job may set its fields
+        _finish_plan(job)
     elif res.worker is not None:
         job.future = res.worker.submit(shape.vertices, shape.faces, job.seeds, job.method, job.seed,
                                        job.impact_body if job.method == "volume" else None, d.radius,
@@ -313,11 +318,17 @@ def _take_plan(world, job: BreakJob, frame_index: int) -> bool:
         return False
     for level, msg in plan.warnings or ():
         log.log(level, "fracture of %s: %s", job.name, msg)
-    job.plan, job.order = plan, _order(plan, job.impact_body)
+    job.plan = plan
+    _finish_plan(job)
+    return True
+
+
+def _finish_plan(job: BreakJob) -> None:
+    """The plan is in: the parking order, and without the support graph the units (one per fragment)."""
+    job.order = _order(job.plan, job.impact_body)
     if not job.graph:                  # every fragment its own body: decided now, parked before the hit
         job.units = [np.array([i]) for i in job.order]
         job.unit_static = [False] * len(job.units)
-    return True
 
 
 def fragment_anchors(world, entity: int, plan: BreakPlan) -> np.ndarray:
@@ -467,12 +478,13 @@ def bodies_of_units(world, entity: int, name: str, plan: BreakPlan, units, stati
                        hull=plan.hulls[i], pieces=plan.pieces[i])
             extra = [FragmentOf(entity, break_id, now, index=i if plan.source is None else int(plan.source[i]))]
             if d.rebreak and depth < d.max_depth and vol >= d.min_volume:
-                extra.append(dataclasses.replace(d, density=density, depth=depth))
+                extra.append(dataclasses.replace(d, density=density, depth=depth, baked=None, baked_plan=None))
             label = f"{name}/{i}"
         else:
             c, vol, inertia, geo, island = merge_members(plan, unit, part, anchored, static)
             island.method = d.method
-            extra = [FragmentOf(entity, break_id, now), island, dataclasses.replace(d, density=density, depth=depth)]
+            extra = [FragmentOf(entity, break_id, now), island,
+                     dataclasses.replace(d, density=density, depth=depth, baked=None, baked_plan=None)]
             label = f"{name}/island{int(unit[0])}"
         r = R @ c
         out.append(NewBody(geo["vertices"], geo["faces"], collider=geo["pieces"],
@@ -561,6 +573,7 @@ def _swap(world, job: BreakJob, frame, frame_index: int) -> None:
                       upload_ms=sm.get("upload", 0.0), bodies_created=len(out),
                       islands=0 if part is None else part.islands,
                       bonds_broken=0 if part is None else part.bonds_broken, island=job.plan.island,
+                      baked=job.plan.baked,
                       entity=eid, method=job.method, seeds=job.seeds, impact_time=job.impact_time,
                       requested_time=job.requested_time, started_time=job.started_time, worker_ms=job.worker_ms,
                       frames=frame_index - min(s[0] for s in job.stage_frames.values()) + 1,

@@ -143,6 +143,8 @@ class BreakPlan:
         The plan splits an island (game/support.py): no fracture ran.
     source : (N,) int or None
         Each fragment's index in the fracture that made it (None: its index here).
+    baked : bool
+        The fragments are a baked fracture's (no fracture runs at the break).
     """
 
     vertices: list
@@ -168,6 +170,7 @@ class BreakPlan:
     anchored: np.ndarray | None = None
     island: bool = False
     source: np.ndarray | None = None
+    baked: bool = False         # the fragments came from a GLB (game/populate.py: baked_plan)
 
     def __len__(self) -> int:
         return len(self.volumes)
@@ -224,6 +227,24 @@ def plan_break(mesh: trimesh.Trimesh, seeds: int, method: str, seed, impact, rad
     kw = {"impact": None if impact is None else np.asarray(impact, np.float64), "radius": radius} \
         if method == "volume" else {}
     frags, notes = fracture_quietly(mesh, seeds, method, seed, kw)
+    plan = plan_from_fragments(frags, mesh, method, seeds, options)
+    plan.fracture_ms = (time.perf_counter() - t0) * 1e3 - plan.total_ms
+    plan.total_ms = (time.perf_counter() - t0) * 1e3
+    plan.warnings = notes
+    return plan
+
+
+def plan_from_fragments(frags, mesh: trimesh.Trimesh, method: str, seeds: int, options: ColliderOptions) -> BreakPlan:
+    """The :class:`BreakPlan` of given fragments of ``mesh`` (body frame): validation, colliders, bonds.
+
+    :func:`plan_break` after its fracture; also a baked fracture's plan, made once when its object is
+    spawned (game/populate.py), so that its break runs no fracture and no collider work at all.
+
+    Raises
+    ------
+    ValueError
+        The fragments are unusable (see :func:`validated_fragments`).
+    """
     t1 = time.perf_counter()
     frags, verts, faces, vols, coms, inertia = validated_fragments(frags, mesh)
     hulls = [np.asarray(f.hull_vertices, dtype=np.float64) - coms[i] for i, f in enumerate(frags)]
@@ -236,8 +257,8 @@ def plan_break(mesh: trimesh.Trimesh, seeds: int, method: str, seed, impact, rad
         vertices=[v - c for v, c in zip(verts, coms)], faces=faces,
         interior=[None if f.interior is None else np.asarray(f.interior, bool) for f in frags],
         uv=[f.uv for f in frags], volumes=vols, centers=coms, inertia=inertia, hulls=hulls, pieces=pieces,
-        ghosts=bool(ghosts), seeds=int(seeds), fracture_ms=(t1 - t0) * 1e3,
-        total_ms=(time.perf_counter() - t0) * 1e3, warnings=notes,
+        ghosts=bool(ghosts), seeds=int(seeds), fracture_ms=0.0,
+        total_ms=(time.perf_counter() - t1) * 1e3, warnings=[],
         bond_pairs=None if bonds is None else bonds.pairs, bond_area=None if bonds is None else bonds.area,
         bond_centroid=None if bonds is None else bonds.centroid, bond_lo=None if bonds is None else bonds.lo,
         bond_hi=None if bonds is None else bonds.hi)

@@ -47,9 +47,75 @@ def spawn_object(world, spec: ObjectSpec) -> int:
     q = Rotation.from_euler("xyz", spec.rotation, degrees=True)
     # spawn_body places the centre of mass, so move the origin-relative COM into world space.
     com_world = np.asarray(spec.position) + q.apply(np.array(mesh.center_mass, dtype=np.float64))
+    d = destructible_from(spec)
+    if d is not None and spec.destructible.baked is not None:
+        d.baked = str(spec.destructible.baked)
+        d.baked_plan = baked_plan(world, spec, mesh, d)
     return spawn_body(world, mesh, com_world, orientation=q.as_quat(), density=spec.density,
-                      destructible=destructible_from(spec), name=spec.name, kind=spec.shape,
+                      destructible=d, name=spec.name, kind=spec.shape,
                       color=spec.color, static=spec.static)
+
+
+#: Baked fragments fit their object when their volumes add up to its volume, and their box is its box,
+#: within this fraction (the GLB stores positions as float32).
+BAKED_FIT_RELATIVE = 1e-3
+
+
+def baked_plan(world, spec: ObjectSpec, mesh: trimesh.Trimesh, d: Destructible):
+    """The break plan of the object's baked fragments (``[objects.destructible] baked``), made now.
+
+    The GLB's fragments are in the frame of the mesh file they were baked from: they get the object's
+    ``scale`` and the same recentring as its body (centre of mass at the origin), and must fit the object
+    (:data:`BAKED_FIT_RELATIVE`); colliders and, with the support graph, bonds are computed here once,
+    so the break itself runs no fracture (the prefracture of OpenFracture and Blast).
+
+    Raises
+    ------
+    ScenarioError
+        The file is not a GLB of fragments, or its fragments are not this object's.
+    """
+    where = f"objects.{spec.name}.destructible.baked" if spec.name else "destructible.baked"
+    return baked_plan_from_file(world, spec.destructible.baked, mesh, spec.scale, d, where)
+
+
+def baked_plan_from_file(world, path, mesh: trimesh.Trimesh, scale, d: Destructible, where: str = "baked"):
+    """:func:`baked_plan` from a GLB ``path`` for ``mesh`` (the object's mesh, its own frame, already scaled),
+    the fragments scaled by ``scale`` (3,); errors name ``where``."""
+    from .baked import load_baked
+    from .break_plan import ColliderOptions, plan_from_fragments
+    from .errors import ScenarioError, UsageError
+
+    try:
+        frags = load_baked(path)
+    except UsageError as exc:
+        raise ScenarioError(f"{where}: {exc}") from None
+    scale = np.diag([*np.asarray(scale, dtype=np.float64), 1.0])
+    vol, com, _ = fracture.mass_properties_batch([np.asarray(mesh.vertices)], [np.asarray(mesh.faces)])
+    moved = []
+    for f in frags:   # one trimesh per fragment: their vertex counts differ
+        m = f.mesh.copy()
+        m.apply_transform(scale)
+        m.apply_translation(-com[0])
+        v, c, _ = fracture.mass_properties_batch([np.asarray(m.vertices)], [np.asarray(m.faces)])
+        moved.append(fracture.Fragment(mesh=m, interior=f.interior, volume=float(v[0]), center_mass=c[0],
+                                       hull_vertices=fracture.capped_hull_vertices(np.asarray(m.vertices)), uv=f.uv))
+    total = sum(f.volume for f in moved)
+    lo = np.min([f.mesh.bounds[0] for f in moved], axis=0)
+    hi = np.max([f.mesh.bounds[1] for f in moved], axis=0)
+    local = trimesh.Trimesh(np.asarray(mesh.vertices) - com[0], mesh.faces, process=False)
+    diag = float(np.linalg.norm(local.bounds[1] - local.bounds[0]))
+    off = float(np.abs(np.concatenate([lo - local.bounds[0], hi - local.bounds[1]])).max())
+    if abs(total - float(vol[0])) > BAKED_FIT_RELATIVE * float(vol[0]) or off > BAKED_FIT_RELATIVE * diag:
+        raise ScenarioError(f"{where}: the fragments of {path} are not this object's mesh "
+                            f"(volume {total:.6g} m^3 against {float(vol[0]):.6g}, boxes {off:.3g} m apart); "
+                            "bake the object's own mesh file, at its scale 1")
+    options = ColliderOptions.from_settings(world.resources.settings.destruction, bonds=d.support == "graph")
+    try:
+        plan = plan_from_fragments(moved, local, "baked", len(moved), options)
+        plan.baked = True
+        return plan
+    except ValueError as exc:
+        raise ScenarioError(f"{where}: unusable fragments in {path}: {exc}") from None
 
 
 def schedule_scenario(world, sc: Scenario) -> None:

@@ -183,7 +183,7 @@ def run_scenario(sc: Scenario, out: str | Path | None = None, shots=(), render: 
              "spawn_ms": b.spawn_ms, "upload_ms": b.upload_ms, "method": b.method, "seeds": b.seeds,
              "frames": b.frames, "anticipated": b.anticipated, "worker_ms": b.worker_ms,
              "bodies_created": b.bodies_created if b.bodies_created >= 0 else b.fragments, "islands": b.islands,
-             "bonds_broken": b.bonds_broken, "island_split": b.island}
+             "bonds_broken": b.bonds_broken, "island_split": b.island, "baked": b.baked}
             for b in breaks
         ]
         bodies = bodies_snapshot(world)

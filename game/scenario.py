@@ -35,6 +35,7 @@ class DestructibleSpec:
     support: str = "graph"          # graph | none (game/support.py)
     damage_radius: float = 0.5      # m
     bond_strength: float = 100.0    # N s per m^2 of shared face
+    baked: Path | None = None       # a GLB of baked fragments of this object's mesh (shatter bake / fracture)
 
 
 @dataclass
@@ -247,7 +248,7 @@ def parse(text: str, source: str = "<scenario>", base_dir: Path | None = None) -
             d = chk.table(o, "destructible", w)
             dw = f"{w}destructible."
             chk.keys(d, ("seeds", "method", "threshold", "rebreak", "max_depth", "min_volume", "radius", "support",
-                         "damage_radius", "bond_strength"), f"{w}destructible")
+                         "damage_radius", "bond_strength", "baked"), f"{w}destructible")
             spec.destructible = DestructibleSpec(
                 seeds=chk.number(d, "seeds", dw, 50, minimum=1, integer=True, maximum=MAX_SEEDS),
                 method=chk.string(d, "method", dw, "surface", METHODS),
@@ -260,6 +261,14 @@ def parse(text: str, source: str = "<scenario>", base_dir: Path | None = None) -
                 damage_radius=chk.number(d, "damage_radius", dw, 0.5, minimum=0.0, exclusive=True),
                 bond_strength=chk.number(d, "bond_strength", dw, 100.0, minimum=0.0),
             )
+            if "baked" in d:
+                rel = chk.string(d, "baked", dw, "")
+                p = Path(rel) if Path(rel).is_absolute() or base_dir is None else base_dir / rel
+                if p.suffix.lower() != ".glb":
+                    chk.fail(f"{dw}baked", f"expected a .glb of baked fragments (shatter bake), got {rel!r}")
+                if not p.is_file():
+                    chk.fail(f"{dw}baked", f"file not found: {p}")
+                spec.destructible.baked = p
         sc.objects.append(spec)
     for i, pr in enumerate(chk.array_of_tables(data, "projectiles")):
         w = f"projectiles[{i}]."

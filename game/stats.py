@@ -42,6 +42,7 @@ class BreakRecord:
     islands: int = 0                   # ... of which islands of bonded fragments (game/support.py)
     bonds_broken: int = 0              # bonds the break broke (support graph)
     island: bool = False               # an island split again (no fracture ran)
+    baked: bool = False                # a baked fracture's fragments (no fracture ran)
 
 
 @dataclass

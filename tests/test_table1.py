@@ -65,18 +65,22 @@ def test_the_modes_side_by_side_and_the_summary():
 def test_one_row_per_mode_writes_every_output(tmp_path):
     assert table1.main(["cube"], [10], ["surface"], size=(160, 90), out=tmp_path) == 0
     rows = json.loads((tmp_path / "results.json").read_text())
-    assert [(r["mode"], r["support"]) for r in rows] == [("budgeted", "none"), ("budgeted", "graph"),
-                                                        ("immediate", "none"), ("immediate", "graph")]
+    assert [(r["mode"], r["support"], r["source"]) for r in rows] == [
+        ("budgeted", "none", "runtime"), ("budgeted", "graph", "runtime"), ("immediate", "none", "runtime"),
+        ("immediate", "graph", "runtime"), ("budgeted", "graph", "baked")]
+    assert rows[-1]["fracture_ms"] < 1.0                                 # baked: no fracture at the break
     for row in rows:
         assert tuple(row) == table1.KEYS                  # exactly these keys, in this order
         assert (row["shape"], row["method"], row["seeds"]) == ("cube", "surface", 10)
         assert row["fragments"] > 1 and row["batches"] > 0 and row["shadow_casters"] > row["bodies_created"] - 1
+        if row["source"] == "baked":
+            assert row["fragments"] > 1 and (tmp_path / "cube_surface_10_graph_baked.glb").is_file()
         if row["support"] == "none":
             assert row["bodies_created"] == row["fragments"] and row["islands"] == 0
         else:                                             # bonded fragments stay together: fewer bodies
             assert 1 <= row["bodies_created"] <= row["fragments"]
         assert row["frame_ms_before"] > 0 and row["impact_frame_ms"] > 0 and row["fps_before"] > 0
-        assert row["fracture_ms"] > 0 and row["spawn_ms"] > 0 and row["upload_ms"] > 0
+        assert (row["fracture_ms"] > 0 or row["source"] == "baked") and row["spawn_ms"] > 0 and row["upload_ms"] > 0
         assert 0 <= row["release_max_speed"] < 0.05 and row["below_ground"] == 0
         assert 0 < row["energy_ratio"] <= 1.0 and 0 < row["near_momentum_share"] <= 1.0 + 1e-9   # the momentum rows
         assert row["max_fragment_speed"] > 0 and row["projectile_speed_after"] is not None

@@ -49,7 +49,8 @@ CASE = ["shape", "method", "seeds", "mode", "support"]
 
 
 def _case(r: dict) -> list[str]:
-    return [r["shape"], r["method"], str(r["seeds"]), r["mode"], r.get("support", "none")]
+    return [r["shape"], r["method"], str(r["seeds"]), r["mode"],
+            r.get("support", "none") + (" (baked)" if r.get("source") == "baked" else "")]
 
 
 def clip_cell(r: dict) -> list[str]:
@@ -110,8 +111,8 @@ def split_table(rows: list[dict]) -> list[str]:
 def modes_table(rows: list[dict]) -> list[str]:
     """The budgeted break and the thesis's immediate one side by side, per shape x method x seeds."""
     modes = list(dict.fromkeys(r["mode"] for r in rows))
-    by = {(r["shape"], r["method"], r["seeds"], r.get("support", "none"), r["mode"]): r for r in rows}
-    cases = list(dict.fromkeys((r["shape"], r["method"], r["seeds"], r.get("support", "none")) for r in rows))
+    by = {(r["shape"], r["method"], r["seeds"], _case(r)[4], r["mode"]): r for r in rows}
+    cases = list(dict.fromkeys((r["shape"], r["method"], r["seeds"], _case(r)[4]) for r in rows))
     cols = [("fragments", "fragments", 0), ("hitch_ratio", "hitch", 2), ("fps_ratio_after", "FPS after", 2),
             ("settled_ratio", "settled", 2), ("break_latency_ms", "latency ms", 1),
             ("main_thread_break_ms", "break ms", 1)]

@@ -38,7 +38,10 @@ KEYS = ("shape", "method", "seeds", "fragments", "batches", "triangles", "vertic
         "frame_ms_before", "impact_frame_ms", "frame_ms_p99_after", "frame_ms_max_after", "fps_before",
         "fps_after", "fracture_ms", "spawn_ms", "upload_ms", "release_max_speed", "below_ground",
         "mode", *metrics.ROW_KEYS, "support", "bodies_created", "islands", "bonds_broken",
-        "near_momentum_share", "projectile_speed_after", "max_fragment_speed", "energy_ratio")
+        "near_momentum_share", "projectile_speed_after", "max_fragment_speed", "energy_ratio", "source")
+#: where a row's fragments come from: fractured at the impact, or baked beforehand (a GLB, game/populate.py)
+SOURCES = ("runtime", "baked")
+BAKE_SEED = 1
 #: impact_momentum(): the projectile of the momentum rows (issue 19): 2 kg at 20 m/s, side-on, gravity off
 MOMENTUM_SHOT = (2.0, 20.0)
 #: ... the fragments whose centre is this close to the contact are "near" it (m)
@@ -123,7 +126,8 @@ def placement(mesh, hit_fraction: float) -> tuple[np.ndarray, float, float]:
 
 
 def run_row(ctx, shape: str, method: str, seeds: int, size, out: Path, shots: bool, pbar=None,
-            mode: str = "budgeted", worker=None, video: bool = False, support: str = "none") -> tuple[dict, dict]:
+            mode: str = "budgeted", worker=None, video: bool = False, support: str = "none",
+            source: str = "runtime") -> tuple[dict, dict]:
     """One Table 1 row; returns (the results.json row, the plot's curve: see game/bench/report.py).
 
     ``worker``: a :class:`game.fracture_worker.FractureWorker` the row's world fractures in (the game's
@@ -145,7 +149,7 @@ def run_row(ctx, shape: str, method: str, seeds: int, size, out: Path, shots: bo
     world.resources.camera = camera
     world.resources.worker = worker
     shot = f"{shape}_{method}_{seeds}" + ("" if mode == BREAK_MODES[0] else f"_{mode}") \
-        + ("" if support == SUPPORTS[0] else f"_{support}")
+        + ("" if support == SUPPORTS[0] else f"_{support}") + ("" if source == SOURCES[0] else f"_{source}")
     recorder = overlay = None
     try:
         if video:
@@ -153,10 +157,18 @@ def run_row(ctx, shape: str, method: str, seeds: int, size, out: Path, shots: bo
 
             recorder = VideoRecorder(video_spec(out / f"{shot}.mp4", overlay=True), size)
             overlay = StatsOverlay(ctx, size)
+        d = Destructible(seeds=seeds, method=method, threshold=5.0, density=500.0, support=support)
+        if source == "baked":           # baked beforehand into a GLB (as shatter bake writes it), loaded at spawn
+            import fracture
+
+            from game.export import write_glb
+            from game.populate import baked_plan_from_file
+
+            glb = out / f"{shot}.glb"
+            write_glb(fracture.fracture_mesh(mesh, seeds, method=method, seed=BAKE_SEED), glb)
+            d.baked, d.baked_plan = str(glb), baked_plan_from_file(world, glb, mesh, (1.0, 1.0, 1.0), d)
         spawn_body(world, mesh, tuple(position), density=500.0, name=shape, kind=shape if shape != "wall" else "cube",
-                   static=shape in STATIC_SHAPES,
-                   destructible=Destructible(seeds=seeds, method=method, threshold=5.0, density=500.0,
-                                             support=support))
+                   static=shape in STATIC_SHAPES, destructible=d)
         prepare_worker(world)          # the mesh is sent and prepared at load, as a game would
         launch = IMPACT_TIME - PROJECTILE_LEAD / PROJECTILE_SPEED
         z0 = surface + 0.1 + PROJECTILE_LEAD
@@ -226,9 +238,11 @@ def run_row(ctx, shape: str, method: str, seeds: int, size, out: Path, shots: bo
             "bodies_created": (b.bodies_created if b.bodies_created >= 0 else b.fragments) if b else 0,
             "islands": b.islands if b else 0,
             "bonds_broken": b.bonds_broken if b else 0,
+            "source": source,
         }
         curve = {
-            "label": f"{shape} {method} {seeds} {mode}" + ("" if support == SUPPORTS[0] else f" {support}"),
+            "label": f"{shape} {method} {seeds} {mode}" + ("" if support == SUPPORTS[0] else f" {support}")
+            + ("" if source == SOURCES[0] else f" {source}"),
             "shape": shape, "method": method, "seeds": seeds, "mode": mode, "support": support, "ms": ms,
             "stages": [(name, int(span[0]), int(span[1])) for r in breaks
                        for name, span in (r.stage_frames or {}).items()],
@@ -357,12 +371,13 @@ def impact_momentum(shape, seeds: int, method: str = "surface", seed: int = 0, s
 
 
 def main(shapes, seeds, methods, size=RENDER_DEFAULTS.size, out="out/bench", shots: bool = True,
-         modes=BREAK_MODES, video: bool = False, supports=SUPPORTS) -> int:
+         modes=BREAK_MODES, video: bool = False, supports=SUPPORTS, baked: bool = True) -> int:
     """Run every shape x method x seeds x mode x support row; write results.json, report.md, frametime.png,
     screenshots (``video``: and one clip per row, linked from report.md).
 
     The modes and supports of one case run back to back, so that the machine's drift
-    between them is as small as it can be.
+    between them is as small as it can be. ``baked``: each case also gets one row whose fragments were
+    baked beforehand (budgeted, with the last of ``supports``), beside its runtime rows.
     """
     from tqdm import tqdm
 
@@ -380,8 +395,13 @@ def main(shapes, seeds, methods, size=RENDER_DEFAULTS.size, out="out/bench", sho
         raise UsageError(f"unknown support {bad[0]!r}; expected one of {', '.join(SUPPORTS)}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    combos = [(m, s, n, mode, sup) for m in methods for s in shapes for n in seeds for mode in modes
-              for sup in supports]
+    combos = []
+    for m in methods:
+        for s in shapes:
+            for n in seeds:
+                combos += [(m, s, n, mode, sup, "runtime") for mode in modes for sup in supports]
+                if baked:
+                    combos.append((m, s, n, "budgeted", supports[-1], "baked"))
     frames_per_row = int(round(END_TIME / FRAME_DELTA))
     rows, curves = [], []
     from game.fracture_worker import FractureWorker
@@ -390,10 +410,11 @@ def main(shapes, seeds, methods, size=RENDER_DEFAULTS.size, out="out/bench", sho
     worker = FractureWorker()
     try:
         with tqdm(total=len(combos) * frames_per_row, desc="table1", unit="frame") as pbar:
-            for method, shape, n, mode, sup in combos:
-                pbar.set_postfix_str(f"{shape}/{method}/{n}/{mode}/{sup}")
+            for method, shape, n, mode, sup, src in combos:
+                pbar.set_postfix_str(f"{shape}/{method}/{n}/{mode}/{sup}/{src}")
                 row, curve = run_row(backend.ctx, shape, method, n, size, out, shots, pbar, mode=mode,
-                                     worker=worker if mode == "budgeted" else None, video=video, support=sup)
+                                     worker=worker if mode == "budgeted" else None, video=video, support=sup,
+                                     source=src)
                 rows.append({k: row[k] for k in (*KEYS, "video") if k in row})
                 curves.append(curve)
     finally:

@@ -41,6 +41,9 @@ def add_arguments(p):
     p.add_argument("--support", default="both", choices=["none", "graph", "both"],
                    help="support rows: none (every fragment a free body, the thesis), graph (bonded fragments stay "
                         "one body until damage breaks the bonds) or both (default)")
+    p.add_argument("--no-baked", action="store_true",
+                   help="leave out the baked rows (per case one budgeted row whose fragments were baked into a GLB "
+                        "beforehand, as shatter bake writes them, and loaded at spawn: no fracture at the break)")
     p.add_argument("--bodies", default="100,1000", help="body counts for --scene bodies (default 100,1000)")
     p.add_argument("--size", default=DEFAULT_SIZE, help=f"framebuffer WxH (default {DEFAULT_SIZE})")
     p.add_argument("--video", action="store_true",
@@ -72,7 +75,8 @@ def run(args) -> int:
     try:
         return bench_main(shapes=shapes, seeds=seeds, methods=methods, size=size, out=args.out or "out/bench",
                           modes=modes, video=getattr(args, "video", False),
-                          supports=["none", "graph"] if args.support == "both" else [args.support])
+                          supports=["none", "graph"] if args.support == "both" else [args.support],
+                          baked=not args.no_baked)
     except VideoError as exc:        # one line, as `shatter run --video` reports it
         import sys
 

@@ -48,6 +48,7 @@ Records
 """
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 
@@ -123,6 +124,8 @@ def break_entity(world, eid: int, impact=None, reason: str = "script", frame=Non
     impact_body = break_jobs.body_frame_point(tr, impact)
     if island is not None:
         plan = island_plan(island, bool(settings.ghost_siblings))
+    elif d.baked_plan is not None:
+        plan = dataclasses.replace(d.baked_plan)              # baked: no fracture (game/populate.py)
     else:
         mesh = shape_mesh(shape)
         seeds = break_jobs.budget_seeds(world, eid, name, mesh, d.seeds, d.method)
@@ -169,7 +172,7 @@ def break_entity(world, eid: int, impact=None, reason: str = "script", frame=Non
                       spawn_ms=((t2 - t1) - upload) * 1000.0, upload_ms=upload * 1000.0,
                       entity=eid, method=d.method, seeds=d.seeds, bodies_created=n,
                       islands=0 if part is None else part.islands,
-                      bonds_broken=0 if part is None else part.bonds_broken, island=plan.island)
+                      bonds_broken=0 if part is None else part.bonds_broken, island=plan.island, baked=plan.baked)
     res.breaks.append(rec)
     if frame is None:
         frame = res.frame
