@@ -8,17 +8,19 @@ surface wherever the winding field says it does:
 
 1. shells: the faces split into edge-connected shells across manifold edges
    (edges of exactly two faces); each shell is wound consistently;
-2. which shells bound the solid: the winding number of all shells is
-   evaluated just off both sides of sampled faces of each shell; a shell is
-   kept when some of its faces separate ``w < 1/2`` from ``w > 1/2``. Loose
-   scraps (about 1/2 on both sides), flat panels and shells buried inside
-   others are dropped;
-3. holes: each boundary loop of a kept shell is closed by a fan to the loop's
-   centroid (a cap); the closed shell is turned outward (positive volume);
-4. the solid is the boolean union (manifold3d) of the closed shells, which
-   resolves shells that pass through each other and removes buried caps and
-   inner shells exactly. Every face keeps the index of the input face it lies
-   on; caps are marked so that fracture methods give them interior material.
+2. holes: each boundary loop of a shell is closed by a fan to the loop's
+   centroid (a cap); the closed shell's signed volume says which way it
+   faces (flat scraps, enclosing nothing, are dropped here);
+3. which shells bound the solid: the winding number of all shells (input
+   faces only, each turned outward) is evaluated just off both sides of
+   sampled faces of each shell; a shell is kept when some of its faces
+   separate ``w < 1/2`` from ``w > 1/2``. Loose scraps (about 1/2 on both
+   sides), flat panels and shells buried inside others are dropped;
+4. the solid is the boolean union (manifold3d) of the kept closed shells,
+   turned outward, which resolves shells that pass through each other and
+   removes buried caps and inner shells exactly. Every face keeps the index of
+   the input face it lies on; caps are marked so that fracture methods give
+   them interior material.
 
 A mesh whose solid has no volume relative to its bounding box
 (``tolerances.SOLID_MIN_VOLUME_RELATIVE``) gets None: the caller refuses it
@@ -172,6 +174,57 @@ def boundary_faces(vertices: np.ndarray, faces: np.ndarray, offset: float,
     return out
 
 
+def _close_shell(v: np.ndarray, f: np.ndarray, idx: np.ndarray) -> dict | None:
+    """One consistently wound shell ``f[idx]`` closed by fans over its boundary loops.
+
+    Parameters
+    ----------
+    v : (V, 3) float64
+    f : (F, 3) int64
+    idx : (K,) int64
+        The shell's faces.
+
+    Returns
+    -------
+    dict or None
+        ``vertices`` (U + L, 3): its vertices then one centroid per loop; ``faces`` (K' + H, 3): its
+        faces then the caps, closed and consistently wound (not yet outward); ``source`` (K' + H,):
+        input face per face, -1 on caps; ``used`` (U,): its vertices' indices into ``v``; ``loop``,
+        ``a`` (H,): loop and start vertex (local) of each boundary half-edge; ``n_loops``; ``volume``:
+        signed closed volume; ``dropped``: faces dropped for lying on edges of three or more faces.
+        None where it cannot be closed (not a union of loops).
+    """
+    fs = f[idx]
+    # faces on an edge shared by three or more faces of this shell (scan overlaps) cannot be
+    # part of a 2-manifold: drop them and let their hole be capped
+    key = edge_topology(fs, len(v))[0]
+    _, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
+    fan = (cnt[inv] > 2).reshape(-1, 3).any(axis=1)
+    if fan.any():
+        idx, fs = idx[~fan], fs[~fan]
+    if len(fs) == 0:
+        return None
+    used = np.unique(fs)
+    local = np.full(len(v), -1, np.int64)
+    local[used] = np.arange(len(used))
+    fl = local[fs]
+    loops = _cap_loops(fl, len(used))
+    if loops is None:
+        return None
+    a, b, loop, n_loops = loops
+    vl = v[used]
+    if n_loops:
+        cnt = np.bincount(loop, minlength=n_loops)[:, None]
+        centre = np.stack([np.bincount(loop, weights=vl[a, k], minlength=n_loops) for k in range(3)], 1) / cnt
+        vl = np.vstack([vl, centre])
+        fl = np.vstack([fl, np.stack([b, a, len(used) + loop], axis=1)])
+    if not edge_topology(fl, len(vl))[3]:
+        return None
+    return {"vertices": vl, "faces": fl, "source": np.concatenate([idx, np.full(len(a), -1, np.int64)]),
+            "used": used, "loop": loop, "a": a, "n_loops": n_loops, "volume": float(signed_volumes(vl, fl)[0]),
+            "dropped": int(fan.sum())}
+
+
 def solidify(vertices: np.ndarray, faces: np.ndarray, uv: np.ndarray | None, diagonal: float) -> RepairedSolid | None:
     """The closed solid ``w > 1/2`` of an open, welded triangle mesh (see the module docstring).
 
@@ -217,7 +270,7 @@ def solidify(vertices: np.ndarray, faces: np.ndarray, uv: np.ndarray | None, dia
     oriented = ~np.bincount(label, weights=(cover[:F] == cover[F:]), minlength=n_shell).astype(bool)
     f[flip] = f[flip][:, [0, 2, 1]]
 
-    # 2. which shells bound the solid: the winding field, sampled on each shell's faces
+    # 3 (sampling). which shells bound the solid: the winding field, sampled on each shell's faces
     lo, hi = v.min(axis=0), v.max(axis=0)
     # two points per sampled face, each costing one solid angle per triangle
     budget = max(tol.WINDING_SAMPLE_WORK // (2 * len(f)), 4 * n_shell)
@@ -231,14 +284,21 @@ def solidify(vertices: np.ndarray, faces: np.ndarray, uv: np.ndarray | None, dia
         owner.append(np.full(len(pick), s))
     samples = np.concatenate(samples)
     owner = np.concatenate(owner)
-    live = oriented[label]
-    # the field of the orientable shells only; each shell's own sign comes from its volume below
-    # (after capping), so the field uses every shell turned outward as far as that is known here
-    t = v[f]
-    ref = v.mean(axis=0)
-    rel = t - ref
-    vol6 = np.einsum("ij,ij->i", rel[:, 0], np.cross(rel[:, 1], rel[:, 2]))
-    sign = np.where(np.bincount(label, weights=vol6, minlength=n_shell) < 0, -1, 1)
+
+    # 2. close every orientable shell (caps over its holes): its closed volume's sign
+    # says which way it faces, for the field below and for the union
+    closed_shells = {}
+    for s in np.flatnonzero(oriented):
+        got = _close_shell(v, f, order[bounds[s]:bounds[s + 1]])
+        if got is not None:
+            closed_shells[s] = got
+    sign = np.zeros(n_shell, np.int8)
+    for s, got in closed_shells.items():
+        if abs(got["volume"]) > tol.MIN_FRAGMENT_VOLUME_RELATIVE * diagonal**3:  # else a flat scrap
+            sign[s] = 1 if got["volume"] > 0 else -1
+
+    # 3. the field of the closable shells (input faces only, each turned outward)
+    live = (sign != 0)[label]
     f_out = f.copy()
     inward = sign[label] < 0
     f_out[inward] = f_out[inward][:, [0, 2, 1]]
@@ -252,69 +312,39 @@ def solidify(vertices: np.ndarray, faces: np.ndarray, uv: np.ndarray | None, dia
         side[ok] = boundary_faces(v, f_out[keep_faces], offset, remap[samples[ok]])
     on = np.bincount(owner, weights=(side != 0).astype(float), minlength=n_shell)
     tried = np.bincount(owner, minlength=n_shell)
-    keep = oriented & (on >= tol.WINDING_SHELL_FRACTION * np.maximum(tried, 1)) & (on > 0)
+    keep = (sign != 0) & (on >= tol.WINDING_SHELL_FRACTION * np.maximum(tried, 1)) & (on > 0)
 
-    # 3. cap every kept shell's holes, turn it outward, one Manifold each
+    # 4. one outward Manifold per kept shell, merged
     has_uv = uv is not None
-    parts, n_caps, dropped_open, n_fan = [], 0, 0, 0
+    parts, n_caps, n_fan = [], 0, 0
     for s in np.flatnonzero(keep):
-        idx = order[bounds[s]:bounds[s + 1]]
-        fs = f[idx]
-        # faces on an edge shared by three or more faces of this shell (scan overlaps) cannot be
-        # part of a 2-manifold: drop them and let their hole be capped
-        key = edge_topology(fs, len(v))[0]
-        _, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
-        fan = (cnt[inv] > 2).reshape(-1, 3).any(axis=1)
-        if fan.any():
-            idx, fs = idx[~fan], fs[~fan]
-            n_fan += int(fan.sum())
-        used = np.unique(fs)
-        local = np.full(len(v), -1, np.int64)
-        local[used] = np.arange(len(used))
-        fl = local[fs]
-        loops = _cap_loops(fl, len(used))
-        if loops is None:
-            dropped_open += 1
-            continue
-        a, b, loop, n_loops = loops
-        vl = v[used]
-        if n_loops:
-            cnt = np.bincount(loop, minlength=n_loops)[:, None]
-            centre = np.stack([np.bincount(loop, weights=vl[a, k], minlength=n_loops) for k in range(3)], 1) / cnt
-            caps = np.stack([b, a, len(used) + loop], axis=1)
-            vl = np.vstack([vl, centre])
-            fl = np.vstack([fl, caps])
-        src = np.concatenate([idx, np.full(n_loops and len(a), -1, np.int64)])
-        _, _, closed, consistent = edge_topology(fl, len(vl))
-        if not consistent:
-            dropped_open += 1
-            continue
-        shell_volume = signed_volumes(vl, fl)[0]
-        if not abs(shell_volume) > tol.MIN_FRAGMENT_VOLUME_RELATIVE * diagonal**3:
-            continue  # a flat scrap lying on the surface: it encloses nothing
-        if shell_volume < 0:
+        got = closed_shells[s]
+        vl, fl, used, loop, a = got["vertices"], got["faces"], got["used"], got["loop"], got["a"]
+        n_loops = got["n_loops"]
+        if sign[s] < 0:
             fl = fl[:, [0, 2, 1]]
         props = vl
         if has_uv:
             uvl = uv[used]
             if n_loops:
+                cnt = np.bincount(loop, minlength=n_loops)[:, None]
                 cu = np.stack([np.bincount(loop, weights=uvl[a, k], minlength=n_loops) for k in range(2)], 1) / cnt
                 uvl = np.vstack([uvl, cu])
             props = np.hstack([vl, uvl])
         man = m3.Manifold(m3.Mesh64(
             np.ascontiguousarray(props, dtype=np.float64),
             np.ascontiguousarray(fl, dtype=np.uint64),
-            face_id=np.ascontiguousarray(src + 1, dtype=np.uint64),  # 0: cap
+            face_id=np.ascontiguousarray(got["source"] + 1, dtype=np.uint64),  # 0: cap
         ))
         if man.status() != m3.Error.NoError:
-            dropped_open += 1
             continue
         n_caps += n_loops
+        n_fan += got["dropped"]
         parts.append(man)
     if not parts:
         return None
 
-    # 4. the union resolves shells through each other and buries inner shells and caps
+    # the union resolves shells through each other and buries inner shells and caps
     union = m3.Manifold.batch_boolean(parts, m3.OpType.Add) if len(parts) > 1 else parts[0]
     if union.is_empty() or union.status() != m3.Error.NoError:
         return None

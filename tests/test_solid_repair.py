@@ -388,3 +388,16 @@ def test_precompute_surface_also_prepares_the_fallback_solid():
     finally:
         solid_repair.solidify = real
         fracture.clear_caches()
+
+
+def test_an_inverted_open_bowl_far_from_the_origin_is_turned_outward():
+    # which way a shell faces comes from its capped (closed) volume, not from its open one
+    s = trimesh.creation.icosphere(3)
+    keep = s.triangles_center[:, 1] < -0.05
+    v = np.asarray(s.vertices) + [50.0, 20.0, -30.0]
+    f = np.asarray(s.faces)[keep][:, ::-1]  # inward-wound bowl
+    rs = solidify(v, f, None, float(np.linalg.norm(np.ptp(v, axis=0))))
+    assert rs is not None and rs.cap.any()
+    assert rs.volume == pytest.approx(2 / 3 * np.pi, rel=0.1)  # about half the unit ball
+    m = trimesh.Trimesh(rs.vertices, rs.faces, process=False)
+    assert m.is_watertight and m.volume > 0
