@@ -94,7 +94,10 @@ def fracture_mesh(
     ----------
     mesh : trimesh.Trimesh
         The solid to break. Units metres, Y up. At most
-        ``tolerances.MAX_TRIANGLES`` triangles.
+        ``tolerances.MAX_TRIANGLES`` triangles. Open, multi-shell, holed and
+        self-intersecting meshes break as the solid where their generalized
+        winding number exceeds 1/2 (:mod:`fracture.solid_repair`; its caps get
+        interior material), with a FractureWarning.
     n_seeds : int
         Number of Voronoi seeds (1 .. ``tolerances.MAX_SEEDS``); ignored when
         ``points`` is given.
@@ -134,15 +137,17 @@ def fracture_mesh(
     FractureError
         Bad mesh or parameters; the message says what is wrong.
     UnrepairableMeshError
-        The mesh is open and could not be closed (a FractureError); the volume
-        method tries the surface method first, with a FractureWarning.
+        The mesh encloses no volume (a plane, loose triangles, flat panels: no
+        solid can be made of it; a FractureError); the volume method tries the
+        surface method first, with a FractureWarning.
 
     Warns
     -----
     FractureWarning
         The input was repaired (holes filled, winding fixed, inverted bodies
-        flipped, duplicate triangles removed) or a method fell back; the
-        result is still valid.
+        flipped, duplicate triangles removed, an open mesh made a solid) or a
+        method fell back (the surface method to the volume method where its
+        fans do not tile an open mesh's solid); the result is still valid.
     """
     if not isinstance(method, str) or method not in METHODS:
         raise FractureError(f"unknown method {method!r}; expected one of {', '.join(METHODS)}")
