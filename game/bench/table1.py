@@ -306,9 +306,10 @@ def impact_momentum(shape, seeds: int, method: str = "surface", seed: int = 0, s
     Returns
     -------
     dict
-        ``near_momentum_share``: of the momentum the object's pieces got (along the shot), the share of the
-        pieces whose centre lies within ``NEAR_CONTACT_M`` of the contact, in the frame of the swap (an
-        island counts by its members, each at its own centre, each with the island's velocity);
+        ``near_momentum_share``: of the momentum the projectile lost (along the shot: what the object got,
+        a static part of it included), the share that the pieces whose centre lies within
+        ``NEAR_CONTACT_M`` of the contact carry, in the frame of the swap (an island counts by its
+        members, each at its own centre, each with the island's velocity);
         ``projectile_speed_after`` (m/s) then; ``max_fragment_speed`` (m/s) then; ``energy_ratio``: the
         largest kinetic energy of all bodies over ``seconds`` after the swap over the kinetic energy before
         the hit (<= 1: breaking adds no energy). None where the shot broke nothing.
@@ -355,16 +356,16 @@ def impact_momentum(shape, seeds: int, method: str = "surface", seed: int = 0, s
                 centres.append(tr.position + isl.centers @ quat_to_matrix(tr.orientation).T)
             vz.append(np.full(len(masses[-1]), -float(vel.linear[2])))
             speeds.append(float(np.linalg.norm(vel.linear)))
-        proj = [float(np.linalg.norm(v.linear)) for _, _p, v in world.query(Projectile, Velocity)]
+        proj = [(float(np.linalg.norm(v.linear)), -float(v.linear[2])) for _, _p, v in world.query(Projectile, Velocity)]
         m, c, v = np.concatenate(masses), np.concatenate(centres), np.concatenate(vz)
         near = np.linalg.norm(c - contact, axis=1) < NEAR_CONTACT_M
-        total = float((m * v).sum())
+        total = mass * (speed - proj[0][1]) if proj else float((m * v).sum())   # what the projectile lost
         peak = energy()
         for _ in range(int(round(seconds * 60))):
             game.frame(1 / 60)
             peak = max(peak, energy())
         return {"near_momentum_share": float((m * v)[near].sum() / total) if total > 0 else None,
-                "projectile_speed_after": proj[0] if proj else None, "max_fragment_speed": max(speeds),
+                "projectile_speed_after": proj[0][0] if proj else None, "max_fragment_speed": max(speeds),
                 "energy_ratio": peak / ke_before}
     finally:
         release(world)
