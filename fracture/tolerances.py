@@ -103,3 +103,12 @@ WINDING_SHELL_FRACTION = 0.05
 #: Surface method on an open mesh's solid: its fragments must sum to the solid's volume within this
 #: (relative), else the fans overlap and the volume method is used instead (with a FractureWarning).
 OPEN_SURFACE_VOLUME_RELATIVE = 1e-3
+
+# --------------------------------------------------------------------------- issue 15: non-convex clipping
+#: ``epsilon`` of ``manifold3d.triangulate`` for the cut faces of the non-convex clipping path
+#: (:mod:`fracture.volume.clipped`), relative to the mesh diagonal: loops closer than this may
+#: be joined; far below any feature the clipping keeps (points are exact lerps of the input).
+CLIPPED_TRIANGULATE_RELATIVE = 1e-10
+#: Up to this many (cell, mixed triangle) combinations the clipping path finds its candidate pairs
+#: by one dense bounding-box test; above, through the solid's cached triangle grid.
+CLIPPED_DENSE_PAIRS = 1 << 19

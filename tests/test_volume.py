@@ -648,8 +648,13 @@ def test_convex_many_path_uv_and_fallback(monkeypatch):
         assert np.isfinite(fr.uv).all()
     monkeypatch.setattr("fracture.volume.dispatch._fracture_convex_many", lambda s, c: None)
     res2 = fracture_volume_detailed(m, 20, np.random.default_rng(3))
-    assert not res2.stats.get("convex_many") and res2.stats["booleans"] > 0
+    # the general clipping path (issue 15) takes it next, still without booleans
+    assert not res2.stats.get("convex_many") and res2.stats.get("clipped") and res2.stats["booleans"] == 0
     assert len(res2.fragments) == len(res.fragments)
+    monkeypatch.setattr("fracture.volume.dispatch._fracture_clipped", lambda s, c: None)
+    res3 = fracture_volume_detailed(m, 20, np.random.default_rng(3))
+    assert not res3.stats.get("clipped") and res3.stats["booleans"] > 0
+    assert len(res3.fragments) == len(res.fragments)
 
 
 def test_convex_many_path_deterministic():

@@ -294,13 +294,15 @@ def _clip_cells(solid: _Solid, cells: VoronoiCells, which: np.ndarray, seed_insi
     return pieces, hulls, stats
 
 
-def _fracture_cells(solid: _Solid, cells: VoronoiCells, seed_inside: np.ndarray):
+def _fracture_cells(solid: _Solid, cells: VoronoiCells, seed_inside: np.ndarray, which: np.ndarray | None = None):
     """Every cell ∩ solid by booleans (:func:`_clip_cells`), as fragments.
 
     Parameters
     ----------
     seed_inside : (S,) bool
         Which seeds lie inside the solid (only a cell whose seed is inside may be taken whole).
+    which : (C,) int64, optional
+        Only these cells (default: all).
 
     Returns
     -------
@@ -313,7 +315,8 @@ def _fracture_cells(solid: _Solid, cells: VoronoiCells, seed_inside: np.ndarray)
     stats : dict
         As :func:`_clip_cells`.
     """
-    pieces, hulls, stats = _clip_cells(solid, cells, np.arange(len(cells.seeds)), seed_inside)
+    which = np.arange(len(cells.seeds)) if which is None else np.asarray(which, np.int64)
+    pieces, hulls, stats = _clip_cells(solid, cells, which, seed_inside)
     geoms = [_piece_geometry(g, solid, *cells.planes(i)) for i, g in pieces]
     out = [(i, fr) for (i, _), fr in zip(pieces, _finish(geoms, solid)) if fr is not None]
     out.sort(key=lambda t: (t[0],) + _order_key(t[1]))

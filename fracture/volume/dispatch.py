@@ -30,6 +30,7 @@ from ..errors import FractureError
 from ..fragment import Fragment
 from ..voronoi import VoronoiCells, dedupe_seeds, voronoi_cells
 from .boolean import _far_fragments, _fracture_cells, _island_fragments, _order_key
+from .clipped import _fracture_clipped
 from .convex_few import _few_seeds, _fracture_convex
 from .convex_many import _fracture_convex_many
 from .seeds import _impact_guards, sample_in_solid, snap_impact
@@ -171,12 +172,40 @@ def fracture_volume_detailed(
             return VolumeFracture(got[0], np.asarray(got[1], np.int64), seeds, cells, c, radius,
                                   {**_NO_BOOLEANS, "convex_many": True})
     seed_inside = np.ones(len(seeds), bool) if points is None else solid.grid.contains(seeds)
+    if radius is None and convex_path and solid.prep.cap is None:
+        got = _clipped_then_booleans(solid, cells, seed_inside)
+        if got is not None:
+            return VolumeFracture(got[0], np.asarray(got[1], np.int64), seeds, cells, c, radius, got[2])
     frags, cell_of, hulls, stats = _fracture_cells(solid, cells, seed_inside)
     if radius is not None:
         far = _far_fragments(solid, hulls)
         frags += far
         cell_of += [FAR] * len(far)
     return VolumeFracture(frags, np.asarray(cell_of, np.int64), seeds, cells, c, radius, stats)
+
+
+def _clipped_then_booleans(solid, cells: VoronoiCells, seed_inside: np.ndarray):
+    """The non-convex clipping path (:func:`~fracture.volume.clipped._fracture_clipped`), the cells
+    it leaves cut by booleans (:func:`~fracture.volume.boolean._fracture_cells`).
+
+    Returns (fragments sorted by cell then centre of mass, cell per fragment, stats) or None
+    (the clipping declined or the volumes do not sum to the solid's: all cells by booleans).
+    """
+    got = _fracture_clipped(solid, cells)
+    if got is None:
+        return None
+    frags, cell_of, redo = got
+    stats = {"free_cells": 0, "booleans": 0, "boolean_triangles": 0, "clipped": True, "clipped_redo": int(len(redo))}
+    if len(redo):
+        f2, c2, _, st2 = _fracture_cells(solid, cells, seed_inside, which=redo)
+        frags, cell_of = frags + f2, cell_of + c2
+        for key in ("free_cells", "booleans", "boolean_triangles"):
+            stats[key] += st2[key]
+    vol = solid.prep.volume
+    if abs(sum(fr.volume for fr in frags) - vol) > 10 * tol.VOLUME_RELATIVE * vol:
+        return None
+    out = sorted(zip(cell_of, frags), key=lambda t: (t[0],) + _order_key(t[1]))
+    return [fr for _, fr in out], [i for i, _ in out], stats
 
 
 def fracture_volume(mesh: trimesh.Trimesh, n: int, rng: np.random.Generator, *, stats: dict | None = None,

@@ -1,0 +1,632 @@
+"""The volume method's non-convex path: input triangles clipped to the cells, booleans only where needed.
+
+A closed solid the convex paths do not take is fractured by
+:func:`_fracture_clipped`, with no manifold3d boolean for the cells it can
+build exactly:
+
+* **Exterior faces** are the input triangles clipped by the bisector planes
+  of every cell they can reach, exactly as the convex many-plane path does
+  (:func:`fracture.volume.convex_many._candidate_pairs`; a triangle whose
+  corners share one cell is kept whole). Every clipped point carries the
+  planes it was cut on (:func:`_clip_pairs_tagged`: up to two, exact
+  bookkeeping instead of distance tests).
+* **Interior faces.** The face of cell ``i`` on bisector ``p`` is the cell's
+  convex face polygon (:func:`fracture.voronoi.cell_faces`) intersected with
+  the solid, a polygon that may be non-convex with holes. Its boundary is
+  (a) every clipped-triangle edge lying on ``p``, reversed, and (b) the
+  stretches of the polygon's own edges (cell edges, on ``p`` and a second
+  plane ``q``) inside the solid: a cell edge is split at the clipped points
+  tagged with both ``p`` and ``q`` (where it crosses the surface) and its
+  pieces alternate in / out from its first corner's ray-parity inside test.
+  A face whose whole ring is inside and that meets no surface is the convex
+  polygon itself (a fan); every other face's edges are chained into loops and
+  triangulated by ``manifold3d.triangulate`` (one call per cut face; it
+  returns triangles over the given points, matching the loops' edges).
+* **Islands**: connected components of each cell's triangles, one fragment
+  each.
+
+A cell is handed to the boolean path (:func:`fracture.volume.boolean._clip_cells`)
+instead when anything about it is not exact by construction: a cell edge
+whose surface crossings do not agree with its corners' inside tests, a point
+where two loops of one face touch, a triangle corner lying exactly on a
+plane, a result that is not closed by index (each directed edge has its
+reverse once), or an island of negative volume (a cavity shell). The caller
+also checks that the volumes sum to the solid's.
+"""
+from __future__ import annotations
+
+import manifold3d as m3
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from .. import tolerances as tol
+from ..finish import cross3, make_fragment
+from ..voronoi import VoronoiCells, cell_faces
+from .convex_many import _lerp_canonical, _plane_dist
+from .polytopes import _fan, _fan_polygons, _per_cell
+from .solid import _Solid
+from .vec import _corner_planar_uv, _ramp
+
+__all__ = ["_fracture_clipped", "_clip_pairs_tagged"]
+
+
+def _shared_tag(ta: np.ndarray, tb: np.ndarray) -> np.ndarray:
+    """(...,) int64: the first plane in both tag pairs ``ta``, ``tb`` (..., 2), -1 where none."""
+    a0, a1 = ta[..., 0], ta[..., 1]
+    in0 = (a0 >= 0) & ((a0 == tb[..., 0]) | (a0 == tb[..., 1]))
+    in1 = (a1 >= 0) & ((a1 == tb[..., 0]) | (a1 == tb[..., 1]))
+    return np.where(in0, a0, np.where(in1, a1, -1))
+
+
+def _clip_pairs_tagged(V, F, pair_tri, vrow, vplane, bis_normal, bis_offset):
+    """Clip each pair's triangle by the planes it violates, recording the planes of every point.
+
+    Sutherland-Hodgman over all pairs at once, as
+    :func:`fracture.volume.convex_many._clip_pairs`, plus tags: a crossing made
+    by plane ``p`` on a polygon edge whose ends share plane ``q`` lies on both.
+
+    Parameters
+    ----------
+    V : (V, 3) float64
+    F : (F, 3) int64
+    pair_tri : (K,) int64
+        The triangle of each (cell, triangle) pair.
+    vrow, vplane : (R,) int64
+        Violation ``r``: pair ``vrow[r]`` crosses plane ``vplane[r]`` (sorted by pair, then plane).
+    bis_normal, bis_offset : (E, 3), (E,) float64
+        The bisector planes.
+
+    Returns
+    -------
+    poly : (K, W, 3) float64
+        Polygon points per pair (the first ``poly_size`` columns), counter-clockwise like the triangle.
+    poly_vid : (K, W) int64
+        Input vertex index of each point, -1 for a crossing.
+    poly_size : (K,) int64
+        Point count per polygon (below 3: nothing of the triangle is in the cell).
+    poly_tag : (K, W, 2) int64
+        The planes (indices into ``bis_normal``) each point was cut on, -1 for none.
+    """
+    n_pairs = len(pair_tri)
+    n_viol = np.bincount(vrow, minlength=n_pairs)
+    viol_start = np.cumsum(n_viol) - n_viol
+    # pairs by falling violation count: the pairs still clipping in round r are a prefix (views,
+    # no gathers)
+    by = np.argsort(-n_viol, kind="stable")
+    n_viol, viol_start = n_viol[by], viol_start[by]
+    rounds = int(n_viol[0]) if n_pairs else 0
+    width = 3 + rounds
+    poly = np.zeros((n_pairs, width, 3))
+    poly_vid = np.full((n_pairs, width), -1, np.int64)
+    poly_tag = np.full((n_pairs, width, 2), -1, np.int64)
+    poly[:, :3] = V[F[pair_tri[by]]]
+    poly_vid[:, :3] = F[pair_tri[by]]
+    poly_size = np.full(n_pairs, 3, np.int64)
+    cols = np.arange(width)
+    live = np.searchsorted(-n_viol, -(np.arange(rounds) + 1), side="right")
+    for r in range(rounds):
+        m = int(live[r])
+        plane = vplane[viol_start[:m] + r]
+        ring_size = poly_size[:m]
+        w_in = int(ring_size.max())
+        ring_pts = poly[:m, :w_in]
+        ring_vid = poly_vid[:m, :w_in]
+        ring_tag = poly_tag[:m, :w_in]
+        c_in = cols[:w_in]
+        dist = _plane_dist(ring_pts, bis_normal[plane][:, None, :], bis_offset[plane][:, None])
+        valid = c_in[None, :] < ring_size[:, None]
+        next_col = np.where(c_in[None, :] + 1 < ring_size[:, None], c_in[None, :] + 1, 0)
+        dist_next = np.take_along_axis(dist, next_col, axis=1)
+        keep_pt = valid & (dist <= 0)
+        crossing = valid & (((dist < 0) & (dist_next > 0)) | ((dist > 0) & (dist_next < 0)))
+        flags = np.stack([keep_pt, crossing], axis=2).reshape(m, 2 * w_in)
+        slot = np.cumsum(flags, axis=1) - 1
+        new_size = flags.sum(axis=1)
+        w_out = min(width, max(w_in, int(new_size.max())))
+        out_pts = np.zeros((m, w_out, 3))
+        out_vid = np.full((m, w_out), -1, np.int64)
+        out_tag = np.full((m, w_out, 2), -1, np.int64)
+        rs, js = np.nonzero(keep_pt)
+        ks = slot[rs, 2 * js]
+        out_pts[rs, ks] = ring_pts[rs, js]
+        out_vid[rs, ks] = ring_vid[rs, js]
+        out_tag[rs, ks] = ring_tag[rs, js]
+        rs, js = np.nonzero(crossing)
+        jn = next_col[rs, js]
+        cs = slot[rs, 2 * js + 1]
+        out_pts[rs, cs] = _lerp_canonical(ring_pts[rs, js], ring_pts[rs, jn], dist[rs, js], dist[rs, jn])
+        out_tag[rs, cs, 0] = plane[rs]
+        out_tag[rs, cs, 1] = _shared_tag(ring_tag[rs, js], ring_tag[rs, jn])
+        poly[:m, :w_out], poly_vid[:m, :w_out], poly_size[:m], poly_tag[:m, :w_out] = out_pts, out_vid, new_size, out_tag
+    back = np.empty_like(by)
+    back[by] = np.arange(n_pairs)
+    poly, poly_vid, poly_size, poly_tag = poly[back], poly_vid[back], poly_size[back], poly_tag[back]
+    return poly, poly_vid, poly_size, poly_tag
+
+
+def _loops(edge_face: np.ndarray, edge_from: np.ndarray, edge_to: np.ndarray):
+    """Chain directed edges (E,) of several faces into closed loops.
+
+    Returns
+    -------
+    order : (E,) int64
+        Edges in loop order, loops of one face consecutive, faces ascending.
+    loop_size : (L,) int64
+        Edge count of each loop (runs of ``order``).
+    loop_face : (L,) int64
+    bad_face : (B,) int64
+        Faces whose edges do not chain (a point with several outgoing edges, or an edge
+        with no successor); their edges are left out of ``order``.
+    """
+    ne = len(edge_face)
+    if ne == 0:
+        z = np.zeros(0, np.int64)
+        return z, z, z, z
+    big = np.int64(max(int(edge_from.max()), int(edge_to.max())) + 1)
+    key = edge_face * big + edge_from
+    o = np.argsort(key, kind="stable")
+    ks = key[o]
+    dup = np.zeros(ne, bool)
+    dup[1:] = ks[1:] == ks[:-1]
+    dup[:-1] |= dup[1:]
+    want = edge_face[o] * big + edge_to[o]
+    j = np.minimum(np.searchsorted(ks, want), ne - 1)
+    missing = ks[j] != want
+    bad_face = np.unique(edge_face[o][dup | missing])
+    succ = j                                           # successor, in sorted positions
+    ok = ~np.isin(edge_face[o], bad_face)
+    succ = np.where(ok, succ, np.arange(ne))
+    # loop label: the smallest position on the cycle (pointer doubling)
+    lab = np.arange(ne)
+    s = succ.copy()
+    for _ in range(int(np.ceil(np.log2(ne + 1))) + 1):
+        lab = np.minimum(lab, lab[s])
+        s = s[s]
+    leaders = np.flatnonzero((lab == np.arange(ne)) & ok)
+    size = np.bincount(lab[ok], minlength=ne)[leaders]
+    off = np.cumsum(size) - size
+    out = np.empty(int(size.sum()), np.int64)
+    cur = leaders.copy()
+    for step in range(int(size.max()) if len(size) else 0):
+        live = size > step
+        out[off[live] + step] = cur[live]
+        cur[live] = succ[cur[live]]
+    return o[out], size, edge_face[o][leaders], bad_face
+
+
+def _box_pairs(solid: _Solid, cell_lo: np.ndarray, cell_hi: np.ndarray, tris: np.ndarray):
+    """(cell, triangle) pairs whose bounding boxes overlap, through the solid's cached triangle grid.
+
+    Parameters
+    ----------
+    cell_lo, cell_hi : (S, 3) float64
+        Cell bounding boxes.
+    tris : (M,) int64
+        The triangles to pair (sorted).
+
+    Returns
+    -------
+    (K,) int64 keys ``cell * len(faces) + triangle``, sorted, unique.
+    """
+    origin, vox, g, ptr, tri_of, tlo, thi = solid.triangle_grid
+    nF = np.int64(len(solid.prep.faces))
+    a = np.clip(np.floor((cell_lo - origin) / vox).astype(np.int64), 0, g - 1)
+    b = np.clip(np.floor((cell_hi - origin) / vox).astype(np.int64), 0, g - 1)
+    miss = (cell_hi < solid.lo).any(axis=1) | (cell_lo > solid.hi).any(axis=1)
+    ext = np.where(miss[:, None], 0, b - a + 1)
+    cnt = ext.prod(axis=1)
+    cell = np.repeat(np.arange(len(cell_lo), dtype=np.int64), cnt)
+    kk = _ramp(cnt)
+    e = ext[cell]
+    vid = ((a[cell, 0] + kk % e[:, 0]) * g + a[cell, 1] + (kk // e[:, 0]) % e[:, 1]) * g + a[cell, 2] + kk // (e[:, 0] * e[:, 1])
+    tc = ptr[vid + 1] - ptr[vid]
+    pc = np.repeat(cell, tc)
+    pt = tri_of[np.repeat(ptr[vid], tc) + _ramp(tc)]
+    keep = np.zeros(nF, bool)
+    keep[tris] = True
+    sel = keep[pt]
+    key = np.unique(pc[sel] * nF + pt[sel])
+    pc, pt = key // nF, key % nF
+    # the exact box test (voxels are coarser than the boxes)
+    pad = tol.CONVEX_PLANE_RELATIVE * solid.prep.diagonal
+    hit = ((tlo[pt] <= cell_hi[pc] + pad) & (thi[pt] >= cell_lo[pc] - pad)).all(axis=1)
+    return key[hit]
+
+
+def _pairs_and_sides(solid: _Solid, cells: VoronoiCells, cell_lo, cell_hi, mixed: np.ndarray):
+    """The (cell, triangle) pairs to clip and the planes each pair's triangle violates.
+
+    Candidates are the pairs whose bounding boxes overlap (:func:`_box_pairs`: every pair that
+    meets is one, no search across cells); pairs with all three corners beyond one bisector
+    plane of the cell are dropped.
+
+    Returns
+    -------
+    pair_cell, pair_tri : (K,) int64
+        Sorted by cell, then triangle.
+    vrow, vplane : (R,) int64
+        Violation ``r``: pair ``vrow[r]`` crosses bisector plane ``vplane[r]`` (CSR position),
+        sorted by pair, then plane.
+    """
+    V, F = solid.prep.vertices, solid.prep.faces
+    nF, nV = np.int64(len(F)), np.int64(len(V))
+    bis_normal, bis_offset = cells.all_planes()
+    indptr = cells.indptr
+    cell_nplanes = np.diff(indptr)
+    if len(cell_lo) * len(mixed) <= tol.CLIPPED_DENSE_PAIRS:
+        # few enough for one dense (cells, triangles) box test
+        tlo, thi = solid.triangle_grid[5][mixed].T, solid.triangle_grid[6][mixed].T
+        pad = tol.CONVEX_PLANE_RELATIVE * solid.prep.diagonal
+        clo, chi = (cell_lo - pad).T[:, :, None], (cell_hi + pad).T[:, :, None]
+        # one axis at a time: a reduction over a last axis of 3 costs more than the comparisons
+        hit = (tlo[0] <= chi[0]) & (tlo[1] <= chi[1]) & (tlo[2] <= chi[2])
+        hit &= (thi[0] >= clo[0]) & (thi[1] >= clo[1]) & (thi[2] >= clo[2])
+        pc, pt = np.nonzero(hit)
+        key = pc * nF + mixed[pt]
+    else:
+        key = _box_pairs(solid, cell_lo, cell_hi, mixed)
+    pair_cell, pair_tri = key // nF, key % nF
+    # each (cell, corner) once against the cell's planes
+    corner_key = pair_cell[:, None] * nV + F[pair_tri]
+    ucorner, corner_of = np.unique(corner_key, return_inverse=True)
+    corner_of = corner_of.reshape(-1, 3)
+    ucell, uvert = ucorner // nV, ucorner % nV
+    cnt = cell_nplanes[ucell]
+    rstart = np.cumsum(cnt) - cnt
+    urow = np.repeat(np.arange(len(ucorner)), cnt)
+    uplane = np.repeat(indptr[ucell], cnt) + _ramp(cnt)
+    outside = _plane_dist(V[uvert[urow]], bis_normal[uplane], bis_offset[uplane]) > 0
+    cnt = cell_nplanes[pair_cell]
+    prow = np.repeat(np.arange(len(pair_cell)), cnt)
+    j = _ramp(cnt)
+    plane_idx = indptr[pair_cell][prow] + j
+    out0, out1, out2 = (outside[rstart[corner_of[prow, k]] + j] for k in range(3))
+    miss = np.zeros(len(pair_cell), bool)
+    miss[prow[out0 & out1 & out2]] = True
+    viol = (out0 | out1 | out2) & ~miss[prow]
+    kept = np.flatnonzero(~miss)
+    new_row = np.cumsum(~miss) - 1
+    return pair_cell[kept], pair_tri[kept], new_row[prow[viol]], plane_idx[viol]
+
+
+def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
+    """Every cell ∩ solid for any closed solid, booleans only for the cells this cannot build.
+
+    Parameters
+    ----------
+    solid : _Solid
+        Closed, without caps (``prep.cap`` None).
+    cells : VoronoiCells
+        Built with the triangulation (not lazy).
+
+    Returns
+    -------
+    (fragments, cell_of, redo) or None
+        ``fragments`` (list of Fragment) with their cells ``cell_of`` (list of int), unsorted;
+        ``redo`` (R,) int64: the cells left to the boolean path. None when the cells'
+        faces cannot be listed (degenerate tetrahedra): the boolean path takes all cells.
+    """
+    prep = solid.prep
+    V, F = prep.vertices, prep.faces
+    n = len(cells.seeds)
+    faces_info = cell_faces(cells)
+    if faces_info is None:
+        return None
+    corner_vertex, face_size, face_cell, face_site = faces_info
+    bis_normal, bis_offset = cells.all_planes()
+    indptr, indices = cells.indptr, cells.indices
+    n_planes = np.int64(len(indices))
+    nV = np.int64(len(V))
+    bad = np.zeros(n, bool)                               # cells left to the boolean path
+    tets, centres = cells.tets, cells.centres
+    if len(np.unique(face_cell)) != n:
+        return None
+
+    # ---- exterior: input triangles clipped to the cells (as the convex many-plane path)
+    vert_cell = cKDTree(cells.seeds).query(V)[1].astype(np.int64)
+    corner_cell = vert_cell[F]
+    whole = (corner_cell[:, 0] == corner_cell[:, 1]) & (corner_cell[:, 1] == corner_cell[:, 2])
+    mixed = np.flatnonzero(~whole)
+    # cell boxes from their corners (faces are sorted by cell, every cell has faces)
+    corner_xyz = centres[corner_vertex]
+    cstart = np.searchsorted(np.repeat(face_cell, face_size), np.arange(n))
+    cell_lo = np.minimum.reduceat(corner_xyz, cstart, axis=0)
+    cell_hi = np.maximum.reduceat(corner_xyz, cstart, axis=0)
+    pair_cell, pair_tri, vrow, vplane = _pairs_and_sides(solid, cells, cell_lo, cell_hi, mixed)
+    poly, poly_vid, poly_size, poly_tag = _clip_pairs_tagged(V, F, pair_tri, vrow, vplane, bis_normal, bis_offset)
+    ok = poly_size >= 3
+    pair_cell, pair_tri, poly, poly_vid, poly_size, poly_tag = (
+        pair_cell[ok], pair_tri[ok], poly[ok], poly_vid[ok], poly_size[ok], poly_tag[ok])
+    cols = np.arange(poly.shape[1])
+    valid = cols[None, :] < poly_size[:, None]
+    # vertex ids: input vertices by index, new points by (cell, exact coordinates)
+    pt_cell = np.broadcast_to(pair_cell[:, None], poly_vid.shape)[valid]
+    pt_vid, pt_xyz, pt_tag = poly_vid[valid], poly[valid], poly_tag[valid]
+    is_new = pt_vid < 0
+    new_key = np.concatenate([pt_cell[is_new, None].astype(np.float64), pt_xyz[is_new]], axis=1)
+    new_key = np.ascontiguousarray(new_key).view(np.dtype((np.void, 32))).reshape(-1)
+    ukey, uinv = np.unique(new_key, return_inverse=True)
+    uinv = uinv.reshape(-1)
+    new_pts = np.ascontiguousarray(ukey).view(np.float64).reshape(-1, 4)
+    n_new = np.int64(len(new_pts))
+    new_cell = new_pts[:, 0].astype(np.int64)
+    new_tag = np.full((len(new_pts), 2), -1, np.int64)
+    new_tag[uinv] = pt_tag[is_new]
+    pt_gid = np.empty(len(pt_vid), np.int64)
+    pt_gid[~is_new] = pt_vid[~is_new]
+    pt_gid[is_new] = nV + uinv
+    poly_gid = np.full(poly_vid.shape, -1, np.int64)
+    poly_gid[valid] = pt_gid
+    all_pts = np.vstack([V, new_pts[:, 1:], np.where(np.isfinite(centres), centres, 0.0)])
+    corner_base = nV + n_new
+    # (a) clipped-triangle edges on a plane: reversed, they bound that plane's face of the cell
+    nxt = np.where(cols[None, :] + 1 < poly_size[:, None], cols[None, :] + 1, 0)
+    tag_next = np.take_along_axis(poly_tag, np.repeat(nxt[:, :, None], 2, axis=2), axis=1)
+    on = _shared_tag(poly_tag, tag_next)
+    on[~valid] = -1
+    rs, js = np.nonzero(on >= 0)
+    a_plane = on[rs, js]
+    a_from = poly_gid[rs, nxt[rs, js]]
+    a_to = poly_gid[rs, js]
+
+    # ---- the cells' face polygons on real bisectors, and their corners' inside tests
+    real_face = face_site < n
+    fstart = np.cumsum(face_size) - face_size
+    csr_key = np.repeat(np.arange(n, dtype=np.int64), np.diff(indptr)) * n + indices
+    fkey = face_cell * n + np.where(real_face, face_site, 0)
+    fplane = np.minimum(np.searchsorted(csr_key, fkey), n_planes - 1)
+    if not (csr_key[fplane] == fkey)[real_face].all():
+        return None
+    fplane = np.where(real_face, fplane, -1)
+    face_of_plane = np.full(n_planes, -1, np.int64)
+    face_of_plane[fplane[real_face]] = np.flatnonzero(real_face)
+    used_tets = np.unique(corner_vertex)
+    cc = centres[used_tets]
+    in_box = np.isfinite(cc).all(axis=1) & (cc > solid.lo).all(axis=1) & (cc < solid.hi).all(axis=1)
+    tet_in = np.zeros(len(tets), bool)
+    tet_in[used_tets[in_box]] = solid.grid.contains(cc[in_box])
+    # ring edges (corner k -> k + 1) of real faces, and the second plane q of each (the third site)
+    ring_face = np.repeat(np.arange(len(face_size)), face_size)
+    k = _ramp(face_size)
+    ta = corner_vertex
+    tb = corner_vertex[fstart[ring_face] + (k + 1) % face_size[ring_face]]
+    sel = real_face[ring_face]
+    ring_face, ta, tb = ring_face[sel], ta[sel], tb[sel]
+    x, y = face_cell[ring_face], face_site[ring_face]
+    A, B = tets[ta], tets[tb]
+    third = (A[:, :, None] == B[:, None, :]).any(axis=2) & (A != x[:, None]) & (A != y[:, None])
+    if not (third.sum(axis=1) == 1).all():
+        return None
+    site_l = A[third]
+    lkey = x * n + np.where(site_l < n, site_l, 0)
+    qplane = np.minimum(np.searchsorted(csr_key, lkey), n_planes - 1)
+    qplane = np.where((site_l < n) & (csr_key[qplane] == lkey), qplane, -1)
+    pplane = fplane[ring_face]
+    # (b) cell edges split where they cross the surface (new points tagged with both planes)
+    two = (new_tag >= 0).all(axis=1)
+    sp = np.flatnonzero(two)
+    sp_key = np.sort(new_tag[sp], axis=1)
+    sp_key = sp_key[:, 0] * n_planes + sp_key[:, 1]
+    o = np.argsort(sp_key, kind="stable")
+    sp, sp_key = sp[o], sp_key[o]
+    e_key = np.where(qplane >= 0, np.minimum(pplane, qplane) * n_planes + np.maximum(pplane, qplane), -1)
+    lo_i = np.searchsorted(sp_key, e_key, side="left")
+    cnt = np.searchsorted(sp_key, e_key, side="right") - lo_i
+    cnt[e_key < 0] = 0
+    in_a, in_b = tet_in[ta], tet_in[tb]
+    # parity: a cell edge crossing the surface m times changes side m times
+    agree = (in_a ^ (cnt % 2 == 1)) == in_b
+    bad[x[~agree]] = True
+    erow = np.repeat(np.arange(len(ta)), cnt)
+    spt = sp[lo_i[erow] + _ramp(cnt)]
+    pa, pb = all_pts[corner_base + ta], all_pts[corner_base + tb]
+    tpar = np.einsum("ij,ij->i", new_pts[spt, 1:] - pa[erow], pb[erow] - pa[erow])
+    o = np.lexsort((tpar, erow))
+    spt = spt[o]
+    # nodes per ring edge: corner a, its crossings in order, corner b; piece j is inside
+    # when in_a xor (j odd)
+    nn = cnt + 2
+    nstart = np.cumsum(nn) - nn
+    node = np.empty(int(nn.sum()), np.int64)
+    node[nstart] = corner_base + ta
+    node[nstart + nn - 1] = corner_base + tb
+    inner = np.ones(len(node), bool)
+    inner[nstart] = False
+    inner[nstart + nn - 1] = False
+    node[inner] = nV + spt
+    seg_row = np.repeat(np.arange(len(ta)), cnt + 1)
+    seg_j = _ramp(cnt + 1)
+    seg_in = in_a[seg_row] ^ (seg_j % 2 == 1)
+    s0 = nstart[seg_row] + seg_j
+    b_face = ring_face[seg_row[seg_in]]
+    b_from, b_to = node[s0[seg_in]], node[s0[seg_in] + 1]
+
+    # ---- faces: whole rings inside and untouched -> fan; the others -> loops, triangulated
+    a_face = face_of_plane[a_plane]
+    bad[pair_cell[rs[a_face < 0]]] = True
+    a_ok = a_face >= 0
+    a_face, a_from, a_to = a_face[a_ok], a_from[a_ok], a_to[a_ok]
+    touched = np.zeros(len(face_size), bool)
+    touched[a_face] = True
+    touched[ring_face[cnt > 0]] = True
+    all_in = np.zeros(len(face_size), bool)
+    all_in[real_face] = True
+    np.logical_and.at(all_in, ring_face, in_a)
+    fan_face = all_in & ~touched
+    loop_face = touched
+    fan_sel = fan_face[np.repeat(np.arange(len(face_size)), face_size)]
+    fan_corners = corner_base + corner_vertex[fan_sel]
+    fan_tri, fan_of = _fan_polygons(fan_corners, face_size[fan_face])
+    fan_tri_face = np.flatnonzero(fan_face)[fan_of]
+    keep_b = loop_face[b_face]
+    e_face = np.concatenate([a_face, b_face[keep_b]])
+    e_from = np.concatenate([a_from, b_from[keep_b]])
+    e_to = np.concatenate([a_to, b_to[keep_b]])
+    order, loop_size, loop_of, bad_faces = _loops(e_face, e_from, e_to)
+    bad[face_cell[bad_faces]] = True
+    tri_parts, tri_face_parts = [fan_tri], [fan_tri_face]
+    if len(order):
+        # 2D frame per face (u x w = the face's outward normal): counter-clockwise loops
+        # bound it, clockwise ones are holes, as triangulate expects
+        nrm = bis_normal[fplane[loop_of]]
+        helper = np.where(np.abs(nrm[:, :1]) < 0.9, np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]]))
+        ua = cross3(helper, nrm)
+        ua /= np.linalg.norm(ua, axis=1, keepdims=True)
+        wa = cross3(nrm, ua)
+        pid = e_from[order]
+        lrow = np.repeat(np.arange(len(loop_size)), loop_size)
+        p3 = all_pts[pid]
+        # relative to the face's first point, for precision
+        fl_first = np.flatnonzero(np.r_[True, loop_of[1:] != loop_of[:-1]])
+        face_first_loop = np.repeat(fl_first, np.diff(np.r_[fl_first, len(loop_of)]))
+        lstart = np.cumsum(loop_size) - loop_size
+        ref = p3[lstart[face_first_loop]]
+        rel = p3 - ref[lrow]
+        uv2 = np.stack([np.einsum("ij,ij->i", rel, ua[lrow]), np.einsum("ij,ij->i", rel, wa[lrow])], axis=1)
+        eps = tol.CLIPPED_TRIANGULATE_RELATIVE * prep.diagonal
+        face_loops_end = np.r_[fl_first[1:], len(loop_of)]
+        # a face bounded by one loop turning left at every point is convex: a fan
+        nxt1 = np.arange(len(pid)) + 1
+        nxt1[lstart + loop_size - 1] = lstart
+        d = uv2[nxt1] - uv2
+        turn = d[:, 0] * d[nxt1, 1] - d[:, 1] * d[nxt1, 0]
+        left = np.bincount(lrow, weights=turn > 0, minlength=len(loop_size)) == loop_size
+        single = np.zeros(len(loop_size), bool)
+        single[fl_first[(face_loops_end - fl_first) == 1]] = True
+        single &= ~bad[face_cell[loop_of]]
+        # otherwise, a one-loop face is a fan from the first loop point that sees every edge
+        # (every fan triangle counter-clockwise: the polygon is star-shaped from that point)
+        apex = np.where(left, 0, -1)
+        star = np.flatnonzero(single & ~left)
+        if len(star):
+            ls = loop_size[star]
+            lk = np.repeat(np.arange(len(star)), ls * ls)     # (loop, apex k, edge i) triples
+            r = _ramp(ls * ls)
+            kk, ii = r // ls[lk], r % ls[lk]
+            base = lstart[star][lk]
+            pk, pi, pj = uv2[base + kk], uv2[base + ii], uv2[nxt1[base + ii]]
+            cr = (pi[:, 0] - pk[:, 0]) * (pj[:, 1] - pk[:, 1]) - (pi[:, 1] - pk[:, 1]) * (pj[:, 0] - pk[:, 0])
+            adjacent = (ii == kk) | ((ii + 1) % ls[lk] == kk)
+            ok_t = (cr > 0) | adjacent
+            fail = np.bincount(lk * 64 + np.minimum(kk, 63), weights=~ok_t, minlength=len(star) * 64).reshape(-1, 64)
+            seen = np.arange(64)[None, :] < np.minimum(ls, 64)[:, None]
+            good = (fail == 0) & seen
+            has = good.any(axis=1)
+            apex[star[has]] = np.argmax(good[has], axis=1)
+        fan_loop = single & (apex >= 0)
+        tri_out, tri_out_face = [], []
+        if fan_loop.any():
+            ls = loop_size[fan_loop]
+            # loop points rotated to start at the apex
+            lrep = np.repeat(np.flatnonzero(fan_loop), ls)
+            off = (_ramp(ls) + np.repeat(apex[fan_loop], ls)) % np.repeat(ls, ls)
+            t, which = _fan_polygons(pid[lstart[lrep] + off], ls)
+            tri_out.append(t)
+            tri_out_face.append(loop_of[fan_loop][which])
+        for f0, f1 in zip(fl_first.tolist(), face_loops_end.tolist()):
+            face = int(loop_of[f0])
+            if fan_loop[f0] or bad[face_cell[face]]:
+                continue
+            p0, p1 = int(lstart[f0]), int(lstart[f1 - 1] + loop_size[f1 - 1])
+            bounds = (lstart[f0:f1] - p0).tolist() + [p1 - p0]
+            pts2 = uv2[p0:p1]
+            t = np.asarray(m3.triangulate([pts2[a:b] for a, b in zip(bounds[:-1], bounds[1:])], eps), np.int64)
+            if len(t):
+                tri_out.append(pid[p0:p1][t])
+                tri_out_face.append(np.full(len(t), face, np.int64))
+        if tri_out:
+            tri_parts.append(np.concatenate(tri_out))
+            tri_face_parts.append(np.concatenate(tri_out_face))
+    int_tri = np.concatenate(tri_parts).reshape(-1, 3)
+    int_face = np.concatenate(tri_face_parts)
+    int_cell = face_cell[int_face]
+    int_plane = fplane[int_face]
+
+    # ---- all triangles of all cells; exactness checks per cell
+    tf, j = _fan(poly_size)
+    ext_tri = np.stack([poly_gid[tf, 0], poly_gid[tf, j], poly_gid[tf, j + 1]], axis=1)
+    whole_tris = np.flatnonzero(whole)
+    tri_all = np.concatenate([int_tri, ext_tri, F[whole_tris]])
+    tcell = np.concatenate([int_cell, pair_cell[tf], corner_cell[whole_tris, 0]])
+    tsrc = np.concatenate([np.full(len(int_tri), -1, np.int64), pair_tri[tf], whole_tris])
+    tplane = np.concatenate([int_plane, np.full(len(ext_tri) + len(whole_tris), -1, np.int64)])
+    # (a kept input corner exactly on a plane is not tagged: its cell fails the closure test)
+    n_all = np.int64(len(all_pts))
+    ea = tri_all.reshape(-1)
+    eb = tri_all[:, [1, 2, 0]].reshape(-1)
+    ec = np.repeat(tcell, 3)
+    fwd = (ec * n_all + ea) * n_all + eb
+    rev = (ec * n_all + eb) * n_all + ea
+    fs = np.sort(fwd)
+    dup = np.zeros(len(fs), bool)
+    dup[1:] = fs[1:] == fs[:-1]
+    bad[(fs[dup] // n_all) // n_all] = True
+    jr = np.minimum(np.searchsorted(fs, rev), len(fs) - 1)
+    no_rev = fs[jr] != rev
+    bad[ec[no_rev | (ea == eb)]] = True
+    keep_t = ~bad[tcell]
+    tri_all, tcell, tsrc, tplane = tri_all[keep_t], tcell[keep_t], tsrc[keep_t], tplane[keep_t]
+    if len(tri_all) == 0:
+        return [], [], np.flatnonzero(bad)
+
+    # ---- islands: connected components of each cell's triangles (vertices are per cell)
+    o = np.argsort(tcell, kind="stable")
+    tri_all, tcell, tsrc, tplane = tri_all[o], tcell[o], tsrc[o], tplane[o]
+    cellv = _per_cell(all_pts, tri_all, tcell)
+    inv = cellv.inv
+    nu = len(cellv.verts)
+    g = coo_matrix((np.ones(2 * len(inv)), (np.r_[inv[:, 0], inv[:, 1]], np.r_[inv[:, 1], inv[:, 2]])), shape=(nu, nu))
+    _, vlabel = connected_components(g, directed=False)
+    tlab = vlabel[inv[:, 0]]
+    # component ids ordered by cell (labels of one cell's vertices are not interleaved with
+    # another's only by accident): sort triangles by (cell, component)
+    o = np.lexsort((tlab, tcell))
+    tri_all, tcell, tsrc, tplane, tlab = tri_all[o], tcell[o], tsrc[o], tplane[o], tlab[o]
+    comp = np.r_[0, np.cumsum((tlab[1:] != tlab[:-1]) | (tcell[1:] != tcell[:-1]))]
+    isl = _per_cell(all_pts, tri_all, comp)
+    comp_cell = tcell[isl.tstart]
+    dust = tol.MIN_FRAGMENT_VOLUME_RELATIVE * prep.volume
+    neg = isl.volume < -dust
+    if neg.any():  # a cavity shell: the boolean path joins it to the island around it
+        bad[comp_cell[neg]] = True
+    keep = ~bad[comp_cell] & (isl.volume > dust)
+    exterior = tsrc >= 0
+    inv, verts = isl.inv, isl.verts
+    uv_all = None
+    if solid.has_uv:
+        uv_all = np.zeros((len(verts), 2))
+        int_tris = np.flatnonzero(~exterior)
+        if len(int_tris):
+            _corner_planar_uv(uv_all, verts, inv[int_tris], bis_normal[tplane[int_tris]])
+        ext_tris = np.flatnonzero(exterior)
+        if len(ext_tris):
+            corner = inv[ext_tris].reshape(-1)
+            src = np.repeat(tsrc[ext_tris], 3)
+            a, b, c = (V[F[src, kk]] for kk in range(3))
+            p = verts[corner]
+            v0, v1, v2 = b - a, c - a, p - a
+            d00, d01, d11 = (v0 * v0).sum(1), (v0 * v1).sum(1), (v1 * v1).sum(1)
+            d20, d21 = (v2 * v0).sum(1), (v2 * v1).sum(1)
+            den = d00 * d11 - d01 * d01
+            bv = (d11 * d20 - d01 * d21) / den
+            bw = (d00 * d21 - d01 * d20) / den
+            uvt = prep.uv[F[src]]
+            uv_all[corner] = (1 - bv - bw)[:, None] * uvt[:, 0] + bv[:, None] * uvt[:, 1] + bw[:, None] * uvt[:, 2]
+    # source faces per island
+    src_pairs = np.stack([isl.rank[exterior], prep.face_index[tsrc[exterior]]], axis=1)
+    src_pairs = src_pairs[src_pairs[:, 1] >= 0]
+    src_pairs = src_pairs[np.unique(src_pairs[:, 0] * (len(F) + 1) + src_pairs[:, 1], return_index=True)[1]]
+    sstart = np.searchsorted(src_pairs[:, 0], np.arange(len(isl.cells) + 1))
+    frags, cell_of = [], []
+    interior = ~exterior
+    for kk in np.flatnonzero(keep).tolist():
+        v0, v1 = int(isl.vstart[kk]), int(isl.vstart[kk] + isl.vcount[kk])
+        t0, t1 = int(isl.tstart[kk]), int(isl.tstart[kk] + isl.tcount[kk])
+        frags.append(make_fragment(
+            verts[v0:v1], inv[t0:t1] - v0, interior[t0:t1], uv=None if uv_all is None else uv_all[v0:v1],
+            source_faces=src_pairs[sstart[kk]:sstart[kk + 1], 1], volume=float(isl.volume[kk]),
+            center_mass=isl.com[kk]))
+        cell_of.append(int(comp_cell[kk]))
+    return frags, cell_of, np.flatnonzero(bad)
