@@ -357,6 +357,8 @@ def impact_momentum(shape, seeds: int, method: str = "surface", seed: int = 0, s
             vz.append(np.full(len(masses[-1]), -float(vel.linear[2])))
             speeds.append(float(np.linalg.norm(vel.linear)))
         proj = [(float(np.linalg.norm(v.linear)), -float(v.linear[2])) for _, _p, v in world.query(Projectile, Velocity)]
+        if not masses:                                   # every piece held static by its anchors
+            masses, centres, vz, speeds = [np.zeros(0)], [np.zeros((0, 3))], [np.zeros(0)], [0.0]
         m, c, v = np.concatenate(masses), np.concatenate(centres), np.concatenate(vz)
         near = np.linalg.norm(c - contact, axis=1) < NEAR_CONTACT_M
         total = mass * (speed - proj[0][1]) if proj else float((m * v).sum())   # what the projectile lost
