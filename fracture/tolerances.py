@@ -110,5 +110,8 @@ OPEN_SURFACE_VOLUME_RELATIVE = 1e-3
 #: be joined; far below any feature the clipping keeps (points are exact lerps of the input).
 CLIPPED_TRIANGULATE_RELATIVE = 1e-10
 #: Up to this many (cell, mixed triangle) combinations the clipping path finds its candidate pairs
-#: by one dense bounding-box test; above, through the solid's cached triangle grid.
+#: by one dense bounding-box test; above, by one ball query of the seeds per triangle.
 CLIPPED_DENSE_PAIRS = 1 << 19
+#: Cut-face loops of up to this many points are tested for a fan apex (all (apex, edge) pairs,
+#: quadratic); longer non-convex loops go to ``manifold3d.triangulate``.
+CLIPPED_STAR_MAX_POINTS = 24

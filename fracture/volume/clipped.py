@@ -35,6 +35,8 @@ also checks that the volumes sum to the solid's.
 """
 from __future__ import annotations
 
+import itertools
+
 import manifold3d as m3
 import numpy as np
 from scipy.sparse import coo_matrix
@@ -98,51 +100,53 @@ def _clip_pairs_tagged(V, F, pair_tri, vrow, vplane, bis_normal, bis_offset):
     n_viol, viol_start = n_viol[by], viol_start[by]
     rounds = int(n_viol[0]) if n_pairs else 0
     width = 3 + rounds
-    poly = np.zeros((n_pairs, width, 3))
-    poly_vid = np.full((n_pairs, width), -1, np.int64)
-    poly_tag = np.full((n_pairs, width, 2), -1, np.int64)
-    poly[:, :3] = V[F[pair_tri[by]]]
-    poly_vid[:, :3] = F[pair_tri[by]]
-    poly_size = np.full(n_pairs, 3, np.int64)
-    cols = np.arange(width)
-    live = np.searchsorted(-n_viol, -(np.arange(rounds) + 1), side="right")
+    # one record per point: x y z, input vertex (-1: none), two plane tags (-1: none), all exact
+    # in float64, so each round moves points with one gather and one scatter; column ``size``
+    # repeats column 0 (the ring closed), so a point's successor is the next column
+    rec = np.full((n_pairs, width + 1, 6), -1.0)
+    tri = F[pair_tri[by]]
+    rec[:, :3, :3] = V[tri]
+    rec[:, :3, 3] = tri
+    rec[:, 3] = rec[:, 0]
+    size = np.full(n_pairs, 3, np.int64)
+    cols = np.arange(width + 1)
+    live = np.searchsorted(-n_viol, -(np.arange(rounds) + 1), side="right")   # pairs with n_viol > r
     for r in range(rounds):
         m = int(live[r])
         plane = vplane[viol_start[:m] + r]
-        ring_size = poly_size[:m]
+        ring_size = size[:m]
         w_in = int(ring_size.max())
-        ring_pts = poly[:m, :w_in]
-        ring_vid = poly_vid[:m, :w_in]
-        ring_tag = poly_tag[:m, :w_in]
-        c_in = cols[:w_in]
-        dist = _plane_dist(ring_pts, bis_normal[plane][:, None, :], bis_offset[plane][:, None])
-        valid = c_in[None, :] < ring_size[:, None]
-        next_col = np.where(c_in[None, :] + 1 < ring_size[:, None], c_in[None, :] + 1, 0)
-        dist_next = np.take_along_axis(dist, next_col, axis=1)
-        keep_pt = valid & (dist <= 0)
-        crossing = valid & (((dist < 0) & (dist_next > 0)) | ((dist > 0) & (dist_next < 0)))
+        if w_in == 0:  # every polygon still clipping is empty already
+            continue
+        ring = rec[:m, :w_in + 1]
+        dist = _plane_dist(ring[:, :, :3], bis_normal[plane][:, None, :], bis_offset[plane][:, None])
+        d0, d1 = dist[:, :w_in], dist[:, 1:]
+        valid = cols[None, :w_in] < ring_size[:, None]
+        keep_pt = valid & (d0 <= 0)
+        crossing = valid & (((d0 < 0) & (d1 > 0)) | ((d0 > 0) & (d1 < 0)))
         flags = np.stack([keep_pt, crossing], axis=2).reshape(m, 2 * w_in)
         slot = np.cumsum(flags, axis=1) - 1
-        new_size = flags.sum(axis=1)
+        new_size = slot[:, -1] + 1
         w_out = min(width, max(w_in, int(new_size.max())))
-        out_pts = np.zeros((m, w_out, 3))
-        out_vid = np.full((m, w_out), -1, np.int64)
-        out_tag = np.full((m, w_out, 2), -1, np.int64)
+        out = np.full((m, w_out + 1, 6), -1.0)
         rs, js = np.nonzero(keep_pt)
-        ks = slot[rs, 2 * js]
-        out_pts[rs, ks] = ring_pts[rs, js]
-        out_vid[rs, ks] = ring_vid[rs, js]
-        out_tag[rs, ks] = ring_tag[rs, js]
+        out[rs, slot[rs, 2 * js]] = ring[rs, js]
         rs, js = np.nonzero(crossing)
-        jn = next_col[rs, js]
         cs = slot[rs, 2 * js + 1]
-        out_pts[rs, cs] = _lerp_canonical(ring_pts[rs, js], ring_pts[rs, jn], dist[rs, js], dist[rs, jn])
-        out_tag[rs, cs, 0] = plane[rs]
-        out_tag[rs, cs, 1] = _shared_tag(ring_tag[rs, js], ring_tag[rs, jn])
-        poly[:m, :w_out], poly_vid[:m, :w_out], poly_size[:m], poly_tag[:m, :w_out] = out_pts, out_vid, new_size, out_tag
+        a, b = ring[rs, js], ring[rs, js + 1]
+        out[rs, cs, :3] = _lerp_canonical(a[:, :3], b[:, :3], dist[rs, js], dist[rs, js + 1])
+        out[rs, cs, 4] = plane[rs]
+        out[rs, cs, 5] = _shared_tag(a[:, 4:6], b[:, 4:6])
+        ne = np.flatnonzero(new_size > 0)
+        out[ne, new_size[ne]] = out[ne, 0]
+        rec[:m, :w_out + 1] = out
+        size[:m] = new_size
     back = np.empty_like(by)
     back[by] = np.arange(n_pairs)
-    poly, poly_vid, poly_size, poly_tag = poly[back], poly_vid[back], poly_size[back], poly_tag[back]
+    rec = rec[back, :width]
+    poly, poly_vid, poly_size = rec[:, :, :3], rec[:, :, 3].astype(np.int64), size[back]
+    poly_tag = rec[:, :, 4:6].astype(np.int64)
+    poly_vid[cols[None, :width] >= poly_size[:, None]] = -1
     return poly, poly_vid, poly_size, poly_tag
 
 
@@ -196,51 +200,13 @@ def _loops(edge_face: np.ndarray, edge_from: np.ndarray, edge_to: np.ndarray):
     return o[out], size, edge_face[o][leaders], bad_face
 
 
-def _box_pairs(solid: _Solid, cell_lo: np.ndarray, cell_hi: np.ndarray, tris: np.ndarray):
-    """(cell, triangle) pairs whose bounding boxes overlap, through the solid's cached triangle grid.
-
-    Parameters
-    ----------
-    cell_lo, cell_hi : (S, 3) float64
-        Cell bounding boxes.
-    tris : (M,) int64
-        The triangles to pair (sorted).
-
-    Returns
-    -------
-    (K,) int64 keys ``cell * len(faces) + triangle``, sorted, unique.
-    """
-    origin, vox, g, ptr, tri_of, tlo, thi = solid.triangle_grid
-    nF = np.int64(len(solid.prep.faces))
-    a = np.clip(np.floor((cell_lo - origin) / vox).astype(np.int64), 0, g - 1)
-    b = np.clip(np.floor((cell_hi - origin) / vox).astype(np.int64), 0, g - 1)
-    miss = (cell_hi < solid.lo).any(axis=1) | (cell_lo > solid.hi).any(axis=1)
-    ext = np.where(miss[:, None], 0, b - a + 1)
-    cnt = ext.prod(axis=1)
-    cell = np.repeat(np.arange(len(cell_lo), dtype=np.int64), cnt)
-    kk = _ramp(cnt)
-    e = ext[cell]
-    vid = ((a[cell, 0] + kk % e[:, 0]) * g + a[cell, 1] + (kk // e[:, 0]) % e[:, 1]) * g + a[cell, 2] + kk // (e[:, 0] * e[:, 1])
-    tc = ptr[vid + 1] - ptr[vid]
-    pc = np.repeat(cell, tc)
-    pt = tri_of[np.repeat(ptr[vid], tc) + _ramp(tc)]
-    keep = np.zeros(nF, bool)
-    keep[tris] = True
-    sel = keep[pt]
-    key = np.unique(pc[sel] * nF + pt[sel])
-    pc, pt = key // nF, key % nF
-    # the exact box test (voxels are coarser than the boxes)
-    pad = tol.CONVEX_PLANE_RELATIVE * solid.prep.diagonal
-    hit = ((tlo[pt] <= cell_hi[pc] + pad) & (thi[pt] >= cell_lo[pc] - pad)).all(axis=1)
-    return key[hit]
-
-
-def _pairs_and_sides(solid: _Solid, cells: VoronoiCells, cell_lo, cell_hi, mixed: np.ndarray):
+def _pairs_and_sides(solid: _Solid, cells: VoronoiCells, tree: cKDTree, cell_lo, cell_hi, mixed: np.ndarray):
     """The (cell, triangle) pairs to clip and the planes each pair's triangle violates.
 
-    Candidates are the pairs whose bounding boxes overlap (:func:`_box_pairs`: every pair that
-    meets is one, no search across cells); pairs with all three corners beyond one bisector
-    plane of the cell are dropped.
+    Candidates (a superset of the pairs that meet, no search across cells): on small inputs the
+    pairs whose bounding boxes overlap, else the seeds within reach of each triangle's centre
+    (``tree``, a cKDTree of the seeds). Pairs with all three corners beyond one bisector plane of
+    the cell are dropped.
 
     Returns
     -------
@@ -255,9 +221,10 @@ def _pairs_and_sides(solid: _Solid, cells: VoronoiCells, cell_lo, cell_hi, mixed
     bis_normal, bis_offset = cells.all_planes()
     indptr = cells.indptr
     cell_nplanes = np.diff(indptr)
+    t = V[F[mixed]]
     if len(cell_lo) * len(mixed) <= tol.CLIPPED_DENSE_PAIRS:
-        # few enough for one dense (cells, triangles) box test
-        tlo, thi = solid.triangle_grid[5][mixed].T, solid.triangle_grid[6][mixed].T
+        # few enough for one dense (cells, triangles) bounding-box test
+        tlo, thi = t.min(axis=1).T, t.max(axis=1).T
         pad = tol.CONVEX_PLANE_RELATIVE * solid.prep.diagonal
         clo, chi = (cell_lo - pad).T[:, :, None], (cell_hi + pad).T[:, :, None]
         # one axis at a time: a reduction over a last axis of 3 costs more than the comparisons
@@ -266,7 +233,16 @@ def _pairs_and_sides(solid: _Solid, cells: VoronoiCells, cell_lo, cell_hi, mixed
         pc, pt = np.nonzero(hit)
         key = pc * nF + mixed[pt]
     else:
-        key = _box_pairs(solid, cell_lo, cell_hi, mixed)
+        # a triangle within r of its centre c meets cell i only if |c - s_i| <= d_nn(c) + 2 r
+        # (a point of it nearer s_i than any seed is within r of c): one ball query per triangle
+        c = t.mean(axis=1)
+        r = np.sqrt(((t - c[:, None]) ** 2).sum(axis=2).max(axis=1))
+        d_nn = tree.query(c)[0]
+        reach = d_nn + 2.0 * r + tol.CONVEX_PLANE_RELATIVE * solid.prep.diagonal
+        lists = tree.query_ball_point(c, reach, return_sorted=False)
+        cnt = np.fromiter(map(len, lists), np.int64, len(lists))
+        pc = np.fromiter(itertools.chain.from_iterable(lists), np.int64, int(cnt.sum()))
+        key = np.sort(pc * nF + np.repeat(mixed, cnt))
     pair_cell, pair_tri = key // nF, key % nF
     # each (cell, corner) once against the cell's planes
     corner_key = pair_cell[:, None] * nV + F[pair_tri]
@@ -325,7 +301,8 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
         return None
 
     # ---- exterior: input triangles clipped to the cells (as the convex many-plane path)
-    vert_cell = cKDTree(cells.seeds).query(V)[1].astype(np.int64)
+    tree = cKDTree(cells.seeds)
+    vert_cell = tree.query(V)[1].astype(np.int64)
     corner_cell = vert_cell[F]
     whole = (corner_cell[:, 0] == corner_cell[:, 1]) & (corner_cell[:, 1] == corner_cell[:, 2])
     mixed = np.flatnonzero(~whole)
@@ -334,7 +311,7 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
     cstart = np.searchsorted(np.repeat(face_cell, face_size), np.arange(n))
     cell_lo = np.minimum.reduceat(corner_xyz, cstart, axis=0)
     cell_hi = np.maximum.reduceat(corner_xyz, cstart, axis=0)
-    pair_cell, pair_tri, vrow, vplane = _pairs_and_sides(solid, cells, cell_lo, cell_hi, mixed)
+    pair_cell, pair_tri, vrow, vplane = _pairs_and_sides(solid, cells, tree, cell_lo, cell_hi, mixed)
     poly, poly_vid, poly_size, poly_tag = _clip_pairs_tagged(V, F, pair_tri, vrow, vplane, bis_normal, bis_offset)
     ok = poly_size >= 3
     pair_cell, pair_tri, poly, poly_vid, poly_size, poly_tag = (
@@ -493,13 +470,16 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
         d = uv2[nxt1] - uv2
         turn = d[:, 0] * d[nxt1, 1] - d[:, 1] * d[nxt1, 0]
         left = np.bincount(lrow, weights=turn > 0, minlength=len(loop_size)) == loop_size
-        single = np.zeros(len(loop_size), bool)
-        single[fl_first[(face_loops_end - fl_first) == 1]] = True
-        single &= ~bad[face_cell[loop_of]]
+        # signed area per loop (shoelace about the face's first point): a face with no clockwise
+        # loop has no holes, so each of its loops is a polygon of its own
+        area2 = np.bincount(lrow, weights=uv2[:, 0] * uv2[nxt1, 1] - uv2[:, 1] * uv2[nxt1, 0], minlength=len(loop_size))
+        loop_face_rank = np.repeat(np.arange(len(fl_first)), face_loops_end - fl_first)
+        face_has_hole = np.bincount(loop_face_rank, weights=area2 <= 0, minlength=len(fl_first)) > 0
+        single = ~face_has_hole[loop_face_rank] & ~bad[face_cell[loop_of]]
         # otherwise, a one-loop face is a fan from the first loop point that sees every edge
         # (every fan triangle counter-clockwise: the polygon is star-shaped from that point)
         apex = np.where(left, 0, -1)
-        star = np.flatnonzero(single & ~left)
+        star = np.flatnonzero(single & ~left & (loop_size <= tol.CLIPPED_STAR_MAX_POINTS))
         if len(star):
             ls = loop_size[star]
             lk = np.repeat(np.arange(len(star)), ls * ls)     # (loop, apex k, edge i) triples
@@ -510,8 +490,9 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
             cr = (pi[:, 0] - pk[:, 0]) * (pj[:, 1] - pk[:, 1]) - (pi[:, 1] - pk[:, 1]) * (pj[:, 0] - pk[:, 0])
             adjacent = (ii == kk) | ((ii + 1) % ls[lk] == kk)
             ok_t = (cr > 0) | adjacent
-            fail = np.bincount(lk * 64 + np.minimum(kk, 63), weights=~ok_t, minlength=len(star) * 64).reshape(-1, 64)
-            seen = np.arange(64)[None, :] < np.minimum(ls, 64)[:, None]
+            w = tol.CLIPPED_STAR_MAX_POINTS
+            fail = np.bincount(lk * w + kk, weights=~ok_t, minlength=len(star) * w).reshape(-1, w)
+            seen = np.arange(w)[None, :] < ls[:, None]
             good = (fail == 0) & seen
             has = good.any(axis=1)
             apex[star[has]] = np.argmax(good[has], axis=1)
@@ -525,16 +506,20 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
             t, which = _fan_polygons(pid[lstart[lrep] + off], ls)
             tri_out.append(t)
             tri_out_face.append(loop_of[fan_loop][which])
-        for f0, f1 in zip(fl_first.tolist(), face_loops_end.tolist()):
+        # the rest (faces with holes, loops seen whole from none of their points): triangulated
+        rest = np.zeros(len(fl_first), bool)
+        np.logical_or.at(rest, loop_face_rank, ~fan_loop)
+        rest &= ~bad[face_cell[loop_of[fl_first]]]
+        for f0, f1 in zip(fl_first[rest].tolist(), face_loops_end[rest].tolist()):
             face = int(loop_of[f0])
-            if fan_loop[f0] or bad[face_cell[face]]:
-                continue
-            p0, p1 = int(lstart[f0]), int(lstart[f1 - 1] + loop_size[f1 - 1])
-            bounds = (lstart[f0:f1] - p0).tolist() + [p1 - p0]
-            pts2 = uv2[p0:p1]
+            # its loops not fanned above (all of them where the face has holes)
+            lps = [q for q in range(f0, f1) if not fan_loop[q]]
+            idx = np.concatenate([np.arange(lstart[q], lstart[q] + loop_size[q]) for q in lps])
+            bounds = np.cumsum([0] + [int(loop_size[q]) for q in lps]).tolist()
+            pts2 = uv2[idx]
             t = np.asarray(m3.triangulate([pts2[a:b] for a, b in zip(bounds[:-1], bounds[1:])], eps), np.int64)
             if len(t):
-                tri_out.append(pid[p0:p1][t])
+                tri_out.append(pid[idx][t])
                 tri_out_face.append(np.full(len(t), face, np.int64))
         if tri_out:
             tri_parts.append(np.concatenate(tri_out))
@@ -559,33 +544,34 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
     ec = np.repeat(tcell, 3)
     fwd = (ec * n_all + ea) * n_all + eb
     rev = (ec * n_all + eb) * n_all + ea
+    # closed by index: the sorted directed edges equal the sorted reversed ones, without repeats.
+    # Both are sorted by cell first and each cell has as many of either, so a mismatch stays
+    # within its cell's range
     fs = np.sort(fwd)
-    dup = np.zeros(len(fs), bool)
-    dup[1:] = fs[1:] == fs[:-1]
-    bad[(fs[dup] // n_all) // n_all] = True
-    jr = np.minimum(np.searchsorted(fs, rev), len(fs) - 1)
-    no_rev = fs[jr] != rev
-    bad[ec[no_rev | (ea == eb)]] = True
+    wrong = fs != np.sort(rev)
+    wrong[1:] |= fs[1:] == fs[:-1]
+    bad[(fs[wrong] // n_all) // n_all] = True
+    bad[ec[ea == eb]] = True
     keep_t = ~bad[tcell]
     tri_all, tcell, tsrc, tplane = tri_all[keep_t], tcell[keep_t], tsrc[keep_t], tplane[keep_t]
     if len(tri_all) == 0:
         return [], [], np.flatnonzero(bad)
 
-    # ---- islands: connected components of each cell's triangles (vertices are per cell)
-    o = np.argsort(tcell, kind="stable")
-    tri_all, tcell, tsrc, tplane = tri_all[o], tcell[o], tsrc[o], tplane[o]
-    cellv = _per_cell(all_pts, tri_all, tcell)
-    inv = cellv.inv
-    nu = len(cellv.verts)
+    # ---- islands: connected components of each cell's triangles. Vertices are keyed by
+    # (cell, point), so no component spans two cells, and as keys are sorted by cell and
+    # connected_components numbers components by their first vertex, labels ascend with the cell
+    ukey, inv = np.unique((tcell[:, None] * n_all + tri_all).reshape(-1), return_inverse=True)
+    inv = inv.reshape(-1, 3)
+    nu = len(ukey)
     g = coo_matrix((np.ones(2 * len(inv)), (np.r_[inv[:, 0], inv[:, 1]], np.r_[inv[:, 1], inv[:, 2]])), shape=(nu, nu))
     _, vlabel = connected_components(g, directed=False)
-    tlab = vlabel[inv[:, 0]]
-    # component ids ordered by cell (labels of one cell's vertices are not interleaved with
-    # another's only by accident): sort triangles by (cell, component)
-    o = np.lexsort((tlab, tcell))
-    tri_all, tcell, tsrc, tplane, tlab = tri_all[o], tcell[o], tsrc[o], tplane[o], tlab[o]
-    comp = np.r_[0, np.cumsum((tlab[1:] != tlab[:-1]) | (tcell[1:] != tcell[:-1]))]
-    isl = _per_cell(all_pts, tri_all, comp)
+    vorder = np.argsort(vlabel, kind="stable")
+    pos = np.empty(nu, np.int64)
+    pos[vorder] = np.arange(nu)
+    tcomp = vlabel[inv[:, 0]]
+    o = np.argsort(tcomp, kind="stable")
+    tri_all, tcell, tsrc, tplane, tcomp = pos[inv[o]], tcell[o], tsrc[o], tplane[o], tcomp[o]
+    isl = _per_cell(all_pts[ukey[vorder] % n_all], tri_all, tcomp, owner=vlabel[vorder])
     comp_cell = tcell[isl.tstart]
     dust = tol.MIN_FRAGMENT_VOLUME_RELATIVE * prep.volume
     neg = isl.volume < -dust

@@ -160,7 +160,10 @@ def fracture_volume_detailed(
         cs, many = None, True  # the cost model prefers clipping the triangles
     # the convex few-seed path needs no triangulation: qhull runs only if something reads it
     lazy = cs is not None and _few_seeds(len(seeds), cs)
-    cells = voronoi_cells(seeds, solid.lo, solid.hi, extra=extra, mirror=big, lazy=lazy)
+    # the clipping path lists the cells' faces (cell_faces), which mirror sites can make
+    # degenerate (cospherical seed / mirror quadruples); it does not need small cells
+    clipping = radius is None and convex_path and cs is None and not many and solid.prep.cap is None
+    cells = voronoi_cells(seeds, solid.lo, solid.hi, extra=extra, mirror=big and not clipping, lazy=lazy)
     if cs is not None:
         got = _fracture_convex(solid, cs, cells)
         if got is not None:

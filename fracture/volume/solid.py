@@ -73,7 +73,6 @@ class _Solid:
     _convex_local: bool | None = None
     _support_ids: np.ndarray | None = None
     _edge_max: float | None = None
-    _tri_grid: tuple | None = None
 
     @property
     def grid(self) -> ParityGrid:
@@ -216,36 +215,6 @@ class _Solid:
         fa, fb = tol.CONVEX_FEW_COST_MS
         ma, mb = tol.CONVEX_MANY_COST_MS
         return fa + fb * faces <= ma + mb * faces * span * span
-
-    @property
-    def triangle_grid(self) -> tuple:
-        """Uniform grid of the prepared triangles' bounding boxes (cached; the clipping path's
-        (cell, triangle) candidates, :mod:`fracture.volume.clipped`).
-
-        Returns
-        -------
-        (origin (3,), voxel (3,), G, ptr (G**3 + 1,) int64, tri (N,) int64, tri_lo (F, 3), tri_hi (F, 3))
-            The triangles whose box touches voxel ``(i, j, k)`` are
-            ``tri[ptr[v]:ptr[v + 1]]``, ``v = (i * G + j) * G + k``.
-        """
-        if self._tri_grid is None:
-            v, f = self.prep.vertices, self.prep.faces
-            g = int(np.clip(round(2.0 * len(f) ** (1.0 / 3.0)), 4, 64))
-            vox = np.maximum(self.hi - self.lo, 1e-300) / g
-            t = v[f]
-            tlo, thi = t.min(axis=1), t.max(axis=1)
-            i0 = np.clip(np.floor((tlo - self.lo) / vox).astype(np.int64), 0, g - 1)
-            i1 = np.clip(np.floor((thi - self.lo) / vox).astype(np.int64), 0, g - 1)
-            ext = i1 - i0 + 1
-            cnt = ext.prod(axis=1)
-            tri = np.repeat(np.arange(len(f), dtype=np.int64), cnt)
-            k = _ramp(cnt)
-            e = ext[tri]
-            vid = ((i0[tri, 0] + k % e[:, 0]) * g + i0[tri, 1] + (k // e[:, 0]) % e[:, 1]) * g + i0[tri, 2] + k // (e[:, 0] * e[:, 1])
-            o = np.argsort(vid, kind="stable")
-            ptr = np.searchsorted(vid[o], np.arange(g ** 3 + 1)).astype(np.int64)
-            self._tri_grid = (self.lo, vox, g, ptr, tri[o], tlo, thi)
-        return self._tri_grid
 
     @property
     def edge_max(self) -> float:
