@@ -56,8 +56,9 @@ def spawn_object(world, spec: ObjectSpec) -> int:
                       color=spec.color, static=spec.static)
 
 
-#: Baked fragments fit their object when their volumes add up to its volume, and their box is its box,
-#: within this fraction (the GLB stores positions as float32).
+#: Baked fragments fit their object when their box is its box within this fraction of its diagonal (the
+#: GLB stores positions as float32), and their volumes add up to its volume as a runtime fracture's must
+#: (game.break_plan.VOLUME_SUM_TOLERANCE: the surface method's fans overlap on non-star-shaped meshes).
 BAKED_FIT_RELATIVE = 1e-3
 
 
@@ -105,7 +106,9 @@ def baked_plan_from_file(world, path, mesh: trimesh.Trimesh, scale, d: Destructi
     local = trimesh.Trimesh(np.asarray(mesh.vertices) - com[0], mesh.faces, process=False)
     diag = float(np.linalg.norm(local.bounds[1] - local.bounds[0]))
     off = float(np.abs(np.concatenate([lo - local.bounds[0], hi - local.bounds[1]])).max())
-    if abs(total - float(vol[0])) > BAKED_FIT_RELATIVE * float(vol[0]) or off > BAKED_FIT_RELATIVE * diag:
+    from .break_plan import VOLUME_SUM_TOLERANCE
+
+    if abs(total - float(vol[0])) > VOLUME_SUM_TOLERANCE * float(vol[0]) or off > BAKED_FIT_RELATIVE * diag:
         raise ScenarioError(f"{where}: the fragments of {path} are not this object's mesh "
                             f"(volume {total:.6g} m^3 against {float(vol[0]):.6g}, boxes {off:.3g} m apart); "
                             "bake the object's own mesh file, at its scale 1")
