@@ -112,6 +112,6 @@ CLIPPED_TRIANGULATE_RELATIVE = 1e-10
 #: Up to this many (cell, mixed triangle) combinations the clipping path finds its candidate pairs
 #: by one dense bounding-box test; above, by one ball query of the seeds per triangle.
 CLIPPED_DENSE_PAIRS = 1 << 19
-#: Cut-face loops of up to this many points are tested for a fan apex (all (apex, edge) pairs,
-#: quadratic); longer non-convex loops go to ``manifold3d.triangulate``.
-CLIPPED_STAR_MAX_POINTS = 24
+#: A non-convex cut-face loop is tried as a fan from this many of its points (spread around it;
+#: the first from which every edge turns counter-clockwise); if none, ``manifold3d.triangulate``.
+CLIPPED_STAR_APEXES = 6

@@ -738,3 +738,96 @@ def test_convex_many_path_big_triangles_and_seam_free_uvs(n):
         close = d <= 1e-9
         assert close.mean() > 0.9
         np.testing.assert_allclose(a.uv[ea][close], b.uv[eb[j[close]]], atol=1e-7)
+
+
+# --------------------------------------------------------------------------- non-convex clipping path (issue 15)
+
+CLIPPED_MESHES = ("bunny.obj", "teddy2_VHACD_CHs.obj", "objects/mug_col.obj",
+                  "random_urdfs/000/000.obj", "random_urdfs/014/014.obj", "torus")
+
+
+def _clip_mesh(name):
+    if name == "torus":
+        return trimesh.creation.torus(1.0, 0.35, 24, 12)
+    return _mesh(name)
+
+
+@pytest.mark.parametrize("name", CLIPPED_MESHES)
+@pytest.mark.parametrize("n", [10, 50, 100])
+def test_clipping_path_equals_manifold_path(name, n):
+    """Non-convex solids are cut by clipping their triangles to the cells (booleans only for the
+    cells that path leaves): closed fragments equal to the manifold3d path's, cell by cell."""
+    m = _clip_mesh(name)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FractureWarning)  # mug / teddy / 000: bodies merged
+        solid = solid_for(m)
+        pts = fracture.sample_seeds(m, n, np.random.default_rng(300 + n))
+        fast = fracture_volume_detailed(m, 0, None, points=pts)
+        slow = fracture_volume_detailed(m, 0, None, points=pts, convex_path=False)
+    assert solid.convex is None and not solid.convex_many
+    assert fast.stats.get("clipped") and not slow.stats.get("clipped")
+    assert fast.stats["booleans"] == fast.stats["clipped_redo"] < n  # booleans only for the cells left
+    assert slow.stats["booleans"] > 0
+    np.testing.assert_array_equal(fast.cell, slow.cell)
+    scale = solid.prep.volume
+    area_scale = _area(solid.prep.vertices, solid.prep.faces).sum()
+    assert abs(sum(f.volume for f in fast.fragments) - scale) <= VOL_REL * scale
+    for a, b in zip(fast.fragments, slow.fragments):
+        assert a.mesh.is_watertight and a.mesh.is_winding_consistent
+        _assert_same_piece(a, b, solid, area_scale)
+
+
+def test_clipping_path_most_cells_without_booleans():
+    """On the smooth meshes every cell is built by clipping; on random_urdfs/000 (a union of 15
+    overlapping bodies, nearly coincident sheets) the cells whose crossings cannot be ordered
+    exactly go to manifold3d."""
+    for name, most in (("bunny.obj", 0), ("teddy2_VHACD_CHs.obj", 0), ("random_urdfs/014/014.obj", 0),
+                       ("random_urdfs/000/000.obj", 30)):
+        st = _fracture(name, 100).stats
+        assert st.get("clipped") and st["clipped_redo"] <= most, (name, st)
+
+
+def test_clipping_path_uv_and_determinism():
+    """Exterior UVs interpolate the input's in their source triangle, interior UVs are planar and
+    finite; the same seed gives the same arrays."""
+    m = trimesh.creation.torus(1.0, 0.35, 24, 12)
+    v = np.asarray(m.vertices)
+    m.visual = trimesh.visual.TextureVisuals(uv=v[:, [0, 2]] * 0.3 + 0.5)
+    res = fracture_volume_detailed(m, 30, np.random.default_rng(4))
+    assert res.stats.get("clipped") and res.stats["booleans"] == 0
+    for fr in res.fragments:
+        fv, ff = fr.arrays()
+        ext_v = np.unique(ff[~fr.interior])
+        np.testing.assert_allclose(fr.uv[ext_v], fv[ext_v][:, [0, 2]] * 0.3 + 0.5, atol=1e-9)
+        assert np.isfinite(fr.uv).all() and fr.interior.any() and (~fr.interior).any()
+    again = fracture_volume_detailed(m, 30, np.random.default_rng(4))
+    for a, b in zip(res.fragments, again.fragments):
+        for x, y in zip(a.arrays(), b.arrays()):
+            np.testing.assert_array_equal(x, y)
+        np.testing.assert_array_equal(a.uv, b.uv)
+        np.testing.assert_array_equal(a.interior, b.interior)
+        np.testing.assert_array_equal(a.source_faces, b.source_faces)
+
+
+def test_clipping_path_declines_to_booleans(monkeypatch):
+    """Cells the clipping path leaves are cut by manifold3d (here: all of them, as if every cell
+    had failed a check), with the same fragments."""
+    m = _mesh("bunny.obj")
+    pts = fracture.sample_seeds(m, 20, np.random.default_rng(9))
+    ref = fracture_volume_detailed(m, 0, None, points=pts)
+    import fracture.volume.dispatch as dispatch
+
+    real = dispatch._fracture_clipped
+
+    def all_redone(solid, cells):
+        frags, cell_of, redo = real(solid, cells)
+        return [], [], np.arange(len(cells.seeds))
+
+    monkeypatch.setattr(dispatch, "_fracture_clipped", all_redone)
+    res = fracture_volume_detailed(m, 0, None, points=pts)
+    assert res.stats["clipped_redo"] == 20 and res.stats["booleans"] > 0
+    np.testing.assert_array_equal(res.cell, ref.cell)
+    solid = solid_for(m)
+    area_scale = _area(solid.prep.vertices, solid.prep.faces).sum()
+    for a, b in zip(res.fragments, ref.fragments):
+        _assert_same_piece(a, b, solid, area_scale)

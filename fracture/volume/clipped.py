@@ -476,26 +476,27 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
         loop_face_rank = np.repeat(np.arange(len(fl_first)), face_loops_end - fl_first)
         face_has_hole = np.bincount(loop_face_rank, weights=area2 <= 0, minlength=len(fl_first)) > 0
         single = ~face_has_hole[loop_face_rank] & ~bad[face_cell[loop_of]]
-        # otherwise, a one-loop face is a fan from the first loop point that sees every edge
+        # otherwise, a one-loop face is a fan from a loop point that sees every edge
         # (every fan triangle counter-clockwise: the polygon is star-shaped from that point)
         apex = np.where(left, 0, -1)
-        star = np.flatnonzero(single & ~left & (loop_size <= tol.CLIPPED_STAR_MAX_POINTS))
+        star = np.flatnonzero(single & ~left)
         if len(star):
+            # apex candidates: CLIPPED_STAR_APEXES points spread evenly around the loop
             ls = loop_size[star]
-            lk = np.repeat(np.arange(len(star)), ls * ls)     # (loop, apex k, edge i) triples
-            r = _ramp(ls * ls)
-            kk, ii = r // ls[lk], r % ls[lk]
+            na = tol.CLIPPED_STAR_APEXES
+            cand = (np.arange(na)[None, :] * ls[:, None]) // na                      # (S, na)
+            lk = np.repeat(np.arange(len(star)), ls * na)                           # (loop, apex, edge)
+            r = _ramp(ls * na)
+            ka, ii = r // ls[lk], r % ls[lk]
+            kk = cand[lk, ka]
             base = lstart[star][lk]
             pk, pi, pj = uv2[base + kk], uv2[base + ii], uv2[nxt1[base + ii]]
             cr = (pi[:, 0] - pk[:, 0]) * (pj[:, 1] - pk[:, 1]) - (pi[:, 1] - pk[:, 1]) * (pj[:, 0] - pk[:, 0])
             adjacent = (ii == kk) | ((ii + 1) % ls[lk] == kk)
-            ok_t = (cr > 0) | adjacent
-            w = tol.CLIPPED_STAR_MAX_POINTS
-            fail = np.bincount(lk * w + kk, weights=~ok_t, minlength=len(star) * w).reshape(-1, w)
-            seen = np.arange(w)[None, :] < ls[:, None]
-            good = (fail == 0) & seen
+            fail = np.bincount(lk * na + ka, weights=~((cr > 0) | adjacent), minlength=len(star) * na).reshape(-1, na)
+            good = fail == 0
             has = good.any(axis=1)
-            apex[star[has]] = np.argmax(good[has], axis=1)
+            apex[star[has]] = cand[has, np.argmax(good[has], axis=1)]
         fan_loop = single & (apex >= 0)
         tri_out, tri_out_face = [], []
         if fan_loop.any():
@@ -603,7 +604,9 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
     # source faces per island
     src_pairs = np.stack([isl.rank[exterior], prep.face_index[tsrc[exterior]]], axis=1)
     src_pairs = src_pairs[src_pairs[:, 1] >= 0]
-    src_pairs = src_pairs[np.unique(src_pairs[:, 0] * (len(F) + 1) + src_pairs[:, 1], return_index=True)[1]]
+    # keyed by (fragment, input face): input faces may outnumber the prepared ones (merged bodies)
+    n_in = np.int64(max(int(prep.face_index.max()), 0) + 1)
+    src_pairs = src_pairs[np.unique(src_pairs[:, 0] * n_in + src_pairs[:, 1], return_index=True)[1]]
     sstart = np.searchsorted(src_pairs[:, 0], np.arange(len(isl.cells) + 1))
     frags, cell_of = [], []
     interior = ~exterior

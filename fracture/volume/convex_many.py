@@ -339,7 +339,9 @@ def _fracture_convex_many(solid: _Solid, cells: VoronoiCells):
     # source faces (input face index) per fragment
     src_pairs = np.stack([rank[exterior], prep.face_index[tsrc[exterior]]], axis=1)
     src_pairs = src_pairs[src_pairs[:, 1] >= 0]
-    src_pairs = src_pairs[np.unique(src_pairs[:, 0] * (len(F) + 1) + src_pairs[:, 1], return_index=True)[1]]
+    # keyed by (fragment, input face): input faces may outnumber the prepared ones
+    n_in = np.int64(max(int(prep.face_index.max()), 0) + 1)
+    src_pairs = src_pairs[np.unique(src_pairs[:, 0] * n_in + src_pairs[:, 1], return_index=True)[1]]
     uv_all = None
     if solid.has_uv:
         uv_all = np.zeros((len(verts), 2))
