@@ -115,3 +115,7 @@ CLIPPED_DENSE_PAIRS = 1 << 19
 #: A non-convex cut-face loop is tried as a fan from this many of its points (spread around it;
 #: the first from which every edge turns counter-clockwise); if none, ``manifold3d.triangulate``.
 CLIPPED_STAR_APEXES = 6
+#: Two surface crossings of one cell edge this close along it (relative to the edge length) may
+#: be swapped when their order contradicts the face's boundary (they come from the rounding of
+#: two nearly coincident sheets); farther apart, the cell goes to the boolean path instead.
+CLIPPED_SWAP_RELATIVE = 1e-9

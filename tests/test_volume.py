@@ -779,10 +779,10 @@ def test_clipping_path_equals_manifold_path(name, n):
 
 def test_clipping_path_most_cells_without_booleans():
     """On the smooth meshes every cell is built by clipping; on random_urdfs/000 (a union of 15
-    overlapping bodies, nearly coincident sheets) the cells whose crossings cannot be ordered
-    exactly go to manifold3d."""
+    overlapping bodies, nearly coincident sheets) crossings swapped by rounding are put back in
+    order, and the few cells still not exact go to manifold3d."""
     for name, most in (("bunny.obj", 0), ("teddy2_VHACD_CHs.obj", 0), ("random_urdfs/014/014.obj", 0),
-                       ("random_urdfs/000/000.obj", 30)):
+                       ("random_urdfs/000/000.obj", 6)):
         st = _fracture(name, 100).stats
         assert st.get("clipped") and st["clipped_redo"] <= most, (name, st)
 

@@ -402,6 +402,33 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
     tpar = np.einsum("ij,ij->i", new_pts[spt, 1:] - pa[erow], pb[erow] - pa[erow])
     o = np.lexsort((tpar, erow))
     spt = spt[o]
+    # crossings closer than rounding can come out of the sort swapped (nearly coincident sheets:
+    # random_urdfs/000, a union of 15 overlapping bodies):
+    # along a -> b the face's boundary leaves the edge at an exit (the start of one of its
+    # clipped-triangle edges) and comes back at an entry (the end of one), alternately, starting
+    # with an exit when a is inside; two neighbours that are both the wrong kind are swapped
+    if len(spt):
+        g_all = np.int64(nV + n_new)
+        a_fc = face_of_plane[a_plane]
+        from_keys = np.sort(a_fc * g_all + a_from)
+        ck = ring_face[erow] * g_all + nV + spt
+        jf = np.minimum(np.searchsorted(from_keys, ck), len(from_keys) - 1)
+        is_exit = from_keys[jf] == ck
+        pos = _ramp(cnt)
+        want_exit = in_a[erow] ^ (pos % 2 == 1)
+        wrong = is_exit != want_exit
+        # only where they are that close (along the edge, relative to its length)
+        ts = tpar[o]
+        elen2 = np.einsum("ij,ij->i", pb - pa, pb - pa)[erow]
+        near = np.abs(ts[1:] - ts[:-1]) <= tol.CLIPPED_SWAP_RELATIVE * elen2[1:]
+        pair = wrong[:-1] & wrong[1:] & (erow[:-1] == erow[1:]) & near
+        if pair.any():
+            # in a run of swappable neighbours, swap at its even offsets only
+            run_start = np.r_[True, ~pair[:-1]]
+            idx = np.arange(len(pair))
+            first = np.maximum.accumulate(np.where(run_start, idx, 0))
+            j = np.flatnonzero(pair & ((idx - first) % 2 == 0))
+            spt[j], spt[j + 1] = spt[j + 1], spt[j].copy()
     # nodes per ring edge: corner a, its crossings in order, corner b; piece j is inside
     # when in_a xor (j odd)
     nn = cnt + 2
