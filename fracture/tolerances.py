@@ -119,3 +119,9 @@ CLIPPED_STAR_APEXES = 6
 #: be swapped when their order contradicts the face's boundary (they come from the rounding of
 #: two nearly coincident sheets); farther apart, the cell goes to the boolean path instead.
 CLIPPED_SWAP_RELATIVE = 1e-9
+#: Cost model of the clipping path against the boolean path (ms, fitted on the 2-core development
+#: machine, 2026-12-16, over bunny, teddy, random_urdfs/014 and tori of 576 to 40,000 triangles at 2
+#: to 100 seeds): clipping ``a + b * seeds + c * sqrt(faces)``, booleans ``d * seeds + e * faces``.
+#: Booleans come out cheaper only for small meshes at a handful of seeds (014 at 2-5 seeds).
+CLIPPED_COST_MS = (2.0, 0.3, 0.1)
+BOOLEAN_COST_MS = (0.5, 0.006)

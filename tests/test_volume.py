@@ -754,9 +754,11 @@ def _clip_mesh(name):
 
 @pytest.mark.parametrize("name", CLIPPED_MESHES)
 @pytest.mark.parametrize("n", [10, 50, 100])
-def test_clipping_path_equals_manifold_path(name, n):
+def test_clipping_path_equals_manifold_path(name, n, monkeypatch):
     """Non-convex solids are cut by clipping their triangles to the cells (booleans only for the
-    cells that path leaves): closed fragments equal to the manifold3d path's, cell by cell."""
+    cells that path leaves): closed fragments equal to the manifold3d path's, cell by cell (the
+    clipping path forced where the cost model would pick the booleans)."""
+    monkeypatch.setattr("fracture.volume.solid._Solid.clipping_cheaper", lambda self, n_seeds: True)
     m = _clip_mesh(name)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", FractureWarning)  # mug / teddy / 000: bodies merged
@@ -831,3 +833,17 @@ def test_clipping_path_declines_to_booleans(monkeypatch):
     area_scale = _area(solid.prep.vertices, solid.prep.faces).sum()
     for a, b in zip(res.fragments, ref.fragments):
         _assert_same_piece(a, b, solid, area_scale)
+
+
+def test_clipping_path_cost_model():
+    """The boolean path is kept only where it is estimated cheaper: a small mesh at very few seeds."""
+    small = solid_for(_mesh("random_urdfs/014/014.obj"))
+    assert not small.clipping_cheaper(2) and small.clipping_cheaper(50)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FractureWarning)
+        teddy = solid_for(_mesh("teddy2_VHACD_CHs.obj"))
+    assert teddy.clipping_cheaper(2) and teddy.clipping_cheaper(100)
+    m = _mesh("random_urdfs/014/014.obj")
+    pts = fracture.sample_seeds(m, 2, np.random.default_rng(1))
+    st = fracture_volume_detailed(m, 0, None, points=pts).stats
+    assert not st.get("clipped") and st["booleans"] > 0

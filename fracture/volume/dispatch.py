@@ -162,7 +162,8 @@ def fracture_volume_detailed(
     lazy = cs is not None and _few_seeds(len(seeds), cs)
     # the clipping path lists the cells' faces (cell_faces), which mirror sites can make
     # degenerate (cospherical seed / mirror quadruples); it does not need small cells
-    clipping = radius is None and convex_path and cs is None and not many and solid.prep.cap is None
+    clipping = (radius is None and convex_path and cs is None and not many and solid.prep.cap is None
+                and solid.clipping_cheaper(len(seeds)))
     cells = voronoi_cells(seeds, solid.lo, solid.hi, extra=extra, mirror=big and not clipping, lazy=lazy)
     if cs is not None:
         got = _fracture_convex(solid, cs, cells)
@@ -175,7 +176,8 @@ def fracture_volume_detailed(
             return VolumeFracture(got[0], np.asarray(got[1], np.int64), seeds, cells, c, radius,
                                   {**_NO_BOOLEANS, "convex_many": True})
     seed_inside = np.ones(len(seeds), bool) if points is None else solid.grid.contains(seeds)
-    if radius is None and convex_path and solid.prep.cap is None:
+    if radius is None and convex_path and solid.prep.cap is None and (clipping or cs is not None or many):
+        # (after a convex path declined, whatever the cost model says: it was to cut no boolean)
         got = _clipped_then_booleans(solid, cells, seed_inside)
         if got is not None:
             return VolumeFracture(got[0], np.asarray(got[1], np.int64), seeds, cells, c, radius, got[2])

@@ -216,6 +216,15 @@ class _Solid:
         ma, mb = tol.CONVEX_MANY_COST_MS
         return fa + fb * faces <= ma + mb * faces * span * span
 
+    def clipping_cheaper(self, n_seeds: int) -> bool:
+        """Whether the clipping path's estimated cost at ``n_seeds`` seeds is below the boolean
+        path's (``CLIPPED_COST_MS``: ``a + b * seeds + c * sqrt(faces)``; ``BOOLEAN_COST_MS``:
+        ``d * seeds + e * faces``): the booleans win only on small meshes with very few seeds."""
+        faces = len(self.prep.faces)
+        a, b, c = tol.CLIPPED_COST_MS
+        d, e = tol.BOOLEAN_COST_MS
+        return a + b * n_seeds + c * faces ** 0.5 < d * n_seeds + e * faces
+
     @property
     def edge_max(self) -> float:
         """Length of the longest edge of the prepared triangles, in metres (cached)."""

@@ -22,7 +22,9 @@ islands split with ``decompose`` and returned as trimesh meshes.
 * ``path``: ``convex`` when the convex fast path (half-space clipping, no
   booleans) ran, ``convex_many`` when the convex many-plane path (input
   triangles clipped to the cells, no booleans) ran, else ``manifold``
-  (from ``fracture_mesh(..., stats=...)``);
+  (from ``fracture_mesh(..., stats=...)``), ``clipped+Kb`` when the clipping path
+  (:mod:`fracture.volume.clipped`: non-convex solids, input triangles clipped to the cells)
+  ran and left K cells to manifold3d booleans;
 * ``fresh_ms``: prepared mesh but new seed points on every run (the cached
   tree of solid pieces may still have to grow for them).
 
@@ -159,7 +161,8 @@ def compare(shapes=("cylinder", "icosphere20k"), seeds=(10, 50, 100), repeat: in
             game_ms = _time(lambda: [(f.arrays(), f.hull_vertices) for f in ours()], repeat)
             st: dict = {}
             fracture.fracture_mesh(mesh, method="volume", points=pts, stats=st)
-            path = "convex" if st.get("convex") else "convex_many" if st.get("convex_many") else "manifold"
+            path = ("convex" if st.get("convex") else "convex_many" if st.get("convex_many")
+                    else f"clipped+{st['booleans']}b" if st.get("clipped") else "manifold")
             fresh = []  # prepared mesh, but new seeds every time (pieces tree still growing)
             for k in range(repeat):
                 p2 = fracture.sample_seeds(mesh, n, np.random.default_rng(1000 * n + k))
