@@ -49,7 +49,7 @@ from ..voronoi import VoronoiCells, cell_faces
 from .convex_many import _lerp_canonical, _plane_dist
 from .polytopes import _fan, _fan_polygons, _per_cell
 from .solid import _Solid
-from .vec import _corner_planar_uv, _ramp
+from .vec import _corner_planar_uv, _ramp, _rows
 
 __all__ = ["_fracture_clipped", "_clip_pairs_tagged"]
 
@@ -105,7 +105,7 @@ def _clip_pairs_tagged(V, F, pair_tri, vrow, vplane, bis_normal, bis_offset):
     # repeats column 0 (the ring closed), so a point's successor is the next column
     rec = np.full((n_pairs, width + 1, 6), -1.0)
     tri = F[pair_tri[by]]
-    rec[:, :3, :3] = V[tri]
+    rec[:, :3, :3] = _rows(V, tri)
     rec[:, :3, 3] = tri
     rec[:, 3] = rec[:, 0]
     size = np.full(n_pairs, 3, np.int64)
@@ -119,7 +119,7 @@ def _clip_pairs_tagged(V, F, pair_tri, vrow, vplane, bis_normal, bis_offset):
         if w_in == 0:  # every polygon still clipping is empty already
             continue
         ring = rec[:m, :w_in + 1]
-        dist = _plane_dist(ring[:, :, :3], bis_normal[plane][:, None, :], bis_offset[plane][:, None])
+        dist = _plane_dist(ring[:, :, :3], _rows(bis_normal, plane)[:, None, :], np.take(bis_offset, plane)[:, None])
         d0, d1 = dist[:, :w_in], dist[:, 1:]
         valid = cols[None, :w_in] < ring_size[:, None]
         keep_pt = valid & (d0 <= 0)
@@ -128,17 +128,28 @@ def _clip_pairs_tagged(V, F, pair_tri, vrow, vplane, bis_normal, bis_offset):
         slot = np.cumsum(flags, axis=1) - 1
         new_size = slot[:, -1] + 1
         w_out = min(width, max(w_in, int(new_size.max())))
-        out = np.full((m, w_out + 1, 6), -1.0)
-        rs, js = np.nonzero(keep_pt)
-        out[rs, slot[rs, 2 * js]] = ring[rs, js]
-        rs, js = np.nonzero(crossing)
-        cs = slot[rs, 2 * js + 1]
-        a, b = ring[rs, js], ring[rs, js + 1]
-        out[rs, cs, :3] = _lerp_canonical(a[:, :3], b[:, :3], dist[rs, js], dist[rs, js + 1])
-        out[rs, cs, 4] = plane[rs]
-        out[rs, cs, 5] = _shared_tag(a[:, 4:6], b[:, 4:6])
+        # flat row indices and np.take: 2D fancy indexing costs several times more here
+        wr, wo = w_in + 1, w_out + 1
+        ring_flat = np.ascontiguousarray(ring).reshape(-1, 6)
+        dist_flat = dist.reshape(-1)
+        slot_flat = slot.reshape(-1)
+        out = np.full((m * wo, 6), -1.0)
+        kf = np.flatnonzero(keep_pt.reshape(-1))                   # r * w_in + j
+        rs, js = kf // w_in, kf % w_in
+        out[rs * wo + slot_flat[rs * (2 * w_in) + 2 * js]] = np.take(ring_flat, rs * wr + js, axis=0)
+        cf = np.flatnonzero(crossing.reshape(-1))
+        rs, js = cf // w_in, cf % w_in
+        src = rs * wr + js
+        a, b = np.take(ring_flat, src, axis=0), np.take(ring_flat, src + 1, axis=0)
+        rec_new = np.empty((len(cf), 6))
+        rec_new[:, :3] = _lerp_canonical(a[:, :3], b[:, :3], np.take(dist_flat, src), np.take(dist_flat, src + 1))
+        rec_new[:, 3] = -1.0
+        rec_new[:, 4] = np.take(plane, rs)
+        rec_new[:, 5] = _shared_tag(a[:, 4:6], b[:, 4:6])
+        out[rs * wo + slot_flat[rs * (2 * w_in) + 2 * js + 1]] = rec_new
         ne = np.flatnonzero(new_size > 0)
-        out[ne, new_size[ne]] = out[ne, 0]
+        out[ne * wo + new_size[ne]] = out[ne * wo]
+        out = out.reshape(m, wo, 6)
         rec[:m, :w_out + 1] = out
         size[:m] = new_size
     back = np.empty_like(by)
@@ -221,7 +232,7 @@ def _pairs_and_sides(solid: _Solid, cells: VoronoiCells, tree: cKDTree, cell_lo,
     bis_normal, bis_offset = cells.all_planes()
     indptr = cells.indptr
     cell_nplanes = np.diff(indptr)
-    t = V[F[mixed]]
+    t = _rows(V, _rows(F, mixed))
     if len(cell_lo) * len(mixed) <= tol.CLIPPED_DENSE_PAIRS:
         # few enough for one dense (cells, triangles) bounding-box test
         tlo, thi = t.min(axis=1).T, t.max(axis=1).T
@@ -245,7 +256,7 @@ def _pairs_and_sides(solid: _Solid, cells: VoronoiCells, tree: cKDTree, cell_lo,
         key = np.sort(pc * nF + np.repeat(mixed, cnt))
     pair_cell, pair_tri = key // nF, key % nF
     # each (cell, corner) once against the cell's planes
-    corner_key = pair_cell[:, None] * nV + F[pair_tri]
+    corner_key = pair_cell[:, None] * nV + _rows(F, pair_tri)
     ucorner, corner_of = np.unique(corner_key, return_inverse=True)
     corner_of = corner_of.reshape(-1, 3)
     ucell, uvert = ucorner // nV, ucorner % nV
@@ -253,7 +264,7 @@ def _pairs_and_sides(solid: _Solid, cells: VoronoiCells, tree: cKDTree, cell_lo,
     rstart = np.cumsum(cnt) - cnt
     urow = np.repeat(np.arange(len(ucorner)), cnt)
     uplane = np.repeat(indptr[ucell], cnt) + _ramp(cnt)
-    outside = _plane_dist(V[uvert[urow]], bis_normal[uplane], bis_offset[uplane]) > 0
+    outside = _plane_dist(_rows(V, np.take(uvert, urow)), _rows(bis_normal, uplane), np.take(bis_offset, uplane)) > 0
     cnt = cell_nplanes[pair_cell]
     prow = np.repeat(np.arange(len(pair_cell)), cnt)
     j = _ramp(cnt)
@@ -307,7 +318,7 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
     whole = (corner_cell[:, 0] == corner_cell[:, 1]) & (corner_cell[:, 1] == corner_cell[:, 2])
     mixed = np.flatnonzero(~whole)
     # cell boxes from their corners (faces are sorted by cell, every cell has faces)
-    corner_xyz = centres[corner_vertex]
+    corner_xyz = _rows(centres, corner_vertex)
     cstart = np.searchsorted(np.repeat(face_cell, face_size), np.arange(n))
     cell_lo = np.minimum.reduceat(corner_xyz, cstart, axis=0)
     cell_hi = np.maximum.reduceat(corner_xyz, cstart, axis=0)
@@ -360,7 +371,7 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
     face_of_plane = np.full(n_planes, -1, np.int64)
     face_of_plane[fplane[real_face]] = np.flatnonzero(real_face)
     used_tets = np.unique(corner_vertex)
-    cc = centres[used_tets]
+    cc = _rows(centres, used_tets)
     in_box = np.isfinite(cc).all(axis=1) & (cc > solid.lo).all(axis=1) & (cc < solid.hi).all(axis=1)
     tet_in = np.zeros(len(tets), bool)
     tet_in[used_tets[in_box]] = solid.grid.contains(cc[in_box])
@@ -372,7 +383,7 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
     sel = real_face[ring_face]
     ring_face, ta, tb = ring_face[sel], ta[sel], tb[sel]
     x, y = face_cell[ring_face], face_site[ring_face]
-    A, B = tets[ta], tets[tb]
+    A, B = _rows(tets, ta), _rows(tets, tb)
     third = (A[:, :, None] == B[:, None, :]).any(axis=2) & (A != x[:, None]) & (A != y[:, None])
     if not (third.sum(axis=1) == 1).all():
         return None
@@ -398,8 +409,9 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
     bad[x[~agree]] = True
     erow = np.repeat(np.arange(len(ta)), cnt)
     spt = sp[lo_i[erow] + _ramp(cnt)]
-    pa, pb = all_pts[corner_base + ta], all_pts[corner_base + tb]
-    tpar = np.einsum("ij,ij->i", new_pts[spt, 1:] - pa[erow], pb[erow] - pa[erow])
+    pa, pb = _rows(all_pts, corner_base + ta), _rows(all_pts, corner_base + tb)
+    pe = _rows(pa, erow)
+    tpar = np.einsum("ij,ij->i", _rows(all_pts, nV + spt) - pe, _rows(pb, erow) - pe)
     o = np.lexsort((tpar, erow))
     spt = spt[o]
     # crossings closer than rounding can come out of the sort swapped (nearly coincident sheets:
@@ -474,14 +486,14 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
     if len(order):
         # 2D frame per face (u x w = the face's outward normal): counter-clockwise loops
         # bound it, clockwise ones are holes, as triangulate expects
-        nrm = bis_normal[fplane[loop_of]]
+        nrm = _rows(bis_normal, fplane[loop_of])
         helper = np.where(np.abs(nrm[:, :1]) < 0.9, np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]]))
         ua = cross3(helper, nrm)
         ua /= np.linalg.norm(ua, axis=1, keepdims=True)
         wa = cross3(nrm, ua)
         pid = e_from[order]
         lrow = np.repeat(np.arange(len(loop_size)), loop_size)
-        p3 = all_pts[pid]
+        p3 = _rows(all_pts, pid)
         # relative to the face's first point, for precision
         fl_first = np.flatnonzero(np.r_[True, loop_of[1:] != loop_of[:-1]])
         face_first_loop = np.repeat(fl_first, np.diff(np.r_[fl_first, len(loop_of)]))
@@ -494,7 +506,7 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
         # a face bounded by one loop turning left at every point is convex: a fan
         nxt1 = np.arange(len(pid)) + 1
         nxt1[lstart + loop_size - 1] = lstart
-        d = uv2[nxt1] - uv2
+        d = _rows(uv2, nxt1) - uv2
         turn = d[:, 0] * d[nxt1, 1] - d[:, 1] * d[nxt1, 0]
         left = np.bincount(lrow, weights=turn > 0, minlength=len(loop_size)) == loop_size
         # signed area per loop (shoelace about the face's first point): a face with no clockwise
@@ -517,7 +529,7 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
             ka, ii = r // ls[lk], r % ls[lk]
             kk = cand[lk, ka]
             base = lstart[star][lk]
-            pk, pi, pj = uv2[base + kk], uv2[base + ii], uv2[nxt1[base + ii]]
+            pk, pi, pj = _rows(uv2, base + kk), _rows(uv2, base + ii), _rows(uv2, np.take(nxt1, base + ii))
             cr = (pi[:, 0] - pk[:, 0]) * (pj[:, 1] - pk[:, 1]) - (pi[:, 1] - pk[:, 1]) * (pj[:, 0] - pk[:, 0])
             adjacent = (ii == kk) | ((ii + 1) % ls[lk] == kk)
             fail = np.bincount(lk * na + ka, weights=~((cr > 0) | adjacent), minlength=len(star) * na).reshape(-1, na)
@@ -561,7 +573,7 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
     tf, j = _fan(poly_size)
     ext_tri = np.stack([poly_gid[tf, 0], poly_gid[tf, j], poly_gid[tf, j + 1]], axis=1)
     whole_tris = np.flatnonzero(whole)
-    tri_all = np.concatenate([int_tri, ext_tri, F[whole_tris]])
+    tri_all = np.concatenate([int_tri, ext_tri, _rows(F, whole_tris)])
     tcell = np.concatenate([int_cell, pair_cell[tf], corner_cell[whole_tris, 0]])
     tsrc = np.concatenate([np.full(len(int_tri), -1, np.int64), pair_tri[tf], whole_tris])
     tplane = np.concatenate([int_plane, np.full(len(ext_tri) + len(whole_tris), -1, np.int64)])
@@ -599,7 +611,7 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
     tcomp = vlabel[inv[:, 0]]
     o = np.argsort(tcomp, kind="stable")
     tri_all, tcell, tsrc, tplane, tcomp = pos[inv[o]], tcell[o], tsrc[o], tplane[o], tcomp[o]
-    isl = _per_cell(all_pts[ukey[vorder] % n_all], tri_all, tcomp, owner=vlabel[vorder])
+    isl = _per_cell(_rows(all_pts, np.take(ukey, vorder) % n_all), tri_all, tcomp, owner=np.take(vlabel, vorder))
     comp_cell = tcell[isl.tstart]
     dust = tol.MIN_FRAGMENT_VOLUME_RELATIVE * prep.volume
     neg = isl.volume < -dust
@@ -618,7 +630,8 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
         if len(ext_tris):
             corner = inv[ext_tris].reshape(-1)
             src = np.repeat(tsrc[ext_tris], 3)
-            a, b, c = (V[F[src, kk]] for kk in range(3))
+            fs3 = _rows(F, src)
+            a, b, c = (_rows(V, fs3[:, kk]) for kk in range(3))
             p = verts[corner]
             v0, v1, v2 = b - a, c - a, p - a
             d00, d01, d11 = (v0 * v0).sum(1), (v0 * v1).sum(1), (v1 * v1).sum(1)
@@ -626,7 +639,7 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
             den = d00 * d11 - d01 * d01
             bv = (d11 * d20 - d01 * d21) / den
             bw = (d00 * d21 - d01 * d20) / den
-            uvt = prep.uv[F[src]]
+            uvt = _rows(prep.uv, fs3)
             uv_all[corner] = (1 - bv - bw)[:, None] * uvt[:, 0] + bv[:, None] * uvt[:, 1] + bw[:, None] * uvt[:, 2]
     # source faces per island
     src_pairs = np.stack([isl.rank[exterior], prep.face_index[tsrc[exterior]]], axis=1)

@@ -229,7 +229,7 @@ def _per_cell(points: np.ndarray, tri: np.ndarray, tcell: np.ndarray, owner: np.
     if owner is None:
         ukey, inv = np.unique((tcell[:, None] * n + tri).reshape(-1), return_inverse=True)
         inv = inv.reshape(-1, 3)
-        verts = points[ukey % n]
+        verts = np.take(points, ukey % n, axis=0)  # (take: faster than fancy row gathers)
         cells, vstart = np.unique(ukey // n, return_index=True)
     else:
         ukey, inv, verts = owner * n + np.arange(n), tri, points
@@ -241,8 +241,8 @@ def _per_cell(points: np.ndarray, tri: np.ndarray, tcell: np.ndarray, owner: np.
     tstart = np.searchsorted(tcell, cells)
     tcount = np.diff(np.append(tstart, len(tcell)))
     rank = np.repeat(np.arange(len(cells)), tcount)
-    ref = verts[vstart]
-    tv = verts[inv] - ref[rank][:, None, :]
+    ref = np.take(verts, vstart, axis=0)
+    tv = np.take(verts, inv, axis=0) - np.take(ref, rank, axis=0)[:, None, :]
     det = np.einsum("ij,ij->i", tv[:, 0], cross3(tv[:, 1], tv[:, 2]))
     wsum = det[:, None] * (tv[:, 0] + tv[:, 1] + tv[:, 2])       # (T, 3) moment terms
     if len(cells) and (tcount > 0).all():

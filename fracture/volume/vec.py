@@ -15,6 +15,12 @@ def _dots(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.einsum("ij,kj->ik", a, b)
 
 
+def _rows(a: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """``a[idx]`` for an (N, ...) array and integer indices (any shape): ``np.take`` along axis 0,
+    several times faster than fancy indexing for row gathers in this numpy (2.4)."""
+    return np.take(a, idx, axis=0)
+
+
 def _ramp(cnt: np.ndarray) -> np.ndarray:
     """0, 1, ..., cnt[0] - 1, 0, 1, ..., cnt[1] - 1, ... (int64)."""
     return np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)
