@@ -44,7 +44,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from .. import tolerances as tol
-from ..finish import cross3, make_fragment
+from ..finish import _trusted_fragment, cross3
 from ..voronoi import VoronoiCells, cell_faces
 from .convex_many import _lerp_canonical, _plane_dist
 from .polytopes import _fan, _fan_polygons, _per_cell
@@ -269,7 +269,8 @@ def _pairs_and_sides(solid: _Solid, cells: VoronoiCells, tree: cKDTree, cell_lo,
     prow = np.repeat(np.arange(len(pair_cell)), cnt)
     j = _ramp(cnt)
     plane_idx = indptr[pair_cell][prow] + j
-    out0, out1, out2 = (outside[rstart[corner_of[prow, k]] + j] for k in range(3))
+    co = np.ascontiguousarray(corner_of.T)
+    out0, out1, out2 = (np.take(outside, np.take(rstart, np.take(co[k], prow)) + j) for k in range(3))
     miss = np.zeros(len(pair_cell), bool)
     miss[prow[out0 & out1 & out2]] = True
     viol = (out0 | out1 | out2) & ~miss[prow]
@@ -467,9 +468,7 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
     touched = np.zeros(len(face_size), bool)
     touched[a_face] = True
     touched[ring_face[cnt > 0]] = True
-    all_in = np.zeros(len(face_size), bool)
-    all_in[real_face] = True
-    np.logical_and.at(all_in, ring_face, in_a)
+    all_in = real_face & (np.bincount(ring_face, weights=~in_a, minlength=len(face_size)) == 0)
     fan_face = all_in & ~touched
     loop_face = touched
     fan_sel = fan_face[np.repeat(np.arange(len(face_size)), face_size)]
@@ -498,9 +497,9 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
         fl_first = np.flatnonzero(np.r_[True, loop_of[1:] != loop_of[:-1]])
         face_first_loop = np.repeat(fl_first, np.diff(np.r_[fl_first, len(loop_of)]))
         lstart = np.cumsum(loop_size) - loop_size
-        ref = p3[lstart[face_first_loop]]
-        rel = p3 - ref[lrow]
-        uv2 = np.stack([np.einsum("ij,ij->i", rel, ua[lrow]), np.einsum("ij,ij->i", rel, wa[lrow])], axis=1)
+        ref = _rows(p3, lstart[face_first_loop])
+        rel = p3 - _rows(ref, lrow)
+        uv2 = np.stack([np.einsum("ij,ij->i", rel, _rows(ua, lrow)), np.einsum("ij,ij->i", rel, _rows(wa, lrow))], axis=1)
         eps = tol.CLIPPED_TRIANGULATE_RELATIVE * prep.diagonal
         face_loops_end = np.r_[fl_first[1:], len(loop_of)]
         # a face bounded by one loop turning left at every point is convex: a fan
@@ -547,8 +546,7 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
             tri_out.append(t)
             tri_out_face.append(loop_of[fan_loop][which])
         # the rest (faces with holes, loops seen whole from none of their points): triangulated
-        rest = np.zeros(len(fl_first), bool)
-        np.logical_or.at(rest, loop_face_rank, ~fan_loop)
+        rest = np.bincount(loop_face_rank, weights=~fan_loop, minlength=len(fl_first)) > 0
         rest &= ~bad[face_cell[loop_of[fl_first]]]
         for f0, f1 in zip(fl_first[rest].tolist(), face_loops_end[rest].tolist()):
             face = int(loop_of[f0])
@@ -650,12 +648,18 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
     sstart = np.searchsorted(src_pairs[:, 0], np.arange(len(isl.cells) + 1))
     frags, cell_of = [], []
     interior = ~exterior
+    src_all = np.ascontiguousarray(src_pairs[:, 1], dtype=np.int64)
+    vol = isl.volume.tolist()
+    v0s, v1s = isl.vstart.tolist(), (isl.vstart + isl.vcount).tolist()
+    t0s, t1s = isl.tstart.tolist(), (isl.tstart + isl.tcount).tolist()
+    s0s, s1s = sstart[:-1].tolist(), sstart[1:].tolist()
+    ccell = comp_cell.tolist()
+    com = np.ascontiguousarray(isl.com)
     for kk in np.flatnonzero(keep).tolist():
-        v0, v1 = int(isl.vstart[kk]), int(isl.vstart[kk] + isl.vcount[kk])
-        t0, t1 = int(isl.tstart[kk]), int(isl.tstart[kk] + isl.tcount[kk])
-        frags.append(make_fragment(
-            verts[v0:v1], inv[t0:t1] - v0, interior[t0:t1], uv=None if uv_all is None else uv_all[v0:v1],
-            source_faces=src_pairs[sstart[kk]:sstart[kk + 1], 1], volume=float(isl.volume[kk]),
-            center_mass=isl.com[kk]))
-        cell_of.append(int(comp_cell[kk]))
+        v0, v1, t0, t1 = v0s[kk], v1s[kk], t0s[kk], t1s[kk]
+        # the arrays already in make_fragment's output form; hull points built lazily as there
+        frags.append(_trusted_fragment(
+            verts[v0:v1], inv[t0:t1] - v0, interior[t0:t1], None if uv_all is None else uv_all[v0:v1], None,
+            src_all[s0s[kk]:s1s[kk]], vol[kk], com[kk].copy(), None, None))
+        cell_of.append(ccell[kk])
     return frags, cell_of, np.flatnonzero(bad)

@@ -209,8 +209,12 @@ def _clipped_then_booleans(solid, cells: VoronoiCells, seed_inside: np.ndarray):
     vol = solid.prep.volume
     if abs(sum(fr.volume for fr in frags) - vol) > 10 * tol.VOLUME_RELATIVE * vol:
         return None
-    out = sorted(zip(cell_of, frags), key=lambda t: (t[0],) + _order_key(t[1]))
-    return [fr for _, fr in out], [i for i, _ in out], stats
+    # by cell, then centre of mass rounded as _order_key does (one lexsort, stable like sorted)
+    if not frags:
+        return [], [], stats
+    key = np.round(np.array([fr.center_mass for fr in frags]), 12)
+    order = np.lexsort((key[:, 2], key[:, 1], key[:, 0], np.asarray(cell_of))).tolist()
+    return [frags[k] for k in order], [cell_of[k] for k in order], stats
 
 
 def fracture_volume(mesh: trimesh.Trimesh, n: int, rng: np.random.Generator, *, stats: dict | None = None,
