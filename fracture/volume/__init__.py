@@ -24,6 +24,11 @@ Algorithm, one module per step or strategy
      enumeration, no boolean;
    * :mod:`~fracture.volume.convex_many`: any other convex solid; the input
      triangles clipped to the cells, no boolean;
+   * :mod:`~fracture.volume.clipped`: any other closed solid (non-convex), where
+     a cost model prefers it: the input triangles clipped to the cells, the cut
+     faces built from the clipped edges and the cell edges inside the solid,
+     islands as separate fragments; manifold3d only for the cells it cannot
+     build exactly;
    * :mod:`~fracture.volume.boolean`: one manifold3d intersection per cell
      (smaller solid pieces, cells taken whole, composed colour classes on big
      meshes), islands as separate fragments.

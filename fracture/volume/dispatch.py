@@ -11,12 +11,16 @@ that takes them:
    the lower (:meth:`~fracture.volume.solid._Solid.few_plane_cheaper`);
 2. the convex many-plane path (:mod:`fracture.volume.convex_many`) on any
    other convex solid;
-3. the boolean path (:mod:`fracture.volume.boolean`) everywhere else, and
-   where a convex path declines (degenerate cells, failed checks).
+3. the clipping path (:mod:`fracture.volume.clipped`) on any other closed solid
+   without caps where its estimated cost is the lower
+   (:meth:`~fracture.volume.solid._Solid.clipping_cheaper`), and where a convex
+   path declines; the cells it cannot build exactly go to the boolean path;
+4. the boolean path (:mod:`fracture.volume.boolean`) everywhere else.
 
-The convex paths are skipped for impact-localised fracture (``radius``: its
-far part is a boolean difference) and with ``convex_path=False``. One seed
-(without ``radius``) gives the whole solid, one fragment per body.
+The convex and clipping paths are skipped for impact-localised fracture
+(``radius``: its far part is a boolean difference) and with
+``convex_path=False``. One seed (without ``radius``) gives the whole solid,
+one fragment per body.
 """
 from __future__ import annotations
 
@@ -63,7 +67,9 @@ class VolumeFracture:
         Work counters of the clipping step (``free_cells``: cells taken whole
         without a boolean, ``booleans``, ``boolean_triangles``: the summed
         triangle count of the solid pieces the booleans ran on) and, when a
-        convex path cut the cells, ``convex`` or ``convex_many`` (True).
+        convex path cut the cells, ``convex`` or ``convex_many`` (True); when
+        the clipping path did, ``clipped`` (True) and ``clipped_redo`` (the
+        cells it left to the booleans, counted in ``booleans``).
         Empty for the one-cell results.
     """
 
@@ -109,8 +115,8 @@ def fracture_volume_detailed(
         connected island (see :mod:`fracture.volume`). Taken as checked (a
         positive finite length).
     convex_path : bool
-        False forces the manifold3d clipping even where a convex path
-        applies (for tests and comparisons).
+        False forces the manifold3d booleans even where a convex path or the
+        clipping path applies (for tests and comparisons).
 
     Returns
     -------
