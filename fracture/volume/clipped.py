@@ -384,11 +384,22 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
     sel = real_face[ring_face]
     ring_face, ta, tb = ring_face[sel], ta[sel], tb[sel]
     x, y = face_cell[ring_face], face_site[ring_face]
-    A, B = _rows(tets, ta), _rows(tets, tb)
-    third = (A[:, :, None] == B[:, None, :]).any(axis=2) & (A != x[:, None]) & (A != y[:, None])
-    if not (third.sum(axis=1) == 1).all():
+    # consecutive tetrahedra around edge (x, y) share a third site l: with a, b their other
+    # sites, sums and sums of squares give a - b and a + b, hence a and l (integer arithmetic;
+    # columns added one by one: reductions over a last axis of 4 cost more than the adds)
+    A, B = _rows(tets, ta).T, _rows(tets, tb).T
+    sa, sb = A[0] + A[1] + A[2] + A[3], B[0] + B[1] + B[2] + B[3]
+    diff = sa - sb
+    if (diff == 0).any():
         return None
-    site_l = A[third]
+    A2, B2 = A * A, B * B
+    plus = (A2[0] + A2[1] + A2[2] + A2[3] - B2[0] - B2[1] - B2[2] - B2[3]) // diff
+    site_l = sa - x - y - (diff + plus) // 2
+    # (exactly when the sets are as described: l is in both and is neither x nor y)
+    l_in_a = (A[0] == site_l) | (A[1] == site_l) | (A[2] == site_l) | (A[3] == site_l)
+    l_in_b = (B[0] == site_l) | (B[1] == site_l) | (B[2] == site_l) | (B[3] == site_l)
+    if not (l_in_a & l_in_b & (site_l != x) & (site_l != y)).all():
+        return None
     lkey = x * n + np.where(site_l < n, site_l, 0)
     qplane = np.minimum(np.searchsorted(csr_key, lkey), n_planes - 1)
     qplane = np.where((site_l < n) & (csr_key[qplane] == lkey), qplane, -1)
