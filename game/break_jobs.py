@@ -551,7 +551,7 @@ def _swap(world, job: BreakJob, frame, frame_index: int) -> None:
         r = R @ unit_center(job.plan, unit)
         b.position = tr.position + r
         b.velocity = np.zeros(3) if b.mass <= 0 else v0 + np.cross(w0, r)
-    _local_impact(world, job, parked.bodies, v0)
+    local_impact(world, job, parked.bodies, v0)
     state = res.breaking
     state.break_count += 1
     for b in parked.bodies:
@@ -594,7 +594,7 @@ def prepare_worker(world) -> None:
         worker.prepare(shape.vertices, shape.faces, d.method)
 
 
-def _local_impact(world, job: BreakJob, bodies, object_velocity) -> None:
+def local_impact(world, job: BreakJob, bodies, object_velocity) -> None:
     """Hand the projectile's impulse to the fragments near the contact (game/impact.py)."""
     from .impact import local_transfer
 

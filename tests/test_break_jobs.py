@@ -219,6 +219,31 @@ def test_determinism_across_processes_with_the_worker(tmp_path):
     assert pa.shape == pb.shape and np.abs(pa - pb).max() <= 1e-9
 
 
+def test_an_immediate_break_also_hands_the_hit_to_the_pieces_at_the_contact():
+    """The thesis's immediate mode resolves the hit locally too: pieces fly, momentum is conserved."""
+    w = make_world(renderer=None, gravity=False, seed=50, settings={"rest_despawn_s": None, "break_mode": "immediate"})
+    try:
+        e = spawn_body(w, fracture.cylinder(), (0, 3, 0),          # in the air: the ground takes no part
+                       destructible=Destructible(seeds=50, method="volume", support="none"))
+        shot = {}
+        w.resources.script.add(0.3, lambda w_: shot.setdefault("p", spawn_projectile(w_, (0, 3.2, 1.5), (0, 0, -20.0),
+                                                                                   0.1, 2.0)))
+        g = Game(w)
+        for _ in range(90):
+            g.frame(1 / 60)
+            if not w.alive(e):
+                break
+        assert not w.alive(e)
+        p = shot["p"]
+        rows = [(rb.mass, v.linear) for _, rb, v in w.query(RigidBody, Velocity)]
+        total = sum(m * v for m, v in rows)
+        np.testing.assert_allclose(total, [0.0, 0.0, -40.0], atol=0.4)       # 1 % of the shot's momentum
+        assert max(np.linalg.norm(v.linear) for eid, _f, v in w.query(FragmentOf, Velocity)) >= 1.0
+        assert np.linalg.norm(w.get(p, Velocity).linear) > 0.5               # it does not stop dead
+    finally:
+        release(w)
+
+
 def test_a_projectile_hit_goes_into_the_fragments_it_hits_and_adds_no_energy():
     """Gravity off, 2 kg at 20 m/s into the thesis cylinder: the pieces at the contact take the impulse."""
     from game.impact import local_transfer

@@ -62,6 +62,7 @@ from ..physics import Physics
 from ..scene import shape_mesh, spawn_bodies
 from ..stats import BreakRecord
 from ..support import island_plan
+from .break_detection import impulse_between
 
 log = logging.getLogger("game.systems.breaking")
 
@@ -73,7 +74,7 @@ def run(world, frame) -> None:
     if res.settings.destruction.break_mode == "immediate":
         for p in pending:
             break_entity(world, p.entity, impact=p.impact, reason=p.reason, frame=frame, impulse=p.impulse,
-                         radius=p.radius)
+                         radius=p.radius, hit_by=p.hit_by)
         return
     t0 = time.perf_counter()
     index = frame.index if frame is not None else 0
@@ -90,7 +91,7 @@ def run(world, frame) -> None:
 
 
 def break_entity(world, eid: int, impact=None, reason: str = "script", frame=None, impulse: float = 0.0,
-                 radius: float | None = None) -> list[int] | None:
+                 radius: float | None = None, hit_by: int | None = None) -> list[int] | None:
     """Fracture entity ``eid`` now; returns the new bodies' entities, or None if it did not break.
 
     ``impact`` is a world-space point (used by the volume method). The entity
@@ -100,7 +101,9 @@ def break_entity(world, eid: int, impact=None, reason: str = "script", frame=Non
     ``impulse`` damages the bonds around ``impact``; any other break breaks
     every bond, or with ``radius`` those within it of ``impact``. An island
     (:class:`game.components.Island`) splits without a fracture; None if
-    nothing split off.
+    nothing split off. ``hit_by``: the projectile whose contact broke it; its
+    impulse of this frame goes to the pieces at the contact (game/impact.py), as in
+    the budgeted mode.
     """
     if not world.alive(eid):
         return None
@@ -141,10 +144,13 @@ def break_entity(world, eid: int, impact=None, reason: str = "script", frame=Non
             log.log(level, "fracture of %s: %s", name, msg)
     part = anchored = None
     units, statics = [np.array([i]) for i in range(len(plan))], [False] * len(plan)
+    job = break_jobs.BreakJob(eid, name, plan.seeds, d.method, 0, None if impact is None else np.asarray(impact, float),
+                              impact_body, now, 0, 0, True, reason, graph=graph, impulse=float(impulse),
+                              script_radius=radius, hit_by=hit_by)
+    job.plan, job.damage_point = plan, impact_body
+    if hit_by is not None:             # this frame's impulse from the projectile (the local transfer, game/impact.py)
+        job.hit_impulse = impulse_between(world.events.read(Contact), eid, hit_by)
     if graph:
-        job = break_jobs.BreakJob(eid, name, plan.seeds, d.method, 0, impact, impact_body, now, 0, 0, True, reason,
-                                  graph=True, impulse=float(impulse), script_radius=radius)
-        job.plan, job.damage_point = plan, impact_body
         if not break_jobs.decide_units(world, job):
             return None
         units, statics, part, anchored = job.units, job.unit_static, job.partition, job.anchored
@@ -155,6 +161,7 @@ def break_entity(world, eid: int, impact=None, reason: str = "script", frame=Non
     state.break_count += 1
     bodies = break_jobs.bodies_of_units(world, eid, name, plan, units, statics, part, anchored, state.break_count)
     w0 = vel.angular if vel is not None else np.zeros(3)
+    break_jobs.local_impact(world, job, bodies, np.zeros(3) if vel is None else np.asarray(vel.linear, np.float64))
     break_jobs.remove_intact(world, eid)
     bit = res.ghosts.free_bit()
     group, mask = Physics.ghost_filter(bit) if plan.ghosts else (None, None)
