@@ -124,7 +124,9 @@ def fracture_mesh(
         ``boolean_triangles`` (manifold3d intersections run and the summed
         triangle count of the solid pieces they ran on), and ``convex`` /
         ``convex_many`` (True when the convex few-plane / many-plane path
-        cut the cells without booleans). Left as it is by the surface method,
+        cut the cells without booleans), ``clipped`` (True when the clipping
+        path of non-convex solids, :mod:`fracture.volume.clipped`, cut them)
+        and ``clipped_redo`` (its cells left to booleans). Left as it is by the surface method,
         by the volume method's one-cell and fallback results.
 
     Returns

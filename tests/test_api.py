@@ -151,7 +151,9 @@ def test_stats_are_filled_by_the_volume_method_only():
     fracture.fracture_mesh(fracture.cylinder(), 10, "surface", seed=0, stats=surface)
     assert convex == {"free_cells": 0, "booleans": 0, "boolean_triangles": 0, "convex": True}
     assert many == {"free_cells": 0, "booleans": 0, "boolean_triangles": 0, "convex_many": True}
-    assert general["booleans"] > 0 and general["boolean_triangles"] > 0 and "convex" not in general
+    # a non-convex solid takes the clipping path (fracture/volume/clipped.py); cells it cannot finish exactly
+    # go to booleans, and are counted
+    assert general.get("clipped") and general["booleans"] == general["clipped_redo"] and "convex" not in general
     assert surface == {"kept": 1}
 
 
