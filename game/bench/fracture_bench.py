@@ -172,7 +172,8 @@ def main(seeds, methods, repeat: int = 20, out: str = "out/bench-fracture") -> i
             st: dict = {}
             fracture.fracture_mesh(mesh, n_seeds=SWEEP_SEEDS, method="volume", seed=0, stats=st)  # warm-up
             ms = _time(lambda i: fracture.fracture_mesh(mesh, n_seeds=SWEEP_SEEDS, method="volume", seed=i), repeat)
-            path = "convex" if st.get("convex") else "convex_many" if st.get("convex_many") else "manifold"
+            path = "convex" if st.get("convex") else "convex_many" if st.get("convex_many") else \
+                "clipped" if st.get("clipped") else "manifold"
             sweep.append({"shape": shape, "triangles": int(len(mesh.faces)), "seeds": SWEEP_SEEDS, "ms_lazy": ms, "path": path})
         tri = np.array([r["triangles"] for r in sweep], float)
         ms = np.array([r["ms_lazy"] for r in sweep])
