@@ -38,7 +38,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from . import tolerances as tol
-from .topology import components as _components, edge_topology, signed_volumes
+from .topology import components as _components, edge_topology, signed_volumes, weld_meshgl
 from .winding import winding_number
 
 __all__ = ["RepairedSolid", "solidify", "boundary_faces", "tiles"]
@@ -351,15 +351,7 @@ def solidify(vertices: np.ndarray, faces: np.ndarray, uv: np.ndarray | None, dia
     # zero-area triangles kept to bridge T-junctions are flipped away (same surface, no slivers)
     union = union.remove_degenerates()
     g = union.to_mesh64()
-    vp = np.asarray(g.vert_properties, dtype=np.float64)
-    tri = np.asarray(g.tri_verts, dtype=np.int64).reshape(-1, 3)
-    rep = np.arange(len(vp), dtype=np.int64)
-    mf = np.asarray(g.merge_from_vert, dtype=np.int64)
-    if len(mf):
-        rep[mf] = np.asarray(g.merge_to_vert, dtype=np.int64)
-    used = np.zeros(len(vp), bool)
-    used[rep] = True
-    compact = np.cumsum(used) - 1
+    vp, tri, rep, used, compact = weld_meshgl(g)
     vo = vp[used]
     fo = compact[rep[tri]]
     fid = np.asarray(g.face_id, dtype=np.int64) - 1

@@ -108,3 +108,38 @@ def components(neighbour: np.ndarray, n_faces: int) -> tuple[int, np.ndarray]:
     dst = neighbour[ok] // 3
     g = coo_matrix((np.ones(len(dst), dtype=np.int8), (src[ok], dst)), shape=(n_faces, n_faces))
     return connected_components(g, directed=False)
+
+
+def weld_meshgl(g):
+    """The vertex welding a manifold3d ``MeshGL64`` describes, applied.
+
+    manifold3d splits a vertex where its properties differ and lists the copies in
+    ``merge_from_vert`` -> ``merge_to_vert``; one representative per position makes
+    the triangles a closed, indexed mesh again.
+
+    Parameters
+    ----------
+    g : manifold3d.MeshGL64
+
+    Returns
+    -------
+    vert_properties : (P, K) float64
+        The mesh's vertex rows (position first), unwelded.
+    tri : (T, 3) int64
+        Triangles into ``vert_properties``.
+    rep : (P,) int64
+        Each row's representative row.
+    used : (P,) bool
+        Rows that are representatives.
+    compact : (P,) int64
+        A representative row's index among the representatives (``compact[rep[tri]]``: welded faces).
+    """
+    vp = np.asarray(g.vert_properties, dtype=np.float64)
+    tri = np.asarray(g.tri_verts, dtype=np.int64).reshape(-1, 3)
+    rep = np.arange(len(vp), dtype=np.int64)
+    mf = np.asarray(g.merge_from_vert, dtype=np.int64)
+    if len(mf):
+        rep[mf] = np.asarray(g.merge_to_vert, dtype=np.int64)
+    used = np.zeros(len(vp), bool)
+    used[rep] = True
+    return vp, tri, rep, used, np.cumsum(used) - 1

@@ -28,3 +28,17 @@ def test_pairing_components_and_volumes():
     g = f[:12].copy()
     g[0] = g[0, ::-1]
     assert edge_topology(g, len(v))[2:] == (True, False)
+
+
+def test_weld_meshgl_gives_a_closed_indexed_mesh():
+    import manifold3d as m3
+
+    from fracture.topology import weld_meshgl
+
+    g = m3.Manifold.cube((1.0, 2.0, 3.0)).to_mesh64()
+    vp, tri, rep, used, compact = weld_meshgl(g)
+    faces = compact[rep[tri]]
+    assert used.sum() == 8 and faces.shape == (12, 3) and faces.max() == 7
+    _, _, _, consistent = edge_topology(faces, 8)
+    assert consistent
+    np.testing.assert_allclose(np.sort(vp[used][:, :3], axis=0)[[0, -1]], [[0, 0, 0], [1, 2, 3]])

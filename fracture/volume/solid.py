@@ -30,6 +30,7 @@ from .. import tolerances as tol
 from ..errors import FractureError, FractureWarning, UnrepairableMeshError
 from ..finish import fibonacci_directions
 from ..prepare import PreparedMesh, edge_topology, n_bodies, prepare_mesh
+from ..topology import weld_meshgl
 from ..voronoi import ParityGrid, VoronoiCells
 from .convexity import _ConvexSolid, _convex_many, _convex_solid
 from .vec import _dots, _ramp
@@ -544,15 +545,7 @@ def _runs(g) -> tuple[np.ndarray, np.ndarray]:
 
 def _unpack(g, run_id: int):
     """MeshGL64 -> welded (vertices, faces, exterior mask, face_id, props)."""
-    vp = np.asarray(g.vert_properties, dtype=np.float64)
-    tri = np.asarray(g.tri_verts, dtype=np.int64).reshape(-1, 3)
-    rep = np.arange(len(vp), dtype=np.int64)
-    mf = np.asarray(g.merge_from_vert, dtype=np.int64)
-    if len(mf):
-        rep[mf] = np.asarray(g.merge_to_vert, dtype=np.int64)
-    used = np.zeros(len(vp), bool)
-    used[rep] = True
-    compact = np.cumsum(used) - 1
+    vp, tri, rep, used, compact = weld_meshgl(g)
     vidx = np.flatnonzero(used)
     faces = compact[rep[tri]]
     ri, ro = _runs(g)
