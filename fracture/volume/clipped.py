@@ -47,7 +47,7 @@ from .. import tolerances as tol
 from ..finish import _trusted_fragment, cross3
 from ..voronoi import VoronoiCells, cell_faces
 from .convex_many import _lerp_canonical, _plane_dist
-from .polytopes import _fan, _fan_polygons, _per_cell
+from .polytopes import _fan, _fan_polygons, _open_cells, _per_cell
 from .solid import _Solid
 from .vec import _corner_planar_uv, _ramp, _rows
 
@@ -588,19 +588,7 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
     tplane = np.concatenate([int_plane, np.full(len(ext_tri) + len(whole_tris), -1, np.int64)])
     # (a kept input corner exactly on a plane is not tagged: its cell fails the closure test)
     n_all = np.int64(len(all_pts))
-    ea = tri_all.reshape(-1)
-    eb = tri_all[:, [1, 2, 0]].reshape(-1)
-    ec = np.repeat(tcell, 3)
-    fwd = (ec * n_all + ea) * n_all + eb
-    rev = (ec * n_all + eb) * n_all + ea
-    # closed by index: the sorted directed edges equal the sorted reversed ones, without repeats.
-    # Both are sorted by cell first and each cell has as many of either, so a mismatch stays
-    # within its cell's range
-    fs = np.sort(fwd)
-    wrong = fs != np.sort(rev)
-    wrong[1:] |= fs[1:] == fs[:-1]
-    bad[(fs[wrong] // n_all) // n_all] = True
-    bad[ec[ea == eb]] = True
+    bad[_open_cells(tri_all, tcell, n_all)] = True
     keep_t = ~bad[tcell]
     tri_all, tcell, tsrc, tplane = tri_all[keep_t], tcell[keep_t], tsrc[keep_t], tplane[keep_t]
     if len(tri_all) == 0:

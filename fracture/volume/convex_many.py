@@ -26,7 +26,7 @@ from scipy.spatial import cKDTree
 from .. import tolerances as tol
 from ..finish import cross3, support_points_batch
 from ..voronoi import VoronoiCells
-from .polytopes import _convex_fragments, _fan, _fan_polygons, _per_cell
+from .polytopes import _convex_fragments, _fan, _fan_polygons, _open_cells, _per_cell
 from .solid import _Solid
 from .vec import _corner_planar_uv, _ramp
 
@@ -321,15 +321,8 @@ def _fracture_convex_many(solid: _Solid, cells: VoronoiCells):
     o = np.argsort(tcell, kind="stable")
     tri_all, tcell, tsrc, tplane = tri_all[o], tcell[o], tsrc[o], tplane[o]
     exterior = tsrc >= 0
-    # closed by index: every directed edge has its reverse, once
     n_all = np.int64(len(all_pts))
-    ea = tri_all.reshape(-1)
-    eb = tri_all[:, [1, 2, 0]].reshape(-1)
-    ec = np.repeat(tcell, 3)
-    fwd = (ec * n_all + ea) * n_all + eb
-    rev = (ec * n_all + eb) * n_all + ea
-    fs = np.sort(fwd)
-    if len(fs) == 0 or (fs[1:] == fs[:-1]).any() or (ea == eb).any() or not np.array_equal(fs, np.sort(rev)):
+    if len(tri_all) == 0 or len(_open_cells(tri_all, tcell, n_all)):     # closed by index, cell by cell
         return None
     cellv = _per_cell(all_pts, tri_all, tcell)
     if abs(cellv.volume.sum() - prep.volume) > 10 * tol.VOLUME_RELATIVE * prep.volume or (cellv.volume < 0).any():

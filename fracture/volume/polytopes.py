@@ -187,6 +187,39 @@ def _clip_polytopes(P, cv, size, fcell, flabel, normals, offsets, eps):
     return P, cv[_reorder_faces(size, perm)], size[perm], fcell[perm], flabel[perm]
 
 
+def _open_cells(tri: np.ndarray, tcell: np.ndarray, n_points: int) -> np.ndarray:
+    """Cells whose triangles are not closed by index (the exactness test of the clipping paths).
+
+    A cell is closed when every directed edge of its triangles has its reverse exactly once and no
+    triangle repeats a corner.
+
+    Parameters
+    ----------
+    tri : (T, 3) int
+        Triangles into a shared point array.
+    tcell : (T,) int
+        Each triangle's cell.
+    n_points : int
+        Length of the point array.
+
+    Returns
+    -------
+    (K,) int
+        The cells that fail, unique.
+    """
+    n = np.int64(n_points)
+    ea = tri.reshape(-1)
+    eb = tri[:, [1, 2, 0]].reshape(-1)
+    ec = np.repeat(tcell, 3)
+    fwd = np.sort((ec * n + ea) * n + eb)
+    rev = np.sort((ec * n + eb) * n + ea)
+    # The keys lead with the cell, so both sorts group by cell, and a closed cell has as many of either:
+    # a mismatch stays within its own cell's range and names it.
+    wrong = fwd != rev
+    wrong[1:] |= fwd[1:] == fwd[:-1]
+    return np.unique(np.concatenate([(fwd[wrong] // n) // n, ec[ea == eb]]))
+
+
 def _fan(size: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Fan triangulation of polygons with ``size`` (P,) corners: for every triangle, its
     polygon (T,) and the corner offset ``j`` (T,) of the triangle (0, j, j + 1)."""
