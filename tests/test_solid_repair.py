@@ -210,9 +210,9 @@ def test_closed_meshes_never_reach_the_repair(monkeypatch):
     fracture.clear_caches()
 
 
-def test_preparation_is_cached_per_mesh():
-    mesh = trimesh.creation.icosphere(2)
-    mesh = trimesh.Trimesh(mesh.vertices, mesh.faces[mesh.triangles_center[:, 1] > -0.3], process=False)
+@pytest.fixture
+def solidify_calls(monkeypatch):
+    """Counts the calls of ``solid_repair.solidify`` (the open-mesh solid is built once per mesh); caches cleared."""
     fracture.clear_caches()
     calls = []
     real = solid_repair.solidify
@@ -221,16 +221,23 @@ def test_preparation_is_cached_per_mesh():
         calls.append(1)
         return real(*a, **k)
 
-    try:
-        solid_repair.solidify = counting
-        for method in ("volume", "volume", "surface", "surface"):
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", FractureWarning)
-                fracture.fracture_mesh(mesh, 6, method, seed=0)
-    finally:
-        solid_repair.solidify = real
-        fracture.clear_caches()
-    assert len(calls) == 2  # once for the volume method's cache, once for the surface method's
+    monkeypatch.setattr(solid_repair, "solidify", counting)
+    yield calls
+    fracture.clear_caches()
+
+
+def _open_icosphere():
+    mesh = trimesh.creation.icosphere(2)
+    return trimesh.Trimesh(mesh.vertices, mesh.faces[mesh.triangles_center[:, 1] > -0.3], process=False)
+
+
+def test_preparation_is_cached_per_mesh(solidify_calls):
+    mesh = _open_icosphere()
+    for method in ("volume", "volume", "surface", "surface"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", FractureWarning)
+            fracture.fracture_mesh(mesh, 6, method, seed=0)
+    assert len(solidify_calls) == 2  # once for the volume method's cache, once for the surface method's
 
 
 def test_boundary_faces_tells_shells_from_scraps():
@@ -365,29 +372,15 @@ def test_closed_bodies_touching_keep_the_union_and_the_surface_method_falls_back
     fracture.clear_caches()
 
 
-def test_precompute_surface_also_prepares_the_fallback_solid():
-    mesh = trimesh.creation.icosphere(2)
-    mesh = trimesh.Trimesh(mesh.vertices, mesh.faces[mesh.triangles_center[:, 1] > -0.3], process=False)
-    fracture.clear_caches()
-    calls = []
-    real = solid_repair.solidify
-
-    def counting(*a, **k):
-        calls.append(1)
-        return real(*a, **k)
-
-    try:
-        solid_repair.solidify = counting
-        fracture.precompute(mesh, "surface")
-        assert len(calls) == 2  # the surface method's preparation and the volume method's solid
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", FractureWarning)
-            fracture.fracture_mesh(mesh, 6, "surface", seed=0)
-            fracture.fracture_mesh(mesh, 6, "volume", seed=0)
-        assert len(calls) == 2  # nothing prepared in the break
-    finally:
-        solid_repair.solidify = real
-        fracture.clear_caches()
+def test_precompute_surface_also_prepares_the_fallback_solid(solidify_calls):
+    mesh = _open_icosphere()
+    fracture.precompute(mesh, "surface")
+    assert len(solidify_calls) == 2  # the surface method's preparation and the volume method's solid
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FractureWarning)
+        fracture.fracture_mesh(mesh, 6, "surface", seed=0)
+        fracture.fracture_mesh(mesh, 6, "volume", seed=0)
+    assert len(solidify_calls) == 2  # nothing prepared in the break
 
 
 def test_an_inverted_open_bowl_far_from_the_origin_is_turned_outward():
