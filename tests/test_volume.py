@@ -414,6 +414,11 @@ def test_size_sweep_convex_paths_equal_manifold_path(name, n):
     assert fast.stats["booleans"] == 0 and slow.stats["booleans"] > 0
     if name.startswith("cylinder"):  # > 64 planes: the few-plane path (planes packed into bytes)
         assert fast.stats.get("convex")
+    _assert_same_as_boolean_path(fast, slow, solid)
+
+
+def _assert_same_as_boolean_path(fast, slow, solid):
+    """A fast path's fragments equal the boolean path's cell by cell, closed, and conserve the volume."""
     np.testing.assert_array_equal(fast.cell, slow.cell)
     scale = solid.prep.volume
     area_scale = _area(solid.prep.vertices, solid.prep.faces).sum()
@@ -770,13 +775,7 @@ def test_clipping_path_equals_manifold_path(name, n, monkeypatch):
     assert fast.stats.get("clipped") and not slow.stats.get("clipped")
     assert fast.stats["booleans"] == fast.stats["clipped_redo"] < n  # booleans only for the cells left
     assert slow.stats["booleans"] > 0
-    np.testing.assert_array_equal(fast.cell, slow.cell)
-    scale = solid.prep.volume
-    area_scale = _area(solid.prep.vertices, solid.prep.faces).sum()
-    assert abs(sum(f.volume for f in fast.fragments) - scale) <= VOL_REL * scale
-    for a, b in zip(fast.fragments, slow.fragments):
-        assert a.mesh.is_watertight and a.mesh.is_winding_consistent
-        _assert_same_piece(a, b, solid, area_scale)
+    _assert_same_as_boolean_path(fast, slow, solid)
 
 
 def test_clipping_path_most_cells_without_booleans():
