@@ -335,11 +335,11 @@ def fragment_anchors(world, entity: int, plan: BreakPlan) -> np.ndarray:
     """(N,) bool: the plan's fragments that touch the ground or another static body, at the object's pose."""
     tr = world.get(entity, Transform)
     R = quat_to_matrix(tr.orientation)
-    lo = np.empty((len(plan), 3))
-    hi = np.empty((len(plan), 3))
-    for i in range(len(plan)):          # one box per fragment (ragged vertex arrays)
-        w = (np.asarray(plan.vertices[i]) + plan.centers[i]) @ R.T + tr.position
-        lo[i], hi[i] = w.min(0), w.max(0)
+    counts = np.array([len(v) for v in plan.vertices])
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    local = np.concatenate(plan.vertices) + np.repeat(plan.centers, counts, axis=0)
+    w = local @ R.T + tr.position       # every fragment's vertices at once; one box per fragment by reduceat
+    lo, hi = np.minimum.reduceat(w, starts, axis=0), np.maximum.reduceat(w, starts, axis=0)
     ph: Physics = world.resources.physics
     others = [rb.body_id for e, rb in world.query(RigidBody) if e != entity and rb.mass <= 0 and rb.body_id >= 0]
     slo, shi = ph.aabbs(others) if others else (np.zeros((0, 3)), np.zeros((0, 3)))
