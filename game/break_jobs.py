@@ -423,7 +423,8 @@ def confirm_units(world, job: BreakJob) -> bool:
                                            parked.friction, parked.restitution, parked.kind, parked.color))
     # the kept bodies first, in the new order's terms; the rest of the new units are parked after them
     kept_new = [nk for _, nk in keep]
-    rest = [k for k in range(len(job.units)) if k not in set(kept_new)]
+    taken = set(kept_new)
+    rest = [k for k in range(len(job.units)) if k not in taken]
     order = kept_new + rest
     units, statics = job.units, job.unit_static
     job.units, job.unit_static = [units[k] for k in order], [statics[k] for k in order]
