@@ -27,7 +27,7 @@ from .systems import DELIVERY_POINT, ORDER
 
 log = logging.getLogger("game.loop")
 
-_TIMING_BUCKET = {"physics": "physics_ms", "render": "render_ms"}
+_TIMING_BUCKET = {"wake": "physics_ms", "physics": "physics_ms", "render": "render_ms"}
 
 
 @dataclass

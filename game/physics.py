@@ -15,6 +15,12 @@ Conventions
   :meth:`Physics.read_states` turns pybullet's orientation back into the body
   frame (``q_body = q_bullet * conj(q_p)``). Callers never see principal frames.
 * pybullet's ``fixedTimeStep`` is the clock step; sleeping is enabled per body.
+* A *frozen* body (:meth:`Physics.freeze`) is a settled dynamic body made static
+  (mass 0) until :meth:`Physics.thaw` gives its mass and inertia back. Bullet
+  sleeps a whole island (every body whose box overlaps another's) or none of it,
+  so one piece still rocking at the edge of a pile keeps the pile awake; a
+  static body joins no island, so a frozen body costs nothing while its
+  neighbours move (game/systems/sleep.py freezes, game/systems/wake.py thaws).
 
 Collision filter bits: pybullet gives dynamic bodies group 1 / mask all and
 static ones group 2. Bits 2..29 are free for "ghost" groups (see
@@ -105,6 +111,11 @@ class Physics:
         self.steps = 0
         #: body id -> (principal rotation xyzw, collision shape id)
         self._bodies: dict[int, tuple[np.ndarray | None, int]] = {}
+        #: frozen body id -> (mass, inertia diagonal) to give back at thaw; their boxes, in freezing order
+        self._frozen: dict[int, tuple[float, tuple]] = {}
+        self._frozen_ids = np.empty(0, dtype=np.int64)
+        self._frozen_lo = np.empty((0, 3))
+        self._frozen_hi = np.empty((0, 3))
         self.ground_id = -1
         self._setup()
 
@@ -133,6 +144,7 @@ class Physics:
         on them only prints a b3Warning), then the same parameters, gravity and ground as at creation.
         Body ids start again from the ground's."""
         self._bodies.clear()
+        self._forget_frozen(list(self._frozen))
         self.client.resetSimulation()
         self._setup()
 
@@ -319,12 +331,14 @@ class Physics:
         rec = self._bodies.pop(int(body), None)
         if rec is None:
             return
+        self._forget_frozen([int(body)])
         if wake:
             lo, hi = self.client.getAABB(int(body))
             near = self.client.getOverlappingObjects([x - WAKE_MARGIN for x in lo], [x + WAKE_MARGIN for x in hi])
-            for other, _link in near or ():
-                if other != body and other in self._bodies:
-                    self.client.changeDynamics(other, -1, activationState=p.ACTIVATION_STATE_WAKE_UP)
+            near = [other for other, _link in near or () if other != body and other in self._bodies]
+            self.thaw([b for b in near if b in self._frozen])
+            for other in near:
+                self.client.changeDynamics(other, -1, activationState=p.ACTIVATION_STATE_WAKE_UP)
         # pybullet frees the body's collision shape with it (removeCollisionShape
         # afterwards only warns "it is used"; bullet3 issue #4326).
         self.client.removeBody(int(body))
@@ -370,15 +384,75 @@ class Physics:
             reset_vel(b, lin, ang)
 
     def set_velocity(self, body: int, linear, angular) -> None:
-        """Set one body's linear and angular velocity (world, m/s and rad/s)."""
+        """Set one body's linear and angular velocity (world, m/s and rad/s); a frozen body is thawed first."""
+        if int(body) in self._frozen:
+            self.thaw([int(body)])
         self.client.resetBaseVelocity(int(body), [float(x) for x in np.asarray(linear).reshape(3)],
                                       [float(x) for x in np.asarray(angular).reshape(3)])
 
-    def sleep(self, body_ids) -> None:
-        """Put bodies to sleep now; they stay asleep until something touches them (Bullet wakes them then)."""
-        change = self.client.changeDynamics
-        for b in body_ids:
-            change(int(b), -1, activationState=p.ACTIVATION_STATE_SLEEP)
+    def freeze(self, body_ids) -> None:
+        """Make settled dynamic bodies static (mass 0, at rest) where they are, until :meth:`thaw`.
+
+        Unlike Bullet's sleep this holds for each body alone: a frozen body joins
+        no simulation island, so its neighbours moving neither wake it nor keep
+        it in the solver. Nothing thaws it by itself: game/systems/wake.py thaws
+        what a moving body is about to touch, :meth:`remove` what rested on the
+        removed body, :meth:`set_velocity` the body it moves.
+        """
+        c = self.client
+        ids = [int(b) for b in body_ids if int(b) in self._bodies and int(b) not in self._frozen]
+        if not ids:
+            return
+        zero = [0.0, 0.0, 0.0]
+        for b in ids:
+            info = c.getDynamicsInfo(b, -1)
+            self._frozen[b] = (float(info[0]), tuple(info[2]))
+            # asleep as well: pairs of frozen bodies then skip the narrowphase (Bullet collides a pair
+            # only while one of the two is active); a static body is never woken by Bullet itself
+            c.changeDynamics(b, -1, mass=0.0, activationState=p.ACTIVATION_STATE_SLEEP)
+            c.resetBaseVelocity(b, zero, zero)
+        lo, hi = self.aabbs(ids)
+        self._frozen_ids = np.concatenate([self._frozen_ids, np.array(ids, dtype=np.int64)])
+        self._frozen_lo = np.concatenate([self._frozen_lo, lo])
+        self._frozen_hi = np.concatenate([self._frozen_hi, hi])
+
+    def thaw(self, body_ids) -> None:
+        """Give frozen bodies their mass and inertia back, awake and at rest (others are ignored)."""
+        c = self.client
+        ids = [int(b) for b in body_ids if int(b) in self._frozen]
+        for b in ids:
+            mass, diag = self._frozen[b]
+            c.changeDynamics(b, -1, mass=mass, localInertiaDiagonal=list(diag),
+                             activationState=p.ACTIVATION_STATE_WAKE_UP)
+        self._forget_frozen(ids)
+
+    def _forget_frozen(self, ids) -> None:
+        gone = [b for b in ids if self._frozen.pop(b, None) is not None]
+        if gone:
+            keep = ~np.isin(self._frozen_ids, gone)
+            self._frozen_ids, self._frozen_lo, self._frozen_hi = \
+                self._frozen_ids[keep], self._frozen_lo[keep], self._frozen_hi[keep]
+
+    def is_frozen(self, body: int) -> bool:
+        return int(body) in self._frozen
+
+    @property
+    def frozen_count(self) -> int:
+        return len(self._frozen)
+
+    def frozen_touching(self, lo, hi, above=None) -> list[int]:
+        """The frozen bodies whose boxes overlap any of the boxes ``lo``/``hi`` (K, 3) each.
+
+        ``above`` (K,) bool, optional: where False, box k only counts frozen bodies whose box centre lies
+        above its own (those that may rest on it); where True (or without ``above``), all it overlaps."""
+        if not len(self._frozen_ids) or not len(lo):
+            return []
+        lo, hi = np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64)
+        hit = np.all((lo[:, None, :] <= self._frozen_hi[None]) & (self._frozen_lo[None] <= hi[:, None, :]), axis=2)
+        if above is not None:
+            over = (self._frozen_lo[None, :, 1] + self._frozen_hi[None, :, 1]) > (lo[:, None, 1] + hi[:, None, 1])
+            hit &= np.asarray(above, dtype=bool)[:, None] | over
+        return self._frozen_ids[hit.any(axis=0)].tolist()
 
     def ray_test(self, start, end) -> tuple[int, np.ndarray] | None:
         """The first body on the segment ``start`` -> ``end``: ``(body id, hit point)``, or None."""

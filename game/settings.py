@@ -87,17 +87,27 @@ class CleanupSettings:
 
 @dataclass(frozen=True)
 class SleepSettings:
-    """When settled bodies are put to sleep (game/systems/sleep.py).
+    """When settled bodies are frozen (game/systems/sleep.py) and what thaws them (game/systems/wake.py).
 
     Bullet puts an island to sleep only after 2 s with every member below 0.8 m/s
-    (a hard-coded timer), so a jittering pile stays awake for seconds; like Jolt
-    (0.5 s) and PhysX (0.4 s wake counter) the game sleeps bodies sooner itself.
+    (a hard-coded timer), and only the whole island, so one rocking piece keeps a
+    pile awake for seconds; like Jolt (0.5 s) and PhysX (0.4 s wake counter), but
+    per body, the game freezes settled bodies sooner itself.
     """
 
     sleep: bool = True                     # the game's sleep policy on or off (Bullet's own stays either way)
-    sleep_after_s: float = 0.5             # at rest this long: put to sleep
-    sleep_speed: float = 0.12              # m/s: "at rest" below this ...
+    sleep_after_s: float = 0.5             # at rest this long: frozen (static until something is about to touch it)
+    sleep_speed: float = 0.12              # m/s: "at rest" below this (faster bodies thaw what they reach) ...
     sleep_angular: float = 0.6             # ... and this (rad/s)
+    wake_speed: float = 0.5                # m/s: a moving body this fast thaws every frozen body it reaches
+                                           # (slower: only those above it, which may rest on it)
+    # Debris settles: a fragment's "at rest" limits grow linearly with its age (s since its break), from
+    # sleep_speed/sleep_angular at settle_start_s to settle_speed/settle_angular at settle_end_s, so the
+    # last pieces still tipping or rocking on a pile stop rather than keep it in the solver for seconds
+    settle_start_s: float = 1.0
+    settle_end_s: float = 2.0
+    settle_speed: float = 0.35             # m/s
+    settle_angular: float = 2.5            # rad/s
 
 
 #: Settings attribute -> its group class; flat setting names are unique across groups.

@@ -180,3 +180,74 @@ def test_removing_a_support_wakes_what_slept_on_it():
         assert ph.client.getBasePositionAndOrientation(far)[0][1] == y_far             # untouched, still asleep
     finally:
         ph.release()
+
+
+def test_a_frozen_body_is_static_until_thawed_with_its_mass_and_inertia_back():
+    ph = Physics()
+    try:
+        m = cube(0.4)
+        b = ph.add_hull(m.vertices, 3.0, None, (0.0, 1.0, 0.0))          # in the air
+        before = ph.client.getDynamicsInfo(b, -1)
+        ph.freeze([b])
+        assert ph.is_frozen(b) and ph.frozen_count == 1
+        for _ in range(120):
+            ph.step()
+        assert ph.client.getBasePositionAndOrientation(b)[0][1] == pytest.approx(1.0, abs=1e-9)  # gravity: nothing
+        assert ph.client.getDynamicsInfo(b, -1)[0] == 0.0
+        ph.thaw([b])
+        after = ph.client.getDynamicsInfo(b, -1)
+        assert not ph.is_frozen(b) and after[0] == before[0] and np.allclose(after[2], before[2])
+        for _ in range(240):
+            ph.step()
+        assert ph.client.getBasePositionAndOrientation(b)[0][1] == pytest.approx(0.2, abs=5e-3)  # fell and landed
+    finally:
+        ph.release()
+
+
+def test_frozen_touching_counts_boxes_and_a_slow_box_only_what_lies_above_it():
+    ph = Physics(gravity=False)
+    try:
+        m = cube(0.5)
+        low = ph.add_hull(m.vertices, 1.0, None, (0.0, 0.25, 0.0))
+        high = ph.add_hull(m.vertices, 1.0, None, (0.0, 0.75, 0.0))
+        far = ph.add_hull(m.vertices, 1.0, None, (5.0, 0.25, 0.0))
+        ph.freeze([low, high, far])
+        lo, hi = np.array([[-0.3, 0.2, -0.3]]), np.array([[0.3, 0.6, 0.3]])    # a box around low's top
+        assert sorted(ph.frozen_touching(lo, hi)) == sorted([low, high])
+        assert ph.frozen_touching(lo, hi, above=[False]) == [high]
+        assert ph.frozen_touching(lo, hi, above=[True]) != [] and far not in ph.frozen_touching(lo, hi)
+        ph.remove(far)
+        assert ph.frozen_count == 2 and far not in ph.frozen_touching(lo + 5.0, hi + 5.0)
+    finally:
+        ph.release()
+
+
+def test_removing_a_support_thaws_what_was_frozen_on_it():
+    ph = Physics()
+    try:
+        m = cube(0.5)
+        under = ph.add_hull(m.vertices, 1.0, None, (0.0, 0.25, 0.0))
+        top = ph.add_hull(m.vertices, 1.0, None, (0.0, 0.75, 0.0))
+        for _ in range(240):
+            ph.step()
+        ph.freeze([under, top])
+        ph.remove(under)
+        assert not ph.is_frozen(top)
+        for _ in range(240):
+            ph.step()
+        assert abs(ph.client.getBasePositionAndOrientation(top)[0][1] - 0.25) < 0.01   # it fell onto the ground
+    finally:
+        ph.release()
+
+
+def test_setting_a_frozen_bodys_velocity_thaws_it():
+    ph = Physics(gravity=False)
+    try:
+        b = ph.add_hull(cube(0.5).vertices, 1.0, None, (0.0, 1.0, 0.0))
+        ph.freeze([b])
+        ph.set_velocity(b, (1.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+        for _ in range(240):
+            ph.step()
+        assert ph.client.getBasePositionAndOrientation(b)[0][0] == pytest.approx(1.0, abs=1e-3)
+    finally:
+        ph.release()

@@ -343,3 +343,20 @@ def test_an_anticipated_hit_keeps_the_bodies_parked_for_it_unless_it_is_not_the_
         assert swapped >= parked_until
     finally:
         release(w)
+
+
+def test_after_one_hit_the_islands_never_split_again_while_the_pile_settles():
+    """A settling pile beside an island is frozen piece by piece (game/systems/sleep.py): no neighbour of the
+    island turns into a static support that takes its weight (that split the island again and again)."""
+    w = make_world(renderer=None, gravity=True, seed=100, settings={"rest_despawn_s": None})
+    try:
+        e = spawn_body(w, fracture.cylinder(), (0, 1.0, 0), destructible=Destructible(seeds=60, method="volume"))
+        w.resources.script.add(0.3, lambda w_: spawn_projectile(w_, (0, 1.2, 2.0), (0, 0, -20.0), 0.1, 2.0))
+        g = Game(w)
+        g.run_for(1.0)
+        assert not w.alive(e) and len(w.resources.breaks) == 1
+        g.run_for(3.0)
+        assert len(w.resources.breaks) == 1                      # no later split
+        assert w.resources.physics.frozen_count > 0              # and the loose pieces froze meanwhile
+    finally:
+        release(w)

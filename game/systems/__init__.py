@@ -5,21 +5,23 @@ Each module has one entry point ``run(world, frame)``; ``frame`` is a
 
 1. ``script``          - scheduled actions due by this frame's simulated time (scenario projectiles,
                          break requests); they *post* events.
-2. ``physics``         - the frame's fixed pybullet steps, all transforms read in one pass, contacts
+2. ``wake``            - thaws the frozen bodies that a moving body is about to touch this frame.
+3. ``physics``         - the frame's fixed pybullet steps, all transforms read in one pass, contacts
                          touching destructible bodies *posted* as :class:`game.events.Contact`.
-3. ``ghosts``          - fragments that started as ghosts (siblings ignoring each other) and no longer
+4. ``ghosts``          - fragments that started as ghosts (siblings ignoring each other) and no longer
                          overlap get their normal collision filter back.
-4. ``break_detection`` - **the delivery point**: the loop calls ``world.events.deliver()`` right before it,
+5. ``break_detection`` - **the delivery point**: the loop calls ``world.events.deliver()`` right before it,
                          so the contacts and break requests posted so far this frame become readable here
                          and nowhere earlier; decides which entities break this frame.
-5. ``breaking``        - carries the breaks out: at once (``break_mode`` "immediate"), or as jobs spread
+6. ``breaking``        - carries the breaks out: at once (``break_mode`` "immediate"), or as jobs spread
                          over frames within ``break_budget_ms`` that replace the object in one swap.
-6. ``sleep``           - puts bodies at rest for ``sleep_after_s`` to sleep; counts the awake ones.
-7. ``cleanup``         - despawns resting/fallen/far fragments, then ``world.flush()`` (the only point
+7. ``sleep``           - freezes bodies at rest for ``sleep_after_s`` (static, each on its own); counts the
+                         awake ones.
+8. ``cleanup``         - despawns resting/fallen/far fragments, then ``world.flush()`` (the only point
                          where entities disappear).
-8. ``render``          - interpolates transforms and draws; imported lazily, run only with a renderer.
+9. ``render``          - interpolates transforms and draws; imported lazily, run only with a renderer.
 """
 
-ORDER = ("script", "physics", "ghosts", "break_detection", "breaking", "sleep", "cleanup", "render")
+ORDER = ("script", "wake", "physics", "ghosts", "break_detection", "breaking", "sleep", "cleanup", "render")
 #: The system before which queued events are delivered.
 DELIVERY_POINT = "break_detection"

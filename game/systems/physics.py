@@ -4,7 +4,7 @@ For ``frame.steps`` steps: step pybullet; collect the contacts that touch a
 destructible body (posted as :class:`game.events.Contact`, one per contact
 point, with the step's normal impulse). The previous-step pose needed for
 render interpolation is the pose one step before the last, back-stepped
-from the velocities read after step ``n`` (one pybullet read per body per frame). Transforms and velocities are written back to the
+from the velocities read after step ``n`` (one pybullet read per body per frame; none for frozen bodies). Transforms and velocities are written back to the
 components.
 """
 from __future__ import annotations
@@ -40,7 +40,9 @@ def run(world, frame) -> None:
     steps = int(frame.steps)
     if steps <= 0:
         return
-    rows = [r for r in world.query(RigidBody, Transform, Velocity) if r[1].body_id >= 0 and r[1].mass > 0]
+    # frozen bodies (game/systems/sleep.py) are static: their pose and zero velocity need no read
+    rows = [r for r in world.query(RigidBody, Transform, Velocity)
+            if r[1].body_id >= 0 and r[1].mass > 0 and not ph.is_frozen(r[1].body_id)]
     be = world.resources.body_entity
     watch = {rb.body_id for _, _, rb in world.query(Destructible, RigidBody)}
     base_step = ph.steps

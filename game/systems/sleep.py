@@ -1,26 +1,32 @@
-"""Sleep system: put settled bodies to sleep sooner than Bullet does, and count the awake ones.
+"""Sleep system: freeze settled bodies, each on its own, and count the awake ones.
 
 Bullet sleeps an island only after every member has stayed below 0.8 m/s for
-a hard-coded 2 s, so a pile of fragments that keeps jittering stays awake -
-and costs the solver - for seconds. Like Jolt (0.5 s) and PhysX (a 0.4 s wake
-counter), a dynamic body whose speed stays below ``sleep_speed`` and
-``sleep_angular`` for ``sleep_after_s`` simulated seconds is put to sleep
-(:meth:`game.physics.Physics.sleep`; settings :class:`game.settings.SleepSettings`).
-Bullet keeps it asleep until something touches it: a projectile wakes the
-pile it hits, and removing a body wakes those resting on it
-(:meth:`Physics.remove`). Bullet keeps an island asleep only when every member
-is, so all calm bodies are put to sleep together, at most every half
-``sleep_after_s``: an island with a member still moving wakes again and is
-tried at the next round.
+a hard-coded 2 s, and an island is every body whose box overlaps another's:
+one fragment still rocking at the edge of a pile keeps the whole pile awake
+(and in the solver) for seconds. Forcing Bullet's sleep on the calm ones does
+not help: the island wakes them again at the next step. So, like Jolt (0.5 s)
+and PhysX (a 0.4 s wake counter) but per body, a dynamic body at rest (speed
+and spin below the limits of game/rest.py) for ``sleep_after_s`` simulated
+seconds is *frozen* (:meth:`game.physics.Physics.freeze`: static
+where it lies, in no island, read no more by the physics system) and its
+velocity set to zero. game/systems/wake.py thaws what a moving body is about
+to touch; removing a body thaws what rested on it (:meth:`Physics.remove`).
+What can break (a destructible body: an intact object, an island of the
+support graph) and the bodies touching a dynamic one are left to Bullet's own
+sleep (see :func:`_not_by_destructibles`). Settings:
+:class:`game.settings.SleepSettings`; ``sleep = false`` leaves Bullet's own
+behaviour alone.
 
 Whatever the policy, ``frame.stats.awake_bodies`` counts the dynamic bodies
-that moved this frame: a sleeping body's velocity reads exactly zero.
+that moved this frame: a frozen or sleeping body's velocity reads exactly zero.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from ..components import RigidBody, Velocity
+from ..components import Destructible, RigidBody, Transform, Velocity
+from ..physics import WAKE_MARGIN
+from ..rest import limits
 
 
 def run(world, frame) -> None:
@@ -42,24 +48,47 @@ def run(world, frame) -> None:
         frame.stats.awake_bodies = int(moving.sum())
     if not st.sleep or frame.steps <= 0:
         return
-    calm = moving & (speed2 < st.sleep_speed ** 2) & (spin2 < st.sleep_angular ** 2)
+    v_lim, w_lim = limits(world, [eid for eid, _, _ in rows], now)
+    calm = moving & (speed2 < v_lim ** 2) & (spin2 < w_lim ** 2)
     since = state.calm_since
-    for (eid, _, _), is_calm in zip(rows, calm.tolist()):
-        if is_calm:
-            since.setdefault(eid, now)
-        else:
-            since.pop(eid, None)                 # moving fast, or asleep already
-    # One try for every calm body at once, at most every half sleep_after_s: Bullet keeps an island
-    # asleep only when all its members are, so bodies put to sleep one by one wake each other.
-    if now - state.last_try < 0.5 * st.sleep_after_s:
-        return
-    ready = [rb.body_id for (eid, rb, _), is_calm in zip(rows, calm.tolist())
-             if is_calm and now - since[eid] >= st.sleep_after_s]
+    ready = []
+    for (eid, rb, vel), is_calm in zip(rows, calm.tolist()):
+        if not is_calm:
+            since.pop(eid, None)                 # moving fast, or frozen already
+        elif now - since.setdefault(eid, now) >= st.sleep_after_s:
+            ready.append((eid, rb, vel))
+    ready = _not_by_destructibles(world, ready)
     if ready:
-        res.physics.sleep(ready)
-        state.last_try = now
+        res.physics.freeze([rb.body_id for _, rb, _ in ready])
+        for eid, _, vel in ready:
+            since.pop(eid, None)
+            vel.linear, vel.angular = np.zeros(3), np.zeros(3)
+            tr = world.get(eid, Transform)
+            if tr is not None:                   # drawn where it stopped, no interpolation
+                tr.prev_position, tr.prev_orientation = tr.position, tr.orientation
     # forget entities that are gone
     if len(since) > 2 * len(rows):
         alive = {eid for eid, _, _ in rows}
         for eid in [e for e in since if e not in alive]:
             del since[eid]
+
+
+def _not_by_destructibles(world, ready: list) -> list:
+    """``ready`` without destructible bodies and without the bodies whose box touches a dynamic destructible's.
+
+    Why: a destructible body breaks on contact impulses above their resting level. Frozen, a neighbour
+    becomes a static support that takes over part of the destructible's weight, and thawed, its first
+    step's contacts start from impulses cached while it was static: either jump in a resting contact
+    damaged a support-graph island's bonds and split it, again and again, in a pile at rest. So what
+    can break, and what touches it, is left to Bullet's own sleep."""
+    if not ready:
+        return ready
+    ready = [r for r in ready if not world.has(r[0], Destructible)]
+    dyn = [rb.body_id for _, _, rb in world.query(Destructible, RigidBody) if rb.mass > 0 and rb.body_id >= 0]
+    if not ready or not dyn:
+        return ready
+    ph = world.resources.physics
+    dlo, dhi = ph.aabbs(dyn)
+    lo, hi = ph.aabbs([rb.body_id for _, rb, _ in ready])
+    near = np.all((lo[:, None, :] - WAKE_MARGIN <= dhi[None]) & (dlo[None] <= hi[:, None, :] + WAKE_MARGIN), axis=2)
+    return [r for r, n in zip(ready, near.any(axis=1).tolist()) if not n]

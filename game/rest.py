@@ -1,0 +1,27 @@
+"""When a dynamic body counts as at rest: the limits shared by the sleep and wake systems.
+
+A body is at rest while its speed stays below ``v_lim`` and its spin below
+``w_lim`` (:class:`game.settings.SleepSettings`). For a fragment the limits
+grow with its age, from ``sleep_speed``/``sleep_angular`` at ``settle_start_s``
+after its break to ``settle_speed``/``settle_angular`` at ``settle_end_s``:
+debris that is still tipping or rocking two seconds after the break is
+stopped rather than left to keep its pile in the solver. Other bodies (intact
+objects, projectiles, islands of the support graph that are no fragments) keep
+the strict limits.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .components import FragmentOf
+
+
+def limits(world, eids, now: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(v_lim, w_lim)``, (K,) each: the at-rest speed (m/s) and spin (rad/s) limits of entities ``eids``."""
+    st = world.resources.settings.sleep
+    frag = world.store(FragmentOf)
+    age = np.array([now - frag[e].born_time if e in frag else -np.inf for e in eids], dtype=np.float64)
+    span = max(st.settle_end_s - st.settle_start_s, 1e-9)
+    k = np.clip((age - st.settle_start_s) / span, 0.0, 1.0)
+    return (st.sleep_speed + k * (st.settle_speed - st.sleep_speed),
+            st.sleep_angular + k * (st.settle_angular - st.sleep_angular))
