@@ -390,6 +390,12 @@ class Physics:
         self.client.resetBaseVelocity(int(body), [float(x) for x in np.asarray(linear).reshape(3)],
                                       [float(x) for x in np.asarray(angular).reshape(3)])
 
+    def sleep(self, body_ids) -> None:
+        """Put bodies to Bullet's sleep now; Bullet wakes them (their whole island) when an awake body touches one."""
+        change = self.client.changeDynamics
+        for b in body_ids:
+            change(int(b), -1, activationState=p.ACTIVATION_STATE_SLEEP)
+
     def freeze(self, body_ids) -> None:
         """Make settled dynamic bodies static (mass 0, at rest) where they are, until :meth:`thaw`.
 

@@ -96,7 +96,7 @@ class SleepSettings:
     """
 
     sleep: bool = True                     # the game's sleep policy on or off (Bullet's own stays either way)
-    sleep_after_s: float = 0.5             # at rest this long: frozen (static until something is about to touch it)
+    sleep_after_s: float = 0.3             # at rest this long: frozen (static until something is about to touch it)
     sleep_speed: float = 0.12              # m/s: "at rest" below this (faster bodies thaw what they reach) ...
     sleep_angular: float = 0.6             # ... and this (rad/s)
     wake_speed: float = 0.5                # m/s: a moving body this fast thaws every frozen body it reaches
@@ -104,10 +104,10 @@ class SleepSettings:
     # Debris settles: a fragment's "at rest" limits grow linearly with its age (s since its break), from
     # sleep_speed/sleep_angular at settle_start_s to settle_speed/settle_angular at settle_end_s, so the
     # last pieces still tipping or rocking on a pile stop rather than keep it in the solver for seconds
-    settle_start_s: float = 1.0
-    settle_end_s: float = 2.0
-    settle_speed: float = 0.35             # m/s
-    settle_angular: float = 2.5            # rad/s
+    settle_start_s: float = 0.5
+    settle_end_s: float = 1.5
+    settle_speed: float = 0.5              # m/s
+    settle_angular: float = 3.5            # rad/s
 
 
 #: Settings attribute -> its group class; flat setting names are unique across groups.

@@ -252,7 +252,8 @@ def test_a_projectile_hit_goes_into_the_fragments_it_hits_and_adds_no_energy():
     try:   # every fragment free (the thesis): the support graph's version is in tests/test_support.py
         e = spawn_body(w, fracture.cylinder(), (0, 1, 0),
                        destructible=Destructible(seeds=50, method="volume", support="none"))
-        w.resources.script.add(0.3, lambda w_: spawn_projectile(w_, (0, 1.2, 2.6), (0, 0, -20.0), 0.1, 2.0))
+        # at 0.6 s: the cylinder, pushed out of the ground at spawn, is at rest (asleep) by then
+        w.resources.script.add(0.6, lambda w_: spawn_projectile(w_, (0, 1.2, 2.6), (0, 0, -20.0), 0.1, 2.0))
         g = Game(w)
 
         def totals():

@@ -39,7 +39,7 @@ def test_a_slow_body_thaws_what_rests_on_it_and_not_what_stands_beside_it():
         assert all(ph.is_frozen(b) for b in ids.values())
         x_top, x_under = w.get(top, Transform).position[0], w.get(under, Transform).position[0]
         for _ in range(60):          # push the bottom one away from its neighbour, slowly (the ground brakes it)
-            ph.set_velocity(ids[under], (0.2, 0.0, 0.0), (0.0, 0.0, 0.0))
+            ph.set_velocity(ids[under], (0.4, 0.0, 0.0), (0.0, 0.0, 0.0))
             g.frame(1 / 60)
         moved_under = w.get(under, Transform).position[0] - x_under
         moved_top = w.get(top, Transform).position[0] - x_top

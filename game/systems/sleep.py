@@ -12,8 +12,10 @@ where it lies, in no island, read no more by the physics system) and its
 velocity set to zero. game/systems/wake.py thaws what a moving body is about
 to touch; removing a body thaws what rested on it (:meth:`Physics.remove`).
 What can break (a destructible body: an intact object, an island of the
-support graph) and the bodies touching a dynamic one are left to Bullet's own
-sleep (see :func:`_not_by_destructibles`). Settings:
+support graph) and the bodies touching a dynamic one are not frozen (see
+:func:`_not_by_destructibles`): once all of them have been at rest that long
+they are put to Bullet's sleep together, which Bullet undoes for the whole
+island when an awake body touches it. Settings:
 :class:`game.settings.SleepSettings`; ``sleep = false`` leaves Bullet's own
 behaviour alone.
 
@@ -57,7 +59,13 @@ def run(world, frame) -> None:
             since.pop(eid, None)                 # moving fast, or frozen already
         elif now - since.setdefault(eid, now) >= st.sleep_after_s:
             ready.append((eid, rb, vel))
-    ready = _not_by_destructibles(world, ready)
+    ready, kept = _not_by_destructibles(world, ready)
+    # What is left to Bullet (destructibles and their neighbours) is put to Bullet's sleep, all calm ones at
+    # once and at most every half sleep_after_s: Bullet keeps an island asleep only when all of it is, and
+    # with the pile around them frozen that island is small
+    if kept and now - state.last_try >= 0.5 * st.sleep_after_s:
+        res.physics.sleep([rb.body_id for _, rb, _ in kept])
+        state.last_try = now
     if ready:
         res.physics.freeze([rb.body_id for _, rb, _ in ready])
         for eid, _, vel in ready:
@@ -73,22 +81,25 @@ def run(world, frame) -> None:
             del since[eid]
 
 
-def _not_by_destructibles(world, ready: list) -> list:
-    """``ready`` without destructible bodies and without the bodies whose box touches a dynamic destructible's.
+def _not_by_destructibles(world, ready: list) -> tuple[list, list]:
+    """``ready`` split into those to freeze and those kept from it: destructible bodies and the bodies whose
+    box touches a dynamic destructible's.
 
     Why: a destructible body breaks on contact impulses above their resting level. Frozen, a neighbour
     becomes a static support that takes over part of the destructible's weight, and thawed, its first
     step's contacts start from impulses cached while it was static: either jump in a resting contact
     damaged a support-graph island's bonds and split it, again and again, in a pile at rest. So what
-    can break, and what touches it, is left to Bullet's own sleep."""
+    can break, and what touches it, is left to Bullet's sleep."""
     if not ready:
-        return ready
+        return ready, []
+    kept = [r for r in ready if world.has(r[0], Destructible)]
     ready = [r for r in ready if not world.has(r[0], Destructible)]
     dyn = [rb.body_id for _, _, rb in world.query(Destructible, RigidBody) if rb.mass > 0 and rb.body_id >= 0]
     if not ready or not dyn:
-        return ready
+        return ready, kept
     ph = world.resources.physics
     dlo, dhi = ph.aabbs(dyn)
     lo, hi = ph.aabbs([rb.body_id for _, rb, _ in ready])
     near = np.all((lo[:, None, :] - WAKE_MARGIN <= dhi[None]) & (dlo[None] <= hi[:, None, :] + WAKE_MARGIN), axis=2)
-    return [r for r, n in zip(ready, near.any(axis=1).tolist()) if not n]
+    near = near.any(axis=1).tolist()
+    return [r for r, n in zip(ready, near) if not n], kept + [r for r, n in zip(ready, near) if n]
