@@ -22,8 +22,10 @@ Conventions
   static body joins no island, so a frozen body costs nothing while its
   neighbours move (game/systems/sleep.py freezes, game/systems/wake.py thaws).
 
-Collision filter bits: pybullet gives dynamic bodies group 1 / mask all and
-static ones group 2. Bits 2..29 are free for "ghost" groups (see
+Collision filter bits: dynamic bodies are in group 1 with mask all, the ground
+in Bullet's static group 2 (not colliding with itself), a frozen body too.
+pybullet collides a pair when either body's group is in the other's mask.
+Bits 2..29 are free for "ghost" groups (see
 game/systems/ghosts.py): bodies sharing a ghost bit ignore each other.
 """
 from __future__ import annotations
@@ -43,6 +45,8 @@ GRAVITY = (0.0, -9.81, 0.0)
 DEFAULT_STEP = PhysicsSettings.step
 DEFAULT_GROUP = 1
 ALL_MASK = -1
+#: Bullet's static filter group: static bodies (the ground) are in it and do not collide with each other
+STATIC_GROUP = 2
 GHOST_BITS = tuple(range(2, 30))
 #: pybullet's contact breaking threshold (m; Bullet's default 0.02). Broadphase boxes are grown by it and
 #: manifold points live until the bodies are this far apart; a pile of slivers (the surface method's
@@ -113,6 +117,8 @@ class Physics:
         self._bodies: dict[int, tuple[np.ndarray | None, int]] = {}
         #: frozen body id -> (mass, inertia diagonal) to give back at thaw; their boxes, in freezing order
         self._frozen: dict[int, tuple[float, tuple]] = {}
+        #: body id -> (group, mask) where not (DEFAULT_GROUP, ALL_MASK): what a thawed body gets back
+        self._filters: dict[int, tuple[int, int]] = {}
         self._frozen_ids = np.empty(0, dtype=np.int64)
         self._frozen_lo = np.empty((0, 3))
         self._frozen_hi = np.empty((0, 3))
@@ -137,6 +143,9 @@ class Physics:
             self.ground_id = self.client.createMultiBody(0.0, shape, basePosition=[0.0, 0.0, 0.0],
                                                          useMaximalCoordinates=1)
             self.client.changeDynamics(self.ground_id, -1, lateralFriction=self.ground_friction, restitution=0.0)
+            # pybullet leaves it in the default group; in the static one, frozen bodies (also static) and the
+            # ground have no broadphase pair to visit every step
+            self.client.setCollisionFilterGroupMask(self.ground_id, -1, STATIC_GROUP, ALL_MASK ^ STATIC_GROUP)
 
     def reset(self) -> None:
         """Empty the world: ``resetSimulation`` (which frees every body *and* collision shape; removing
@@ -144,6 +153,7 @@ class Physics:
         on them only prints a b3Warning), then the same parameters, gravity and ground as at creation.
         Body ids start again from the ground's."""
         self._bodies.clear()
+        self._filters.clear()
         self._forget_frozen(list(self._frozen))
         self.client.resetSimulation()
         self._setup()
@@ -158,7 +168,7 @@ class Physics:
             kw["activationState"] = p.ACTIVATION_STATE_ENABLE_SLEEPING
         self.client.changeDynamics(body, -1, **kw)
         if group is not None:
-            self.client.setCollisionFilterGroupMask(body, -1, int(group), int(ALL_MASK if mask is None else mask))
+            self._set_filter(body, int(group), int(ALL_MASK if mask is None else mask))
 
     def add_hull(self, hull_vertices, mass: float, inertia=None, position=(0, 0, 0), orientation=(0, 0, 0, 1),
                  linear_velocity=(0, 0, 0), angular_velocity=(0, 0, 0), friction: float = 0.6,
@@ -276,6 +286,7 @@ class Physics:
                 change(body, -1, **kw_dyn)
             if grp is not None:
                 set_filter(body, -1, grp[0], grp[1])
+                self._note_filter(body, grp[0], grp[1])
             if mass > 0 and (moving[i] or spin):   # a new body is at rest: skip the call when it stays so
                 set_velocity(body, lin_l[i], ang)
             out.append(body)
@@ -332,6 +343,7 @@ class Physics:
         if rec is None:
             return
         self._forget_frozen([int(body)])
+        self._filters.pop(int(body), None)
         if wake:
             lo, hi = self.client.getAABB(int(body))
             near = self.client.getOverlappingObjects([x - WAKE_MARGIN for x in lo], [x + WAKE_MARGIN for x in hi])
@@ -354,6 +366,7 @@ class Physics:
         for b in body_ids:
             c.setCollisionFilterGroupMask(int(b), -1, 0, 0)
             c.changeDynamics(int(b), -1, activationState=p.ACTIVATION_STATE_SLEEP)
+            self._note_filter(int(b), 0, 0)
 
     def unpark(self, body_ids, positions, orientation, linear_velocities, angular_velocity,
                group: int = DEFAULT_GROUP, mask: int = ALL_MASK) -> None:
@@ -382,6 +395,7 @@ class Physics:
             set_filter(b, -1, int(group), int(mask))
             change(b, -1, activationState=p.ACTIVATION_STATE_WAKE_UP)
             reset_vel(b, lin, ang)
+            self._note_filter(b, int(group), int(mask))
 
     def set_velocity(self, body: int, linear, angular) -> None:
         """Set one body's linear and angular velocity (world, m/s and rad/s); a frozen body is thawed first."""
@@ -417,6 +431,7 @@ class Physics:
             # only while one of the two is active); a static body is never woken by Bullet itself
             c.changeDynamics(b, -1, mass=0.0, activationState=p.ACTIVATION_STATE_SLEEP)
             c.resetBaseVelocity(b, zero, zero)
+            c.setCollisionFilterGroupMask(b, -1, *self._frozen_filter(*self._filters.get(b, (DEFAULT_GROUP, ALL_MASK))))
         lo, hi = self.aabbs(ids)
         self._frozen_ids = np.concatenate([self._frozen_ids, np.array(ids, dtype=np.int64)])
         self._frozen_lo = np.concatenate([self._frozen_lo, lo])
@@ -430,6 +445,7 @@ class Physics:
             mass, diag = self._frozen[b]
             c.changeDynamics(b, -1, mass=mass, localInertiaDiagonal=list(diag),
                              activationState=p.ACTIVATION_STATE_WAKE_UP)
+            c.setCollisionFilterGroupMask(b, -1, *self._filters.get(b, (DEFAULT_GROUP, ALL_MASK)))
         self._forget_frozen(ids)
 
     def _forget_frozen(self, ids) -> None:
@@ -438,6 +454,10 @@ class Physics:
             keep = ~np.isin(self._frozen_ids, gone)
             self._frozen_ids, self._frozen_lo, self._frozen_hi = \
                 self._frozen_ids[keep], self._frozen_lo[keep], self._frozen_hi[keep]
+
+    def unfrozen_ids(self) -> list[int]:
+        """The ids of the bodies that are not frozen, ascending (static ones included)."""
+        return sorted(self._bodies.keys() - self._frozen.keys())
 
     def is_frozen(self, body: int) -> bool:
         return int(body) in self._frozen
@@ -468,7 +488,31 @@ class Physics:
         return int(hit[0]), np.asarray(hit[3], dtype=np.float64)
 
     def set_filter(self, body: int, group: int, mask: int) -> None:
-        self.client.setCollisionFilterGroupMask(int(body), -1, int(group), int(mask))
+        """A body's collision filter; a frozen body keeps it for its thaw (frozen, it has its frozen form)."""
+        self._set_filter(int(body), int(group), int(mask))
+
+    def _note_filter(self, body: int, group: int, mask: int) -> None:
+        if group == DEFAULT_GROUP and mask == ALL_MASK:
+            self._filters.pop(body, None)
+        else:
+            self._filters[body] = (group, mask)
+
+    def _set_filter(self, body: int, group: int, mask: int) -> None:
+        self._note_filter(body, group, mask)
+        if body in self._frozen:
+            group, mask = self._frozen_filter(group, mask)
+        self.client.setCollisionFilterGroupMask(body, -1, group, mask)
+
+    @staticmethod
+    def _frozen_filter(group: int, mask: int) -> tuple[int, int]:
+        """A frozen body's filter. One with the default filter joins the ground in Bullet's static group, so
+        the broadphase has no pair of two frozen bodies (or of one and the ground) for Bullet to visit every
+        step. pybullet tests filters with an OR (a pair collides if either body's group is in the other's
+        mask), so a ghost (game/systems/ghosts.py) keeps its own filter: in the static group it would
+        collide with the siblings it must ignore."""
+        if group == DEFAULT_GROUP and mask == ALL_MASK:
+            return STATIC_GROUP, ALL_MASK ^ STATIC_GROUP
+        return group, mask
 
     @staticmethod
     def ghost_filter(bit: int) -> tuple[int, int]:

@@ -25,3 +25,22 @@ def limits(world, eids, now: float) -> tuple[np.ndarray, np.ndarray]:
     k = np.clip((age - st.settle_start_s) / span, 0.0, 1.0)
     return (st.sleep_speed + k * (st.settle_speed - st.sleep_speed),
             st.sleep_angular + k * (st.settle_angular - st.sleep_angular))
+
+
+def unfrozen_rows(world) -> list[tuple]:
+    """``(entity, RigidBody, Velocity)`` of the dynamic bodies that are not frozen, by body id.
+
+    The sleep and wake systems look at these only: a frozen body is at rest by construction, and a pile
+    of a thousand of them is then not walked every frame."""
+    from .components import RigidBody, Velocity
+
+    ph = world.resources.physics
+    be = world.resources.body_entity
+    rbs, vels = world.store(RigidBody), world.store(Velocity)
+    rows = []
+    for b in ph.unfrozen_ids():
+        eid = be.get(b)
+        rb, vel = rbs.get(eid), vels.get(eid)
+        if rb is not None and vel is not None and rb.mass > 0 and rb.body_id == b:
+            rows.append((eid, rb, vel))
+    return rows

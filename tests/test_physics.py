@@ -7,7 +7,7 @@ from fracture import cube, sphere
 from game.components import RigidBody, Transform, Velocity
 from game.loop import Game
 from fracture import mass_properties_batch
-from game.physics import Physics
+from game.physics import ALL_MASK, DEFAULT_GROUP, Physics
 from game.scene import make_world, release, reset, spawn_body, spawn_projectile
 
 
@@ -249,5 +249,38 @@ def test_setting_a_frozen_bodys_velocity_thaws_it():
         for _ in range(240):
             ph.step()
         assert ph.client.getBasePositionAndOrientation(b)[0][0] == pytest.approx(1.0, abs=1e-3)
+    finally:
+        ph.release()
+
+
+def test_frozen_bodies_leave_the_broadphase_to_each_other_and_keep_ghost_siblings_apart():
+    """Frozen: in Bullet's static group (no pairs among frozen bodies, none with the ground), still met by
+    awake bodies; a frozen ghost keeps ignoring its siblings; thawed, each body gets its own filter back."""
+    ph = Physics()
+    try:
+        m = cube(0.5)
+        a = ph.add_hull(m.vertices, 1.0, None, (0.0, 0.25, 0.0))
+        b = ph.add_hull(m.vertices, 1.0, None, (0.5, 0.25, 0.0))        # touching a
+        group, mask = Physics.ghost_filter(3)
+        g = ph.add_hull(m.vertices, 1.0, None, (0.0, 0.75, 0.0))        # resting on a, a ghost of bit 3
+        ph.set_filter(g, group, mask)
+        ph.set_filter(a, group, mask)
+        for _ in range(10):
+            ph.step()
+        ph.freeze([a, b])
+        ph.step()
+        pairs = {tuple(sorted((c[1], c[2]))) for c in ph.client.getContactPoints()}
+        assert (0, b) not in pairs                                         # frozen b and the ground: no pair
+        assert (min(a, g), max(a, g)) not in pairs                         # ghost siblings: still apart
+        ph.set_filter(a, DEFAULT_GROUP, ALL_MASK)                          # a's ghost bit goes (frozen: static)
+        ph.step()
+        pairs = {tuple(sorted((c[1], c[2]))) for c in ph.client.getContactPoints()}
+        assert (min(a, b), max(a, b)) not in pairs and (0, a) not in pairs  # two frozen bodies: no pair
+        assert (min(a, g), max(a, g)) in pairs                             # an awake body meets a frozen one
+        ph.set_filter(a, group, mask)
+        ph.thaw([a, b])
+        ph.step()
+        pairs = {tuple(sorted((c[1], c[2]))) for c in ph.client.getContactPoints()}
+        assert (min(a, b), max(a, b)) in pairs and (0, b) in pairs and (min(a, g), max(a, g)) not in pairs
     finally:
         ph.release()

@@ -28,21 +28,31 @@ def run(world, frame) -> None:
     rest_after = st.rest_despawn_s
     if dt > 0:
         islands = world.store(Island)
-        for eid, frag, vel in world.query(FragmentOf, Velocity):
-            if eid in islands:
-                continue
-            if np.dot(vel.linear, vel.linear) < rest_speed ** 2 and np.dot(vel.angular, vel.angular) < rest_ang ** 2:
-                frag.rest_time += dt
-                if rest_after is not None and frag.rest_time > rest_after:
-                    world.despawn(eid)
-            else:
-                frag.rest_time = 0.0
+        rows = [(eid, frag, vel) for eid, frag, vel in world.query(FragmentOf, Velocity) if eid not in islands]
+        if rows:
+            lin = np.array([v.linear for _, _, v in rows], dtype=np.float64)
+            ang = np.array([v.angular for _, _, v in rows], dtype=np.float64)
+            still = ((lin * lin).sum(axis=1) < rest_speed ** 2) & ((ang * ang).sum(axis=1) < rest_ang ** 2)
+            for (eid, frag, _), s in zip(rows, still.tolist()):
+                if s:
+                    frag.rest_time += dt
+                    if rest_after is not None and frag.rest_time > rest_after:
+                        world.despawn(eid)
+                else:
+                    frag.rest_time = 0.0
     kill_y = st.kill_y
     kill_d2 = st.kill_distance ** 2
-    for eid, tr, _rb in world.query(Transform, RigidBody):
-        p = tr.position
-        if p[1] < kill_y or float(np.dot(p, p)) > kill_d2:
-            world.despawn(eid)
+    ph = world.resources.physics
+    if ph is not None:      # a frozen body does not move (game/systems/sleep.py): only the others can fall
+        be, trs, rbs = world.resources.body_entity, world.store(Transform), world.store(RigidBody)
+        rows = [(e, trs[e]) for e in map(be.get, ph.unfrozen_ids()) if e in trs and e in rbs]
+    else:
+        rows = [(eid, tr) for eid, tr, _rb in world.query(Transform, RigidBody)]
+    if rows:
+        pos = np.array([tr.position for _, tr in rows], dtype=np.float64)
+        gone = (pos[:, 1] < kill_y) | ((pos * pos).sum(axis=1) > kill_d2)
+        for k in np.flatnonzero(gone).tolist():
+            world.despawn(rows[k][0])
     life = st.projectile_lifetime_s
     if life is not None:
         for eid, pr in world.query(Projectile):

@@ -26,9 +26,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..components import Destructible, RigidBody, Transform, Velocity
+from ..components import Destructible, RigidBody, Transform
 from ..physics import WAKE_MARGIN
-from ..rest import limits
+from ..rest import limits, unfrozen_rows
 
 
 def run(world, frame) -> None:
@@ -36,7 +36,7 @@ def run(world, frame) -> None:
     st = res.settings.sleep
     state = res.sleep
     now = frame.time
-    rows = [(eid, rb, vel) for eid, rb, vel in world.query(RigidBody, Velocity) if rb.mass > 0 and rb.body_id >= 0]
+    rows = unfrozen_rows(world) if res.physics is not None else []
     if not rows:
         if frame.stats is not None:
             frame.stats.awake_bodies = 0

@@ -21,9 +21,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..components import RigidBody, Velocity
 from ..physics import WAKE_MARGIN
-from ..rest import limits
+from ..rest import limits, unfrozen_rows
 
 
 def run(world, frame) -> None:
@@ -31,8 +30,7 @@ def run(world, frame) -> None:
     ph = res.physics
     if ph is None or frame.steps <= 0 or not ph.frozen_count:
         return
-    rows = [(eid, rb.body_id, vel) for eid, rb, vel in world.query(RigidBody, Velocity)
-            if rb.mass > 0 and rb.body_id >= 0 and not ph.is_frozen(rb.body_id)]
+    rows = [(eid, rb.body_id, vel) for eid, rb, vel in unfrozen_rows(world)]
     if not rows:
         return
     lin = np.array([v.linear for _, _, v in rows], dtype=np.float64)
