@@ -87,6 +87,7 @@ def fracture_mesh(
     impact=None,
     radius: float | None = None,
     stats: dict | None = None,
+    interior=None,
 ) -> list[Fragment]:
     """Fracture a closed triangle mesh into closed fragments.
 
@@ -128,6 +129,14 @@ def fracture_mesh(
         path of non-convex solids, :mod:`fracture.volume.clipped`, cut them)
         and ``clipped_redo`` (its cells left to booleans). Left as it is by the surface method,
         by the volume method's one-cell and fallback results.
+    interior : (F,) bool, optional
+        One per face of ``mesh``: True where the input face is itself interior material (an
+        earlier cut, a cap). Every fragment face lying on such a face gets ``interior=True``
+        (its UVs stay as they are; :mod:`fracture.material`). Faces a repair adds inside the
+        fracture (an open mesh closed) lie on no input face and keep the material the method
+        gives them. Where one plane holds input faces of both materials, the volume method
+        cuts by booleans (not its convex paths, which merge coplanar faces across the
+        boundary). None or all False: the fragments are exactly those of no mask.
 
     Returns
     -------
@@ -173,17 +182,49 @@ def fracture_mesh(
         pts = None
         n = _check_count(n_seeds)
     impact = _check_impact(impact, radius)
+    mask = _check_interior(interior, len(mesh.faces))
 
-    return _dispatch(mesh, n, method, rng, pts, impact, radius, stats)
+    if mask is None or not mask.any():
+        return _dispatch(mesh, n, method, rng, pts, impact, radius, stats)
+    from .material import carry_interior, material_planes
+
+    planes = material_planes(mesh.vertices, mesh.faces, mask)
+    # a plane of both materials: the convex paths would merge its faces into polygons across the
+    # material boundary, the booleans keep the input's triangles
+    exact = planes is not None and planes.mixed
+    return carry_interior(planes, _dispatch(mesh, n, method, rng, pts, impact, radius, stats, booleans=exact))
 
 
-def _dispatch(mesh, n, method, rng, pts, impact, radius, stats):
+def _check_interior(interior, n_faces: int):
+    """The ``interior`` mask as an (F,) bool array (None stays None); FractureError if it is not one."""
+    if interior is None:
+        return None
+    try:
+        a = np.asarray(interior)
+    except (TypeError, ValueError):
+        raise FractureError(f"interior must be an ({n_faces},) bool array (one per face), got {interior!r}") from None
+    if a.shape != (n_faces,):
+        raise FractureError(
+            f"interior must have shape ({n_faces},) (one bool per face of the mesh), got shape {a.shape}"
+        )
+    if a.dtype == bool:
+        return a
+    if a.dtype.kind in "iuf" and np.isin(a, (0, 1)).all():
+        return a.astype(bool)
+    raise FractureError(
+        f"interior must be bool (or 0/1 numbers), one per face; got dtype {a.dtype}"
+        + (" with values other than 0 and 1" if a.dtype.kind in "iuf" else "")
+    )
+
+
+def _dispatch(mesh, n, method, rng, pts, impact, radius, stats, booleans=False):
     if method == "surface":
-        return _surface_or_volume(mesh, n, rng, pts, impact, radius, stats)
-    return _volume(mesh, n, rng, pts, impact, radius, stats, fallback=True)
+        return _surface_or_volume(mesh, n, rng, pts, impact, radius, stats, booleans)
+    return _volume(mesh, n, rng, pts, impact, radius, stats, fallback=True, booleans=booleans)
 
 
-def _volume(mesh, n, rng, pts, impact, radius, stats, *, fallback: bool):
+def _volume(mesh, n, rng, pts, impact, radius, stats, *, fallback: bool, booleans: bool = False):
+    """The volume method; ``booleans``: no convex path (they merge coplanar input faces)."""
     from .volume import fracture_volume, solid_for
 
     try:
@@ -192,7 +233,7 @@ def _volume(mesh, n, rng, pts, impact, radius, stats, *, fallback: bool):
             capped = solid_for(mesh).prep.cap is not None
         # the convex paths take every solid face as original surface; an open mesh's caps are
         # interior material, which only the boolean path marks
-        options = {"convex_path": False} if capped else {}
+        options = {"convex_path": False} if capped or booleans else {}
         return fracture_volume(mesh, n, rng, points=pts, impact=impact, radius=radius, stats=stats, **options)
     except UnrepairableMeshError as exc:
         if not fallback:
@@ -208,7 +249,7 @@ def _volume(mesh, n, rng, pts, impact, radius, stats, *, fallback: bool):
     return fracture_surface(mesh, n, rng, points=pts)
 
 
-def _surface_or_volume(mesh, n, rng, pts, impact, radius, stats):
+def _surface_or_volume(mesh, n, rng, pts, impact, radius, stats, booleans=False):
     """The surface method, or the volume method where the thesis closure cannot make valid solids.
 
     That is (issue 18) a mesh only the volume method can make one solid of (closed bodies
@@ -244,7 +285,7 @@ def _surface_or_volume(mesh, n, rng, pts, impact, radius, stats):
     warnings.warn(f"{why}; falling back to the volume method", FractureWarning, stacklevel=4)
     if state is not None:
         rng.bit_generator.state = state
-    return _volume(mesh, n, rng, pts, impact, radius, stats, fallback=False)
+    return _volume(mesh, n, rng, pts, impact, radius, stats, fallback=False, booleans=booleans)
 
 
 def precompute(mesh: trimesh.Trimesh, method: str = "surface") -> None:

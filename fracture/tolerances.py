@@ -125,3 +125,18 @@ CLIPPED_SWAP_RELATIVE = 1e-9
 #: Booleans come out cheaper only for small meshes at a handful of seeds (014 at 2-5 seeds).
 CLIPPED_COST_MS = (2.0, 0.3, 0.1)
 BOOLEAN_COST_MS = (0.5, 0.006)
+
+# --- interior material carried over from the input (fracture.material, fracture_mesh(interior=...)) ---
+#: A fragment face lies on an input face's plane when their offsets differ by at most this
+#: (relative to the diagonal) ...
+MATERIAL_PLANE_RELATIVE = 1e-6
+#: ... and their normals agree (either orientation) to within this sine.
+MATERIAL_NORMAL_SINE = 1e-4
+#: Faces with less area than this times diagonal**2 have no trustworthy normal: input faces are not
+#: matched against, fragment faces keep the material their method gave them.
+MATERIAL_MIN_AREA_RELATIVE = 1e-10
+#: A fragment face's centroid is in an input triangle when its smallest barycentric coordinate is at
+#: least minus this (on a plane whose input faces differ in material).
+MATERIAL_BARY_TOLERANCE = 1e-9
+#: Most (fragment face, input triangle) pairs tested at once on such planes (memory bound).
+MATERIAL_PAIR_CHUNK = 1 << 20

@@ -179,7 +179,8 @@ def start_job(world, entity: int, impact_world, frame_index: int, *, triggered: 
     elif res.worker is not None:
         job.future = res.worker.submit(shape.vertices, shape.faces, job.seeds, job.method, job.seed,
                                        job.impact_body if job.method == "volume" else None, d.radius,
-                                       ColliderOptions.from_settings(res.settings.destruction, bonds=graph))
+                                       ColliderOptions.from_settings(res.settings.destruction, bonds=graph),
+                                       interior=shape.interior)
         _note(job, "submit", frame_index, (time.perf_counter() - t0) * 1e3)
     res.breaking.jobs.append(job)
     return job
@@ -309,7 +310,8 @@ def _take_plan(world, job: BreakJob, frame_index: int) -> bool:
             plan = plan_break(shape_mesh(shape), job.seeds, job.method, job.seed,
                               job.impact_body if job.method == "volume" else None,
                               None if d is None else d.radius,
-                              ColliderOptions.from_settings(res.settings.destruction, bonds=job.graph))
+                              ColliderOptions.from_settings(res.settings.destruction, bonds=job.graph),
+                              interior=shape.interior)
             _note(job, "fracture", frame_index, (time.perf_counter() - t0) * 1e3)
     except Exception as exc:     # the worker's exception, a timeout (TimeoutError), a broken worker
         if job.triggered:

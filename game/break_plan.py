@@ -200,7 +200,7 @@ def fracture_quietly(mesh, seeds, method, seed, kw) -> tuple[list, list]:
 
 
 def plan_break(mesh: trimesh.Trimesh, seeds: int, method: str, seed, impact, radius,
-               options: ColliderOptions) -> BreakPlan:
+               options: ColliderOptions, interior=None) -> BreakPlan:
     """Fracture ``mesh`` (body frame) and build every fragment's arrays and colliders.
 
     Parameters
@@ -217,6 +217,9 @@ def plan_break(mesh: trimesh.Trimesh, seeds: int, method: str, seed, impact, rad
     radius : float or None
         Volume method: only this region around ``impact`` breaks small.
     options : ColliderOptions
+    interior : (F,) bool or None
+        The object's interior faces (``Shape.interior``: a fragment's cuts, an open mesh's caps):
+        they stay interior in the fragments (``fracture.fracture_mesh(interior=...)``).
 
     Raises
     ------
@@ -226,6 +229,8 @@ def plan_break(mesh: trimesh.Trimesh, seeds: int, method: str, seed, impact, rad
     t0 = time.perf_counter()
     kw = {"impact": None if impact is None else np.asarray(impact, np.float64), "radius": radius} \
         if method == "volume" else {}
+    if interior is not None:
+        kw["interior"] = np.asarray(interior, bool)
     frags, notes = fracture_quietly(mesh, seeds, method, seed, kw)
     plan = plan_from_fragments(frags, mesh, method, seeds, options)
     plan.fracture_ms = (time.perf_counter() - t0) * 1e3 - plan.total_ms

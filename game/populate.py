@@ -15,6 +15,22 @@ from .scene import find_entity, spawn_body, spawn_projectile
 
 def object_mesh(spec: ObjectSpec) -> trimesh.Trimesh:
     """The spec's mesh, scaled, in its own frame (primitives are centred on the origin)."""
+    return object_shape(spec)[0]
+
+
+def object_shape(spec: ObjectSpec) -> tuple[trimesh.Trimesh, np.ndarray | None]:
+    """The spec's mesh (as :func:`object_mesh`) and its per-face interior mask.
+
+    Returns
+    -------
+    mesh : trimesh.Trimesh
+    interior : (F,) bool or None
+        True on the faces the repair of an open mesh file added, which lie on none of its faces
+        (``fracture.PreparedMesh.face_index == -1``: the winding-number solid's caps,
+        ``PreparedMesh.cap``, and trimesh's hole fills): interior material, on the intact object and,
+        passed to the fracture, on its fragments. None when there are none (primitives, closed meshes).
+    """
+    interior = None
     if spec.shape == "mesh":
         from .assets import load_mesh
 
@@ -23,13 +39,16 @@ def object_mesh(spec: ObjectSpec) -> trimesh.Trimesh:
         # start from a closed solid. Raises FractureError on a mesh with no volume.
         pm = fracture.prepare_mesh(load_mesh(spec.mesh))
         mesh = trimesh.Trimesh(pm.vertices, pm.faces, process=False)
+        added = np.asarray(pm.face_index) < 0
+        if added.any():
+            interior = added
     else:
         mesh = fracture.shape_by_name(spec.shape)
     mesh = mesh.copy()
     scale = np.asarray(spec.scale, dtype=np.float64)
     if not np.allclose(scale, 1.0):
-        mesh.apply_transform(np.diag([*scale, 1.0]))
-    return mesh
+        mesh.apply_transform(np.diag([*scale, 1.0]))   # keeps the face order: the mask still fits
+    return mesh, interior
 
 
 def destructible_from(spec: ObjectSpec) -> Destructible | None:
@@ -43,7 +62,7 @@ def destructible_from(spec: ObjectSpec) -> Destructible | None:
 
 def spawn_object(world, spec: ObjectSpec) -> int:
     """Spawn one scenario object; ``spec.position`` places the mesh's own origin."""
-    mesh = object_mesh(spec)
+    mesh, interior = object_shape(spec)
     q = Rotation.from_euler("xyz", spec.rotation, degrees=True)
     # spawn_body places the centre of mass, so move the origin-relative COM into world space.
     com_world = np.asarray(spec.position) + q.apply(np.array(mesh.center_mass, dtype=np.float64))
@@ -53,7 +72,7 @@ def spawn_object(world, spec: ObjectSpec) -> int:
         d.baked_plan = baked_plan(world, spec, mesh, d)
     return spawn_body(world, mesh, com_world, orientation=q.as_quat(), density=spec.density,
                       destructible=d, name=spec.name, kind=spec.shape,
-                      color=spec.color, static=spec.static)
+                      color=spec.color, static=spec.static, interior=interior)
 
 
 #: Baked fragments fit their object when their box is its box within this fraction of its diagonal (the

@@ -166,11 +166,17 @@ def test_the_worker_gives_the_plan_the_main_thread_gives():
     mesh = fracture.cylinder()
     opts = ColliderOptions.from_settings(DestructionSettings())
     here = plan_break(mesh, 30, "volume", 7, np.array([0.0, 0.2, 0.5]), None, opts)
+    mask = mesh.face_normals[:, 1] > 0.5                      # the top cap as interior (a re-broken piece's cut)
+    here_mask = plan_break(mesh, 12, "surface", 3, None, None, opts, interior=mask)
     with FractureWorker() as wk:
         there = wk.submit(mesh.vertices, mesh.faces, 30, "volume", 7, np.array([0.0, 0.2, 0.5]), None, opts).result()
+        there_mask = wk.submit(mesh.vertices, mesh.faces, 12, "surface", 3, None, None, opts, interior=mask).result()
     assert len(here) == len(there)
     assert all(np.array_equal(a, b) for a, b in zip(here.vertices, there.vertices))
     assert np.array_equal(here.centers, there.centers) and here.ghosts == there.ghosts
+    assert all(np.array_equal(a, b) for a, b in zip(here_mask.interior, there_mask.interior))
+    plain = plan_break(mesh, 12, "surface", 3, None, None, opts)
+    assert sum(int(i.sum()) for i in here_mask.interior) > sum(int(i.sum()) for i in plain.interior)
 
 
 def test_a_settled_pile_sleeps_and_a_projectile_wakes_it():

@@ -76,3 +76,56 @@ def test_the_schedule_fires_the_projectile_and_the_break(world):
     assert [b.object for b in world.resources.breaks] == ["box"]
     assert all(f.parent == ids["box"] for _, f in world.query(FragmentOf))
     assert not world.resources.script.schedule
+
+
+def _areas(shape):
+    """(interior, exterior) area of an entity's Shape."""
+    t = np.asarray(shape.vertices)[np.asarray(shape.faces)]
+    a = 0.5 * np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1)
+    i = np.zeros(len(a), bool) if shape.interior is None else np.asarray(shape.interior, bool)
+    return a[i].sum(), a[~i].sum()
+
+
+@pytest.mark.parametrize("method", ["surface", "volume"])
+def test_an_open_mesh_objects_caps_stay_interior_through_breaks(world, tmp_path, method):
+    """A cube file without its top side: the repaired object's top is interior material (not the
+    file's surface), so are its fragments' pieces of it, and a fragment broken again keeps its old
+    cuts interior: at every generation the exterior area is the file's 5 m^2."""
+    import warnings
+
+    import fracture
+    import trimesh
+
+    from game.components import Shape
+    from game.systems.breaking import break_entity
+
+    box = fracture.cube()
+    trimesh.Trimesh(box.vertices, box.faces[box.face_normals[:, 1] < 0.5], process=False).export(tmp_path / "open.obj")
+    sc = scenario.parse(f"""
+[[objects]]
+name = "open"
+shape = "mesh"
+mesh = "open.obj"
+position = [0.0, 3.0, 0.0]
+[objects.destructible]
+seeds = 6
+method = "{method}"
+rebreak = true
+max_depth = 2
+min_volume = 0.0
+""", base_dir=tmp_path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", fracture.FractureWarning)    # the repair is announced
+        ids = populate(world, sc)
+    shape = world.get(ids["open"], Shape)
+    assert shape.interior is not None
+    assert _areas(shape) == pytest.approx((1.0, 5.0), rel=1e-9)      # the hole's patch is interior
+    frags = break_entity(world, ids["open"])
+    assert frags and sum(_areas(world.get(f, Shape))[1] for f in frags) == pytest.approx(5.0, rel=1e-6)
+    target = max(frags, key=lambda f: sum(_areas(world.get(f, Shape))))
+    old_int, old_ext = _areas(world.get(target, Shape))
+    grand = break_entity(world, target)
+    assert grand and len(grand) > 1
+    new = np.array([_areas(world.get(f, Shape)) for f in grand]).sum(axis=0)
+    assert new[1] == pytest.approx(old_ext, rel=1e-6)                   # the old cuts did not turn exterior
+    assert new[0] >= old_int * (1 - 1e-6)

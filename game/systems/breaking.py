@@ -136,7 +136,7 @@ def break_entity(world, eid: int, impact=None, reason: str = "script", frame=Non
             return None
         try:
             plan = plan_break(mesh, seeds, d.method, res.rng, impact_body if d.method == "volume" else None, d.radius,
-                              ColliderOptions.from_settings(settings, bonds=graph))
+                              ColliderOptions.from_settings(settings, bonds=graph), interior=shape.interior)
         except Exception as exc:
             log.warning("fracture of %s failed (%s: %s); it stays intact", name, type(exc).__name__, exc)
             return None
