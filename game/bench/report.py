@@ -312,7 +312,7 @@ def write_report(rows: list[dict], curves: list[dict], out: Path, size, machine:
     lines += ["", "## Draw calls and release", ""]
     for r in rows:
         lines.append(f"- {r['shape']}/{r['method']}/{r['seeds']}/{r['mode']}/{r.get('support', 'none')}: release max speed "
-                     f"{fmt(r['release_max_speed'], 4)} m/s (target < 0.01), {r['below_ground']} below the ground")
+                     f"{fmt(r['release_max_speed'], 4)} m/s (target < 0.01), {r['below_ground']} below the ground (centre > 1 cm under it)")
     by: dict = {}
     for r in rows:
         by.setdefault((r["shape"], r["method"], r["mode"], r.get("support", "none")), set()).add(r["batches"])

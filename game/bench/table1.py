@@ -47,6 +47,10 @@ MOMENTUM_SHOT = (2.0, 20.0)
 #: ... the fragments whose centre is this close to the contact are "near" it (m)
 NEAR_CONTACT_M = 0.3
 
+#: m: a fragment whose centre lies deeper than this below the ground plane fell through it. Not 0: the
+#: thinnest slivers of the surface method (a few mm thick) rest on the ground with their centre at about
+#: zero, Bullet's resting contact sinking them by its margin and slop (measured: -1.6 and -2.6 mm)
+BELOW_GROUND_M = 0.01
 #: shape -> height of the impact as a fraction of the object's height (the bunny: its middle)
 SHAPES = {"cylinder": 0.6, "cube": 0.6, "bunny": 0.5, "wall": 0.5}
 #: static shapes: anchored where they stand (the support graph keeps what is not cut off)
@@ -211,7 +215,7 @@ def run_row(ctx, shape: str, method: str, seeds: int, size, out: Path, shots: bo
         # count varies by a pass from frame to frame: report the fullest frame of
         # the last second (every pass drawn), the cost a moving scene pays.
         last = max(stats[-60:], key=lambda s: (s.batches, s.triangles))
-        below = sum(1 for _, tr, _f in world.query(Transform, FragmentOf) if tr.position[1] < 0.0)
+        below = sum(1 for _, tr, _f in world.query(Transform, FragmentOf) if tr.position[1] < -BELOW_GROUND_M)
         row = {
             "shape": shape,
             "method": method,
