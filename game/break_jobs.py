@@ -154,7 +154,9 @@ def start_job(world, entity: int, impact_world, frame_index: int, *, triggered: 
         seeds, mesh = d.baked_plan.seeds, None
     else:
         mesh = shape_mesh(shape)
-        seeds = budget_seeds(world, entity, name, mesh, d.seeds, d.method)
+        # the fracture budget guards the frame: a fracture in the worker costs it nothing (only latency,
+        # which the due frame below accounts for)
+        seeds = d.seeds if res.worker is not None else budget_seeds(world, entity, name, mesh, d.seeds, d.method)
         if seeds is None:
             return None
     impact_world = None if impact_world is None else np.asarray(impact_world, dtype=np.float64)

@@ -12,9 +12,14 @@ from __future__ import annotations
 #: surface: cylinder (80 tris) x 100 seeds 0.5-0.7 ms, 20k icosphere x 100 seeds 7.3-7.9 ms; volume on
 #: convex solids (vectorised clipping): cylinder x 100 seeds 6.1-6.5 ms (8-10 ms in the game, where seeds
 #: crowd an impact point), 20k icosphere x 10 / 100 seeds 23 / 67 ms; volume on non-convex solids (a
-#: manifold3d boolean per cell): bunny (902 tris) x 25 seeds ~33 ms, about 1.3 ms per seed.
+#: manifold3d boolean per cell): bunny (902 tris) x 25 seeds ~33 ms, about 1.3 ms per seed. The surface method
+#: on a non-convex mesh is a row of its own, for the whole plan (game/break_plan.py), whose convex
+#: decomposition of the non-convex fragments' colliders dominates it: measured 76-142 ms for pybullet's
+#: bunny (902 tris, 86-247 fragments) and 283-509 ms for its duck (4212 tris) at 10-100 seeds, nearly
+#: independent of the seed count (the row said 1-3 ms before, so a worker's plan was waited for).
 COST_MODEL = {
     "surface": {"base": 0.6, "per_ktri": 0.35, "per_seed": 0.01, "per_seed_ktri": 0.0},
+    "surface_nonconvex": {"base": 20.0, "per_ktri": 90.0, "per_seed": 0.05, "per_seed_ktri": 0.0},
     "volume": {"base": 3.0, "per_ktri": 1.0, "per_seed": 0.05, "per_seed_ktri": 0.02},
     "volume_nonconvex": {"base": 5.0, "per_ktri": 1.0, "per_seed": 1.2, "per_seed_ktri": 0.05},
 }
@@ -43,9 +48,9 @@ def estimate_swap_ms(fragments: int) -> float:
 
 
 def cost_key(method: str, mesh=None) -> str:
-    """The :data:`COST_MODEL` row for ``method`` on ``mesh`` (the volume method is slower on a non-convex one)."""
-    if method == "volume" and mesh is not None and not mesh.is_convex:  # trimesh caches is_convex
-        return "volume_nonconvex"
+    """The :data:`COST_MODEL` row for ``method`` on ``mesh`` (both methods are slower on a non-convex one)."""
+    if method in ("volume", "surface") and mesh is not None and not mesh.is_convex:  # trimesh caches is_convex
+        return f"{method}_nonconvex"
     return method if method in COST_MODEL else "volume_nonconvex"
 
 

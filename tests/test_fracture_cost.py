@@ -5,13 +5,13 @@ import trimesh
 from game.fracture_cost import COST_MODEL, cost_key, estimate_fracture_ms, seeds_within_budget
 
 
-def test_volume_on_a_non_convex_mesh_has_its_own_row():
+def test_each_method_on_a_non_convex_mesh_has_its_own_row():
     box = trimesh.creation.box()
     torus = trimesh.creation.torus(1.0, 0.3)
-    assert cost_key("volume", box) == "volume"
-    assert cost_key("volume", torus) == "volume_nonconvex"
-    assert cost_key("surface", torus) == "surface"
-    assert estimate_fracture_ms(1000, 50, "volume", torus) > estimate_fracture_ms(1000, 50, "volume", box)
+    for method in ("volume", "surface"):
+        assert cost_key(method, box) == method
+        assert cost_key(method, torus) == f"{method}_nonconvex"
+        assert estimate_fracture_ms(1000, 50, method, torus) > estimate_fracture_ms(1000, 50, method, box)
 
 
 @pytest.mark.parametrize("method", sorted(COST_MODEL))

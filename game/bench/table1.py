@@ -60,6 +60,12 @@ WALL_SIZE = (3.0, 1.6, 0.25)     # m: a wall standing on the ground, its face to
 SUPPORTS = ("none", "graph")
 
 
+def mode_settings(mode: str) -> dict:
+    """A row's world settings: the break mode, and for the thesis's (immediate) one no fracture budget, as the
+    thesis had none (its fracture runs in the impact frame however long it takes)."""
+    return {"break_mode": mode, **({"fracture_budget_ms": None} if mode == "immediate" else {})}
+
+
 def machine_description() -> str:
     import os
 
@@ -149,7 +155,7 @@ def run_row(ctx, shape: str, method: str, seeds: int, size, out: Path, shots: bo
     position, surface, hit_y = placement(mesh, SHAPES[shape])
     renderer = Renderer(ctx, size)
     camera = Camera(eye=(3.2, 2.2, 3.6), target=(0.0, position[1] * 0.8, 0.0), aspect=size[0] / size[1])
-    world = make_world(renderer=renderer, gravity=True, seed=seeds, settings={"break_mode": mode})
+    world = make_world(renderer=renderer, gravity=True, seed=seeds, settings=mode_settings(mode))
     world.resources.camera = camera
     world.resources.worker = worker
     shot = f"{shape}_{method}_{seeds}" + ("" if mode == BREAK_MODES[0] else f"_{mode}") \
@@ -262,8 +268,10 @@ def run_row(ctx, shape: str, method: str, seeds: int, size, out: Path, shots: bo
         renderer.release()
     if video:
         row["video"] = f"{shot}.mp4"
-    row["release_max_speed"] = float(release_max_speed(shape, seeds, method, settings={"break_mode": mode}))
-    row.update(impact_momentum(shape, seeds, method, settings={"break_mode": mode}, support=support))
+    # physics outcomes, not frame times: fractured on the main thread here, so with no budget to refuse them
+    no_budget = {"break_mode": mode, "fracture_budget_ms": None}
+    row["release_max_speed"] = float(release_max_speed(shape, seeds, method, settings=no_budget))
+    row.update(impact_momentum(shape, seeds, method, settings=no_budget, support=support))
     return row, curve
 
 
