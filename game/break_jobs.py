@@ -154,9 +154,9 @@ def start_job(world, entity: int, impact_world, frame_index: int, *, triggered: 
         seeds, mesh = d.baked_plan.seeds, None
     else:
         mesh = shape_mesh(shape)
-        # the fracture budget guards the frame: a fracture in the worker costs it nothing (only latency,
-        # which the due frame below accounts for)
-        seeds = d.seeds if res.worker is not None else budget_seeds(world, entity, name, mesh, d.seeds, d.method)
+        # in the worker a fracture costs the frame nothing, only latency (the due frame below accounts for
+        # it): the budget still trims seeds there, but never refuses the break
+        seeds = budget_seeds(world, entity, name, mesh, d.seeds, d.method, refuse=res.worker is None)
         if seeds is None:
             return None
     impact_world = None if impact_world is None else np.asarray(impact_world, dtype=np.float64)
@@ -265,13 +265,14 @@ def anticipate(world, frame_index: int) -> None:
             break
 
 
-def budget_seeds(world, eid: int, name: str, mesh, seeds: int, method: str) -> int | None:
+def budget_seeds(world, eid: int, name: str, mesh, seeds: int, method: str, refuse: bool = True) -> int | None:
     """The seed count to fracture with under the ``fracture_budget_ms`` setting.
 
     Within budget: ``seeds``. Over it: the largest seed count the cost model
     fits in the budget (one warning). If even one seed does not fit: None, the
     object stays intact (one warning per object; later attempts are refused
-    silently).
+    silently) - or, with ``refuse`` False (a fracture in the worker, which
+    costs the frame nothing), ``seeds``: fewer would not make it fit.
     """
     budget = world.resources.settings.destruction.fracture_budget_ms
     tris = len(mesh.faces)
@@ -279,6 +280,8 @@ def budget_seeds(world, eid: int, name: str, mesh, seeds: int, method: str) -> i
     if fit == seeds:
         return seeds
     est = estimate_fracture_ms(tris, seeds, method, mesh)
+    if fit < 1 and not refuse:
+        return seeds
     if fit < 1:
         warned = world.resources.breaking.budget_warned
         if eid not in warned:

@@ -39,8 +39,8 @@ class DestructionSettings:
     subtract_weight: bool = True           # contact impulse counts only above the body's own weight support
     contact_baseline_decay: float = 0.97   # per step: how fast a resting pair's impulse baseline forgets
     # breaking
-    fracture_budget_ms: float | None = 50.0  # estimated main-thread fracture cost above this: fewer seeds, or refused
-                                             # (None: no budget; a fracture in the worker process has none)
+    fracture_budget_ms: float | None = 50.0  # estimated fracture cost above this: fewer seeds, or refused (None: no
+                                             # budget); in the worker process never refused (it costs no frame)
     # "budgeted": a break's main-thread work is spread over frames within break_budget_ms, the fragments
     # waiting as parked bodies until they replace the object in one step; "immediate": the thesis's
     # behaviour, every fragment a body in the frame of the impact

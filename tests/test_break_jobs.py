@@ -316,3 +316,23 @@ def test_the_worker_client_mirrors_the_workers_mesh_cache():
             for b in boxes:
                 plan = wk.submit(b.vertices, b.faces, 6, "surface", 1, None, None, opts).result()
                 assert len(plan) >= 1 and np.isclose(plan.volumes.sum(), b.volume)
+
+
+def test_the_fracture_budget_refuses_on_the_main_thread_and_only_trims_in_the_worker():
+    from game.break_jobs import budget_seeds
+
+    w = make_world(renderer=None, settings={"fracture_budget_ms": 0.5})
+    try:
+        e = spawn_body(w, fracture.cube(), (0, 1, 0))
+        mesh = fracture.cube()
+        assert budget_seeds(w, e, "cube", mesh, 40, "volume") is None               # main thread: refused
+        assert budget_seeds(w, e, "cube", mesh, 40, "volume", refuse=False) == 40   # worker: broken, later
+    finally:
+        release(w)
+    w = make_world(renderer=None, settings={"fracture_budget_ms": 4.0})
+    try:
+        e = spawn_body(w, fracture.cube(), (0, 1, 0))
+        fit = budget_seeds(w, e, "cube", fracture.cube(), 400, "volume", refuse=False)
+        assert 1 <= fit < 400 and fit == budget_seeds(w, e, "cube", fracture.cube(), 400, "volume")  # trimmed alike
+    finally:
+        release(w)
