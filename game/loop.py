@@ -108,6 +108,7 @@ class Game:
         physics = res.physics
         if physics is not None and physics.client is not None:
             fs.bodies = physics.dynamic_count()
+            fs.frozen_bodies = physics.frozen_count
         fs.fragments = len(world.store(FragmentOf))
         fs.frame_ms = (time.perf_counter() - t_start) * 1000.0
         res.stats.append(fs)

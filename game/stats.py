@@ -62,6 +62,7 @@ class FrameStats:
     shadow_casters: int = 0
     bodies: int = 0              # pybullet dynamic bodies after the frame
     awake_bodies: int = 0        # ... of which moving (a sleeping body's velocity is exactly zero)
+    frozen_bodies: int = 0       # ... of which frozen (game/systems/sleep.py: static until something reaches them)
     break_ms: float = 0.0        # main-thread break work this frame (anticipation, fracture, bodies, upload, swap)
     fragments: int = 0           # live fragment entities after the frame
     errors: int = 0              # systems that failed this frame

@@ -258,7 +258,8 @@ class StatsOverlay:
         fps, med, worst = frame_figures(self.hud.recent(1.0))
         lines = stats_lines(fps=fps, median_ms=med, worst_ms=worst, render=renderer.stats,
                             overlay_calls=self.hud.overlay.draw_calls, live_fragments=len(world.store(FragmentOf)),
-                            fragments_made=self.fragments_made, bodies=fs.bodies, last_break=self.last_break,
+                            fragments_made=self.fragments_made, bodies=fs.bodies, awake=fs.awake_bodies,
+                            frozen=fs.frozen_bodies, last_break=self.last_break,
                             seeds=None, method="", cleanup_seconds=None, paused=False, show_next=False)
         self.hud.draw(fbo, self.size, lines, False)
 

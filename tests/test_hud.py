@@ -38,6 +38,7 @@ def test_stats_lines():
         "",
         "next 50 seeds  surface  cleanup 8 s",
     ]
+    assert text(lines(awake=3, frozen=15)[3]) == "fragments 12 live / 40 made  bodies 20 (3 awake, 15 frozen)"
     assert ls[0][1][1] == GOOD
     assert lines(fps=30.0)[0][1][1] == ACCENT and lines(fps=10.0)[0][1][1] == WARN
     ls = lines(last_break=BREAK, seeds="per-object", cleanup_seconds=None, paused=True)

@@ -184,7 +184,8 @@ class PlayApp:
         return stats_lines(fps=fps, median_ms=med, worst_ms=worst, render=self.renderer.stats,
                            overlay_calls=self.hud.overlay.draw_calls,
                            live_fragments=len(self.world.store(FragmentOf)), fragments_made=self.fragments_made,
-                           bodies=fs.bodies, last_break=self.last_break, seeds=self.actions.current_seeds(),
+                           bodies=fs.bodies, awake=fs.awake_bodies, frozen=fs.frozen_bodies,
+                           last_break=self.last_break, seeds=self.actions.current_seeds(),
                            method=self.actions.current_method(), cleanup_seconds=self.cfg.cleanup_seconds,
                            paused=self.actions.paused)
 

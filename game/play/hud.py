@@ -62,8 +62,10 @@ def frame_figures(recent_ms) -> tuple[float, float, float]:
 
 def stats_lines(*, fps: float, median_ms: float, worst_ms: float, render, overlay_calls: int, live_fragments: int,
                 fragments_made: int, bodies: int, last_break, seeds, method: str, cleanup_seconds: float | None,
-                paused: bool, show_next: bool = True) -> list[Line]:
+                paused: bool, show_next: bool = True, awake: int | None = None,
+                frozen: int | None = None) -> list[Line]:
     """The stats panel's text lines. ``render``: the frame's :class:`game.render.RenderStats`;
+    ``awake`` / ``frozen``: how many of the ``bodies`` moved this frame / are frozen (shown when given);
     ``last_break``: a :class:`game.stats.BreakRecord` or None; ``seeds``: a count or a word;
     ``show_next``: the line of the next breaks' settings (a recorded run has no player to pick them)."""
     rs = render
@@ -75,7 +77,9 @@ def stats_lines(*, fps: float, median_ms: float, worst_ms: float, render, overla
          ("  shadow casters ", DIM), (f"{rs.shadow_casters}", TEXT)],
         [("triangles ", DIM), (f"{rs.triangles:,}", TEXT), ("  vertices ", DIM), (f"{rs.vertices:,}", TEXT)],
         [("fragments ", DIM), (f"{live_fragments}", TEXT), (" live / ", DIM), (f"{fragments_made}", TEXT),
-         (" made", DIM), ("  bodies ", DIM), (f"{bodies}", TEXT)],
+         (" made", DIM), ("  bodies ", DIM), (f"{bodies}", TEXT)]
+        + ([(" (", DIM), (f"{awake}", TEXT), (" awake, ", DIM), (f"{frozen}", TEXT), (" frozen)", DIM)]
+           if awake is not None and frozen is not None else []),
     ]
     b = last_break
     if b is not None:
