@@ -5,7 +5,7 @@ off the frame; a process does, and a plan is arrays in and arrays out
 (:func:`game.break_plan.plan_break`). One process (``concurrent.futures``
 with the ``forkserver`` start method: the child does not inherit the game's
 GL context or pybullet client), started with the game and warmed with one
-small fracture so the first real break does not pay for imports; meshes are
+small plan of each method so the first real break does not pay for imports; meshes are
 sent once per content hash and prepared (``fracture.precompute``) there.
 
 Submitting costs the main thread the pickling of the request (the mesh
@@ -30,14 +30,21 @@ _capacity = WORKER_MESHES                # ... and how many it keeps
 
 
 def _warm(capacity: int) -> None:
-    """Worker initializer: the cache size, the library imported, one tiny fracture of each method."""
+    """Worker initializer: the cache size, the library imported, one tiny plan of each method.
+
+    A whole plan (:func:`game.break_plan.plan_break`, colliders and bonds included), not only a fracture:
+    with the fracture alone the first real plan still took 22 ms where the next took 4 (the cylinder,
+    surface method, 10 seeds), and a break waits for a late plan in the frame it is due."""
     import fracture
+    from game.break_plan import ColliderOptions, plan_break
+    from game.settings import DestructionSettings
 
     global _capacity
     _capacity = int(capacity)
 
+    options = ColliderOptions.from_settings(DestructionSettings(), bonds=True)
     for method in fracture.METHODS:
-        fracture.fracture_mesh(fracture.cube(), 4, method=method, seed=0)
+        plan_break(fracture.cube(), 4, method, 0, np.zeros(3), None, options)
 
 
 def _mesh(key: str, arrays, method: str):
