@@ -17,6 +17,7 @@ import fracture
 from fracture import FractureError, FractureWarning, UnrepairableMeshError, shapes
 from fracture import tolerances as tol
 from fracture.volume import FAR, fracture_volume_detailed, solid_for
+from fracture.volume.convex_few import _few_seeds
 
 try:
     import pybullet_data
@@ -566,6 +567,36 @@ def test_convex_few_seeds_degenerate(kind):
     assert abs(area - 6.0) <= 1e-9 * 6.0
     for fr in res.fragments:
         assert fr.mesh.is_watertight and fr.mesh.is_winding_consistent
+
+
+@pytest.mark.parametrize("subdivisions", [1, 2])
+@pytest.mark.parametrize("angle, axis", [(0.0, (0, 0, 1)), (0.7, (1, 2, 3)), (1.3, (0.3, -1, 0.5))])
+def test_convex_few_seeds_subdivided_box(subdivisions, angle, axis):
+    """A box whose faces are split into coplanar triangles (points inside its edges, on only two
+    planes), rotated or not, at 2 to 4 seeds (the few-seed route) and 30 (the Delaunay route):
+    the convex few-plane path gives watertight, consistently wound fragments that partition it
+    (the edge midpoints used to become extra collinear corners of both faces at that edge, whose
+    fans met in a non-manifold fin)."""
+    box = trimesh.creation.box(extents=(1.0, 0.6, 0.4))
+    for _ in range(subdivisions):
+        box = box.subdivide()
+    box.apply_transform(trimesh.transformations.rotation_matrix(angle, axis))
+    solid = solid_for(box)
+    assert solid.convex is not None and _few_seeds(4, solid.convex) and not _few_seeds(30, solid.convex)
+    for seed in range(6):
+        for n in (2, 3, 4, 30):
+            res = fracture_volume_detailed(box, n, np.random.default_rng(seed))
+            assert res.stats.get("convex")
+            assert len(res.fragments) == n
+            parts = []
+            for fr in res.fragments:
+                assert fr.mesh.is_watertight and fr.mesh.is_winding_consistent
+                v, f = _frag_arrays(fr)
+                parts.append(m3.Manifold(m3.Mesh64(np.ascontiguousarray(v), np.ascontiguousarray(f, dtype=np.uint64))))
+            total = sum(fr.volume for fr in res.fragments)
+            assert abs(total - box.volume) <= 1e-6 * box.volume
+            union = m3.Manifold.batch_boolean(parts, m3.OpType.Add)
+            assert abs(union.volume() - total) <= 1e-6 * total
 
 
 # --------------------------------------------------------------------------- convex many-plane path

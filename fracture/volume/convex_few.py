@@ -107,7 +107,7 @@ def _convex_enumerate(cells: VoronoiCells, cs: _ConvexSolid, eps: float):
     The vertices of ``R = cell ∩ solid`` (both convex) are (a) cell corners (circumcentres)
     inside the solid, (b) crossings of cell edges (Voronoi edges: Delaunay triangles between two
     tetrahedra) with solid planes, inside the other solid planes, (c) crossings of solid edges with
-    the cell's bisector planes, inside the cell, (d) solid boundary points (``cs.vert``) inside the
+    the cell's bisector planes, inside the cell, (d) solid corners (``cs.vert[cs.corner]``) inside the
     cell. Each is one record with the planes it lies on (known by construction, not measured);
     a face of R is the records on one plane, ordered by angle about their mean (CCW about the
     outward normal). Same polygon layout as :func:`_clip_polytopes`.
@@ -369,8 +369,11 @@ def _enumerate_tail(xs: list, cl: list, codes: list, sites: np.ndarray, n: int, 
     max_dist = bisector_dist.max(axis=1)
     if (np.abs(max_dist) <= eps).any():
         return None
-    inside_cell = max_dist < 0
-    # records so far have three planes each; (d) records have two or more
+    # only the corners: a point inside a solid edge (a subdivided mesh's midpoint) is no vertex of
+    # the polytope, and as an extra collinear corner of both faces on that edge it would make
+    # their fans meet in a degenerate fin (that edge in four triangles: not manifold)
+    inside_cell = (max_dist < 0) & cs.corner
+    # records so far have three planes each; (d) records have three or more
     K3 = sum(len(x) for x in xs)
     X = np.concatenate(xs + [cs.vert[inside_cell]])
     rcell = np.concatenate(cl + [vert_seed[inside_cell]])

@@ -46,6 +46,9 @@ class _ConvexSolid:
     #: ``edge`` (E, 2) (points) with those planes ``edge_plane`` (E, 2)
     vert: np.ndarray | None = None
     vert_plane: np.ndarray | None = None
+    #: (W,) whether ``vert`` lies on three or more planes: a corner of the polytope. The others
+    #: lie inside one of its edges (a subdivided mesh's edge midpoints): never polytope vertices
+    corner: np.ndarray | None = None
     edge: np.ndarray | None = None
     edge_plane: np.ndarray | None = None
     #: faces per plane: (count (G,), first position (G,), faces sorted by plane (F,))
@@ -124,7 +127,8 @@ def _convex_solid(prep: PreparedMesh) -> _ConvexSolid | None:
     nv = len(v)
     vg = np.unique(f.reshape(-1) * g + np.repeat(group, 3))
     vid, vgrp = vg // g, vg % g
-    multi = np.bincount(vid, minlength=nv) >= 2
+    nplanes = np.bincount(vid, minlength=nv)
+    multi = nplanes >= 2
     local = np.full(nv, -1, np.int64)
     local[multi] = np.arange(int(multi.sum()))
     keep = multi[vid]
@@ -140,6 +144,7 @@ def _convex_solid(prep: PreparedMesh) -> _ConvexSolid | None:
     tri_axes = np.stack([tnx, tny, tnx * tri2d[:, :, 0] + tny * tri2d[:, :, 1]], axis=2)
     inner = (gb == ga).reshape(-1, 3)                                # edge k of face f: (f[k], f[k + 1])
     return _ConvexSolid(n, d, group, frames, uv_map, tri2d, v[multi], np.stack([local[vid[keep]], vgrp[keep]], axis=1),
+                        nplanes[multi] >= 3,
                         np.stack([local[a[e]], local[b[e]]], axis=1), np.stack([ga[e], gb[e]], axis=1),
                         (cnt, np.cumsum(cnt) - cnt, order_f), tri_axes,
                         np.where(inner.sum(axis=1) == 1, inner.argmax(axis=1), -1))
