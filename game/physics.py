@@ -553,6 +553,11 @@ class Physics:
         self.client.stepSimulation()
         self.steps += 1
 
+    def skip(self, steps: int) -> None:
+        """Count ``steps`` steps without running them: for a world with no dynamic body that is not frozen or
+        parked, where a step changes nothing."""
+        self.steps += int(steps)
+
     def read_states(self, body_ids) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Positions (K,3), orientations xyzw (K,4), linear (K,3) and angular (K,3) velocities in one pass.
 

@@ -284,3 +284,25 @@ def test_frozen_bodies_leave_the_broadphase_to_each_other_and_keep_ghost_sibling
         assert (min(a, b), max(a, b)) in pairs and (0, b) in pairs and (min(a, g), max(a, g)) not in pairs
     finally:
         ph.release()
+
+
+def test_a_world_of_frozen_bodies_runs_no_step_until_something_moves(monkeypatch):
+    w = make_world(renderer=None, settings={"rest_despawn_s": None})
+    try:
+        e = spawn_body(w, cube(0.3), (0.0, 0.15, 0.0))
+        g = Game(w)
+        g.run_for(1.5)
+        ph = w.resources.physics
+        assert ph.is_frozen(w.get(e, RigidBody).body_id)
+        calls = []
+        real = ph.client.stepSimulation
+        monkeypatch.setattr(ph.client, "stepSimulation", lambda: (calls.append(1), real())[1])
+        steps = ph.steps
+        g.run(10)
+        assert calls == [] and ph.steps == steps + 10 * 4             # counted, not run
+        spawn_projectile(w, (0.0, 0.15, 2.0), (0.0, 0.0, -15.0), 0.08, 2.0)
+        g.run(30)
+        assert len(calls) == 30 * 4                                   # a moving body: every step runs again
+        assert not ph.is_frozen(w.get(e, RigidBody).body_id)           # and it thawed what it hit
+    finally:
+        release(w)

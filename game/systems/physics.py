@@ -4,7 +4,8 @@ For ``frame.steps`` steps: step pybullet; collect the contacts that touch a
 destructible body (posted as :class:`game.events.Contact`, one per contact
 point, with the step's normal impulse). The previous-step pose needed for
 render interpolation is the pose one step before the last, back-stepped
-from the velocities read after step ``n`` (one pybullet read per body per frame; none for frozen bodies). Transforms and velocities are written back to the
+from the velocities read after step ``n`` (one pybullet read per body per frame; none for frozen bodies).
+While every dynamic body is frozen (or parked), no step is run: it would change nothing. Transforms and velocities are written back to the
 components.
 """
 from __future__ import annotations
@@ -43,6 +44,11 @@ def run(world, frame) -> None:
     # frozen bodies (game/systems/sleep.py) are static: their pose and zero velocity need no read
     rows = [r for r in world.query(RigidBody, Transform, Velocity)
             if r[1].body_id >= 0 and r[1].mass > 0 and not ph.is_frozen(r[1].body_id)]
+    if not rows:
+        # nothing dynamic but frozen (or parked) bodies: a step would change nothing, so none is run
+        # (a settled scene of 100 frozen bodies still cost 0.35 ms of Bullet's steps a frame)
+        ph.skip(steps)
+        return
     be = world.resources.body_entity
     watch = {rb.body_id for _, _, rb in world.query(Destructible, RigidBody)}
     base_step = ph.steps
@@ -51,8 +57,6 @@ def run(world, frame) -> None:
         if watch:
             for a, b, pos, normal, imp in ph.contacts(0.0, watch):
                 world.events.post(Contact(be.get(a), be.get(b), pos, normal, imp, base_step + s + 1))
-    if not rows:
-        return
     pos, orn, lin, ang = ph.read_states([r[1].body_id for r in rows])
     if steps >= 2:
         ppos, porn = _back_step(pos, orn, lin, ang, ph.step_size)
