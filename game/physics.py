@@ -57,6 +57,13 @@ CONTACT_BREAKING_THRESHOLD = 0.005
 WAKE_MARGIN = 0.02
 
 
+def boxes_touch(lo_a, hi_a, lo_b, hi_b, margin: float = 0.0) -> np.ndarray:
+    """(K, M) bool: whether box k of ``lo_a``/``hi_a`` (K, 3) overlaps box m of ``lo_b``/``hi_b`` (M, 3),
+    each grown by ``margin`` (m)."""
+    lo_a, hi_a = np.asarray(lo_a, dtype=np.float64) - margin, np.asarray(hi_a, dtype=np.float64) + margin
+    return np.all((lo_a[:, None, :] <= np.asarray(hi_b)[None]) & (np.asarray(lo_b)[None] <= hi_a[:, None, :]), axis=2)
+
+
 def _connect_quietly() -> bullet_client.BulletClient:
     """A DIRECT client, with file descriptor 1 silenced while it connects: pybullet's C
     code prints ``argv[0]=`` on stdout, which would pollute the CLI's one-line summaries."""
@@ -431,7 +438,7 @@ class Physics:
             # only while one of the two is active); a static body is never woken by Bullet itself
             c.changeDynamics(b, -1, mass=0.0, activationState=p.ACTIVATION_STATE_SLEEP)
             c.resetBaseVelocity(b, zero, zero)
-            c.setCollisionFilterGroupMask(b, -1, *self._frozen_filter(*self._filters.get(b, (DEFAULT_GROUP, ALL_MASK))))
+            c.setCollisionFilterGroupMask(b, -1, *self._frozen_filter(*self._filter_of(b)))
         lo, hi = self.aabbs(ids)
         self._frozen_ids = np.concatenate([self._frozen_ids, np.array(ids, dtype=np.int64)])
         self._frozen_lo = np.concatenate([self._frozen_lo, lo])
@@ -445,7 +452,7 @@ class Physics:
             mass, diag = self._frozen[b]
             c.changeDynamics(b, -1, mass=mass, localInertiaDiagonal=list(diag),
                              activationState=p.ACTIVATION_STATE_WAKE_UP)
-            c.setCollisionFilterGroupMask(b, -1, *self._filters.get(b, (DEFAULT_GROUP, ALL_MASK)))
+            c.setCollisionFilterGroupMask(b, -1, *self._filter_of(b))
         self._forget_frozen(ids)
 
     def _forget_frozen(self, ids) -> None:
@@ -474,7 +481,7 @@ class Physics:
         if not len(self._frozen_ids) or not len(lo):
             return []
         lo, hi = np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64)
-        hit = np.all((lo[:, None, :] <= self._frozen_hi[None]) & (self._frozen_lo[None] <= hi[:, None, :]), axis=2)
+        hit = boxes_touch(lo, hi, self._frozen_lo, self._frozen_hi)
         if above is not None:
             over = (self._frozen_lo[None, :, 1] + self._frozen_hi[None, :, 1]) > (lo[:, None, 1] + hi[:, None, 1])
             hit &= np.asarray(above, dtype=bool)[:, None] | over
@@ -490,6 +497,9 @@ class Physics:
     def set_filter(self, body: int, group: int, mask: int) -> None:
         """A body's collision filter; a frozen body keeps it for its thaw (frozen, it has its frozen form)."""
         self._set_filter(int(body), int(group), int(mask))
+
+    def _filter_of(self, body: int) -> tuple[int, int]:
+        return self._filters.get(body, (DEFAULT_GROUP, ALL_MASK))
 
     def _note_filter(self, body: int, group: int, mask: int) -> None:
         if group == DEFAULT_GROUP and mask == ALL_MASK:
@@ -622,7 +632,7 @@ class Physics:
     def box_overlaps(self, body_ids) -> np.ndarray:
         """(K, K) bool: whether the bodies' bounding boxes (pybullet's AABBs) overlap; True on the diagonal."""
         lo, hi = self.aabbs(body_ids)
-        return np.all((lo[:, None, :] <= hi[None, :, :]) & (lo[None, :, :] <= hi[:, None, :]), axis=2)
+        return boxes_touch(lo, hi, lo, hi)
 
     def penetrating(self, a: int, b: int) -> bool:
         """Whether two bodies' colliders interpenetrate now (closest distance below 0)."""

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .components import FragmentOf
+from .components import FragmentOf, RigidBody, Velocity
 
 
 def limits(world, eids, now: float) -> tuple[np.ndarray, np.ndarray]:
@@ -30,10 +30,8 @@ def limits(world, eids, now: float) -> tuple[np.ndarray, np.ndarray]:
 def unfrozen_rows(world) -> list[tuple]:
     """``(entity, RigidBody, Velocity)`` of the dynamic bodies that are not frozen, by body id.
 
-    The sleep and wake systems look at these only: a frozen body is at rest by construction, and a pile
-    of a thousand of them is then not walked every frame."""
-    from .components import RigidBody, Velocity
-
+    The physics, wake, sleep and cleanup systems look at these only: a frozen body is static, at rest by
+    construction, and a pile of a thousand of them is then not walked every frame."""
     ph = world.resources.physics
     be = world.resources.body_entity
     rbs, vels = world.store(RigidBody), world.store(Velocity)

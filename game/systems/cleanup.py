@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..components import FragmentOf, Island, Projectile, RigidBody, Transform, Velocity
+from ..rest import unfrozen_rows
 
 
 def run(world, frame) -> None:
@@ -42,10 +43,9 @@ def run(world, frame) -> None:
                     frag.rest_time = 0.0
     kill_y = st.kill_y
     kill_d2 = st.kill_distance ** 2
-    ph = world.resources.physics
-    if ph is not None:      # a frozen body does not move (game/systems/sleep.py): only the others can fall
-        be, trs, rbs = world.resources.body_entity, world.store(Transform), world.store(RigidBody)
-        rows = [(e, trs[e]) for e in map(be.get, ph.unfrozen_ids()) if e in trs and e in rbs]
+    if world.resources.physics is not None:  # frozen and static bodies do not move: only the others can fall
+        trs = world.store(Transform)
+        rows = [(eid, trs[eid]) for eid, _rb, _v in unfrozen_rows(world) if eid in trs]
     else:
         rows = [(eid, tr) for eid, tr, _rb in world.query(Transform, RigidBody)]
     if rows:

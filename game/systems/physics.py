@@ -5,15 +5,17 @@ destructible body (posted as :class:`game.events.Contact`, one per contact
 point, with the step's normal impulse). The previous-step pose needed for
 render interpolation is the pose one step before the last, back-stepped
 from the velocities read after step ``n`` (one pybullet read per body per frame; none for frozen bodies).
-While every dynamic body is frozen (or parked), no step is run: it would change nothing. Transforms and velocities are written back to the
+While every dynamic body is frozen (or parked), no step is run: it would change nothing.
+Transforms and velocities are written back to the
 components.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from ..components import Destructible, RigidBody, Transform, Velocity
+from ..components import Destructible, RigidBody, Transform
 from ..events import Contact
+from ..rest import unfrozen_rows
 from ..quat import quat_mul
 
 
@@ -42,8 +44,8 @@ def run(world, frame) -> None:
     if steps <= 0:
         return
     # frozen bodies (game/systems/sleep.py) are static: their pose and zero velocity need no read
-    rows = [r for r in world.query(RigidBody, Transform, Velocity)
-            if r[1].body_id >= 0 and r[1].mass > 0 and not ph.is_frozen(r[1].body_id)]
+    trs = world.store(Transform)
+    rows = [(eid, rb, trs[eid], vel) for eid, rb, vel in unfrozen_rows(world) if eid in trs]
     if not rows:
         # nothing dynamic but frozen (or parked) bodies: a step would change nothing, so none is run
         # (a settled scene of 100 frozen bodies still cost 0.35 ms of Bullet's steps a frame)

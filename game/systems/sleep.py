@@ -27,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..components import Destructible, RigidBody, Transform
-from ..physics import WAKE_MARGIN
+from ..physics import WAKE_MARGIN, boxes_touch
 from ..rest import limits, unfrozen_rows
 
 
@@ -56,7 +56,7 @@ def run(world, frame) -> None:
     ready = []
     for (eid, rb, vel), is_calm in zip(rows, calm.tolist()):
         if not is_calm:
-            since.pop(eid, None)                 # moving fast, or frozen already
+            since.pop(eid, None)                 # moving too fast, or not at all (Bullet's sleep)
         elif now - since.setdefault(eid, now) >= st.sleep_after_s:
             ready.append((eid, rb, vel))
     ready, kept = _not_by_destructibles(world, ready)
@@ -85,11 +85,10 @@ def _not_by_destructibles(world, ready: list) -> tuple[list, list]:
     """``ready`` split into those to freeze and those kept from it: destructible bodies and the bodies whose
     box touches a dynamic destructible's.
 
-    Why: a destructible body breaks on contact impulses above their resting level. Frozen, a neighbour
-    becomes a static support that takes over part of the destructible's weight, and thawed, its first
-    step's contacts start from impulses cached while it was static: either jump in a resting contact
-    damaged a support-graph island's bonds and split it, again and again, in a pile at rest. So what
-    can break, and what touches it, is left to Bullet's sleep."""
+    Why: a destructible body breaks on contact impulses above their resting level, and a frozen
+    neighbour is a static support that changes them. Freezing them split the 744 kg island of a
+    support-graph cylinder three times while its pile lay at rest (2.0, 2.7, 4.5 s after the hit). So
+    what can break, and what touches it, is left to Bullet's sleep."""
     if not ready:
         return ready, []
     kept = [r for r in ready if world.has(r[0], Destructible)]
@@ -100,6 +99,5 @@ def _not_by_destructibles(world, ready: list) -> tuple[list, list]:
     ph = world.resources.physics
     dlo, dhi = ph.aabbs(dyn)
     lo, hi = ph.aabbs([rb.body_id for _, rb, _ in ready])
-    near = np.all((lo[:, None, :] - WAKE_MARGIN <= dhi[None]) & (dlo[None] <= hi[:, None, :] + WAKE_MARGIN), axis=2)
-    near = near.any(axis=1).tolist()
+    near = boxes_touch(lo, hi, dlo, dhi, WAKE_MARGIN).any(axis=1).tolist()
     return [r for r, n in zip(ready, near) if not n], kept + [r for r, n in zip(ready, near) if n]

@@ -1,21 +1,20 @@
 """Wake system: thaw the frozen bodies that a moving body is about to touch, before the frame's steps.
 
-A frozen body (game/systems/sleep.py, :meth:`game.physics.Physics.freeze`)
-is static until thawed, and Bullet never thaws it. So before the physics
-system steps, every dynamic body that is not at rest (game/rest.py: a
-projectile, a falling piece, a rocking one) has its box grown by how far it can move this frame (speed x the
-frame's steps, plus spin x its half-diagonal, plus
-:data:`game.physics.WAKE_MARGIN`). A fast one (its speed plus spin x
-half-diagonal at least ``wake_speed``) thaws every frozen body that box
-reaches: awake, at rest, with its mass back, so the contact to come is solved
-against its real mass. A slow one (a piece rocking or creeping at the edge of
-a pile) thaws only the frozen bodies above it, which may rest on it: the
-neighbours beside and below it stay frozen and it meets them as it would a
-heavy body at rest. (Thawing every neighbour of every slow piece kept a
-settled pile cycling between frozen and thawed: a thawed body's first step
-warm-starts its contacts with impulses cached while it was static.) One frame thaws one layer: a body a thawed
-one then pushes is thawed the next frame. The cost is one box read per moving
-body, and nothing while no body is frozen.
+A frozen body (game/systems/sleep.py, :meth:`game.physics.Physics.freeze`) is
+static until thawed, and Bullet never thaws it. So before the physics system
+steps, every dynamic body that is not at rest (game/rest.py: a projectile, a
+falling piece, a rocking one) has its box grown by how far it can move this
+frame: speed x the frame's steps, plus spin x its half-diagonal, plus
+:data:`game.physics.WAKE_MARGIN`. A fast one (speed plus spin x half-diagonal
+at least ``wake_speed``) thaws every frozen body that box reaches: awake, at
+rest, with its mass back, so the contact to come is solved against its real
+mass. A slow one (a piece rocking or creeping at the edge of a pile) thaws
+only the frozen bodies above it, which may rest on it; it meets those beside
+and below it as it would a heavy body at rest. (Thawing every neighbour of
+every slow piece kept a settled pile cycling between frozen and thawed.) One
+frame thaws one layer: a body a thawed one then pushes is thawed the next
+frame. The cost is one box read per moving body, and nothing while no body is
+frozen.
 """
 from __future__ import annotations
 
@@ -42,9 +41,9 @@ def run(world, frame) -> None:
         return
     lo, hi = ph.aabbs([rows[i][1] for i in movers])
     dt = frame.steps * ph.step_size
-    reach = (speed[movers] + spin[movers] * 0.5 * np.linalg.norm(hi - lo, axis=1)) * dt + WAKE_MARGIN
-    half = 0.5 * np.linalg.norm(hi - lo, axis=1)
-    fast = (speed[movers] + spin[movers] * half) >= res.settings.sleep.wake_speed
+    edge_speed = speed[movers] + spin[movers] * 0.5 * np.linalg.norm(hi - lo, axis=1)
+    reach = edge_speed * dt + WAKE_MARGIN
+    fast = edge_speed >= res.settings.sleep.wake_speed
     thaw = ph.frozen_touching(lo - reach[:, None], hi + reach[:, None], above=fast)
     if thaw:
         ph.thaw(thaw)
