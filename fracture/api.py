@@ -88,6 +88,7 @@ def fracture_mesh(
     radius: float | None = None,
     stats: dict | None = None,
     interior=None,
+    repaired: bool = False,
 ) -> list[Fragment]:
     """Fracture a closed triangle mesh into closed fragments.
 
@@ -137,6 +138,13 @@ def fracture_mesh(
         gives them. Where one plane holds input faces of both materials, the volume method
         cuts by booleans (not its convex paths, which merge coplanar faces across the
         boundary). None or all False: the fragments are exactly those of no mask.
+    repaired : bool
+        True when ``mesh`` is the closed solid that :func:`fracture.prepare.solid_mesh` made of
+        an input that was not closed as given (its repair faces the ``interior`` mask): the
+        surface method then checks that its fans tile the solid and falls back to the volume
+        method where they do not, as it does for that input itself (``shatter bake`` passes it).
+        The mask alone does not say this: a re-broken fragment carries one too, and keeps
+        today's path.
 
     Returns
     -------
@@ -158,7 +166,8 @@ def fracture_mesh(
         The input was repaired (holes filled, winding fixed, inverted bodies
         flipped, duplicate triangles removed, an open mesh made a solid) or a
         method fell back (the surface method to the volume method where its
-        fans do not tile an open mesh's solid); the result is still valid.
+        fans do not tile the solid of a mesh that was not closed as given: an
+        open mesh, one open at its UV seams, ``repaired``); the result is still valid.
     """
     if not isinstance(method, str) or method not in METHODS:
         raise FractureError(f"unknown method {method!r}; expected one of {', '.join(METHODS)}")
@@ -184,15 +193,18 @@ def fracture_mesh(
     impact = _check_impact(impact, radius)
     mask = _check_interior(interior, len(mesh.faces))
 
+    if not isinstance(repaired, (bool, np.bool_)):
+        raise FractureError(f"repaired must be True or False, got {repaired!r}")
     if mask is None or not mask.any():
-        return _dispatch(mesh, n, method, rng, pts, impact, radius, stats)
+        return _dispatch(mesh, n, method, rng, pts, impact, radius, stats, repaired=bool(repaired))
     from .material import carry_interior, material_planes
 
     planes = material_planes(mesh.vertices, mesh.faces, mask)
     # a plane of both materials: the convex paths would merge its faces into polygons across the
     # material boundary, the booleans keep the input's triangles
     exact = planes is not None and planes.mixed
-    return carry_interior(planes, _dispatch(mesh, n, method, rng, pts, impact, radius, stats, booleans=exact))
+    return carry_interior(planes, _dispatch(mesh, n, method, rng, pts, impact, radius, stats, booleans=exact,
+                                            repaired=repaired))
 
 
 def _check_interior(interior, n_faces: int):
@@ -217,9 +229,9 @@ def _check_interior(interior, n_faces: int):
     )
 
 
-def _dispatch(mesh, n, method, rng, pts, impact, radius, stats, booleans=False):
+def _dispatch(mesh, n, method, rng, pts, impact, radius, stats, booleans=False, repaired=False):
     if method == "surface":
-        return _surface_or_volume(mesh, n, rng, pts, impact, radius, stats, booleans)
+        return _surface_or_volume(mesh, n, rng, pts, impact, radius, stats, booleans, repaired)
     return _volume(mesh, n, rng, pts, impact, radius, stats, fallback=True, booleans=booleans)
 
 
@@ -249,15 +261,21 @@ def _volume(mesh, n, rng, pts, impact, radius, stats, *, fallback: bool, boolean
     return fracture_surface(mesh, n, rng, points=pts)
 
 
-def _surface_or_volume(mesh, n, rng, pts, impact, radius, stats, booleans=False):
+def _surface_or_volume(mesh, n, rng, pts, impact, radius, stats, booleans=False, repaired=False):
     """The surface method, or the volume method where the thesis closure cannot make valid solids.
 
     That is (issue 18) a mesh only the volume method can make one solid of (closed bodies
-    touching along edges), and an open mesh closed by its winding-number solid where the
-    fragments' fans do not tile it (their volumes, or the volume of their union, miss the
-    solid's by more than ``OPEN_SURFACE_VOLUME_RELATIVE``: fans overlap or leave gaps; see
-    :func:`fracture.solid_repair.tiles`). Each falls back with one FractureWarning saying why;
-    closed meshes are never checked (today's results, unchanged).
+    touching along edges), and a mesh that was not closed as given where the fragments' fans do
+    not tile its solid (their volumes, or the volume of their union, miss the solid's by more
+    than ``OPEN_SURFACE_VOLUME_RELATIVE``: fans overlap or leave gaps; see
+    :func:`fracture.solid_repair.tiles`). Not closed as given means: an open mesh closed by its
+    winding-number solid (``PreparedMesh.cap``); a mesh open at its UV seams, closed only once
+    they are welded (``PreparedMesh.seams``, pybullet_data's duck); and the closed solid of
+    such an input that the caller made itself (``repaired``: :func:`fracture.prepare.solid_mesh`,
+    ``shatter bake``). The last two are checked only where some triangle does not face the
+    vertex mean C: where every one does, the fans to C tile the solid exactly (each ray from C
+    crosses the surface once). Each falls back with one FractureWarning saying why; closed
+    meshes are never checked (today's results, unchanged), nor re-broken fragments.
     """
     from .surface import fracture_surface, surface_data
 
@@ -271,15 +289,20 @@ def _surface_or_volume(mesh, n, rng, pts, impact, radius, stats, booleans=False)
     else:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", FractureWarning)
-            prep = surface_data(mesh).prep
-        if prep.cap is None:
+            sd = surface_data(mesh)
+        prep = sd.prep
+        if prep.cap is not None:
+            what = "this open mesh's solid"
+        elif (prep.seams or repaired) and not sd.all_see_center:
+            what = "this mesh, open at its UV seams," if prep.seams else "this repaired open mesh's solid"
+        else:
             return frags
         from .solid_repair import tiles
 
         bad = tiles(frags, prep.volume, tol.OPEN_SURFACE_VOLUME_RELATIVE)
         if bad is None:
             return frags
-        why = f"the thesis closure does not tile this open mesh's solid ({bad}: its fans cross the surface)"
+        why = f"the thesis closure does not tile {what} ({bad}: its fans cross the surface)"
     if pts is not None and pts.shape[1] != 3:
         raise FractureError(f"{why}; the volume method it would fall back to needs (S, 3) seed points, got {pts.shape}")
     warnings.warn(f"{why}; falling back to the volume method", FractureWarning, stacklevel=4)
@@ -319,7 +342,8 @@ def precompute(mesh: trimesh.Trimesh, method: str = "surface") -> None:
             from .volume import solid_for
 
             try:
-                capped = surface_data(mesh).prep.cap is not None
+                sd = surface_data(mesh)
+                capped = sd.prep.cap is not None or (sd.prep.seams and not sd.all_see_center)
             except UnrepairableMeshError as exc:
                 if not exc.closed_bodies:
                     raise

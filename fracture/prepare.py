@@ -35,7 +35,7 @@ from . import tolerances as tol
 from .errors import FractureError, FractureWarning, UnrepairableMeshError
 from .topology import components as _components, edge_topology, signed_volumes
 
-__all__ = ["PreparedMesh", "prepare_mesh", "weld", "edge_topology", "signed_volumes", "n_bodies"]
+__all__ = ["PreparedMesh", "prepare_mesh", "solid_mesh", "weld", "edge_topology", "signed_volumes", "n_bodies"]
 
 
 @dataclass(eq=False)
@@ -80,6 +80,12 @@ class PreparedMesh:
         does not lie on it (hole rims, shells through shells; see
         :mod:`fracture.solid_repair`): fracture methods give them interior
         material. None when the mesh needed no such closure.
+    seams : bool
+        The input is open as given and closed only by welding vertices whose UVs differ (UV
+        seams: trimesh's ``is_watertight`` says False, as for pybullet_data's ``duck.obj``).
+        The surface method then checks that its fans tile the solid, as for any input that was
+        not closed as given (:func:`fracture.fracture_mesh`). False for meshes without UVs
+        (an STL's split corners are no seam) and for repaired meshes (``repairs``, ``cap``).
     """
 
     vertices: np.ndarray
@@ -94,6 +100,7 @@ class PreparedMesh:
     repairs: list = field(default_factory=list)
     warned: list = field(default_factory=list)
     cap: np.ndarray | None = None
+    seams: bool = False
 
     @property
     def face_neighbours(self) -> np.ndarray:
@@ -258,6 +265,7 @@ def prepare_mesh(mesh: trimesh.Trimesh) -> PreparedMesh:
     # 4. closure and winding. Duplicate triangles (same three vertices, any order)
     # are only looked for when the edges do not pair up, so closed meshes pay nothing.
     key, nb, closed, consistent = edge_topology(f, len(v))
+    closed_as_welded = bool(consistent)
     if not consistent:
         _, first = np.unique(np.sort(f, axis=1), axis=0, return_index=True)
         if len(first) < len(f):
@@ -340,6 +348,7 @@ def prepare_mesh(mesh: trimesh.Trimesh) -> PreparedMesh:
     volume = float(vols.sum())
     if not volume > eps_vol:
         raise FractureError(f"mesh encloses zero volume ({volume:.3g} m^3); a solid with positive volume is needed")
+    seams = closed_as_welded and uv_in is not None and _uv_seams_open(faces, inverse, uv_in, face_index)
     return PreparedMesh(
         vertices=v,
         faces=f,
@@ -352,7 +361,65 @@ def prepare_mesh(mesh: trimesh.Trimesh) -> PreparedMesh:
         edge_neighbour=nb,
         repairs=repairs,
         warned=warned,
+        seams=seams,
     )
+
+
+def _uv_seams_open(faces: np.ndarray, inverse: np.ndarray, uv: np.ndarray, face_index: np.ndarray) -> bool:
+    """Whether the kept input faces stay open when vertices are merged by position *and* UV.
+
+    That is trimesh's own idea of the file (its ``merge_vertices`` keeps vertices with different
+    UVs apart, so ``is_watertight`` is False along a UV seam).
+
+    Parameters
+    ----------
+    faces : (N_f, 3) int64
+        The input's faces (into its own vertices).
+    inverse : (N_v,) int64
+        Welded index of every input vertex (:func:`weld`).
+    uv : (N_v, 2) float64
+        The input's per-vertex UVs.
+    face_index : (F,) int64
+        The input faces the prepared mesh kept.
+    """
+    q = np.column_stack([inverse, np.round(uv * 1e9)]).astype(np.float64)
+    _, ids = np.unique(q, axis=0, return_inverse=True)
+    ids = ids.reshape(-1)
+    if int(ids.max()) + 1 == int(inverse.max()) + 1:  # no vertex split by UV: closed as the welded mesh is
+        return False
+    return not edge_topology(ids[faces[face_index]], int(ids.max()) + 1)[2]
+
+
+def solid_mesh(mesh: trimesh.Trimesh) -> tuple[trimesh.Trimesh, np.ndarray | None]:
+    """The solid :func:`prepare_mesh` makes of ``mesh``, as a mesh, with its repair faces marked interior.
+
+    What a caller that keeps the solid itself (the game's object, a baked library) fractures with
+    ``fracture_mesh(solid, interior=mask)``: the faces a repair added (trimesh's hole fills, the
+    winding-number solid's caps; ``face_index == -1``) lie on no input face and are interior
+    material, on the solid and on every fragment of it.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+
+    Returns
+    -------
+    solid : trimesh.Trimesh
+        ``PreparedMesh.vertices`` / ``faces`` (``process=False``), with the prepared per-vertex UVs
+        as its ``visual.uv`` where the input had UVs.
+    interior : (F,) bool or None
+        True on the repair faces; None when there are none (the mesh was closed as given).
+
+    Raises
+    ------
+    FractureError
+        As :func:`prepare_mesh` (and its FractureWarnings).
+    """
+    pm = prepare_mesh(mesh)
+    visual = trimesh.visual.TextureVisuals(uv=pm.uv) if pm.uv is not None else None
+    solid = trimesh.Trimesh(pm.vertices, pm.faces, visual=visual, process=False)
+    added = np.asarray(pm.face_index) < 0
+    return solid, (added if added.any() else None)
 
 
 def _closed_bodies(mesh: trimesh.Trimesh, inverse: np.ndarray) -> bool:

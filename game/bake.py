@@ -249,6 +249,36 @@ def job_row(job: dict, **fields) -> dict:
     return row
 
 
+def _solid(mesh):
+    """What a job fractures: the game's object for this file (``game.populate.object_shape``).
+
+    Where the library's repair added faces to close the file (trimesh's hole fills, the
+    winding-number solid's caps), the solid it made (``fracture.prepare.solid_mesh``, UVs kept)
+    with those faces as the ``interior`` mask, as the game breaks the object: the patches are
+    interior material in the baked fragments, and the fragments fit the object
+    (``game.populate.baked_plan``). The job passes ``repaired=True`` with it, so the surface
+    method still falls back to the volume method where its fans do not tile that solid, as
+    ``shatter fracture`` does for the file. Otherwise the file's own mesh and no mask (a closed file
+    bakes what ``shatter fracture`` writes), also where the library cannot make one solid of it
+    (closed bodies touching along edges: the volume method unions them itself).
+
+    Returns
+    -------
+    mesh : trimesh.Trimesh
+    interior : (F,) bool or None
+    """
+    from fracture.prepare import solid_mesh
+
+    try:
+        # its repair warnings go into the job's row (the solid itself is closed and warns of nothing)
+        solid, interior = solid_mesh(mesh)
+    except fracture.UnrepairableMeshError as exc:
+        if getattr(exc, "closed_bodies", False):
+            return mesh, None
+        raise
+    return (mesh, None) if interior is None else (solid, interior)
+
+
 def run_job(job: dict, data: bytes | None = None) -> dict:
     """Fracture one asset as ``shatter fracture`` would; the Dask work unit.
 
@@ -295,12 +325,14 @@ def run_job(job: dict, data: bytes | None = None) -> dict:
                 raise UsageError(str(exc).replace(local, job["input"])) from None
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", fracture.FractureWarning)
-            pieces = fracture.fracture_mesh(mesh, n_seeds=job["seeds"], method=job["method"], seed=job["variant_seed"])
+            target, interior = _solid(mesh)
+            pieces = fracture.fracture_mesh(target, n_seeds=job["seeds"], method=job["method"], seed=job["variant_seed"],
+                                            interior=interior, repaired=interior is not None)
             if not pieces:
                 raise UsageError("fracturing produced no fragments")
             # The volume error is against the solid the library fractured (welded,
             # repaired), not the raw file, whose volume is meaningless when it is open.
-            whole = fracture.prepare_mesh(mesh).volume
+            whole = fracture.prepare_mesh(target).volume
         row["warnings"] = list(dict.fromkeys(_one_line(w.message) for w in caught
                                              if issubclass(w.category, fracture.FractureWarning)))
         total = sum(float(p.volume) for p in pieces)

@@ -34,14 +34,14 @@ def object_shape(spec: ObjectSpec) -> tuple[trimesh.Trimesh, np.ndarray | None]:
     if spec.shape == "mesh":
         from .assets import load_mesh
 
+        from fracture.prepare import solid_mesh
+
         # Validated and, where open or inverted, repaired once here (with a
         # FractureWarning), so the body has a real volume and later fractures
         # start from a closed solid. Raises FractureError on a mesh with no volume.
-        pm = fracture.prepare_mesh(load_mesh(spec.mesh))
-        mesh = trimesh.Trimesh(pm.vertices, pm.faces, process=False)
-        added = np.asarray(pm.face_index) < 0
-        if added.any():
-            interior = added
+        # The same solid and mask as `shatter bake` (game/bake.py), so baked fragments fit.
+        solid, interior = solid_mesh(load_mesh(spec.mesh))
+        mesh = trimesh.Trimesh(solid.vertices, solid.faces, process=False)
     else:
         mesh = fracture.shape_by_name(spec.shape)
     mesh = mesh.copy()

@@ -143,6 +143,45 @@ def test_dispatch_reaches_each_method_unchanged():
                     fracture.fracture_mesh(cyl, 12, "volume", seed=3))
 
 
+def _closed_meshes():
+    """Closed inputs that are not star-shaped (the surface method uses its own apexes there) or that a
+    repair closes: pybullet's bunny, a torus, the bunny as an STL reader gives it (every corner its own
+    vertex), a cube with one side's triangle missing (trimesh's fill_holes closes it), and the duck
+    welded by position (no UVs)."""
+    import pybullet_data
+
+    d = Path(pybullet_data.getDataPath())
+    bunny = trimesh.load(d / "bunny.obj", force="mesh", process=False)
+    tri = np.asarray(bunny.vertices)[np.asarray(bunny.faces)]
+    soup = trimesh.Trimesh(tri.reshape(-1, 3), np.arange(3 * len(tri)).reshape(-1, 3), process=False)
+    box = fracture.cube()
+    duck = trimesh.load(d / "duck.obj", force="mesh", process=False)
+    _, first, inv = np.unique(np.asarray(duck.vertices), axis=0, return_index=True, return_inverse=True)
+    duck = trimesh.Trimesh(np.asarray(duck.vertices)[first], inv.reshape(-1)[np.asarray(duck.faces)], process=False)
+    return {"bunny": bunny, "torus": trimesh.creation.torus(1.0, 0.35, 24, 12), "stl_bunny": soup,
+            "one_hole": trimesh.Trimesh(box.vertices, box.faces[1:], process=False), "duck": duck}
+
+
+@pytest.mark.parametrize("name", ["bunny", "torus", "stl_bunny", "one_hole", "duck"])
+def test_closed_meshes_take_today_s_path_byte_for_byte(name):
+    """Issue 18: a mesh closed as given (or by trimesh's hole filling) is fractured by the methods
+    themselves, untouched by the open-mesh solid or its checks: the same arrays, both methods, also
+    where the surface method's fans do not tile it (bunny, torus, duck)."""
+    from fracture.surface import fracture_surface
+    from fracture.volume import fracture_volume_detailed
+
+    mesh = _closed_meshes()[name]
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        for n in (10, 50):
+            _same_fragments(fracture.fracture_mesh(mesh, n, "surface", seed=n),
+                            fracture_surface(mesh, n, np.random.default_rng(n)))
+            _same_fragments(fracture.fracture_mesh(mesh, n, "volume", seed=n),
+                            fracture_volume_detailed(mesh, n, np.random.default_rng(n)).fragments)
+    said = [str(w.message) for w in caught]
+    assert not any("falling back" in m or "winding number" in m for m in said), said
+
+
 def test_stats_are_filled_by_the_volume_method_only():
     convex, many, general, surface = {}, {}, {}, {"kept": 1}
     fracture.fracture_mesh(fracture.cylinder(), 10, "volume", seed=0, stats=convex)

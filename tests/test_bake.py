@@ -345,3 +345,69 @@ def test_importable_without_dask():
     r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120,
                        env=dict(os.environ, PYTHONPATH=str(ROOT)))
     assert r.returncode == 0, r.stderr
+
+
+# ---------------------------------------------------------------- open meshes (issue 18)
+
+
+def _bake_one(mesh_path: Path, method: str, out: Path) -> tuple[dict, list]:
+    """Bake one file serially at 10 seeds; its manifest row and its fragments read back."""
+    from game.baked import load_baked
+
+    rc, _ = _bake([mesh_path, "-o", out, "--workers", "0", "--method", method, "--seeds", "10", "--seed", "3"])
+    assert rc == 0
+    (row,) = _manifest(out)["jobs"]
+    assert row["status"] == "ok" and row["volume_error"] < 1e-3, row
+    return row, load_baked(out / row["output"])
+
+
+@pytest.mark.parametrize("method", ["volume", "surface"])
+def test_an_open_cube_bakes_with_its_hole_patch_as_interior(method, tmp_path):
+    """trimesh's hole fill is interior in the baked fragments, as on the game's object; the 5 m^2 of
+    the file's own faces stay exterior, and the GLB is a baked plan of the game's object."""
+    import numpy as np
+    import trimesh
+
+    box = trimesh.creation.box(extents=(1.0, 1.0, 1.0))
+    top = box.face_normals[:, 1] > 0.9
+    path = tmp_path / "open_cube.obj"
+    trimesh.Trimesh(box.vertices, box.faces[~top], process=False).export(path)
+    row, pieces = _bake_one(path, method, tmp_path / "out")
+    assert any("fill_holes" in w for w in row["warnings"]), row["warnings"]
+    on_top = ext_area = 0.0
+    for p in pieces:
+        m = p.mesh
+        up = (np.abs(m.triangles_center[:, 1] - 0.5) < 1e-6) & (m.face_normals[:, 1] > 0.99)
+        assert p.interior[up].all(), "a face of the hole patch is exterior"
+        on_top += m.area_faces[up].sum()
+        ext_area += m.area_faces[~p.interior].sum()
+    assert on_top == pytest.approx(1.0, rel=1e-5)
+    assert ext_area == pytest.approx(5.0, rel=1e-5)
+    # the game's object of that file takes these fragments (same solid, same volume and box)
+    from game.components import Destructible
+    from game.populate import baked_plan_from_file, object_shape
+    from game.scenario import ObjectSpec
+    from game.world import World
+
+    spec = ObjectSpec(shape="mesh", mesh=str(path))
+    mesh, interior = object_shape(spec)
+    assert interior is not None and interior.sum() == 2
+    world = World()
+    plan = baked_plan_from_file(world, tmp_path / "out" / row["output"], mesh, (1.0, 1.0, 1.0),
+                                Destructible(seeds=10, method=method))
+    assert len(plan) == len(pieces)
+
+
+@pytest.mark.parametrize("method", ["volume", "surface"])
+def test_the_teapot_bakes_with_its_caps_interior_and_its_surface_exterior(method, tmp_path):
+    """The shared teapot (open): baked fragments are the game's solid's, closed, tiling it, with its
+    caps interior and >= 99 % of the file's surface on the solid's boundary exterior."""
+    from test_solid_repair import SHARED, _load, check_invariants
+
+    mesh = _load("teapot.stl")
+    row, pieces = _bake_one(SHARED / "teapot.stl", method, tmp_path / "out")
+    assert any("generalized winding number" in w for w in row["warnings"]), row["warnings"]
+    if method == "surface":  # the thesis fans do not tile the teapot's solid: one warning, the volume method
+        assert sum("falling back to the volume method" in w for w in row["warnings"]) == 1, row["warnings"]
+    got = check_invariants(mesh, pieces)
+    assert got["closed"] == got["fragments"] == len(pieces)

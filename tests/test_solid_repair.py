@@ -163,13 +163,13 @@ def test_open_meshes_break_with_the_invariants(name, method, n):
     duck = name == "duck.obj"
     if not duck:
         assert any("generalized winding number" in m for m in said), said
-    if method == "surface" and not duck:
+    if method == "surface":
         # the thesis fans do not tile these solids: one warning says so and the volume method cuts them
+        # (the duck is open at its UV seams only, closed once welded: no repair, but the same check)
         fb = [m for m in said if "falling back to the volume method" in m]
         assert len(fb) == 1, said
-    # the duck is closed once welded (its openness is UV seams): today's exact path, where the surface
-    # method's fans are known not to tile non-star-shaped solids (README "Property tests"); unchanged
-    check_invariants(mesh, pieces, tiles=not (duck and method == "surface"))
+        assert not duck or "open at its UV seams" in fb[0], fb
+    check_invariants(mesh, pieces)
 
 
 def test_shared_meshes_solids_match_the_winding_number():

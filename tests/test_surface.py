@@ -23,6 +23,12 @@ def _load(rel):
     return trimesh.load(os.path.join(DATA, rel), force="mesh", process=False)
 
 
+def _closed_as_given(mesh):
+    """``mesh`` with vertices merged by position only (no UVs): no seams left open."""
+    _, first, inv = np.unique(np.asarray(mesh.vertices), axis=0, return_index=True, return_inverse=True)
+    return trimesh.Trimesh(np.asarray(mesh.vertices)[first], inv.reshape(-1)[np.asarray(mesh.faces)], process=False)
+
+
 def _teddy_body():
     # teddy2_VHACD_CHs.obj is a set of 15 overlapping convex hulls (a V-HACD decomposition), not one
     # closed solid; fracturing the union would need a boolean union first. We split it into its
@@ -34,7 +40,10 @@ def _teddy_body():
 STAR = {"cube": shapes.cube, "cylinder": shapes.cylinder, "icosphere": lambda: shapes.icosphere(subdivisions=3)}
 REAL = {
     "bunny": lambda: _load("bunny.obj"),
-    "duck": lambda: _load("duck.obj"),
+    # the duck's file is open at its UV seams, where fracture_mesh checks that the fans tile it (they
+    # do not: it falls back to the volume method, tests/test_solid_repair.py); welded by position
+    # (UVs dropped) it is closed as given, and the thesis path is what is tested here
+    "duck": lambda: _closed_as_given(_load("duck.obj")),
     "teddy_hull": _teddy_body,
     "urdf000": lambda: _load("random_urdfs/000/000.obj"),
     "urdf008": lambda: _load("random_urdfs/008/008.obj"),
@@ -223,7 +232,9 @@ def test_uvs_kept_on_surface():
     m = _load("duck.obj")
     assert getattr(m.visual, "uv", None) is not None
     prep = prepare_mesh(m)
-    pieces = fracture.fracture_mesh(m, n_seeds=10, seed=0)
+    # the thesis method itself: fracture_mesh falls back to the volume method on the duck, whose
+    # fans do not tile it (tests/test_solid_repair.py)
+    pieces = surface.fracture_surface(m, 10, np.random.default_rng(0))
     for p in pieces[:20]:
         vi = np.unique(p.mesh.faces[~p.interior])
         # surface vertex UVs come from the input (welded: first merged vertex's UV)
