@@ -47,6 +47,7 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+import trimesh
 
 from .break_plan import BreakPlan, ColliderOptions, plan_break
 from .components import (Destructible, FragmentOf, Island, Name, Projectile, RenderMesh, RigidBody, Shape, Transform,
@@ -559,7 +560,7 @@ def _swap(world, job: BreakJob, frame, frame_index: int) -> None:
         r = R @ unit_center(job.plan, unit)
         b.position = tr.position + r
         b.velocity = np.zeros(3) if b.mass <= 0 else v0 + np.cross(w0, r)
-    local_impact(world, job, parked.bodies, v0)
+    local_impact(world, job, parked.bodies, job.units, v0)
     state = res.breaking
     state.break_count += 1
     for b in parked.bodies:
@@ -602,42 +603,69 @@ def prepare_worker(world) -> None:
         worker.prepare(shape.vertices, shape.faces, d.method)
 
 
-def local_impact(world, job: BreakJob, bodies, object_velocity) -> None:
-    """Hand the projectile's impulse to the fragments near the contact (game/impact.py)."""
-    from .impact import local_transfer
+def local_impact(world, job: BreakJob, bodies, units, object_velocity) -> None:
+    """Hand the projectile's impulse to the pieces it meets (game/impact.py).
+
+    ``bodies`` (NewBody, at the object's pose) and ``units`` (their fragment indices into ``job.plan``)
+    are in the same order. The struck fragment is found in the parent's body frame, where the plan's
+    geometry is: the projectile's path is cast against the triangles near the contact."""
+    from .impact import crater_transfer, first_hit
 
     settings = world.resources.settings.destruction
     p = job.hit_by
     if p is None or not settings.impact_transfer or not world.alive(p) or job.impact_world is None:
         return
     rb, vel = world.get(p, RigidBody), world.get(p, Velocity)
-    if rb is None or vel is None or not np.any(job.hit_impulse):
+    if rb is None or vel is None or not np.any(job.hit_impulse) or not bodies:
         return
-    bodies = [b for b in bodies if b.mass > 0]      # a static island takes the hit as the ground would
-    if not bodies:
-        return
-    # The collision is resolved per fragment, an island's members each where they are (the projectile
-    # meets the fragments at the contact, not an island's centre); an island then moves by the
-    # momentum its members got, so momentum is conserved body by body.
-    R = quat_to_matrix(world.get(job.entity, Transform).orientation)
-    masses, centers, owner = [], [], []
-    for k, b in enumerate(bodies):
-        island = next((c for c in b.components if isinstance(c, Island)), None)
-        if island is None:
-            masses.append([b.mass])
-            centers.append(np.asarray(b.position, np.float64)[None])
-        else:
-            masses.append(b.mass * island.volumes / island.volumes.sum())
-            centers.append(b.position + island.centers @ R.T)
-        owner.append(np.full(len(masses[-1]), k))
-    m = np.concatenate(masses)
-    own = np.concatenate(owner)
-    object_dv, frag_dv, vp = local_transfer(m, np.concatenate(centers), job.impact_world, job.hit_impulse, rb.mass,
-                                            vel.linear, object_velocity, settings.impact_radius_m,
-                                            settings.impact_restitution)
-    body_p = np.stack([np.bincount(own, weights=m * frag_dv[:, j], minlength=len(bodies)) for j in range(3)], axis=1)
-    for k, b in enumerate(bodies):
-        b.velocity = b.velocity + object_dv + body_p[k] / b.mass
+    plan = job.plan
+    tr, parent = world.get(job.entity, Transform), world.get(job.entity, RigidBody)
+    R = quat_to_matrix(tr.orientation)
+    contact = np.asarray(job.impact_world, np.float64)
+    n = np.asarray(job.hit_impulse, np.float64) / float(np.linalg.norm(job.hit_impulse))
+    p_local = R.T @ (contact - np.asarray(tr.position, np.float64))
+    # only the fragments that reach near the contact are tested (their triangles, not all of the plan's)
+    back = 0.05 + 0.05 * float(np.ptp(plan.centers, axis=0).max(initial=0.0))   # the path starts this far out
+    reach = float(settings.impact_radius_m) + back
+    centre_d = np.linalg.norm(plan.centers - p_local, axis=1)
+    sizes = np.array([len(h) for h in plan.hulls])
+    hull_r2 = (np.concatenate(plan.hulls) ** 2).sum(1) if sizes.sum() else np.zeros(0)
+    extent = np.zeros(len(plan))
+    extent[sizes > 0] = np.sqrt(np.maximum.reduceat(hull_r2, (np.cumsum(sizes) - sizes)[sizes > 0]))
+    near = np.flatnonzero(centre_d - extent < reach)
+    frag_d = np.maximum(centre_d, reach)                 # the far ones: at least that far
+    tris, owner = np.zeros((0, 3, 3)), np.zeros(0, dtype=np.int64)
+    if len(near):
+        tris = np.concatenate([plan.vertices[i][plan.faces[i]] + plan.centers[i] for i in near])
+        owner = np.repeat(near, [len(plan.faces[i]) for i in near])
+        gap = np.maximum(np.maximum(tris.min(1) - p_local, p_local - tris.max(1)), 0.0)
+        keep = (gap * gap).sum(1) < reach * reach        # triangles whose box is within reach
+        tris, owner = tris[keep], owner[keep]
+        frag_d[near] = reach
+    k = -1
+    if len(tris):
+        hit, _t = first_hit(tris, p_local - back * (R.T @ n), R.T @ n)
+        k = int(owner[hit]) if hit >= 0 else -1
+        surf = np.linalg.norm(trimesh.triangles.closest_point(tris, np.broadcast_to(p_local, (len(tris), 3)))
+                              - p_local, axis=1)
+        np.minimum.at(frag_d, owner, surf)               # each near fragment's distance from its surface
+    body_of = np.full(len(plan), -1)
+    for b, unit in enumerate(units):
+        body_of[np.asarray(unit, dtype=np.int64)] = b
+    dist = np.full(len(bodies), np.inf)
+    np.minimum.at(dist, body_of[body_of >= 0], frag_d[body_of >= 0])
+    struck = int(body_of[k]) if k >= 0 else int(np.argmin(dist))   # a grazing path: the nearest piece
+    masses = np.array([b.mass for b in bodies], np.float64)
+    offsets = np.array([b.position for b in bodies], np.float64) - contact
+    free = np.array([len(u) == 1 for u in units])
+    object_dv, body_dv, vp = crater_transfer(
+        masses, dist, offsets, free, struck, job.hit_impulse, rb.mass, vel.linear, object_velocity,
+        0.0 if parent is None else parent.mass, min_mass_ratio=settings.impact_min_mass_ratio,
+        restitution=settings.impact_restitution, radius=settings.impact_radius_m,
+        ejecta_share=settings.impact_ejecta_share, spread=settings.impact_ejecta_spread)
+    for b, dv in zip(bodies, body_dv):
+        if b.mass > 0:
+            b.velocity = b.velocity + object_dv + dv
     vel.linear = vp
     world.resources.physics.set_velocity(rb.body_id, vp, vel.angular)
 

@@ -49,9 +49,13 @@ class DestructionSettings:
     worker_frames: int = 2                 # a fracture sent to the worker is taken this many frames later (waiting
                                            # if it is not done: the same frame every run, so results are repeatable)
     worker_timeout_s: float = 2.0          # a worker fracture not back this long after it is due: the object stays intact
-    impact_transfer: bool = True           # budgeted mode: a projectile's impulse goes to the fragments it hits
-    impact_radius_m: float = 0.25          # ... those within about this distance of the contact (game/impact.py)
+    impact_transfer: bool = True           # a projectile's impulse goes to the pieces it hits (game/impact.py) ...
+    impact_min_mass_ratio: float = 3.0     # ... the struck one and its nearest neighbours until they weigh this
+                                           #     many times the projectile
     impact_restitution: float = 0.1        # ... in a collision with this restitution
+    impact_radius_m: float = 0.2           # free fragments whose surface is this near the contact: the crater's ...
+    impact_ejecta_share: float = 0.5       # ... thrown out with this share of the energy the collision dissipates
+    impact_ejecta_spread: float = 0.5      # ... along the shot's reverse plus this much of the way out from its line
     anticipate: bool = True                # start the break of what a flying projectile is about to hit
     anticipate_s: float = 0.5              # ... looking this far ahead along its path
     # colliders
@@ -72,6 +76,13 @@ class DestructionSettings:
             raise UsageError(f"break_mode must be one of {', '.join(BREAK_MODES)}, got {self.break_mode!r}")
         if not self.break_budget_ms > 0:
             raise UsageError(f"break_budget_ms must be > 0, got {self.break_budget_ms!r}")
+        # game/impact.py adds no energy only within these ranges
+        for name in ("impact_restitution", "impact_ejecta_share"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise UsageError(f"{name} must be in [0, 1], got {getattr(self, name)!r}")
+        for name in ("impact_min_mass_ratio", "impact_radius_m", "impact_ejecta_spread"):
+            if not getattr(self, name) >= 0.0:
+                raise UsageError(f"{name} must be >= 0, got {getattr(self, name)!r}")
 
 
 @dataclass(frozen=True)

@@ -250,14 +250,14 @@ def test_an_immediate_break_also_hands_the_hit_to_the_pieces_at_the_contact():
         release(w)
 
 
-def test_a_projectile_hit_goes_into_the_fragments_it_hits_and_adds_no_energy():
-    """Gravity off, 2 kg at 20 m/s into the thesis cylinder: the pieces at the contact take the impulse."""
-    from game.impact import local_transfer
-
+@pytest.mark.parametrize("method,seeds", [("surface", 50), ("surface", 100), ("volume", 50), ("volume", 100)])
+def test_a_projectile_hit_goes_into_the_fragments_it_hits_and_adds_no_energy(method, seeds):
+    """Gravity off, 2 kg at 20 m/s into the thesis cylinder (issue 19's targets): the pieces at the contact
+    take the impulse; the model itself is tested in tests/test_impact.py."""
     w = make_world(renderer=None, gravity=False, seed=50, settings={"rest_despawn_s": None})
     try:   # every fragment free (the thesis): the support graph's version is in tests/test_support.py
         e = spawn_body(w, fracture.cylinder(), (0, 1, 0),
-                       destructible=Destructible(seeds=50, method="volume", support="none"))
+                       destructible=Destructible(seeds=seeds, method=method, support="none"))
         # at 0.6 s: the cylinder, pushed out of the ground at spawn, is at rest (asleep) by then
         w.resources.script.add(0.6, lambda w_: spawn_projectile(w_, (0, 1.2, 2.6), (0, 0, -20.0), 0.1, 2.0))
         g = Game(w)
@@ -275,31 +275,22 @@ def test_a_projectile_hit_goes_into_the_fragments_it_hits_and_adds_no_energy():
         p_after, ke_after = totals()
         assert np.allclose(p_after, p_before, rtol=0.01, atol=0.01 * np.linalg.norm(p_before))
         assert ke_after <= ke_before
+        (ball,) = [v.linear for _, _p, v in w.query(Projectile, Velocity)]
         rows = [(rb.mass, tr.position, v.linear) for _, _f, rb, tr, v in w.query(FragmentOf, RigidBody, Transform, Velocity)]
         m = np.array([r[0] for r in rows])
         d = np.linalg.norm(np.array([r[1] for r in rows]) - np.array([0.0, 1.2, 0.5]), axis=1)
         vz = -np.array([r[2][2] for r in rows])                      # along the shot (-z)
-        speed = np.abs(vz)
+        speed = np.linalg.norm(np.array([r[2] for r in rows]), axis=1)
+        transferred = 2.0 * (20.0 + ball[2])                          # what the projectile lost along the shot
         assert speed.max() >= 1.0                                    # the pieces at the contact fly
-        assert (m * vz)[d < 0.3].sum() >= 0.5 * (m * vz).sum()       # ... carrying most of the momentum
+        assert (m * vz)[d < 0.3].sum() >= 0.5 * transferred          # ... carrying most of the momentum
         assert speed[d > 1.0].max() <= 0.2 * speed.max()             # far pieces keep the object's motion
+        assert np.linalg.norm(ball) > 0.3                            # the ball does not stop dead
         for _ in range(60):                                           # and the break never adds energy later
             g.frame(1 / 60)
             assert totals()[1] <= ke_before
     finally:
         release(w)
-    # the model alone: momentum exact, energy of the two-body collision
-    m = np.array([1.0, 2.0, 50.0])
-    c = np.array([[0.0, 0.0, 0.1], [0.0, 0.1, 0.2], [0.0, 0.0, 1.5]])
-    J = np.array([0.0, 0.0, -30.0])
-    v_obj = J / m.sum()                                             # the engine gave the whole object J
-    dv0, dv, vp = local_transfer(m, c, np.zeros(3), J, 2.0, np.array([0.0, 0.0, -5.0]), v_obj, 0.25, 0.1)
-    p_engine = 2.0 * np.array([0.0, 0.0, -5.0]) + J
-    p_model = 2.0 * vp + (m[:, None] * (v_obj + dv0 + dv)).sum(0)
-    assert np.allclose(p_model, p_engine)
-    ke_engine_before = 0.5 * 2.0 * float(np.sum((np.array([0.0, 0.0, -5.0]) + J / 2.0) ** 2))
-    ke_model = 0.5 * 2.0 * float(vp @ vp) + 0.5 * float((m * ((v_obj + dv0 + dv) ** 2).sum(1)).sum())
-    assert ke_model <= ke_engine_before                             # restitution <= 1: no energy made
 
 
 def test_the_worker_client_mirrors_the_workers_mesh_cache():

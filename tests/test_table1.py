@@ -82,7 +82,8 @@ def test_one_row_per_mode_writes_every_output(tmp_path):
         assert row["frame_ms_before"] > 0 and row["impact_frame_ms"] > 0 and row["fps_before"] > 0
         assert (row["fracture_ms"] > 0 or row["source"] == "baked") and row["spawn_ms"] > 0 and row["upload_ms"] > 0
         assert 0 <= row["release_max_speed"] < 0.05 and row["below_ground"] == 0
-        assert 0 < row["energy_ratio"] <= 1.0 and 0 < row["near_momentum_share"] <= 1.0 + 1e-9   # the momentum rows
+        # the momentum rows: the share may pass 1 where ejecta centred beyond the near radius fly back
+        assert 0 < row["energy_ratio"] <= 1.0 and row["near_momentum_share"] > 0
         assert row["max_fragment_speed"] > 0 and row["projectile_speed_after"] is not None
         for key in ("hitch_ratio", "fps_ratio_after", "settled_ratio", "physics_ms_settled",
                     "main_thread_break_ms", "frame_ms_after"):

@@ -161,7 +161,7 @@ def break_entity(world, eid: int, impact=None, reason: str = "script", frame=Non
     state.break_count += 1
     bodies = break_jobs.bodies_of_units(world, eid, name, plan, units, statics, part, anchored, state.break_count)
     w0 = vel.angular if vel is not None else np.zeros(3)
-    break_jobs.local_impact(world, job, bodies, np.zeros(3) if vel is None else np.asarray(vel.linear, np.float64))
+    break_jobs.local_impact(world, job, bodies, units, np.zeros(3) if vel is None else np.asarray(vel.linear, np.float64))
     break_jobs.remove_intact(world, eid)
     bit = res.ghosts.free_bit()
     group, mask = Physics.ghost_filter(bit) if plan.ghosts else (None, None)
