@@ -119,6 +119,13 @@ CLIPPED_STAR_APEXES = 6
 #: be swapped when their order contradicts the face's boundary (they come from the rounding of
 #: two nearly coincident sheets); farther apart, the cell goes to the boolean path instead.
 CLIPPED_SWAP_RELATIVE = 1e-9
+#: A cell face counts as missing a triangle's plane (its bisector then skipped when the clipping
+#: path clips that triangle to the cell) only with every corner farther than this from the plane
+#: (relative to the mesh diagonal): far above the rounding of the circumcentres.
+CLIPPED_REDUNDANT_RELATIVE = 1e-7
+#: That test runs only for the (cell, triangle) pairs violating more planes than this (the pairs
+#: that set the number of clipping rounds).
+CLIPPED_REDUNDANT_MIN_PLANES = 4
 #: Cost model of the clipping path against the boolean path (ms, fitted on the 2-core development
 #: machine, 2026-12-16, over bunny, teddy, random_urdfs/014 and tori of 576 to 40,000 triangles at 2
 #: to 100 seeds): clipping ``a + b * seeds + c * sqrt(faces)``, booleans ``d * seeds + e * faces``.

@@ -19,9 +19,15 @@ build exactly:
   tagged with both ``p`` and ``q`` (where it crosses the surface) and its
   pieces alternate in / out from its first corner's ray-parity inside test.
   A face whose whole ring is inside and that meets no surface is the convex
-  polygon itself (a fan); every other face's edges are chained into loops and
-  triangulated by ``manifold3d.triangulate`` (one call per cut face; it
-  returns triangles over the given points, matching the loops' edges).
+  polygon itself (a fan); every other face's edges are chained into loops
+  (:func:`fracture.volume.faces2d._loops`), fanned where a loop point sees the
+  whole loop, else triangulated by ``manifold3d.triangulate``: one call for all
+  such faces, laid apart in the plane (:func:`fracture.volume.faces2d._triangulate_faces`;
+  it returns triangles over the given points, matching the loops' edges).
+* **Planes skipped**: a bisector whose cell face lies strictly on one side of a
+  triangle's plane cannot cut that triangle inside the cell and is left out of
+  its clipping (:func:`_drop_redundant`); crossings on input edges are computed
+  from the edge's input corners, so both triangles of an edge agree.
 * **Islands**: connected components of each cell's triangles, one fragment
   each.
 
@@ -37,7 +43,6 @@ from __future__ import annotations
 
 import itertools
 
-import manifold3d as m3
 import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
@@ -47,11 +52,20 @@ from .. import tolerances as tol
 from ..finish import _trusted_fragment, cross3
 from ..voronoi import VoronoiCells, cell_faces
 from .convex_many import _lerp_canonical, _plane_dist
+from .faces2d import _loops, _triangulate_faces, _triangulate_faces_one_by_one
 from .polytopes import _fan, _fan_polygons, _open_cells, _per_cell
 from .solid import _Solid
 from .vec import _corner_planar_uv, _ramp, _rows
 
 __all__ = ["_fracture_clipped", "_clip_pairs_tagged"]
+
+
+#: input edges (bits 1: corner 0-1, 2: 1-2, 4: 2-0) through each triangle corner
+_CORNER_EDGES = np.array([5.0, 3.0, 6.0])
+#: the edge of a one-bit mask (index = mask; -1: none, or two edges, a degenerate ring), and the
+#: corner after each corner
+_EDGE_OF_BIT = np.array([-1, 0, 1, -1, 2, -1, -1, -1], np.int64)
+_NEXT3 = np.array([1, 2, 0], np.int64)
 
 
 def _shared_tag(ta: np.ndarray, tb: np.ndarray) -> np.ndarray:
@@ -68,6 +82,10 @@ def _clip_pairs_tagged(V, F, pair_tri, vrow, vplane, bis_normal, bis_offset):
     Sutherland-Hodgman over all pairs at once, as
     :func:`fracture.volume.convex_many._clip_pairs`, plus tags: a crossing made
     by plane ``p`` on a polygon edge whose ends share plane ``q`` lies on both.
+    A crossing on an input edge is computed from that edge's two input corners (not from the
+    piece of it left by earlier planes), so the two triangles sharing the edge get the same bits
+    whichever of the cell's planes each was clipped by (:func:`_drop_redundant` leaves them
+    different plane lists).
 
     Parameters
     ----------
@@ -100,14 +118,17 @@ def _clip_pairs_tagged(V, F, pair_tri, vrow, vplane, bis_normal, bis_offset):
     n_viol, viol_start = n_viol[by], viol_start[by]
     rounds = int(n_viol[0]) if n_pairs else 0
     width = 3 + rounds
-    # one record per point: x y z, input vertex (-1: none), two plane tags (-1: none), all exact
-    # in float64, so each round moves points with one gather and one scatter; column ``size``
-    # repeats column 0 (the ring closed), so a point's successor is the next column
-    rec = np.full((n_pairs, width + 1, 6), -1.0)
+    # one record per point: x y z, input vertex (-1: none), two plane tags (-1: none), the input
+    # edges it lies on (bits 1, 2, 4: edges 01, 12, 20), all exact in float64, so each round moves
+    # points with one gather and one scatter; column ``size`` repeats column 0 (the ring closed),
+    # so a point's successor is the next column
+    rec = np.full((n_pairs, width + 1, 7), -1.0)
     tri = F[pair_tri[by]]
     rec[:, :3, :3] = _rows(V, tri)
     rec[:, :3, 3] = tri
+    rec[:, :3, 6] = _CORNER_EDGES
     rec[:, 3] = rec[:, 0]
+    tri_flat = tri.reshape(-1)
     size = np.full(n_pairs, 3, np.int64)
     cols = np.arange(width + 1)
     live = np.searchsorted(-n_viol, -(np.arange(rounds) + 1), side="right")   # pairs with n_viol > r
@@ -130,10 +151,10 @@ def _clip_pairs_tagged(V, F, pair_tri, vrow, vplane, bis_normal, bis_offset):
         w_out = min(width, max(w_in, int(new_size.max())))
         # flat row indices and np.take: 2D fancy indexing costs several times more here
         wr, wo = w_in + 1, w_out + 1
-        ring_flat = np.ascontiguousarray(ring).reshape(-1, 6)
+        ring_flat = np.ascontiguousarray(ring).reshape(-1, 7)
         dist_flat = dist.reshape(-1)
         slot_flat = slot.reshape(-1)
-        out = np.full((m * wo, 6), -1.0)
+        out = np.full((m * wo, 7), -1.0)
         kf = np.flatnonzero(keep_pt.reshape(-1))                   # r * w_in + j
         rs, js = kf // w_in, kf % w_in
         out[rs * wo + slot_flat[rs * (2 * w_in) + 2 * js]] = np.take(ring_flat, rs * wr + js, axis=0)
@@ -141,15 +162,28 @@ def _clip_pairs_tagged(V, F, pair_tri, vrow, vplane, bis_normal, bis_offset):
         rs, js = cf // w_in, cf % w_in
         src = rs * wr + js
         a, b = np.take(ring_flat, src, axis=0), np.take(ring_flat, src + 1, axis=0)
-        rec_new = np.empty((len(cf), 6))
+        rec_new = np.empty((len(cf), 7))
         rec_new[:, :3] = _lerp_canonical(a[:, :3], b[:, :3], np.take(dist_flat, src), np.take(dist_flat, src + 1))
         rec_new[:, 3] = -1.0
-        rec_new[:, 4] = np.take(plane, rs)
+        pl = np.take(plane, rs)
+        rec_new[:, 4] = pl
         rec_new[:, 5] = _shared_tag(a[:, 4:6], b[:, 4:6])
+        common = a[:, 6].astype(np.int64) & b[:, 6].astype(np.int64)
+        k_all = np.take(_EDGE_OF_BIT, common)
+        rec_new[:, 6] = np.where(k_all >= 0, common, 0)
+        on_edge = np.flatnonzero(k_all >= 0)
+        if len(on_edge):
+            # on input edge k: the crossing of the whole edge, the same bits from either triangle
+            k = np.take(k_all, on_edge)
+            r3 = np.take(rs, on_edge) * 3
+            e0, e1 = np.take(tri_flat, r3 + k), np.take(tri_flat, r3 + np.take(_NEXT3, k))
+            pa, pb = _rows(V, e0), _rows(V, e1)
+            nrm, off = _rows(bis_normal, np.take(pl, on_edge)), np.take(bis_offset, np.take(pl, on_edge))
+            rec_new[on_edge, :3] = _lerp_canonical(pa, pb, _plane_dist(pa, nrm, off), _plane_dist(pb, nrm, off))
         out[rs * wo + slot_flat[rs * (2 * w_in) + 2 * js + 1]] = rec_new
         ne = np.flatnonzero(new_size > 0)
         out[ne * wo + new_size[ne]] = out[ne * wo]
-        out = out.reshape(m, wo, 6)
+        out = out.reshape(m, wo, 7)
         rec[:m, :w_out + 1] = out
         size[:m] = new_size
     back = np.empty_like(by)
@@ -159,56 +193,6 @@ def _clip_pairs_tagged(V, F, pair_tri, vrow, vplane, bis_normal, bis_offset):
     poly_tag = rec[:, :, 4:6].astype(np.int64)
     poly_vid[cols[None, :width] >= poly_size[:, None]] = -1
     return poly, poly_vid, poly_size, poly_tag
-
-
-def _loops(edge_face: np.ndarray, edge_from: np.ndarray, edge_to: np.ndarray):
-    """Chain directed edges (E,) of several faces into closed loops.
-
-    Returns
-    -------
-    order : (E,) int64
-        Edges in loop order, loops of one face consecutive, faces ascending.
-    loop_size : (L,) int64
-        Edge count of each loop (runs of ``order``).
-    loop_face : (L,) int64
-    bad_face : (B,) int64
-        Faces whose edges do not chain (a point with several outgoing edges, or an edge
-        with no successor); their edges are left out of ``order``.
-    """
-    ne = len(edge_face)
-    if ne == 0:
-        z = np.zeros(0, np.int64)
-        return z, z, z, z
-    big = np.int64(max(int(edge_from.max()), int(edge_to.max())) + 1)
-    key = edge_face * big + edge_from
-    o = np.argsort(key, kind="stable")
-    ks = key[o]
-    dup = np.zeros(ne, bool)
-    dup[1:] = ks[1:] == ks[:-1]
-    dup[:-1] |= dup[1:]
-    want = edge_face[o] * big + edge_to[o]
-    j = np.minimum(np.searchsorted(ks, want), ne - 1)
-    missing = ks[j] != want
-    bad_face = np.unique(edge_face[o][dup | missing])
-    succ = j                                           # successor, in sorted positions
-    ok = ~np.isin(edge_face[o], bad_face)
-    succ = np.where(ok, succ, np.arange(ne))
-    # loop label: the smallest position on the cycle (pointer doubling)
-    lab = np.arange(ne)
-    s = succ.copy()
-    for _ in range(int(np.ceil(np.log2(ne + 1))) + 1):
-        lab = np.minimum(lab, lab[s])
-        s = s[s]
-    leaders = np.flatnonzero((lab == np.arange(ne)) & ok)
-    size = np.bincount(lab[ok], minlength=ne)[leaders]
-    off = np.cumsum(size) - size
-    out = np.empty(int(size.sum()), np.int64)
-    cur = leaders.copy()
-    for step in range(int(size.max()) if len(size) else 0):
-        live = size > step
-        out[off[live] + step] = cur[live]
-        cur[live] = succ[cur[live]]
-    return o[out], size, edge_face[o][leaders], bad_face
 
 
 def _pairs_and_sides(solid: _Solid, cells: VoronoiCells, tree: cKDTree, cell_lo, cell_hi, mixed: np.ndarray):
@@ -279,6 +263,75 @@ def _pairs_and_sides(solid: _Solid, cells: VoronoiCells, tree: cKDTree, cell_lo,
     return pair_cell[kept], pair_tri[kept], new_row[prow[viol]], plane_idx[viol]
 
 
+def _drop_redundant(solid: _Solid, pair_cell, pair_tri, vrow, vplane, corner_xyz, fstart, face_size, face_of_plane):
+    """Drop the violated planes that cannot cut a pair's triangle inside its cell, and the pairs
+    whose triangle's plane misses the cell.
+
+    Within the plane ``π`` of a triangle, the cell ``C`` ∩ ``π`` is bounded only by the faces
+    that ``π`` meets: where ``C`` ∩ ``π`` is not empty (some violated face has corners strictly on
+    both sides of ``π``), a plane whose face lies strictly on one side of ``π`` bounds nothing
+    there, and clipping by the others gives the same polygon (fewer clipping rounds: about half on
+    bunny, teddy and random_urdfs). A pair whose violated faces all lie strictly on one side has
+    ``C`` ∩ ``π`` empty (else the triangle would lie in ``C``): nothing of it is in the cell.
+    Pairs with a face within ``CLIPPED_REDUNDANT_RELATIVE`` of ``π`` keep every plane, and so do
+    the pairs violating at most ``CLIPPED_REDUNDANT_MIN_PLANES`` planes.
+
+    Parameters
+    ----------
+    pair_cell, pair_tri : (K,) int64
+    vrow, vplane : (R,) int64
+        As :func:`_pairs_and_sides` returns them.
+    corner_xyz : (C, 3) float64
+        The cells' face corners, faces as contiguous runs (:func:`fracture.voronoi.cell_faces`).
+    fstart, face_size : (F,) int64
+        Each face's first corner and corner count.
+    face_of_plane : (E,) int64
+        The face of each CSR plane, -1 for none (such planes are always kept).
+
+    Returns
+    -------
+    pair_cell, pair_tri, vrow, vplane
+        The same, with fewer pairs and violations (``vrow`` renumbered).
+    """
+    V, F = solid.prep.vertices, solid.prep.faces
+    eps = tol.CLIPPED_REDUNDANT_RELATIVE * solid.prep.diagonal
+    n_pairs = len(pair_cell)
+    n_viol = np.bincount(vrow, minlength=n_pairs)
+    # only the pairs that set the round count: the test costs more than a few planes' rounds
+    heavy = np.flatnonzero(n_viol > tol.CLIPPED_REDUNDANT_MIN_PLANES)
+    if len(heavy) == 0:
+        return pair_cell, pair_tri, vrow, vplane
+    f = np.take(face_of_plane, vplane)
+    is_heavy = np.zeros(n_pairs, bool)
+    is_heavy[heavy] = True
+    has = np.flatnonzero(np.take(is_heavy, vrow) & (f >= 0))
+    fh = np.take(f, has)
+    fs = np.take(face_size, fh)
+    t = _rows(V, _rows(F, pair_tri))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        nrm = cross3(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
+        nrm /= np.sqrt(np.einsum("ij,ij->i", nrm, nrm))[:, None]
+        off = np.einsum("ij,ij->i", nrm, t[:, 0])
+        # every corner of each violated face against its pair's triangle plane
+        pr = np.repeat(np.take(vrow, has), fs)
+        d = _plane_dist(_rows(corner_xyz, np.repeat(np.take(fstart, fh), fs) + _ramp(fs)), _rows(nrm, pr), np.take(off, pr))
+    runs = np.cumsum(fs) - fs
+    dmin, dmax = np.minimum.reduceat(d, runs), np.maximum.reduceat(d, runs)
+    # (NaN from a degenerate triangle or corner: neither test holds, every plane kept)
+    fin = np.isfinite(dmin) & np.isfinite(dmax)
+    side = np.zeros(len(vrow), bool)
+    side[has] = fin & ((dmin > eps) | (dmax < -eps))
+    meets = np.zeros(len(vrow), bool)
+    meets[has] = fin & (dmin < -eps) & (dmax > eps)
+    pair_meets = np.bincount(vrow, weights=meets, minlength=n_pairs) > 0
+    empty = (np.bincount(vrow, weights=side, minlength=n_pairs) == n_viol) & (n_viol > 0)
+    keep_viol = ~(side & np.take(pair_meets, vrow)) & ~np.take(empty, vrow)
+    keep_pair = ~empty
+    new_row = np.cumsum(keep_pair) - 1
+    vrow, vplane = vrow[keep_viol], vplane[keep_viol]
+    return pair_cell[keep_pair], pair_tri[keep_pair], np.take(new_row, vrow), vplane
+
+
 def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
     """Every cell ∩ solid for any closed solid, booleans only for the cells this cannot build.
 
@@ -323,7 +376,20 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
     cstart = np.searchsorted(np.repeat(face_cell, face_size), np.arange(n))
     cell_lo = np.minimum.reduceat(corner_xyz, cstart, axis=0)
     cell_hi = np.maximum.reduceat(corner_xyz, cstart, axis=0)
+    # the cells' face polygons on real bisectors (CSR plane of each face, face of each plane)
+    real_face = face_site < n
+    fstart = np.cumsum(face_size) - face_size
+    csr_key = np.repeat(np.arange(n, dtype=np.int64), np.diff(indptr)) * n + indices
+    fkey = face_cell * n + np.where(real_face, face_site, 0)
+    fplane = np.minimum(np.searchsorted(csr_key, fkey), n_planes - 1)
+    if not (csr_key[fplane] == fkey)[real_face].all():
+        return None
+    fplane = np.where(real_face, fplane, -1)
+    face_of_plane = np.full(n_planes, -1, np.int64)
+    face_of_plane[fplane[real_face]] = np.flatnonzero(real_face)
     pair_cell, pair_tri, vrow, vplane = _pairs_and_sides(solid, cells, tree, cell_lo, cell_hi, mixed)
+    pair_cell, pair_tri, vrow, vplane = _drop_redundant(
+        solid, pair_cell, pair_tri, vrow, vplane, corner_xyz, fstart, face_size, face_of_plane)
     poly, poly_vid, poly_size, poly_tag = _clip_pairs_tagged(V, F, pair_tri, vrow, vplane, bis_normal, bis_offset)
     ok = poly_size >= 3
     pair_cell, pair_tri, poly, poly_vid, poly_size, poly_tag = (
@@ -360,17 +426,7 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
     a_from = poly_gid[rs, nxt[rs, js]]
     a_to = poly_gid[rs, js]
 
-    # ---- the cells' face polygons on real bisectors, and their corners' inside tests
-    real_face = face_site < n
-    fstart = np.cumsum(face_size) - face_size
-    csr_key = np.repeat(np.arange(n, dtype=np.int64), np.diff(indptr)) * n + indices
-    fkey = face_cell * n + np.where(real_face, face_site, 0)
-    fplane = np.minimum(np.searchsorted(csr_key, fkey), n_planes - 1)
-    if not (csr_key[fplane] == fkey)[real_face].all():
-        return None
-    fplane = np.where(real_face, fplane, -1)
-    face_of_plane = np.full(n_planes, -1, np.int64)
-    face_of_plane[fplane[real_face]] = np.flatnonzero(real_face)
+    # ---- the cells' corners' inside tests
     used_tets = np.unique(corner_vertex)
     cc = _rows(centres, used_tets)
     in_box = np.isfinite(cc).all(axis=1) & (cc > solid.lo).all(axis=1) & (cc < solid.hi).all(axis=1)
@@ -559,17 +615,14 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
         # the rest (faces with holes, loops seen whole from none of their points): triangulated
         rest = np.bincount(loop_face_rank, weights=~fan_loop, minlength=len(fl_first)) > 0
         rest &= ~bad[face_cell[loop_of[fl_first]]]
-        for f0, f1 in zip(fl_first[rest].tolist(), face_loops_end[rest].tolist()):
-            face = int(loop_of[f0])
-            # its loops not fanned above (all of them where the face has holes)
-            lps = [q for q in range(f0, f1) if not fan_loop[q]]
-            idx = np.concatenate([np.arange(lstart[q], lstart[q] + loop_size[q]) for q in lps])
-            bounds = np.cumsum([0] + [int(loop_size[q]) for q in lps]).tolist()
-            pts2 = uv2[idx]
-            t = np.asarray(m3.triangulate([pts2[a:b] for a, b in zip(bounds[:-1], bounds[1:])], eps), np.int64)
-            if len(t):
-                tri_out.append(pid[idx][t])
-                tri_out_face.append(np.full(len(t), face, np.int64))
+        if rest.any():
+            got = _triangulate_faces(uv2, lstart, loop_size, loop_face_rank, rest, fan_loop, eps)
+            if got is None:  # (the faces laid side by side did not come out apart: one call each)
+                got = _triangulate_faces_one_by_one(uv2, lstart, loop_size, fl_first, face_loops_end, rest,
+                                                    fan_loop, eps)
+            t_idx, t_rank = got
+            tri_out.append(np.take(pid, t_idx))
+            tri_out_face.append(np.take(loop_of, np.take(fl_first, t_rank)))
         if tri_out:
             tri_parts.append(np.concatenate(tri_out))
             tri_face_parts.append(np.concatenate(tri_out_face))

@@ -181,13 +181,16 @@ def fracture_volume_detailed(
         if got is not None:
             return VolumeFracture(got[0], np.asarray(got[1], np.int64), seeds, cells, c, radius,
                                   {**_NO_BOOLEANS, "convex_many": True})
-    seed_inside = np.ones(len(seeds), bool) if points is None else solid.grid.contains(seeds)
+    def seed_inside():
+        # (explicit points may lie outside; a point test only where booleans run)
+        return np.ones(len(seeds), bool) if points is None else solid.grid.contains(seeds)
+
     if radius is None and convex_path and solid.prep.cap is None and (clipping or cs is not None or many):
         # (after a convex path declined, whatever the cost model says: it was to cut no boolean)
         got = _clipped_then_booleans(solid, cells, seed_inside)
         if got is not None:
             return VolumeFracture(got[0], np.asarray(got[1], np.int64), seeds, cells, c, radius, got[2])
-    frags, cell_of, hulls, stats = _fracture_cells(solid, cells, seed_inside)
+    frags, cell_of, hulls, stats = _fracture_cells(solid, cells, seed_inside())
     if radius is not None:
         far = _far_fragments(solid, hulls)
         frags += far
@@ -195,9 +198,12 @@ def fracture_volume_detailed(
     return VolumeFracture(frags, np.asarray(cell_of, np.int64), seeds, cells, c, radius, stats)
 
 
-def _clipped_then_booleans(solid, cells: VoronoiCells, seed_inside: np.ndarray):
+def _clipped_then_booleans(solid, cells: VoronoiCells, seed_inside):
     """The non-convex clipping path (:func:`~fracture.volume.clipped._fracture_clipped`), the cells
     it leaves cut by booleans (:func:`~fracture.volume.boolean._fracture_cells`).
+
+    ``seed_inside`` is called (no arguments; (S,) bool, which seeds lie in the solid) only when
+    some cell is left to the booleans.
 
     Returns (fragments sorted by cell then centre of mass, cell per fragment, stats) or None
     (the clipping declined or the volumes do not sum to the solid's: all cells by booleans).
@@ -208,7 +214,7 @@ def _clipped_then_booleans(solid, cells: VoronoiCells, seed_inside: np.ndarray):
     frags, cell_of, redo = got
     stats = {"free_cells": 0, "booleans": 0, "boolean_triangles": 0, "clipped": True, "clipped_redo": int(len(redo))}
     if len(redo):
-        f2, c2, _, st2 = _fracture_cells(solid, cells, seed_inside, which=redo)
+        f2, c2, _, st2 = _fracture_cells(solid, cells, seed_inside(), which=redo)
         frags, cell_of = frags + f2, cell_of + c2
         for key in ("free_cells", "booleans", "boolean_triangles"):
             stats[key] += st2[key]
