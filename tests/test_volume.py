@@ -877,3 +877,70 @@ def test_clipping_path_cost_model():
     pts = fracture.sample_seeds(m, 2, np.random.default_rng(1))
     st = fracture_volume_detailed(m, 0, None, points=pts).stats
     assert not st.get("clipped") and st["booleans"] > 0
+
+
+@pytest.mark.parametrize("name", ["bunny.obj", "random_urdfs/014/014.obj", "random_urdfs/000/000.obj", "torus"])
+@pytest.mark.parametrize("n", [50, 100])
+def test_clipping_path_skipped_planes_change_nothing(name, n, monkeypatch):
+    """Bisectors whose cell face misses a triangle's plane are left out of its clipping
+    (clipped._drop_redundant): fewer clipping rounds, and the same fragments, cell by cell, as with
+    every violated plane clipped."""
+    import fracture.volume.clipped as clipped
+
+    m = _clip_mesh(name)
+    seen = {}
+    real = clipped._clip_pairs_tagged
+
+    def count(V, F, pair_tri, vrow, vplane, *rest):
+        seen.setdefault("rounds", []).append(int(np.bincount(vrow).max()) if len(vrow) else 0)
+        return real(V, F, pair_tri, vrow, vplane, *rest)
+
+    monkeypatch.setattr(clipped, "_clip_pairs_tagged", count)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FractureWarning)
+        solid = solid_for(m)
+        pts = fracture.sample_seeds(m, n, np.random.default_rng(500 + n))
+        fast = fracture_volume_detailed(m, 0, None, points=pts)
+        monkeypatch.setattr(tol, "CLIPPED_REDUNDANT_MIN_PLANES", 10 ** 9)  # every violated plane clipped
+        full = fracture_volume_detailed(m, 0, None, points=pts)
+    assert fast.stats.get("clipped") and full.stats.get("clipped")
+    if name != "torus":  # (the torus' cells meet few of its faces: nothing to skip)
+        assert seen["rounds"][0] < seen["rounds"][1], seen
+    area_scale = _area(solid.prep.vertices, solid.prep.faces).sum()
+    vol = solid.prep.volume
+    assert abs(sum(f.volume for f in fast.fragments) - vol) <= VOL_REL * vol
+    if fast.stats["clipped_redo"] == full.stats["clipped_redo"] == 0:
+        np.testing.assert_array_equal(fast.cell, full.cell)
+        for a, b in zip(fast.fragments, full.fragments):
+            assert a.mesh.is_watertight and a.mesh.is_winding_consistent
+            _assert_same_piece(a, b, solid, area_scale)
+
+
+def test_clipping_path_batched_triangulation_equals_one_call_per_face(monkeypatch):
+    """The cut faces that need manifold3d.triangulate go to it in one call, laid apart in the
+    plane; with one call per face instead (the fallback) the fragments are the same."""
+    import fracture.volume.clipped as clipped
+    import fracture.volume.faces2d as faces2d
+
+    m = _mesh("bunny.obj")
+    solid = solid_for(m)
+    pts = fracture.sample_seeds(m, 100, np.random.default_rng(17))
+    calls = []
+    real = faces2d._triangulate_faces
+
+    def spy(*args):
+        got = real(*args)
+        calls.append(int(args[4].sum()))
+        return got
+
+    monkeypatch.setattr(clipped, "_triangulate_faces", spy)
+    batched = fracture_volume_detailed(m, 0, None, points=pts)
+    assert calls and calls[0] > 1  # several faces in the one call
+    monkeypatch.setattr(clipped, "_triangulate_faces", lambda *args: None)
+    one_by_one = fracture_volume_detailed(m, 0, None, points=pts)
+    assert batched.stats["clipped_redo"] == one_by_one.stats["clipped_redo"] == 0
+    np.testing.assert_array_equal(batched.cell, one_by_one.cell)
+    area_scale = _area(solid.prep.vertices, solid.prep.faces).sum()
+    for a, b in zip(batched.fragments, one_by_one.fragments):
+        assert a.mesh.is_watertight and a.mesh.is_winding_consistent
+        _assert_same_piece(a, b, solid, area_scale)

@@ -196,8 +196,14 @@ def main(seeds, methods, repeat: int = 20, out: str = "out/bench-fracture") -> i
         except ImportError:
             pass
         else:  # issue 15: non-convex meshes, at 50 and 100 seeds
-            baseline += compare(NONCONVEX, (50, 100), repeat=min(repeat, 3))
+            nonconvex = compare(NONCONVEX, (50, 100), repeat=min(repeat, 3))
+            baseline += nonconvex
         print(format_table(baseline))
+        # issue 15's target, from this run: ours (warm) >= 3x one boolean per cell
+        for r in (r for r in baseline if r["shape"] in NONCONVEX):
+            verdict = "met" if r["ratio_warm"] >= 3.0 else "short of 3x"
+            print(f"  issue 15: {r['shape']:26s} {r['seeds']:4d} seeds  ours {r['warm_ms']:7.1f} ms  one boolean "
+                  f"per cell {r['naive_ms']:7.1f} ms  x{r['ratio_warm']:5.2f}  {verdict}  ({r['path']})")
     open_rows = open_mesh_rows(methods, min(repeat, 5))
     os.makedirs(out, exist_ok=True)
     path = os.path.join(out, "results.json")
