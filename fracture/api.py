@@ -24,6 +24,13 @@ from .fragment import Fragment
 
 METHODS = ("surface", "volume")
 
+#: The surface method's fragments of a mesh that was not closed as given tile its solid when their
+#: volumes, their overlap and what they leave uncovered are each within this of the solid's volume
+#: (relative; :func:`fracture.solid_repair.tiles`), else the volume method breaks it. It is
+#: ``tolerances.VOLUME_RELATIVE``, the rounding of a partition: ``tolerances.OPEN_SURFACE_VOLUME_RELATIVE``
+#: (1e-3) let fans overlap by 0.1 % and leave as much uncovered (a damaged icosphere, 50 seeds).
+SURFACE_TILING_RELATIVE = tol.VOLUME_RELATIVE
+
 __all__ = ["fracture_mesh", "precompute", "sample_seeds", "clear_caches", "METHODS"]
 
 
@@ -267,16 +274,18 @@ def _surface_or_volume(mesh, n, rng, pts, impact, radius, stats, booleans=False,
     That is (issue 18) a mesh only the volume method can make one solid of (closed bodies
     touching along edges), and a mesh that was not closed as given where the fragments' fans do
     not tile its solid (their volumes, or the volume of their union, miss the solid's by more
-    than ``OPEN_SURFACE_VOLUME_RELATIVE``: fans overlap or leave gaps; see
+    than :data:`SURFACE_TILING_RELATIVE`: fans overlap or leave gaps; see
     :func:`fracture.solid_repair.tiles`). Not closed as given means: an open mesh closed by its
-    winding-number solid (``PreparedMesh.cap``); a mesh open at its UV seams, closed only once
-    they are welded (``PreparedMesh.seams``, pybullet_data's duck); and the closed solid of
-    such an input that the caller made itself (``repaired``: :func:`fracture.prepare.solid_mesh`,
-    ``shatter bake``). The last two are checked only where some triangle does not face the
-    vertex mean C: where every one does, the fans to C tile the solid exactly (each ray from C
-    crosses the surface once). Each falls back with one FractureWarning saying why; closed
-    meshes are never checked (today's results, unchanged), nor re-broken fragments.
+    winding-number solid (``PreparedMesh.cap``); one closed by trimesh's hole filling (faces with
+    ``face_index == -1``); a mesh open at its UV seams, closed only once they are welded
+    (``PreparedMesh.seams``, pybullet_data's duck); and the closed solid of such an input that
+    the caller made itself (``repaired``: :func:`fracture.prepare.solid_mesh`, ``shatter
+    bake``). The last three are not checked where the solid is one body whose every triangle
+    faces the vertex mean C: the fans to C then tile it exactly (each ray from C crosses the
+    surface once). Each falls back with one FractureWarning saying why; meshes closed as given
+    are never checked (today's results, unchanged), nor re-broken fragments.
     """
+    from .prepare import n_bodies
     from .surface import fracture_surface, surface_data
 
     state = rng.bit_generator.state if rng is not None else None  # the fallback places the seeds the volume method would
@@ -293,13 +302,17 @@ def _surface_or_volume(mesh, n, rng, pts, impact, radius, stats, booleans=False,
         prep = sd.prep
         if prep.cap is not None:
             what = "this open mesh's solid"
-        elif (prep.seams or repaired) and not sd.all_see_center:
-            what = "this mesh, open at its UV seams," if prep.seams else "this repaired open mesh's solid"
-        else:
+        elif not (prep.seams or repaired or sd.any_added):
             return frags
+        elif sd.all_see_center and n_bodies(prep) == 1:
+            return frags  # one body seen from C by every triangle: star-shaped, the fans tile it exactly
+        else:
+            what = ("this mesh, open at its UV seams," if prep.seams
+                    else "this repaired open mesh's solid" if repaired
+                    else "this mesh closed by trimesh's hole filling")
         from .solid_repair import tiles
 
-        bad = tiles(frags, prep.volume, tol.OPEN_SURFACE_VOLUME_RELATIVE)
+        bad = tiles(frags, prep.volume, SURFACE_TILING_RELATIVE)
         if bad is None:
             return frags
         why = f"the thesis closure does not tile {what} ({bad}: its fans cross the surface)"
@@ -343,7 +356,11 @@ def precompute(mesh: trimesh.Trimesh, method: str = "surface") -> None:
 
             try:
                 sd = surface_data(mesh)
-                capped = sd.prep.cap is not None or (sd.prep.seams and not sd.all_see_center)
+                from .prepare import n_bodies
+
+                # the inputs whose surface fracture is checked and may fall back (see _surface_or_volume)
+                capped = sd.prep.cap is not None or (
+                    (sd.prep.seams or sd.any_added) and not (sd.all_see_center and n_bodies(sd.prep) == 1))
             except UnrepairableMeshError as exc:
                 if not exc.closed_bodies:
                     raise

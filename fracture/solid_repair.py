@@ -381,7 +381,8 @@ def tiles(fragments: list, volume: float, rel: float) -> str | None:
     """Whether closed fragments tile a solid of ``volume`` without overlap; None if they do, else why not.
 
     The fragments tile it when each is a valid 2-manifold and their volumes sum to ``volume``
-    and so does the volume of their union (manifold3d): overlap is exactly sum minus union.
+    and so does the volume of their union (manifold3d): overlap is exactly sum minus union, and
+    what they leave uncovered is ``volume`` minus union.
 
     Parameters
     ----------
@@ -407,4 +408,6 @@ def tiles(fragments: list, volume: float, rel: float) -> str | None:
     union = float(m3.Manifold.batch_boolean(parts, m3.OpType.Add).volume()) if len(parts) > 1 else total
     if total - union > rel * volume:
         return f"fragments overlap by {total - union:.3g} m^3 ({(total - union) / volume:.2%} of the solid)"
+    if volume - union > rel * volume:  # with the two above within rel each, a gap could be up to 2 rel
+        return f"fragments leave {volume - union:.3g} m^3 of the solid uncovered ({(volume - union) / volume:.2%})"
     return None

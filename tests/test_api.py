@@ -262,3 +262,35 @@ def test_sample_seeds_checks_its_arguments(args, match):
         fracture.sample_seeds(*args)
     with pytest.raises(FractureError, match="seed must be"):
         fracture.sample_seeds(fracture.cube(), 5, seed=-1)
+
+
+def test_repaired_is_checked_and_keeps_the_fallback_of_the_file_it_came_from():
+    """``fracture_mesh(solid, interior=mask, repaired=True)`` (the solid of an open file, as the game and
+    ``shatter bake`` keep it): the surface method falls back where its fans do not tile it, as for the file;
+    where they tile it (a star-shaped solid) nothing changes; anything but a bool is refused."""
+    from fracture.prepare import solid_mesh
+
+    box = fracture.cube()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FractureWarning)
+        solid, mask = solid_mesh(trimesh.Trimesh(box.vertices, box.faces[2:], process=False))
+    _same_fragments(fracture.fracture_mesh(solid, 12, "surface", seed=1, interior=mask, repaired=True),
+                    fracture.fracture_mesh(solid, 12, "surface", seed=1, interior=mask))
+    with pytest.raises(FractureError, match="repaired must be True or False"):
+        fracture.fracture_mesh(solid, 12, "surface", seed=1, repaired="yes")
+    # an open bowl's solid is not star-shaped about its vertex mean: the thesis fans overlap there
+    s = trimesh.creation.icosphere(3)
+    bowl = trimesh.Trimesh(s.vertices, s.faces[s.triangles_center[:, 1] < 0.3], process=False)
+    lump = trimesh.creation.box(extents=(0.3, 0.3, 1.6)).apply_translation((0.0, -0.9, 0.0))
+    mesh = trimesh.util.concatenate([bowl, lump])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FractureWarning)
+        solid, mask = solid_mesh(mesh)
+        plain = fracture.fracture_mesh(solid, 20, "surface", seed=2, interior=mask)
+    vol = fracture.prepare_mesh(solid).volume
+    assert mask is not None
+    assert abs(sum(p.volume for p in plain) - vol) > 1e-3 * vol       # the thesis path: fans do not tile it
+    with pytest.warns(FractureWarning, match="repaired open mesh's solid.*falling back to the volume method"):
+        pieces = fracture.fracture_mesh(solid, 20, "surface", seed=2, interior=mask, repaired=True)
+    assert sum(p.volume for p in pieces) == pytest.approx(vol, rel=1e-6)
+    assert all(p.mesh.is_watertight for p in pieces)

@@ -136,3 +136,53 @@ def test_body_count_and_signed_volumes():
     vols = signed_volumes(p.vertices, p.faces, labels, 2)
     np.testing.assert_allclose(vols, [1.0, 1.0], rtol=1e-12)
     np.testing.assert_allclose(signed_volumes(p.vertices, p.faces), [2.0], rtol=1e-12)
+
+
+def _textured(mesh, uv_of_corner):
+    """``mesh`` with one vertex per corner and the UVs ``uv_of_corner`` (3F, 2)."""
+    v = np.asarray(mesh.vertices)[np.asarray(mesh.faces)].reshape(-1, 3)
+    return trimesh.Trimesh(v, np.arange(len(v)).reshape(-1, 3), visual=trimesh.visual.TextureVisuals(uv=uv_of_corner),
+                           process=False)
+
+
+def test_seams_are_uv_seams_only():
+    """``PreparedMesh.seams``: closed once welded, but open where vertices with different UVs meet (trimesh's
+    is_watertight False); not for split corners without UVs (an STL) or with one UV per position."""
+    box = shapes.cube()
+    corners = np.asarray(box.vertices)[np.asarray(box.faces)].reshape(-1, 3)
+    rng = np.random.default_rng(0)
+    seamed = _textured(box, rng.random((len(corners), 2)))            # every corner its own UV: seams everywhere
+    by_position = _textured(box, corners[:, :2] * 0.5 + 0.25)         # one UV per position: no seam
+    assert not trimesh.load(trimesh.util.wrap_as_stream(seamed.export(file_type="obj")), file_type="obj",
+                            force="mesh").is_watertight
+    assert prepare_mesh(seamed).seams
+    assert not prepare_mesh(by_position).seams
+    assert not prepare_mesh(_unwelded_cube()).seams                   # no UVs: an STL's split corners
+    assert not prepare_mesh(box).seams
+    with pytest.warns(FractureWarning):                               # repaired: what its repair says instead
+        holed = prepare_mesh(_textured(trimesh.Trimesh(box.vertices, box.faces[1:], process=False),
+                                       rng.random((33, 2))))
+    assert not holed.seams
+
+
+def test_solid_mesh_marks_what_the_repair_added():
+    from fracture.prepare import solid_mesh
+
+    box = shapes.cube()
+    closed, mask = solid_mesh(box)
+    assert mask is None and closed.is_watertight and len(closed.faces) == 12
+    with pytest.warns(FractureWarning, match="fill_holes"):
+        solid, mask = solid_mesh(trimesh.Trimesh(box.vertices, box.faces[2:], process=False))
+    pm = prepare_mesh(solid)
+    assert solid.is_watertight and mask is not None and mask.shape == (len(solid.faces),) and mask.sum() == 2
+    assert pm.volume == pytest.approx(1.0) and not pm.repairs      # the solid is closed as given
+    # the mask is the faces that lie on none of the input's: the two that close the hole
+    kept = {tuple(sorted(map(tuple, np.round(box.vertices[f], 9)))) for f in box.faces[2:]}
+    got = [tuple(sorted(map(tuple, np.round(solid.vertices[f], 9)))) for f in solid.faces]
+    assert [g not in kept for g in got] == mask.tolist()
+    # UVs travel with the solid
+    uv = np.random.default_rng(1).random((len(box.vertices), 2))
+    tex = trimesh.Trimesh(box.vertices, box.faces[2:], visual=trimesh.visual.TextureVisuals(uv=uv), process=False)
+    with pytest.warns(FractureWarning):
+        solid, _ = solid_mesh(tex)
+    np.testing.assert_allclose(solid.visual.uv, uv[: len(solid.vertices)])

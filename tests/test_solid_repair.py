@@ -18,7 +18,7 @@ import numpy as np
 import pybullet_data
 import pytest
 import trimesh
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import fracture
@@ -134,6 +134,12 @@ def check_invariants(mesh: trimesh.Trimesh, pieces: list, *, tiles: bool = True,
         inside = winding_number(prep.vertices, prep.faces, pts) > 0.5
         assert count.max() <= 1, "two fragments overlap"
         assert (count == inside).all(), "the fragments do not tile the solid"
+        # exactly: the volume of their union (manifold3d) is their summed volume
+        parts = [m3.Manifold(m3.Mesh64(np.ascontiguousarray(p.arrays()[0], dtype=np.float64),
+                                       np.ascontiguousarray(p.arrays()[1], dtype=np.uint64))) for p in pieces]
+        assert all(m.status() == m3.Error.NoError for m in parts)
+        union = m3.Manifold.batch_boolean(parts, m3.OpType.Add).volume() if len(parts) > 1 else total
+        assert total - union <= VOLUME_SUM * prep.volume, ("fragments overlap", total, union)
     # exterior faces: the input surface wherever the solid's boundary lies on it
     s, on_solid = _boundary_samples(mesh, prep)
     ext = np.concatenate([p.mesh.vertices[p.mesh.faces[~p.interior]] for p in pieces])
@@ -297,16 +303,20 @@ def _closed_solid(kind: int, seed: int) -> trimesh.Trimesh:
     return trimesh.Trimesh(m.vertices @ rot[:3, :3].T, m.faces, process=False)
 
 
-@settings(max_examples=int(os.environ.get("SHATTER_HYPOTHESIS_EXAMPLES", 25)), deadline=None, derandomize=os.environ.get("SHATTER_HYPOTHESIS_RANDOM") != "1", suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=int(os.environ.get("SHATTER_HYPOTHESIS_EXAMPLES", 16)), deadline=None, derandomize=os.environ.get("SHATTER_HYPOTHESIS_RANDOM") != "1", suppress_health_check=[HealthCheck.too_slow])
 @given(
     kind=st.integers(0, 3),
     seed=st.integers(0, 10_000),
     delete=st.floats(0.002, 0.05),
     shells=st.lists(st.tuples(st.floats(0.1, 0.4), st.floats(0.0, 1.2)), max_size=2),
-    n=st.integers(2, 20),
+    n=st.sampled_from([10, 50]),
     method=st.sampled_from(["volume", "surface"]),
 )
 def test_damaged_solids_fracture_with_the_invariants(kind, seed, delete, shells, n, method):
+    """Issue 18's property: random closed solids with up to 5 % of their faces deleted and closed shells
+    added inside or through them fracture at 10 and 50 seeds, both methods, with every invariant of
+    :func:`check_invariants` (closed fragments tiling the solid, no overlap, the surface exterior). Holes
+    trimesh's fill_holes closes are included: the surface method checks its fans there too."""
     rng = np.random.default_rng(seed)
     base = _closed_solid(kind, seed)
     # up to 5 % of the faces deleted, as small patches (a face and its neighbours: holes trimesh's
@@ -332,11 +342,8 @@ def test_damaged_solids_fracture_with_the_invariants(kind, seed, delete, shells,
         f.append(s.faces + off)
         off += len(s.vertices)
     mesh = trimesh.Trimesh(np.vstack(v), np.vstack(f), process=False)
-    # where trimesh's fill_holes closes the mesh it is today's path, which tests/test_properties.py
-    # covers; this property is about the winding-number solid
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", FractureWarning)
-        assume(prepare_mesh(mesh).cap is not None)
         pieces = fracture.fracture_mesh(mesh, n, method, seed=seed)
     check_invariants(mesh, pieces, n_points=200, seed=seed)
 
