@@ -125,7 +125,7 @@ CLIPPED_SWAP_RELATIVE = 1e-9
 CLIPPED_REDUNDANT_RELATIVE = 1e-7
 #: That test runs only for the (cell, triangle) pairs violating more planes than this (the pairs
 #: that set the number of clipping rounds).
-CLIPPED_REDUNDANT_MIN_PLANES = 4
+CLIPPED_REDUNDANT_MIN_PLANES = 2
 #: Cost model of the clipping path against the boolean path (ms, fitted on the 2-core development
 #: machine, 2026-12-16, over bunny, teddy, random_urdfs/014 and tori of 576 to 40,000 triangles at 2
 #: to 100 seeds): clipping ``a + b * seeds + c * sqrt(faces)``, booleans ``d * seeds + e * faces``.

@@ -944,3 +944,26 @@ def test_clipping_path_batched_triangulation_equals_one_call_per_face(monkeypatc
     for a, b in zip(batched.fragments, one_by_one.fragments):
         assert a.mesh.is_watertight and a.mesh.is_winding_consistent
         _assert_same_piece(a, b, solid, area_scale)
+
+
+def test_cut_face_loops_ranked_and_paths_refused():
+    """faces2d._loops chains each face's directed edges into its loops (leader first, in order);
+    a face where a point is entered twice (a path running into a loop) is refused, not chained."""
+    from fracture.volume.faces2d import _loops
+
+    # face 0: two loops 0-1-2 and 3-4-5-6; face 1: a loop 7-8-9 plus a path 10 -> 8
+    face = np.array([0, 0, 0, 0, 0, 0, 0, 1, 1, 1, 1])
+    src = np.array([1, 0, 2, 3, 6, 4, 5, 7, 8, 9, 10])
+    dst = np.array([2, 1, 0, 4, 3, 5, 6, 8, 9, 7, 8])
+    order, size, loop_face, bad = _loops(face, src, dst)
+    np.testing.assert_array_equal(bad, [1])
+    np.testing.assert_array_equal(loop_face, [0, 0])
+    np.testing.assert_array_equal(size, [3, 4])
+    np.testing.assert_array_equal(src[order], [0, 1, 2, 3, 4, 5, 6])
+    # a long loop (more pointer-jumping rounds) in shuffled order
+    rng = np.random.default_rng(3)
+    n = 70
+    perm = rng.permutation(n)
+    order, size, _, bad = _loops(np.zeros(n, np.int64), np.arange(n)[perm], ((np.arange(n) + 1) % n)[perm])
+    assert len(bad) == 0 and size.tolist() == [n]
+    np.testing.assert_array_equal(np.arange(n)[perm][order], np.arange(n))

@@ -122,7 +122,8 @@ def _clip_pairs_tagged(V, F, pair_tri, vrow, vplane, bis_normal, bis_offset):
     # edges it lies on (bits 1, 2, 4: edges 01, 12, 20), all exact in float64, so each round moves
     # points with one gather and one scatter; column ``size`` repeats column 0 (the ring closed),
     # so a point's successor is the next column
-    rec = np.full((n_pairs, width + 1, 7), -1.0)
+    w1 = width + 1
+    rec = np.full((n_pairs, w1, 7), -1.0)
     tri = F[pair_tri[by]]
     rec[:, :3, :3] = _rows(V, tri)
     rec[:, :3, 3] = tri
@@ -130,16 +131,22 @@ def _clip_pairs_tagged(V, F, pair_tri, vrow, vplane, bis_normal, bis_offset):
     rec[:, 3] = rec[:, 0]
     tri_flat = tri.reshape(-1)
     size = np.full(n_pairs, 3, np.int64)
-    cols = np.arange(width + 1)
+    cols = np.arange(w1)
     live = np.searchsorted(-n_viol, -(np.arange(rounds) + 1), side="right")   # pairs with n_viol > r
+    # rounds read one buffer and write the other, rows at full width (prefixes of the pairs:
+    # contiguous, no copies); a pair's last round's rows are copied back into ``rec``
+    # (slots past a ring's end hold stale points, never read: every use masks by the size)
+    src, dst = rec.copy(), np.zeros_like(rec)
+    src_flat, dst_flat = src.reshape(-1, 7), dst.reshape(-1, 7)
     for r in range(rounds):
         m = int(live[r])
+        m_next = int(live[r + 1]) if r + 1 < rounds else 0
         plane = vplane[viol_start[:m] + r]
         ring_size = size[:m]
         w_in = int(ring_size.max())
         if w_in == 0:  # every polygon still clipping is empty already
             continue
-        ring = rec[:m, :w_in + 1]
+        ring = src[:m, :w_in + 1]
         dist = _plane_dist(ring[:, :, :3], _rows(bis_normal, plane)[:, None, :], np.take(bis_offset, plane)[:, None])
         d0, d1 = dist[:, :w_in], dist[:, 1:]
         valid = cols[None, :w_in] < ring_size[:, None]
@@ -148,22 +155,19 @@ def _clip_pairs_tagged(V, F, pair_tri, vrow, vplane, bis_normal, bis_offset):
         flags = np.stack([keep_pt, crossing], axis=2).reshape(m, 2 * w_in)
         slot = np.cumsum(flags, axis=1) - 1
         new_size = slot[:, -1] + 1
-        w_out = min(width, max(w_in, int(new_size.max())))
         # flat row indices and np.take: 2D fancy indexing costs several times more here
-        wr, wo = w_in + 1, w_out + 1
-        ring_flat = np.ascontiguousarray(ring).reshape(-1, 7)
         dist_flat = dist.reshape(-1)
         slot_flat = slot.reshape(-1)
-        out = np.full((m * wo, 7), -1.0)
         kf = np.flatnonzero(keep_pt.reshape(-1))                   # r * w_in + j
         rs, js = kf // w_in, kf % w_in
-        out[rs * wo + slot_flat[rs * (2 * w_in) + 2 * js]] = np.take(ring_flat, rs * wr + js, axis=0)
+        dst_flat[rs * w1 + slot_flat[rs * (2 * w_in) + 2 * js]] = np.take(src_flat, rs * w1 + js, axis=0)
         cf = np.flatnonzero(crossing.reshape(-1))
         rs, js = cf // w_in, cf % w_in
-        src = rs * wr + js
-        a, b = np.take(ring_flat, src, axis=0), np.take(ring_flat, src + 1, axis=0)
+        at = rs * w1 + js
+        a, b = np.take(src_flat, at, axis=0), np.take(src_flat, at + 1, axis=0)
+        dat = rs * (w_in + 1) + js                                  # the same point in ``dist``
         rec_new = np.empty((len(cf), 7))
-        rec_new[:, :3] = _lerp_canonical(a[:, :3], b[:, :3], np.take(dist_flat, src), np.take(dist_flat, src + 1))
+        rec_new[:, :3] = _lerp_canonical(a[:, :3], b[:, :3], np.take(dist_flat, dat), np.take(dist_flat, dat + 1))
         rec_new[:, 3] = -1.0
         pl = np.take(plane, rs)
         rec_new[:, 4] = pl
@@ -180,12 +184,14 @@ def _clip_pairs_tagged(V, F, pair_tri, vrow, vplane, bis_normal, bis_offset):
             pa, pb = _rows(V, e0), _rows(V, e1)
             nrm, off = _rows(bis_normal, np.take(pl, on_edge)), np.take(bis_offset, np.take(pl, on_edge))
             rec_new[on_edge, :3] = _lerp_canonical(pa, pb, _plane_dist(pa, nrm, off), _plane_dist(pb, nrm, off))
-        out[rs * wo + slot_flat[rs * (2 * w_in) + 2 * js + 1]] = rec_new
-        ne = np.flatnonzero(new_size > 0)
-        out[ne * wo + new_size[ne]] = out[ne * wo]
-        out = out.reshape(m, wo, 7)
-        rec[:m, :w_out + 1] = out
+        dst_flat[rs * w1 + slot_flat[rs * (2 * w_in) + 2 * js + 1]] = rec_new
+        # the ring closed (an empty ring copies its stale first slot onto itself)
+        base = np.arange(m) * w1
+        dst_flat[base + new_size] = np.take(dst_flat, base, axis=0)
         size[:m] = new_size
+        if m_next < m:
+            rec[m_next:m] = dst[m_next:m]
+        src, dst, src_flat, dst_flat = dst, src, dst_flat, src_flat
     back = np.empty_like(by)
     back[by] = np.arange(n_pairs)
     rec = rec[back, :width]

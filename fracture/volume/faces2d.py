@@ -22,8 +22,8 @@ def _loops(edge_face: np.ndarray, edge_from: np.ndarray, edge_to: np.ndarray):
         Edge count of each loop (runs of ``order``).
     loop_face : (L,) int64
     bad_face : (B,) int64
-        Faces whose edges do not chain (a point with several outgoing edges, or an edge
-        with no successor); their edges are left out of ``order``.
+        Faces whose edges do not chain (a point with several outgoing or incoming edges, or an
+        edge with no successor); their edges are left out of ``order``.
     """
     ne = len(edge_face)
     if ne == 0:
@@ -39,14 +39,16 @@ def _loops(edge_face: np.ndarray, edge_from: np.ndarray, edge_to: np.ndarray):
     want = edge_face[o] * big + edge_to[o]
     j = np.minimum(np.searchsorted(ks, want), ne - 1)
     missing = ks[j] != want
-    bad_face = np.unique(edge_face[o][dup | missing])
-    succ = j                                           # successor, in sorted positions
+    # (a point entered twice and left once makes another left but never entered: a path into a
+    # cycle, not a loop)
+    ids = np.arange(ne)
+    twice = np.bincount(j, weights=~(dup | missing), minlength=ne) > 1
+    bad_face = np.unique(edge_face[o][dup | missing | twice])
     ok = ~np.isin(edge_face[o], bad_face)
-    succ = np.where(ok, succ, np.arange(ne))
+    succ = np.where(ok, j, ids)                        # successor, in sorted positions
     # loop label: the smallest position on the cycle (pointer doubling; a loop is no longer than
     # its face's edge count, so log2 of the largest count rounds settle every label)
     doublings = int(np.ceil(np.log2(int(np.bincount(edge_face).max()) + 1))) + 1
-    ids = np.arange(ne)
     lab = ids
     s = succ.copy()
     for _ in range(doublings):
