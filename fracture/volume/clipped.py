@@ -51,7 +51,7 @@ from scipy.spatial import cKDTree
 from .. import tolerances as tol
 from ..finish import _trusted_fragment, cross3
 from ..voronoi import VoronoiCells, cell_faces
-from .convex_many import _lerp_canonical, _plane_dist
+from .convex_many import _plane_dist
 from .faces2d import _loops, _triangulate_faces, _triangulate_faces_one_by_one
 from .polytopes import _fan, _fan_polygons, _open_cells, _per_cell
 from .solid import _Solid
@@ -167,23 +167,31 @@ def _clip_pairs_tagged(V, F, pair_tri, vrow, vplane, bis_normal, bis_offset):
         a, b = np.take(src_flat, at, axis=0), np.take(src_flat, at + 1, axis=0)
         dat = rs * (w_in + 1) + js                                  # the same point in ``dist``
         rec_new = np.empty((len(cf), 7))
-        rec_new[:, :3] = _lerp_canonical(a[:, :3], b[:, :3], np.take(dist_flat, dat), np.take(dist_flat, dat + 1))
-        rec_new[:, 3] = -1.0
         pl = np.take(plane, rs)
-        rec_new[:, 4] = pl
-        rec_new[:, 5] = _shared_tag(a[:, 4:6], b[:, 4:6])
         common = a[:, 6].astype(np.int64) & b[:, 6].astype(np.int64)
         k_all = np.take(_EDGE_OF_BIT, common)
-        rec_new[:, 6] = np.where(k_all >= 0, common, 0)
+        # a crossing inside the triangle is made once (by this pair): from this polygon edge; one on
+        # input edge k is made by both triangles of the edge: from the whole edge, its corners in
+        # vertex order, so both get the same bits whatever planes clipped each before
+        p_lo, p_hi = a[:, :3], b[:, :3]
+        d_lo, d_hi = np.take(dist_flat, dat), np.take(dist_flat, dat + 1)
         on_edge = np.flatnonzero(k_all >= 0)
         if len(on_edge):
-            # on input edge k: the crossing of the whole edge, the same bits from either triangle
             k = np.take(k_all, on_edge)
             r3 = np.take(rs, on_edge) * 3
             e0, e1 = np.take(tri_flat, r3 + k), np.take(tri_flat, r3 + np.take(_NEXT3, k))
+            e0, e1 = np.minimum(e0, e1), np.maximum(e0, e1)
             pa, pb = _rows(V, e0), _rows(V, e1)
-            nrm, off = _rows(bis_normal, np.take(pl, on_edge)), np.take(bis_offset, np.take(pl, on_edge))
-            rec_new[on_edge, :3] = _lerp_canonical(pa, pb, _plane_dist(pa, nrm, off), _plane_dist(pb, nrm, off))
+            pe = np.take(pl, on_edge)
+            nrm, off = _rows(bis_normal, pe), np.take(bis_offset, pe)
+            p_lo[on_edge], p_hi[on_edge] = pa, pb
+            d_lo[on_edge], d_hi[on_edge] = _plane_dist(pa, nrm, off), _plane_dist(pb, nrm, off)
+        t = d_lo / (d_lo - d_hi)
+        rec_new[:, :3] = p_lo + t[:, None] * (p_hi - p_lo)
+        rec_new[:, 3] = -1.0
+        rec_new[:, 4] = pl
+        rec_new[:, 5] = _shared_tag(a[:, 4:6], b[:, 4:6])
+        rec_new[:, 6] = np.where(k_all >= 0, common, 0)
         dst_flat[rs * w1 + slot_flat[rs * (2 * w_in) + 2 * js + 1]] = rec_new
         # the ring closed (an empty ring copies its stale first slot onto itself)
         base = np.arange(m) * w1
