@@ -129,3 +129,56 @@ min_volume = 0.0
     new = np.array([_areas(world.get(f, Shape)) for f in grand]).sum(axis=0)
     assert new[1] == pytest.approx(old_ext, rel=1e-6)                   # the old cuts did not turn exterior
     assert new[0] >= old_int * (1 - 1e-6)
+
+
+@pytest.fixture
+def unbudgeted():
+    """A world without the fracture budget (the surface teapot's estimate is over the default)."""
+    w = make_world(settings={"fracture_budget_ms": None})
+    yield w
+    release(w)
+
+
+@pytest.mark.parametrize("method", ["surface", "volume"])
+def test_the_shared_teapot_is_a_scenario_object_that_breaks_into_closed_pieces(unbudgeted, method):
+    """Issue 18's game case: ``shape = "mesh"`` accepts the open Utah teapot (``../shared/meshes``); the
+    object is its winding-number solid with the caps interior, and its break gives watertight pieces
+    whose exterior is the object's exterior (the file's surface), none of it lost or added."""
+    import warnings
+
+    import fracture
+
+    from game.components import Shape
+    from game.systems.breaking import break_entity
+    from test_solid_repair import SHARED, _load
+
+    _load("teapot.stl")                                                # skips, or fails on CI, without the folder
+    world = unbudgeted
+    sc = scenario.parse(f"""
+[[objects]]
+name = "teapot"
+shape = "mesh"
+mesh = "{SHARED / 'teapot.stl'}"
+scale = [0.05, 0.05, 0.05]
+position = [0.0, 3.0, 0.0]
+[objects.destructible]
+seeds = 12
+method = "{method}"
+""")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", fracture.FractureWarning)    # the repair is announced
+        ids = populate(world, sc)
+    shape = world.get(ids["teapot"], Shape)
+    cap, ext = _areas(shape)
+    assert shape.interior is not None and cap > 0 and ext > 0
+    frags = break_entity(world, ids["teapot"])
+    assert len(frags) > 1
+    pieces = [world.get(f, Shape) for f in frags]
+    import trimesh
+
+    for s in pieces:
+        m = trimesh.Trimesh(s.vertices, s.faces, process=False)
+        assert m.is_watertight and m.is_winding_consistent and m.volume > 0
+    got = np.array([_areas(s) for s in pieces]).sum(axis=0)
+    assert got[1] == pytest.approx(ext, rel=1e-6)                     # the caps stayed interior
+    assert got[0] >= cap * (1 - 1e-6)
