@@ -21,6 +21,12 @@ clean, closed, outward-wound indexed triangle set:
 5. orientation: bodies with negative signed volume (inverted winding) are
    flipped, with a FractureWarning; zero volume raises FractureError.
 
+A mesh closed by welding alone but open where vertices with different UVs meet (UV seams, as
+trimesh's ``is_watertight`` sees the file) is flagged ``PreparedMesh.seams`` (no repair, no
+warning): the surface method checks its fans there (:func:`fracture.fracture_mesh`).
+:func:`solid_mesh` gives the prepared solid as a mesh with its repair faces as an interior mask,
+for callers that keep the solid (the game's object, ``shatter bake``).
+
 Only numpy, scipy and trimesh are used here (manifold3d in :mod:`fracture.solid_repair`).
 """
 from __future__ import annotations

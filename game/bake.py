@@ -260,7 +260,8 @@ def _solid(mesh):
     method still falls back to the volume method where its fans do not tile that solid, as
     ``shatter fracture`` does for the file. Otherwise the file's own mesh and no mask (a closed file
     bakes what ``shatter fracture`` writes), also where the library cannot make one solid of it
-    (closed bodies touching along edges: the volume method unions them itself).
+    (closed bodies touching along edges: the volume method unions them itself) or refuses it
+    (the fracture of the file then fails with the one line ``shatter fracture`` prints).
 
     Returns
     -------
@@ -272,10 +273,8 @@ def _solid(mesh):
     try:
         # its repair warnings go into the job's row (the solid itself is closed and warns of nothing)
         solid, interior = solid_mesh(mesh)
-    except fracture.UnrepairableMeshError as exc:
-        if getattr(exc, "closed_bodies", False):
-            return mesh, None
-        raise
+    except fracture.FractureError:
+        return mesh, None
     return (mesh, None) if interior is None else (solid, interior)
 
 

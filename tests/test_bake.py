@@ -411,3 +411,20 @@ def test_the_teapot_bakes_with_its_caps_interior_and_its_surface_exterior(method
         assert sum("falling back to the volume method" in w for w in row["warnings"]) == 1, row["warnings"]
     got = check_invariants(mesh, pieces)
     assert got["closed"] == got["fragments"] == len(pieces)
+
+
+@pytest.mark.parametrize("method", ["volume", "surface"])
+def test_a_mesh_with_no_volume_fails_its_job_with_shatter_fracture_s_line(method, tmp_path, capsys):
+    """A plane encloses no volume: the job fails with the one line ``shatter fracture`` prints, not an error
+    of the solid the bake would build."""
+    import trimesh
+
+    path = tmp_path / "plane.obj"
+    trimesh.Trimesh([[0, 0, 0], [1, 0, 0], [1, 0, 1], [0, 0, 1]], [[0, 1, 2], [0, 2, 3]], process=False).export(path)
+    rc, _ = _bake([path, "-o", tmp_path / "out", "--workers", "0", "--method", method, "--seeds", "10"], capsys)
+    assert rc == 1
+    (row,) = _manifest(tmp_path / "out")["jobs"]
+    assert row["status"] == "failed"
+    assert main(["fracture", str(path), "--method", method, "--seeds", "10", "-o", str(tmp_path / "x.glb")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: ") and row["error"] == err[len("error: "):]
