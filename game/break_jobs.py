@@ -8,7 +8,10 @@ A :class:`BreakJob` goes through three stages (``world.resources.breaking.jobs``
    worker later still where the cost model expects a long fracture - waiting
    for the worker only if it is not done by then, so a scenario gives the same result every
    run (with the worker or without it; the two differ, since a fracture on
-   the main thread spends that frame's budget and one in the worker does not);
+   the main thread spends that frame's budget and one in the worker does not).
+   With ``worker_late = "defer"`` (play, the Table 1 benchmark) no frame
+   waits: a plan not done at its frame is taken at the first later frame it
+   is done in, so a slow worker delays the break instead of stalling a frame;
 2. **park**: the new bodies and their hidden GPU meshes are made a slice per
    frame, nearest the impact first (:func:`game.scene.park_bodies`); parked
    bodies collide with nothing and sleep, so the scene does not change. The
@@ -103,6 +106,7 @@ class BreakJob:
     stage_ms: dict = field(default_factory=dict)
     stage_frames: dict = field(default_factory=dict)
     worker_ms: float = 0.0
+    late_since: float | None = None        # wall clock (perf_counter) when a deferred worker plan was first due
     hit_by: int | None = None              # the projectile that broke it (its impulse goes local at the swap)
     hit_impulse: np.ndarray = field(default_factory=lambda: np.zeros(3))   # what the object got from it so far
     graph: bool = False                    # support graph (game/support.py): bodies are decided at the trigger
@@ -308,7 +312,9 @@ def _take_plan(world, job: BreakJob, frame_index: int) -> bool:
     t0 = time.perf_counter()
     try:
         if job.future is not None:
-            plan = job.future.result(timeout=float(res.settings.destruction.worker_timeout_s))
+            ds = res.settings.destruction
+            # deferred: taken only once done, or given up after worker_timeout_s of waiting frames
+            plan = job.future.result(timeout=0.0 if ds.worker_late == "defer" else float(ds.worker_timeout_s))
             _note(job, "wait", frame_index, (time.perf_counter() - t0) * 1e3)
             job.worker_ms = plan.total_ms
         else:
@@ -713,6 +719,11 @@ def advance(world, frame, frame_index: int) -> None:
         if job.plan is None:
             if frame_index < job.due_frame:
                 continue    # not due yet: a fixed frame, so runs repeat exactly
+            if job.future is not None and settings.worker_late == "defer" and not job.future.done():
+                late = time.perf_counter()
+                job.late_since = late if job.late_since is None else job.late_since
+                if late - job.late_since <= float(settings.worker_timeout_s):
+                    continue    # not done: this frame does not wait for it, a later one takes it
             if job.future is None:                        # no worker: the fracture runs here, whole
                 est = estimate_fracture_ms(len(world.get(job.entity, Shape).faces), job.seeds, job.method)
                 if spent > 0 and spent + est > budget:

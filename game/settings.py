@@ -28,6 +28,7 @@ class PhysicsSettings:
 
 
 BREAK_MODES = ("budgeted", "immediate")
+WORKER_LATE = ("wait", "defer")
 
 
 @dataclass(frozen=True)
@@ -49,6 +50,9 @@ class DestructionSettings:
     worker_frames: int = 2                 # a fracture sent to the worker is taken this many frames later (waiting
                                            # if it is not done: the same frame every run, so results are repeatable)
     worker_timeout_s: float = 2.0          # a worker fracture not back this long after it is due: the object stays intact
+    worker_late: str = "wait"              # a worker fracture not done at its due frame: "wait" for it in that frame
+                                           # (repeatable runs: scenarios, tests) or "defer" the break to the first
+                                           # frame it is done in (no frame waits: play, the Table 1 benchmark)
     impact_transfer: bool = True           # a projectile's impulse goes to the pieces it hits (game/impact.py) ...
     impact_min_mass_ratio: float = 3.0     # ... the struck one and its nearest neighbours until they weigh this
                                            #     many times the projectile
@@ -74,6 +78,8 @@ class DestructionSettings:
     def __post_init__(self):
         if self.break_mode not in BREAK_MODES:
             raise UsageError(f"break_mode must be one of {', '.join(BREAK_MODES)}, got {self.break_mode!r}")
+        if self.worker_late not in WORKER_LATE:
+            raise UsageError(f"worker_late must be one of {', '.join(WORKER_LATE)}, got {self.worker_late!r}")
         if not self.break_budget_ms > 0:
             raise UsageError(f"break_budget_ms must be > 0, got {self.break_budget_ms!r}")
         # game/impact.py adds no energy only within these ranges

@@ -158,6 +158,64 @@ def test_a_failed_worker_fracture_leaves_the_object_intact(world, caplog):
     world.resources.worker = None
 
 
+@pytest.mark.parametrize("late", ["wait", "defer"])
+def test_a_late_worker_plan_is_waited_for_or_deferred_without_waiting(late, caplog):
+    """"wait": the due frame blocks until the plan is in (repeatable runs); "defer": no frame waits, the
+    break happens in the first frame after the plan is done; a plan never done gives up after the timeout."""
+    import threading
+    import time as _time
+
+    from game.break_plan import ColliderOptions, plan_break
+    from game.settings import DestructionSettings
+
+    mesh = fracture.cube()
+    plan = plan_break(mesh, 8, "volume", 0, None, None, ColliderOptions.from_settings(DestructionSettings()))
+    futures = []
+
+    class SlowWorker:                       # done only when the test says so (or, for "wait", after 0.3 s)
+        def submit(self, *a, **k):
+            f = Future()
+            futures.append(f)
+            if late == "wait":
+                threading.Timer(0.3, f.set_result, (plan,)).start()
+            return f
+
+        def prepare(self, *a, **k):
+            pass
+
+    w = make_world(renderer=FakeRenderer(), gravity=False,
+                   settings={"rest_despawn_s": None, "worker_late": late, "worker_timeout_s": 0.5})
+    try:
+        w.resources.worker = SlowWorker()
+        e = spawn_body(w, mesh, (0, 1, 0), destructible=Destructible(seeds=8, method="volume"))
+        w.events.post(BreakRequest(e))
+        g = Game(w)
+        slowest = 0.0
+        for _ in range(30):
+            t0 = _time.perf_counter()
+            g.frame(1 / 60)
+            slowest = max(slowest, _time.perf_counter() - t0)
+        if late == "wait":
+            assert not w.alive(e) and slowest >= 0.2             # one frame waited for the plan
+        else:
+            assert w.alive(e) and slowest < 0.2                  # nothing waited, nothing broke yet
+            futures[0].set_result(plan)
+            g.run(5)
+            assert not w.alive(e) and len(_fragments(w)) == len(plan)
+            e2 = spawn_body(w, mesh, (3, 1, 0), destructible=Destructible(seeds=8, method="volume"))
+            w.events.post(BreakRequest(e2))
+            with caplog.at_level(logging.WARNING):
+                t_end = _time.perf_counter() + 0.8
+                while _time.perf_counter() < t_end:
+                    g.frame(1 / 60)
+                    _time.sleep(0.02)
+            assert w.alive(e2) and not w.resources.breaking.jobs  # given up: it stays intact
+            assert any("stays intact" in r.getMessage() for r in caplog.records)
+    finally:
+        w.resources.worker = None
+        release(w)
+
+
 def test_the_worker_gives_the_plan_the_main_thread_gives():
     from game.break_plan import ColliderOptions, plan_break
     from game.fracture_worker import FractureWorker

@@ -62,8 +62,9 @@ SUPPORTS = ("none", "graph")
 
 def mode_settings(mode: str) -> dict:
     """A row's world settings: the break mode, and for the thesis's (immediate) one no fracture budget, as the
-    thesis had none (its fracture runs in the impact frame however long it takes)."""
-    return {"break_mode": mode, **({"fracture_budget_ms": None} if mode == "immediate" else {})}
+    thesis had none (its fracture runs in the impact frame however long it takes); the budgeted mode
+    defers a late worker plan as play does (``worker_late``), so its frames never wait on the worker."""
+    return {"break_mode": mode, **({"fracture_budget_ms": None} if mode == "immediate" else {"worker_late": "defer"})}
 
 
 def machine_description() -> str:

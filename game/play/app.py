@@ -53,7 +53,7 @@ class PlayApp:
         w, h = self.backend.size
         self.camera = Camera(eye=cam.eye, target=cam.target, fov_deg=cam.fov, aspect=w / max(h, 1))
         self.backend.on_resize.append(self._on_resize)
-        settings = {"rest_despawn_s": cfg.cleanup_seconds}
+        settings = {"rest_despawn_s": cfg.cleanup_seconds, "worker_late": "defer"}   # a frame never waits on it
         self.world = make_world(renderer=self.renderer, gravity=self.sc.gravity, seed=self.sc.seed, settings=settings)
         self.world.resources.camera = self.camera
         from game.fracture_worker import FractureWorker
