@@ -453,16 +453,46 @@ def _split(sd: SurfaceData, S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.sort(S[order[:k]]), np.sort(S[order[k:]])
 
 
+#: :func:`_subset_components`: label propagation rounds before falling back to scipy
+_SUBSET_ROUNDS = 64
+
+
 def _subset_components(sd: SurfaceData, S: np.ndarray, owner: np.ndarray, tag: int) -> list[np.ndarray]:
+    """The edge-connected parts of the faces S (sorted arrays, ordered by their lowest position in S).
+
+    Min-label propagation with pointer jumping (the within-S adjacency is symmetric): every face
+    ends with the lowest local index of its part, and parts are numbered in the order of that
+    index, as ``scipy.sparse.csgraph.connected_components`` numbers them (its per-call set-up,
+    ~0.7 ms, was half of the surface method's time on the 16k-triangle scanned bunny, where the
+    patches without the shared centre are split and resolved about a thousand times). Parts
+    that do not settle within ``_SUBSET_ROUNDS`` rounds go to scipy.
+    """
     owner[S] = tag
+    n = len(S)
+    if n == 1:
+        return [S]
     nb = sd.nbf.reshape(-1, 3)[S]
     local = np.full(sd.F, -1, dtype=np.int64)
-    local[S] = np.arange(len(S))
-    inside = local[nb] >= 0
-    rows = np.repeat(np.arange(len(S)), 3)[inside.reshape(-1)]
-    cols = local[nb[inside]]
-    g = csr_matrix((np.ones(len(rows), np.int8), (rows, cols)), shape=(len(S), len(S)))
-    k, lab = connected_components(g, directed=False)
+    local[S] = np.arange(n)
+    ln = local[nb]                                     # (n, 3) local neighbour, -1 outside S
+    inside = ln >= 0
+    self_ = np.arange(n)
+    ln = np.where(inside, ln, self_[:, None])
+    lab = self_
+    for _ in range(_SUBSET_ROUNDS):
+        new = np.minimum(np.minimum(lab[ln[:, 0]], lab[ln[:, 1]]), np.minimum(lab[ln[:, 2]], lab))
+        new = new[new]
+        if np.array_equal(new, lab):
+            roots = lab == self_
+            k = int(roots.sum())
+            lab = (np.cumsum(roots) - 1)[lab]
+            break
+        lab = new
+    else:
+        rows = np.repeat(self_, 3)[inside.reshape(-1)]
+        cols = ln[inside]
+        g = csr_matrix((np.ones(len(rows), np.int8), (rows, cols)), shape=(n, n))
+        k, lab = connected_components(g, directed=False)
     if k == 1:
         return [S]
     order = np.argsort(lab, kind="stable")

@@ -358,3 +358,26 @@ def test_support_points_and_trusted_fragments_unchanged():
             else:
                 assert x == y and type(x) is type(y), key
         np.testing.assert_array_equal(a.hull_vertices, b.hull_vertices)
+
+
+def test_subset_components_equal_scipy_s(meshes, monkeypatch):
+    """The label-propagation parts of a face subset are scipy's, in scipy's order (the resolve's splits,
+    and so every own-apex fragment, depend on it): random subsets and grown patches of the bunny."""
+    sd = surface.surface_data(meshes["bunny"])
+    rng = np.random.default_rng(4)
+    subsets = [np.sort(rng.choice(sd.F, k, replace=False)) for k in (2, 5, 40, 300, sd.F // 2)]
+    for seed in range(3):   # connected patches, grown by breadth from a face, with holes punched in
+        grown = {int(rng.integers(sd.F))}
+        for _ in range(12):
+            grown |= set(sd.nbf.reshape(-1, 3)[list(grown)].ravel().tolist())
+        g = np.array(sorted(grown))
+        subsets.append(np.sort(g[rng.random(len(g)) < 0.7]))
+    owner = np.zeros(sd.F, np.int64)
+    for S in subsets:
+        fast = surface._subset_components(sd, S, owner, 1)
+        monkeypatch.setattr(surface, "_SUBSET_ROUNDS", 0)       # scipy's connected_components
+        ref = surface._subset_components(sd, S, owner, 2)
+        monkeypatch.undo()
+        assert len(fast) == len(ref) and all(np.array_equal(a, b) for a, b in zip(fast, ref))
+        assert (owner[S] == 2).all()
+    assert any(len(surface._subset_components(sd, S, owner, 3)) > 1 for S in subsets)
