@@ -333,9 +333,11 @@ def precompute(mesh: trimesh.Trimesh, method: str = "surface") -> None:
     or faces change, so a changed mesh is prepared again on its next
     fracture), ``method="volume"`` in the volume method's content-keyed cache
     (:func:`clear_caches` empties it). Calling it again on an unchanged mesh
-    costs a hash. For an open mesh (its winding-number solid, issue 18) and for
-    closed bodies touching along edges, ``method="surface"`` also prepares the
-    volume method's solid, which the surface method falls back to there.
+    costs a hash. For an open mesh (its winding-number solid, issue 18), for
+    closed bodies touching along edges, and for a mesh open at its UV seams or
+    closed by trimesh's hole filling that is not one star-shaped body,
+    ``method="surface"`` also prepares the volume method's solid, which the
+    surface method may fall back to there.
 
     Parameters
     ----------
