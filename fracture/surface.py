@@ -365,16 +365,24 @@ def _pinched(sd: SurfaceData, label: np.ndarray, n_lab: int, lf=None, bnd=None) 
 # ----------------------------------------------------------------- ray casting
 
 
+def _ray_data(sd: SurfaceData) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(first corner, edge 1, edge 2) of every face, (F, 3) each: built at the first ray cast of a mesh
+    (only meshes that are not star-shaped about C cast rays) and kept on ``sd``."""
+    got = getattr(sd, "_ray", None)
+    if got is None:
+        t = sd.vertices[sd.faces]
+        got = sd._ray = (np.ascontiguousarray(t[:, 0]), t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
+    return got
+
+
 def _line_hits(sd: SurfaceData, origin: np.ndarray, direction: np.ndarray) -> np.ndarray:
     """Sorted parameters t of every crossing of the line ``origin + t * direction`` with the mesh."""
-    t = sd.vertices[sd.faces]
-    e1 = t[:, 1] - t[:, 0]
-    e2 = t[:, 2] - t[:, 0]
+    t0, e1, e2 = _ray_data(sd)
     p = np.cross(direction, e2)
     det = np.einsum("ij,ij->i", e1, p)
     ok = np.abs(det) > 1e-300
     inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
-    s = origin - t[:, 0]
+    s = origin - t0
     u = np.einsum("ij,ij->i", s, p) * inv
     q = np.cross(s, e1)
     w = (q @ direction) * inv
