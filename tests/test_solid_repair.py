@@ -401,3 +401,26 @@ def test_an_inverted_open_bowl_far_from_the_origin_is_turned_outward():
     assert rs.volume == pytest.approx(2 / 3 * np.pi, rel=0.1)  # about half the unit ball
     m = trimesh.Trimesh(rs.vertices, rs.faces, process=False)
     assert m.is_watertight and m.volume > 0
+
+
+def test_precompute_surface_prepares_the_duck_s_fallback_too(monkeypatch):
+    """The duck (open at its UV seams) may fall back from the surface method: ``precompute(mesh, "surface")``
+    prepares the volume method's solid at load, so the break itself prepares nothing."""
+    import fracture.surface
+    import fracture.volume.solid
+
+    duck = _load("duck.obj")
+    fracture.clear_caches()
+    fracture.precompute(duck, "surface")
+    calls = []
+
+    def counting(*a, **k):
+        calls.append(1)
+        return prepare_mesh(*a, **k)
+
+    monkeypatch.setattr(fracture.volume.solid, "prepare_mesh", counting)
+    monkeypatch.setattr(fracture.surface, "prepare_mesh", counting)
+    with pytest.warns(FractureWarning, match="open at its UV seams"):
+        pieces = fracture.fracture_mesh(duck, 10, "surface", seed=1)
+    assert pieces and calls == []
+    fracture.clear_caches()
