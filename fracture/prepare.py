@@ -414,7 +414,9 @@ def solid_mesh(mesh: trimesh.Trimesh) -> tuple[trimesh.Trimesh, np.ndarray | Non
         ``PreparedMesh.vertices`` / ``faces`` (``process=False``), with the prepared per-vertex UVs
         as its ``visual.uv`` where the input had UVs.
     interior : (F,) bool or None
-        True on the repair faces; None when there are none (the mesh was closed as given).
+        True on the repair faces; None when there are none: the mesh was closed as given, or its
+        solid's boundary lies wholly on its faces, so ``PreparedMesh.cap`` marks nothing (the shared
+        ``wallhole.obj``: one of its two shells bounds the solid, the other is dropped, no hole capped).
 
     Raises
     ------
