@@ -133,10 +133,12 @@ def _clip_pairs_tagged(V, F, pair_tri, vrow, vplane, bis_normal, bis_offset):
     size = np.full(n_pairs, 3, np.int64)
     cols = np.arange(w1)
     live = np.searchsorted(-n_viol, -(np.arange(rounds) + 1), side="right")   # pairs with n_viol > r
-    # rounds read one buffer and write the other, rows at full width (prefixes of the pairs:
-    # contiguous, no copies); a pair's last round's rows are copied back into ``rec``
-    # (slots past a ring's end hold stale points, never read: every use masks by the size)
-    src, dst = rec.copy(), np.zeros_like(rec)
+    # rounds read one buffer and write the other (``rec`` and a second one, in turn), rows at full
+    # width (prefixes of the pairs: contiguous, no copies); rows write only the pairs still
+    # clipping, so a pair's last round's rows are copied into ``rec`` once (a no-op when that
+    # round wrote ``rec``). Slots past a ring's end hold stale, finite points, never read: every
+    # use masks by the size
+    src, dst = rec, np.zeros_like(rec)
     src_flat, dst_flat = src.reshape(-1, 7), dst.reshape(-1, 7)
     for r in range(rounds):
         m = int(live[r])
@@ -197,7 +199,7 @@ def _clip_pairs_tagged(V, F, pair_tri, vrow, vplane, bis_normal, bis_offset):
         base = np.arange(m) * w1
         dst_flat[base + new_size] = np.take(dst_flat, base, axis=0)
         size[:m] = new_size
-        if m_next < m:
+        if m_next < m and dst is not rec:
             rec[m_next:m] = dst[m_next:m]
         src, dst, src_flat, dst_flat = dst, src, dst_flat, src_flat
     back = np.empty_like(by)
