@@ -66,7 +66,7 @@ def _empty() -> Bonds:
                  np.zeros((0, 3)))
 
 
-def bonds(fragments: Sequence) -> Bonds:
+def bonds(fragments: Sequence, partners: bool = False):
     """The bonds of ``fragments`` (:class:`fracture.Fragment`, e.g. from :func:`fracture.fracture_mesh`).
 
     Parameters
@@ -74,20 +74,22 @@ def bonds(fragments: Sequence) -> Bonds:
     fragments : sequence of Fragment
         N fragments in one frame; each one's ``interior`` flags say which faces
         are cut faces (only those can be shared).
+    partners : bool
+        Also return, per fragment, which neighbour covers each face (see :func:`bonds_from_arrays`).
 
     Returns
     -------
     Bonds
         Pairs that share interior faces, with the shared area, centroid and normal.
-        Fragment ``i`` is ``fragments[i]``.
+        Fragment ``i`` is ``fragments[i]``. With ``partners``: ``(Bonds, partners)``.
     """
     arrays = [f.arrays() for f in fragments]
     return bonds_from_arrays([v for v, _ in arrays], [fc for _, fc in arrays],
-                             [getattr(f, "interior", None) for f in fragments])
+                             [getattr(f, "interior", None) for f in fragments], partners=partners)
 
 
 def bonds_from_arrays(vertices: Sequence[np.ndarray], faces: Sequence[np.ndarray],
-                      interior: Sequence[np.ndarray | None] | None = None) -> Bonds:
+                      interior: Sequence[np.ndarray | None] | None = None, partners: bool = False):
     """:func:`bonds` on plain arrays.
 
     Parameters
@@ -99,35 +101,45 @@ def bonds_from_arrays(vertices: Sequence[np.ndarray], faces: Sequence[np.ndarray
     interior : sequence of (F_i,) bool or None, optional
         Which faces are cut faces; None (for the sequence or one fragment):
         every face may be shared.
+    partners : bool
+        Also return which neighbour covers each face.
 
     Returns
     -------
     Bonds
+        With ``partners``: ``(Bonds, partners)``, ``partners`` a list of (F_i,) int64 arrays: for each
+        face of fragment ``i``, the one fragment whose faces cover all of it (but
+        ``tolerances.BOND_COVERED_FRACTION``), else -1. While the two stay together the face is hidden
+        (a renderer may leave it out).
     """
     n = len(vertices)
+    none = [np.full(len(f), -1, dtype=np.int64) for f in faces]
     if n < 2:
-        return _empty()
-    tris, owner = [], []
+        return (_empty(), none) if partners else _empty()
+    tris, owner, index = [], [], []
     for i in range(n):     # per fragment: gather its cut triangles (ragged arrays, one fancy index each)
         v = np.asarray(vertices[i], dtype=np.float64)
         f = np.asarray(faces[i], dtype=np.int64)
+        k = np.arange(len(f))
         if interior is not None and interior[i] is not None:
-            f = f[np.asarray(interior[i], dtype=bool)]
-        if len(f):
-            tris.append(v[f])
-            owner.append(np.full(len(f), i, dtype=np.int64))
+            k = k[np.asarray(interior[i], dtype=bool)]
+        if len(k):
+            tris.append(v[f[k]])
+            owner.append(np.full(len(k), i, dtype=np.int64))
+            index.append(k)
     if len(tris) < 2:
-        return _empty()
+        return (_empty(), none) if partners else _empty()
     tri = np.concatenate(tris)                 # (T, 3, 3)
     own = np.concatenate(owner)                # (T,)
+    face_of = np.concatenate(index)            # (T,) each triangle's index in its fragment
     lo, hi = tri.reshape(-1, 3).min(0), tri.reshape(-1, 3).max(0)
     diag = float(np.linalg.norm(hi - lo)) or 1.0
     cr = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     twice = np.linalg.norm(cr, axis=1)
     ok = twice > 2.0 * tol.BOND_MIN_AREA_RELATIVE * diag * diag
-    tri, own, cr, twice = tri[ok], own[ok], cr[ok], twice[ok]
+    tri, own, cr, twice, face_of = tri[ok], own[ok], cr[ok], twice[ok], face_of[ok]
     if len(tri) < 2:
-        return _empty()
+        return (_empty(), none) if partners else _empty()
     nrm = cr / twice[:, None]
     offset = np.einsum("ij,ij->i", nrm, tri.mean(1)) / diag
     # One metric for both tolerances: the offset is scaled so that its tolerance equals the normal's.
@@ -142,7 +154,7 @@ def bonds_from_arrays(vertices: Sequence[np.ndarray], faces: Sequence[np.ndarray
     touch = ((tlo[a_idx] <= thi[b_idx] + margin) & (tlo[b_idx] <= thi[a_idx] + margin)).all(1)
     a_idx, b_idx = a_idx[touch], b_idx[touch]
     if len(a_idx) == 0:
-        return _empty()
+        return (_empty(), none) if partners else _empty()
     code = own[a_idx] * n + own[b_idx]
     same = _same_regions(tri - lo, twice, code, a_idx, b_idx, diag)
     # Fragment pairs whose faces on both sides are one region (the usual case: a cell facet cut from
@@ -159,9 +171,11 @@ def bonds_from_arrays(vertices: Sequence[np.ndarray], faces: Sequence[np.ndarray
     plo = np.concatenate([tri[t_idx].min(1), plo])
     phi = np.concatenate([tri[t_idx].max(1), phi])
     item_nrm = np.concatenate([nrm[t_idx], nrm[c_a]])
+    if partners:
+        _cover(none, own, face_of, twice, a_idx[whole], b_idx[whole], c_a, c_b, area[len(t_idx):], n)
     hit = area > tol.BOND_MIN_AREA_RELATIVE * diag * diag
     if not hit.any():
-        return _empty()
+        return (_empty(), none) if partners else _empty()
     item_code, area, cen, plo, phi, item_nrm = item_code[hit], area[hit], cen[hit], plo[hit], phi[hit], item_nrm[hit]
     uniq, inv = np.unique(item_code, return_inverse=True)
     tot = np.bincount(inv, weights=area)
@@ -173,7 +187,37 @@ def bonds_from_arrays(vertices: Sequence[np.ndarray], faces: Sequence[np.ndarray
     hi = np.full((len(uniq), 3), -np.inf)
     np.minimum.at(lo, inv, plo)
     np.maximum.at(hi, inv, phi)
-    return Bonds(pairs, tot, centroid, normal, lo, hi)
+    out = Bonds(pairs, tot, centroid, normal, lo, hi)
+    return (out, none) if partners else out
+
+
+def _cover(out: list, own: np.ndarray, face_of: np.ndarray, twice: np.ndarray, w_a: np.ndarray, w_b: np.ndarray,
+           c_a: np.ndarray, c_b: np.ndarray, clip_area: np.ndarray, n: int) -> None:
+    """Write into ``out`` (per fragment (F_i,) int, -1) the neighbour that covers each triangle.
+
+    ``w_a``/``w_b``: candidate triangle pairs whose fragment pair shares one whole region (each side's
+    triangles are covered by the other side); ``c_a``/``c_b`` with ``clip_area``: the clipped pairs'
+    overlaps. Areas are summed per (triangle, neighbour); a triangle covered by one neighbour to within
+    ``BOND_COVERED_FRACTION`` of its area gets that neighbour.
+    """
+    nt = len(twice)
+    whole = np.unique(np.concatenate([w_a * n + own[w_b], w_b * n + own[w_a]]))      # (triangle, neighbour)
+    key = np.concatenate([whole, c_a * n + own[c_b], c_b * n + own[c_a]])
+    got = np.concatenate([0.5 * twice[whole // n], clip_area, clip_area])
+    uniq, inv = np.unique(key, return_inverse=True)
+    total = np.bincount(inv, weights=got)
+    t, nb = uniq // n, uniq % n
+    full = total >= (1.0 - tol.BOND_COVERED_FRACTION) * 0.5 * twice[t]
+    t, nb = t[full], nb[full]
+    once = np.bincount(t, minlength=nt)[t] == 1          # covered by two neighbours (rare): left drawn
+    t, nb = t[once], nb[once]
+    frag = own[t]
+    order = np.argsort(frag, kind="stable")
+    t, nb, frag = t[order], nb[order], frag[order]
+    bounds = np.searchsorted(frag, np.arange(n + 1))
+    for i in np.flatnonzero(np.diff(bounds)):            # per fragment with covered faces: one fancy write
+        s = slice(bounds[i], bounds[i + 1])
+        out[i][face_of[t[s]]] = nb[s]
 
 
 def _same_regions(tri: np.ndarray, twice: np.ndarray, code: np.ndarray, a_idx: np.ndarray, b_idx: np.ndarray,

@@ -88,6 +88,9 @@ BOND_PLANE_RELATIVE = 1e-6
 BOND_NORMAL_SINE = 1e-4
 #: Shared areas (and triangles) below this times diagonal**2 are no bond.
 BOND_MIN_AREA_RELATIVE = 1e-10
+#: A cut face is covered by a neighbour (hidden while the two stay together) when the neighbour's faces
+#: overlap all but this fraction of its area.
+BOND_COVERED_FRACTION = 1e-6
 
 # --- open meshes (fracture.solid_repair, fracture.winding) ---
 #: A mesh whose solid (``w > 1/2``) has less volume than this fraction of its bounding box's encloses

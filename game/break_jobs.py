@@ -506,7 +506,7 @@ def bodies_of_units(world, entity: int, name: str, plan: BreakPlan, units, stati
                            mass=0.0 if static else float(density * vol), inertia=inertia * density,
                            position=tr.position + r, velocity=np.zeros(3) if static else v0 + np.cross(w0, r),
                            density=density, name=label, interior=geo["interior"], uv=geo["uv"], hull=geo["hull"],
-                           components=tuple(extra)))
+                           components=tuple(extra), drawn=geo.get("drawn")))
     return out
 
 

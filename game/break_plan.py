@@ -145,6 +145,9 @@ class BreakPlan:
         Each fragment's index in the fracture that made it (None: its index here).
     baked : bool
         The fragments are a baked fracture's (no fracture runs at the break).
+    face_partner : list of (F_i,) int or None
+        With the bonds: per face, the fragment whose faces cover it (-1: none); while the two are one
+        island the face is hidden and is not drawn (:func:`fracture.bonds_from_arrays`).
     """
 
     vertices: list
@@ -171,6 +174,7 @@ class BreakPlan:
     island: bool = False
     source: np.ndarray | None = None
     baked: bool = False         # the fragments came from a GLB (game/populate.py: baked_plan)
+    face_partner: list | None = None
 
     def __len__(self) -> int:
         return len(self.volumes)
@@ -257,7 +261,8 @@ def plan_from_fragments(frags, mesh: trimesh.Trimesh, method: str, seeds: int, o
                                           options.shrink_m, options.shrink_min_scale, options.convex_tolerance,
                                           with_paths=True)
     ghosts = options.ghost_siblings and not colliders_disjoint(frags, method, paths)
-    bonds = fracture.bonds_from_arrays(verts, faces, [f.interior for f in frags]) if options.bonds else None
+    bonds, partner = (fracture.bonds_from_arrays(verts, faces, [f.interior for f in frags], partners=True)
+                      if options.bonds else (None, None))
     return BreakPlan(
         vertices=[v - c for v, c in zip(verts, coms)], faces=faces,
         interior=[None if f.interior is None else np.asarray(f.interior, bool) for f in frags],
@@ -266,4 +271,4 @@ def plan_from_fragments(frags, mesh: trimesh.Trimesh, method: str, seeds: int, o
         total_ms=(time.perf_counter() - t1) * 1e3, warnings=[],
         bond_pairs=None if bonds is None else bonds.pairs, bond_area=None if bonds is None else bonds.area,
         bond_centroid=None if bonds is None else bonds.centroid, bond_lo=None if bonds is None else bonds.lo,
-        bond_hi=None if bonds is None else bonds.hi)
+        bond_hi=None if bonds is None else bonds.hi, face_partner=partner)

@@ -124,6 +124,7 @@ class Island:
     static: bool = False          # held by its anchors (mass 0)
     method: str = "volume"
     seeds: int = 0
+    partner: list | None = None   # per member (F_k,) int: the member covering each face (-1: none)
 
 
 @dataclass

@@ -149,6 +149,8 @@ class NewBody:
     hull: np.ndarray | None = None      # Shape.hull_vertices
     mesh: trimesh.Trimesh | None = None  # Shape.mesh (None: built on first use)
     components: tuple = ()              # more components: Destructible, FragmentOf, Projectile
+    drawn: np.ndarray | None = None     # (F,) bool: the faces uploaded to the GPU (None: all); an island
+                                        # leaves out the faces one member covers on another (never seen)
 
 
 def _is_sphere(body: NewBody) -> bool:
@@ -208,7 +210,9 @@ def _upload(world, bodies, color, visible: bool, timings: dict | None):
     t0 = time.perf_counter()
     if renderer is not None and bodies:
         rgb = np.asarray(color, dtype=np.float64)
-        items = [dict(vertices=b.vertices, faces=b.faces, interior=b.interior, uv=b.uv, color=rgb) for b in bodies]
+        items = [dict(vertices=b.vertices, faces=b.faces if b.drawn is None else b.faces[b.drawn],
+                      interior=b.interior if b.drawn is None or b.interior is None else b.interior[b.drawn],
+                      uv=b.uv, color=rgb) for b in bodies]
         if len(bodies) == 1 and visible:   # one body: add_mesh, the same upload as a batch of one
             handles = [renderer.add_mesh(**items[0])]
         else:
@@ -237,7 +241,8 @@ def _attach(world, bodies, ids, handles, orientation, angular_velocity, friction
             *b.components,
         ]
         if handles is not None:
-            comps.append(RenderMesh(int(handles[i]), len(b.faces), len(b.vertices)))
+            comps.append(RenderMesh(int(handles[i]), len(b.faces) if b.drawn is None else int(b.drawn.sum()),
+                                    len(b.vertices)))
         eid = world.spawn(*comps)
         be[ids[i]] = eid
         out.append(eid)

@@ -249,7 +249,8 @@ def merge_members(plan, idx, part: Partition, anchored: np.ndarray | None, stati
         Unit density, about ``center``.
     geometry : dict
         ``vertices`` (V, 3) relative to ``center``, ``faces`` (F, 3), ``interior`` (F,) bool, ``uv`` (V, 2)
-        or None, ``hull`` (H, 3), ``pieces`` (list of (H_j, 3)).
+        or None, ``hull`` (H, 3), ``pieces`` (list of (H_j, 3)), ``drawn`` (F,) bool or None: the faces
+        no other member covers (None: all).
     island : game.components.Island
     """
     from .components import Island
@@ -282,9 +283,19 @@ def merge_members(plan, idx, part: Partition, anchored: np.ndarray | None, stati
         centroids=np.asarray(plan.bond_centroid)[inside] - com, lo=np.asarray(plan.bond_lo)[inside] - com,
         hi=np.asarray(plan.bond_hi)[inside] - com, health=part.health[inside].copy(),
         source=(np.arange(len(plan)) if plan.source is None else np.asarray(plan.source))[idx].copy(),
-        static=bool(static), seeds=int(plan.seeds))
-    geometry = dict(vertices=np.concatenate(verts), faces=faces, interior=interior, uv=uv, hull=hull, pieces=pieces)
+        static=bool(static), seeds=int(plan.seeds),
+        partner=None if plan.face_partner is None else [_renumbered(plan.face_partner[i], local) for i in idx])
+    # a face another member covers is inside the island: left out of what is drawn
+    drawn = None if island.partner is None else np.concatenate([p < 0 for p in island.partner])
+    geometry = dict(vertices=np.concatenate(verts), faces=faces, interior=interior, uv=uv, hull=hull, pieces=pieces,
+                    drawn=drawn)
     return com, vol, inertia, geometry, island
+
+
+def _renumbered(partner, local: np.ndarray) -> np.ndarray:
+    """(F,) fragment indices (-1: none) as member indices of an island (``local``: -1 for non-members)."""
+    p = np.asarray(partner, dtype=np.int64)
+    return np.where(p >= 0, local[np.maximum(p, 0)], -1)
 
 
 def island_plan(island, ghosts: bool):
@@ -297,4 +308,4 @@ def island_plan(island, ghosts: bool):
                      ghosts=bool(ghosts), seeds=int(island.seeds), bond_pairs=island.pairs, bond_area=island.area,
                      bond_centroid=island.centroids, bond_lo=island.lo, bond_hi=island.hi, bond_health=island.health,
                      anchored=island.anchored if island.static else None, island=True,
-                     source=island.source)
+                     source=island.source, face_partner=island.partner)

@@ -84,3 +84,44 @@ def test_bonds_are_the_same_from_arrays():
                                    [f.interior for f in frags])
     np.testing.assert_array_equal(a.pairs, b.pairs)
     np.testing.assert_allclose(a.area, b.area)
+
+
+@pytest.mark.parametrize("method", ["volume", "surface"])
+def test_partners_name_the_one_neighbour_that_covers_each_cut_face(method):
+    """Per face, the neighbour covering it: a bonded one; together the covered faces of a pair are twice
+    its bond's area (both sides); on a convex solid every cut face is covered, and no exterior one is."""
+    frags = fracture.fracture_mesh(fracture.cylinder(), 40, method=method, seed=3)
+    bo, partners = fracture.bonds(frags, partners=True)
+    plain = fracture.bonds(frags)
+    np.testing.assert_array_equal(bo.pairs, plain.pairs)                  # the bonds do not change
+    np.testing.assert_allclose(bo.area, plain.area)
+    bonded = {tuple(p) for p in bo.pairs.tolist()}
+    covered = np.zeros(len(bo))
+    index = {tuple(p): k for k, p in enumerate(bo.pairs.tolist())}
+    for i, (f, part) in enumerate(zip(frags, partners)):
+        interior = np.asarray(f.interior, bool)
+        assert part.shape == (len(f.mesh.faces),)
+        assert (part[~interior] == -1).all() and (part[interior] >= 0).all()
+        assert (part != i).all()
+        for j in np.unique(part[part >= 0]):
+            key = (min(i, int(j)), max(i, int(j)))
+            assert key in bonded
+            covered[index[key]] += f.mesh.area_faces[part == j].sum()
+    np.testing.assert_allclose(covered, 2.0 * bo.area, rtol=1e-9)
+
+
+def test_a_face_covered_only_in_part_has_no_partner():
+    a = trimesh.creation.box((1, 1, 1))
+    b = trimesh.creation.box((1, 1, 1))
+    b.apply_translation((1.0, 0.3, 0.0))           # touching a's +x side over 70 % of it
+    c = trimesh.creation.box((1, 1, 1))
+    c.apply_translation((1.0, 0.0, 0.0))           # touching a's +x side over all of it
+    for other, whole in ((b, False), (c, True)):
+        bo, (pa, pb) = fracture.bonds_from_arrays([a.vertices, other.vertices], [a.faces, other.faces],
+                                                  partners=True)
+        plus_x = a.face_normals[:, 0] > 0.5
+        assert len(bo) == 1
+        assert ((pa[plus_x] == 1).all() if whole else (pa[plus_x] == -1).all())
+        assert (pa[~plus_x] == -1).all()
+    _, none = fracture.bonds_from_arrays([a.vertices], [a.faces], partners=True)   # one fragment: nothing
+    assert (none[0] == -1).all()

@@ -360,3 +360,46 @@ def test_after_one_hit_the_islands_never_split_again_while_the_pile_settles():
         assert w.resources.physics.frozen_count > 0              # and the loose pieces froze meanwhile
     finally:
         release(w)
+
+
+def test_an_island_draws_only_the_faces_no_member_covers_and_looks_the_same(gl_ctx):
+    """The faces one member covers on another are inside the island: not uploaded (fewer triangles), and
+    the picture is the one the whole members' meshes give; a freed fragment draws all of its faces."""
+    from game.components import RenderMesh
+    from game.render.camera import Camera
+    from game.render.renderer import Renderer
+
+    r = Renderer(gl_ctx, (320, 240), shadow_size=512)
+    w = make_world(renderer=r, gravity=False, seed=2, settings={"rest_despawn_s": None})
+    try:
+        e = spawn_body(w, fracture.cube(), (0, 1, 0), destructible=Destructible(seeds=40, method="volume"))
+        w.events.post(BreakRequest(e, impact=np.array([0.5, 1.5, 0.5]), radius=0.45))
+        g = Game(w)
+        for _ in range(30):
+            g.frame(1 / 60)
+            if not w.alive(e):
+                break
+        assert not w.alive(e)
+        (eid, isl, shape, rm), = [row for row in w.query(Island, Shape, RenderMesh)]
+        covered = np.concatenate([p >= 0 for p in isl.partner])
+        assert covered.any() and rm.triangles == int((~covered).sum()) < len(shape.faces)
+        for k, part in enumerate(isl.partner):               # covered by a member of this island
+            assert ((part >= -1) & (part < len(isl.partner)) & (part != k)).all()
+        for fe, _f, fshape, frm in w.query(FragmentOf, Shape, RenderMesh):
+            if fe != eid:
+                assert frm.triangles == len(fshape.faces)    # a free fragment: every face drawn
+        cam = Camera(eye=(2.5, 2.2, 3.0), target=(0.0, 1.0, 0.0), aspect=320 / 240)
+        tr = w.get(eid, Transform)
+        r.set_transforms([rm.handle], [tr.position], [tr.orientation])     # no camera: no render system ran
+        r.render(cam)
+        culled = r.read_pixels().astype(int)
+        whole = r.add_mesh(shape.vertices, shape.faces, shape.interior, None, shape.color)
+        r.set_transforms([whole], [tr.position], [tr.orientation])
+        r.set_visible([rm.handle], False)
+        r.render(cam)
+        full = r.read_pixels().astype(int)
+        assert (np.abs(culled - full).max(axis=2) > 8).mean() < 1e-3
+        assert (culled != r.read_pixels()[0, 0]).any()       # the island is in the picture at all
+    finally:
+        release(w)
+        r.release()
