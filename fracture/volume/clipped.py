@@ -55,7 +55,7 @@ from .convex_many import _plane_dist
 from .faces2d import _loops, _triangulate_faces, _triangulate_faces_one_by_one
 from .polytopes import _fan, _fan_polygons, _open_cells, _per_cell
 from .solid import _Solid
-from .vec import _corner_planar_uv, _ramp, _rows
+from .vec import _corner_planar_uv, _ramp, _rows, _used
 
 __all__ = ["_fracture_clipped", "_clip_pairs_tagged"]
 
@@ -397,7 +397,7 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
     nV = np.int64(len(V))
     bad = np.zeros(n, bool)                               # cells left to the boolean path
     tets, centres = cells.tets, cells.centres
-    if len(np.unique(face_cell)) != n:
+    if len(face_cell) == 0 or np.count_nonzero(face_cell[1:] != face_cell[:-1]) + 1 != n:  # (sorted by cell)
         return None
 
     # ---- exterior: input triangles clipped to the cells (as the convex many-plane path)
@@ -462,7 +462,7 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
     a_to = poly_gid[rs, js]
 
     # ---- the cells' corners' inside tests
-    used_tets = np.unique(corner_vertex)
+    used_tets = _used(corner_vertex, len(tets))
     cc = _rows(centres, used_tets)
     in_box = np.isfinite(cc).all(axis=1) & (cc > solid.lo).all(axis=1) & (cc < solid.hi).all(axis=1)
     tet_in = np.zeros(len(tets), bool)

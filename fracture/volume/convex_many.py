@@ -28,7 +28,7 @@ from ..finish import cross3, support_points_batch
 from ..voronoi import VoronoiCells
 from .polytopes import _convex_fragments, _fan, _fan_polygons, _open_cells, _per_cell
 from .solid import _Solid
-from .vec import _corner_planar_uv, _ramp
+from .vec import _corner_planar_uv, _ramp, _unique_values, _used
 
 __all__ = ["_fracture_convex_many"]
 
@@ -80,7 +80,7 @@ def _candidate_pairs(solid: _Solid, cells: VoronoiCells, vert_cell: np.ndarray, 
     # the mesh of the vertex (every point of a triangle at the vertex is that close)
     reach = solid.edge_max + eps_corner
     mixed_tris = F[mixed]
-    mixed_verts = np.unique(mixed_tris)
+    mixed_verts = _used(mixed_tris, len(V))
     mixed_cell = vert_cell[mixed_verts]
     cnt = cell_nplanes[mixed_cell]
     pair_vert = np.repeat(np.arange(len(mixed_verts)), cnt)
@@ -96,7 +96,7 @@ def _candidate_pairs(solid: _Solid, cells: VoronoiCells, vert_cell: np.ndarray, 
     for k in range(3):
         cnt = cand_ptr[corner_slot[:, k] + 1] - cand_ptr[corner_slot[:, k]]
         pair_keys.append(cand_cell[np.repeat(cand_ptr[corner_slot[:, k]], cnt) + _ramp(cnt)] * np.int64(len(F)) + np.repeat(mixed, cnt))
-    first_pairs = np.unique(np.concatenate(pair_keys))
+    first_pairs = _unique_values(np.concatenate(pair_keys))
     nF = np.int64(len(F))
     nV = np.int64(len(V))
 
@@ -131,7 +131,7 @@ def _candidate_pairs(solid: _Solid, cells: VoronoiCells, vert_cell: np.ndarray, 
         kept_pairs.append(batch[kept])
         viol_pairs.append(batch[vrow])
         viol_planes.append(vplane)
-        new_pairs = np.unique(indices[vplane] * nF + btri[vrow])
+        new_pairs = _unique_values(indices[vplane] * nF + btri[vrow])
         new_pairs = new_pairs[~np.isin(new_pairs, seen)]
         if len(new_pairs) == 0:
             break
@@ -270,7 +270,7 @@ def _fracture_convex_many(solid: _Solid, cells: VoronoiCells):
     # only by coincidence (the closure check below then fails and the manifold path runs)
     on_cell = np.concatenate([pt_cell[is_new], cvert_cell])
     on_pt = np.concatenate([pt_gid[is_new], cvert_id])
-    on_key = np.unique(on_cell * np.int64(len(all_pts)) + on_pt)
+    on_key = _unique_values(on_cell * np.int64(len(all_pts)) + on_pt)
     on_cell, on_pt = on_key // len(all_pts), on_key % len(all_pts)
     is_cvert = on_pt >= cvert_id[0] if len(cvert_id) else np.zeros(len(on_pt), bool)
     cnt = cell_nplanes[on_cell]

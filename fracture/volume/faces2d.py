@@ -6,7 +6,7 @@ from __future__ import annotations
 import manifold3d as m3
 import numpy as np
 
-from .vec import _ramp, _rows
+from .vec import _ramp, _rows, _unique_values
 
 __all__ = ["_loops", "_triangulate_faces", "_triangulate_faces_one_by_one"]
 
@@ -43,7 +43,7 @@ def _loops(edge_face: np.ndarray, edge_from: np.ndarray, edge_to: np.ndarray):
     # cycle, not a loop)
     ids = np.arange(ne)
     twice = np.bincount(j, weights=~(dup | missing), minlength=ne) > 1
-    bad_face = np.unique(edge_face[o][dup | missing | twice])
+    bad_face = _unique_values(edge_face[o][dup | missing | twice])
     ok = ~np.isin(edge_face[o], bad_face)
     succ = np.where(ok, j, ids)                        # successor, in sorted positions
     # loop label: the smallest position on the cycle (pointer doubling; a loop is no longer than

@@ -20,6 +20,7 @@ import numpy as np
 
 from .. import tolerances as tol
 from ..finish import _trusted_fragment, cross3
+from .vec import _unique_values
 
 __all__ = ["_clip_polytopes", "_fan", "_fan_polygons", "_PerCell", "_per_cell", "_convex_fragments"]
 
@@ -217,7 +218,7 @@ def _open_cells(tri: np.ndarray, tcell: np.ndarray, n_points: int) -> np.ndarray
     # a mismatch stays within its own cell's range and names it.
     wrong = fwd != rev
     wrong[1:] |= fwd[1:] == fwd[:-1]
-    return np.unique(np.concatenate([(fwd[wrong] // n) // n, ec[ea == eb]]))
+    return _unique_values(np.concatenate([(fwd[wrong] // n) // n, ec[ea == eb]]))
 
 
 def _fan(size: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
