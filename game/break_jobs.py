@@ -161,7 +161,8 @@ def start_job(world, entity: int, impact_world, frame_index: int, *, triggered: 
         mesh = shape_mesh(shape)
         # in the worker a fracture costs the frame nothing, only latency (the due frame below accounts for
         # it): the budget still trims seeds there, but never refuses the break
-        seeds = budget_seeds(world, entity, name, mesh, d.seeds, d.method, refuse=res.worker is None)
+        seeds = budget_seeds(world, entity, name, mesh, d.seeds, d.method, refuse=res.worker is None,
+                             interior=cost_mask(d, shape))
         if seeds is None:
             return None
     impact_world = None if impact_world is None else np.asarray(impact_world, dtype=np.float64)
@@ -173,7 +174,8 @@ def start_job(world, entity: int, impact_world, frame_index: int, *, triggered: 
     if island is not None or d.baked_plan is not None:
         due = frame_index                                  # nothing to fracture: the plan is the island's or baked
     elif res.worker is not None:
-        est = estimate_fracture_ms(len(mesh.faces), seeds, d.method, mesh) + (estimate_bonds_ms(seeds) if graph else 0.0)
+        est = (estimate_fracture_ms(len(mesh.faces), seeds, d.method, mesh, cost_mask(d, shape))
+               + (estimate_bonds_ms(seeds) if graph else 0.0))
         due = max(due, frame_index + int(np.ceil(WORKER_SLOWDOWN * est / NOMINAL_FRAME_MS)))
     job = BreakJob(entity, name, int(seeds), d.method, int(res.rng.integers(0, 2**63 - 1)), impact_world,
                    impact_body, now, frame_index, due, triggered, reason, requested_time=now if triggered else None,
@@ -187,7 +189,7 @@ def start_job(world, entity: int, impact_world, frame_index: int, *, triggered: 
         job.future = res.worker.submit(shape.vertices, shape.faces, job.seeds, job.method, job.seed,
                                        job.impact_body if job.method == "volume" else None, d.radius,
                                        ColliderOptions.from_settings(res.settings.destruction, bonds=graph),
-                                       interior=shape.interior)
+                                       interior=shape.interior, repaired=d.repaired)
         _note(job, "submit", frame_index, (time.perf_counter() - t0) * 1e3)
     res.breaking.jobs.append(job)
     return job
@@ -270,8 +272,17 @@ def anticipate(world, frame_index: int) -> None:
             break
 
 
-def budget_seeds(world, eid: int, name: str, mesh, seeds: int, method: str, refuse: bool = True) -> int | None:
-    """The seed count to fracture with under the ``fracture_budget_ms`` setting.
+def cost_mask(d: Destructible | None, shape: Shape):
+    """The interior mask the cost model counts for a break of ``shape``: an object's own (an open file's
+    caps; its mixed-plane test was cached at spawn, game/populate.py), None for a fragment (its test
+    would run in the frame of the break, and its cuts never share a plane with its outside)."""
+    return shape.interior if d is not None and d.depth == 0 else None
+
+
+def budget_seeds(world, eid: int, name: str, mesh, seeds: int, method: str, refuse: bool = True,
+                 interior=None) -> int | None:
+    """The seed count to fracture with under the ``fracture_budget_ms`` setting (``interior``: the
+    mask the fracture gets, :func:`cost_mask`).
 
     Within budget: ``seeds``. Over it: the largest seed count the cost model
     fits in the budget (one warning). If even one seed does not fit: None, the
@@ -281,10 +292,10 @@ def budget_seeds(world, eid: int, name: str, mesh, seeds: int, method: str, refu
     """
     budget = world.resources.settings.destruction.fracture_budget_ms
     tris = len(mesh.faces)
-    fit = seeds_within_budget(tris, seeds, method, budget, mesh)
+    fit = seeds_within_budget(tris, seeds, method, budget, mesh, interior)
     if fit == seeds:
         return seeds
-    est = estimate_fracture_ms(tris, seeds, method, mesh)
+    est = estimate_fracture_ms(tris, seeds, method, mesh, interior)
     if fit < 1 and not refuse:
         return seeds
     if fit < 1:
@@ -323,7 +334,7 @@ def _take_plan(world, job: BreakJob, frame_index: int) -> bool:
                               job.impact_body if job.method == "volume" else None,
                               None if d is None else d.radius,
                               ColliderOptions.from_settings(res.settings.destruction, bonds=job.graph),
-                              interior=shape.interior)
+                              interior=shape.interior, repaired=d is not None and d.repaired)
             _note(job, "fracture", frame_index, (time.perf_counter() - t0) * 1e3)
     except Exception as exc:     # the worker's exception, a timeout (TimeoutError), a broken worker
         if job.triggered:
@@ -493,13 +504,13 @@ def bodies_of_units(world, entity: int, name: str, plan: BreakPlan, units, stati
                        hull=plan.hulls[i], pieces=plan.pieces[i])
             extra = [FragmentOf(entity, break_id, now, index=i if plan.source is None else int(plan.source[i]))]
             if d.rebreak and depth < d.max_depth and vol >= d.min_volume:
-                extra.append(dataclasses.replace(d, density=density, depth=depth, baked=None, baked_plan=None))
+                extra.append(dataclasses.replace(d, density=density, depth=depth, baked=None, baked_plan=None, repaired=False))
             label = f"{name}/{i}"
         else:
             c, vol, inertia, geo, island = merge_members(plan, unit, part, anchored, static)
             island.method = d.method
             extra = [FragmentOf(entity, break_id, now), island,
-                     dataclasses.replace(d, density=density, depth=depth, baked=None, baked_plan=None)]
+                     dataclasses.replace(d, density=density, depth=depth, baked=None, baked_plan=None, repaired=False)]
             label = f"{name}/island{int(unit[0])}"
         r = R @ c
         out.append(NewBody(geo["vertices"], geo["faces"], collider=geo["pieces"],

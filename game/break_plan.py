@@ -204,7 +204,7 @@ def fracture_quietly(mesh, seeds, method, seed, kw) -> tuple[list, list]:
 
 
 def plan_break(mesh: trimesh.Trimesh, seeds: int, method: str, seed, impact, radius,
-               options: ColliderOptions, interior=None) -> BreakPlan:
+               options: ColliderOptions, interior=None, repaired: bool = False) -> BreakPlan:
     """Fracture ``mesh`` (body frame) and build every fragment's arrays and colliders.
 
     Parameters
@@ -224,6 +224,10 @@ def plan_break(mesh: trimesh.Trimesh, seeds: int, method: str, seed, impact, rad
     interior : (F,) bool or None
         The object's interior faces (``Shape.interior``: a fragment's cuts, an open mesh's caps):
         they stay interior in the fragments (``fracture.fracture_mesh(interior=...)``).
+    repaired : bool
+        The mesh is the library's solid of a file that was not closed as given
+        (``Destructible.repaired``): the surface method falls back to the volume method where its
+        fans do not tile it (``fracture.fracture_mesh(repaired=True)``).
 
     Raises
     ------
@@ -235,6 +239,8 @@ def plan_break(mesh: trimesh.Trimesh, seeds: int, method: str, seed, impact, rad
         if method == "volume" else {}
     if interior is not None:
         kw["interior"] = np.asarray(interior, bool)
+    if repaired:
+        kw["repaired"] = True
     frags, notes = fracture_quietly(mesh, seeds, method, seed, kw)
     plan = plan_from_fragments(frags, mesh, method, seeds, options)
     plan.fracture_ms = (time.perf_counter() - t0) * 1e3 - plan.total_ms

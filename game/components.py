@@ -88,6 +88,8 @@ class Destructible:
     support: str = "graph"     # graph: bonded fragments stay one body (game/support.py) | none: every fragment free
     damage_radius: float = 0.5   # m; an impact damages bonds this far from its point, falling off to 0
     bond_strength: float = 100.0  # N s per m^2 of shared face: a bond breaks when its damage exceeds this x area
+    repaired: bool = False     # the mesh is the library's solid of a file not closed as given (game/populate.py):
+                               # the surface method checks that its fans tile it (fracture_mesh(repaired=True))
     baked: str | None = None   # a GLB of baked fragments (shatter bake): the break runs no fracture ...
     baked_plan: object = None  # ... but this game.break_plan.BreakPlan, made when the object was spawned
 

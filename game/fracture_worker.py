@@ -70,11 +70,11 @@ def _prepare(key: str, arrays, method: str) -> None:
     _mesh(key, arrays, method)
 
 
-def _plan(key: str, arrays, seeds, method, seed, impact, radius, options, interior=None):
+def _plan(key: str, arrays, seeds, method, seed, impact, radius, options, interior=None, repaired=False):
     """Runs in the worker: the mesh by key (sent along the first time), then :func:`plan_break`."""
     from game.break_plan import plan_break
 
-    return plan_break(_mesh(key, arrays, method), seeds, method, seed, impact, radius, options, interior)
+    return plan_break(_mesh(key, arrays, method), seeds, method, seed, impact, radius, options, interior, repaired)
 
 
 def mesh_key(vertices: np.ndarray, faces: np.ndarray) -> str:
@@ -119,17 +119,18 @@ class FractureWorker:
         return self._pool.submit(_prepare, key, arrays, method)
 
     def submit(self, vertices, faces, seeds: int, method: str, seed: int, impact, radius, options,
-               interior=None) -> Future:
+               interior=None, repaired: bool = False) -> Future:
         """A Future of the mesh's :class:`game.break_plan.BreakPlan`, as :func:`game.break_plan.plan_break` gives it.
 
         ``interior`` (F,) bool or None: the mesh's interior faces, sent with every request (it is
-        the entity's, not the mesh's: not cached with the mesh).
+        the entity's, not the mesh's: not cached with the mesh); ``repaired`` as
+        :func:`game.break_plan.plan_break`.
         """
         key, arrays = self._arrays(vertices, faces)
         self.submitted += 1
         return self._pool.submit(_plan, key, arrays, int(seeds), method, int(seed),
                                  None if impact is None else np.asarray(impact, np.float64), radius, options,
-                                 None if interior is None else np.asarray(interior, bool))
+                                 None if interior is None else np.asarray(interior, bool), bool(repaired))
 
     def close(self) -> None:
         """Stop the process (idempotent); pending plans are cancelled."""

@@ -19,7 +19,12 @@ def object_mesh(spec: ObjectSpec) -> trimesh.Trimesh:
 
 
 def object_shape(spec: ObjectSpec) -> tuple[trimesh.Trimesh, np.ndarray | None]:
-    """The spec's mesh (as :func:`object_mesh`) and its per-face interior mask.
+    """The spec's mesh (as :func:`object_mesh`) and its per-face interior mask (:func:`object_solid`)."""
+    return object_solid(spec)[:2]
+
+
+def object_solid(spec: ObjectSpec) -> tuple[trimesh.Trimesh, np.ndarray | None, bool]:
+    """The spec's mesh (as :func:`object_mesh`), its per-face interior mask, and whether it was repaired.
 
     Returns
     -------
@@ -29,8 +34,12 @@ def object_shape(spec: ObjectSpec) -> tuple[trimesh.Trimesh, np.ndarray | None]:
         (``fracture.PreparedMesh.face_index == -1``: the winding-number solid's caps,
         ``PreparedMesh.cap``, and trimesh's hole fills): interior material, on the intact object and,
         passed to the fracture, on its fragments. None when there are none (primitives, closed meshes).
+    repaired : bool
+        The file was not closed as given (open, or open only at its UV seams like pybullet_data's
+        duck): the mesh is the library's closed solid of it, and its breaks ask the surface method to
+        check that its fans tile that solid (``Destructible.repaired``).
     """
-    interior = None
+    interior, repaired = None, False
     if spec.shape == "mesh":
         from .assets import load_mesh
 
@@ -40,7 +49,9 @@ def object_shape(spec: ObjectSpec) -> tuple[trimesh.Trimesh, np.ndarray | None]:
         # FractureWarning), so the body has a real volume and later fractures
         # start from a closed solid. Raises FractureError on a mesh with no volume.
         # The same solid and mask as `shatter bake` (game/bake.py), so baked fragments fit.
-        solid, interior = solid_mesh(load_mesh(spec.mesh))
+        raw = load_mesh(spec.mesh)
+        repaired = not raw.is_watertight
+        solid, interior = solid_mesh(raw)
         mesh = trimesh.Trimesh(solid.vertices, solid.faces, process=False)
     else:
         mesh = fracture.shape_by_name(spec.shape)
@@ -48,7 +59,7 @@ def object_shape(spec: ObjectSpec) -> tuple[trimesh.Trimesh, np.ndarray | None]:
     scale = np.asarray(spec.scale, dtype=np.float64)
     if not np.allclose(scale, 1.0):
         mesh.apply_transform(np.diag([*scale, 1.0]))   # keeps the face order: the mask still fits
-    return mesh, interior
+    return mesh, interior, repaired
 
 
 def destructible_from(spec: ObjectSpec) -> Destructible | None:
@@ -62,17 +73,26 @@ def destructible_from(spec: ObjectSpec) -> Destructible | None:
 
 def spawn_object(world, spec: ObjectSpec) -> int:
     """Spawn one scenario object; ``spec.position`` places the mesh's own origin."""
-    mesh, interior = object_shape(spec)
+    mesh, interior, repaired = object_solid(spec)
     q = Rotation.from_euler("xyz", spec.rotation, degrees=True)
     # spawn_body places the centre of mass, so move the origin-relative COM into world space.
     com_world = np.asarray(spec.position) + q.apply(np.array(mesh.center_mass, dtype=np.float64))
     d = destructible_from(spec)
+    if d is not None:
+        d.repaired = repaired
     if d is not None and spec.destructible.baked is not None:
         d.baked = str(spec.destructible.baked)
         d.baked_plan = baked_plan(world, spec, mesh, d)
-    return spawn_body(world, mesh, com_world, orientation=q.as_quat(), density=spec.density,
-                      destructible=d, name=spec.name, kind=spec.shape,
-                      color=spec.color, static=spec.static, interior=interior)
+    eid = spawn_body(world, mesh, com_world, orientation=q.as_quat(), density=spec.density,
+                     destructible=d, name=spec.name, kind=spec.shape,
+                     color=spec.color, static=spec.static, interior=interior)
+    if d is not None and interior is not None:
+        from .components import Shape
+        from .fracture_cost import material_inputs
+        from .scene import shape_mesh
+
+        material_inputs(shape_mesh(world.get(eid, Shape)), interior)   # cached now, not in the frame of its break
+    return eid
 
 
 #: Baked fragments fit their object when their box is its box within this fraction of its diagonal (the

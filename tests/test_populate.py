@@ -182,3 +182,52 @@ method = "{method}"
     got = np.array([_areas(s) for s in pieces]).sum(axis=0)
     assert got[1] == pytest.approx(ext, rel=1e-6)                     # the caps stayed interior
     assert got[0] >= cap * (1 - 1e-6)
+    # the pieces are the solid: the surface method's fans, which do not tile it, fell back
+    solid = trimesh.Trimesh(shape.vertices, shape.faces, process=False).volume
+    vol = sum(trimesh.Trimesh(s.vertices, s.faces, process=False).volume for s in pieces)
+    assert vol == pytest.approx(solid, rel=1e-3)
+
+
+@pytest.mark.parametrize("method", ["surface", "volume"])
+def test_a_mesh_open_at_its_uv_seams_breaks_into_pieces_that_are_its_solid(unbudgeted, method, caplog):
+    """pybullet_data's duck is closed only once welded: the object is marked repaired, so its surface
+    break checks the thesis's fans (they do not tile the duck) and falls back to the volume method,
+    logged; a closed file (the bunny) is not marked."""
+    import logging
+
+    import trimesh
+
+    from game.components import Shape
+    from game.systems.breaking import break_entity
+
+    sc = scenario.parse(f"""
+[[objects]]
+name = "duck"
+shape = "mesh"
+mesh = "pybullet_data:duck.obj"
+scale = [0.3, 0.3, 0.3]
+position = [0.0, 1.0, 0.0]
+[objects.destructible]
+seeds = 12
+method = "{method}"
+[[objects]]
+name = "bunny"
+shape = "mesh"
+mesh = "pybullet_data:bunny.obj"
+position = [3.0, 1.0, 0.0]
+[objects.destructible]
+seeds = 8
+""")
+    world = unbudgeted
+    ids = populate(world, sc)
+    assert world.get(ids["duck"], Destructible).repaired and not world.get(ids["bunny"], Destructible).repaired
+    shape = world.get(ids["duck"], Shape)
+    with caplog.at_level(logging.WARNING):
+        frags = break_entity(world, ids["duck"])
+    assert len(frags) > 1
+    pieces = [world.get(f, Shape) for f in frags]
+    vol = sum(trimesh.Trimesh(s.vertices, s.faces, process=False).volume for s in pieces)
+    assert vol == pytest.approx(trimesh.Trimesh(shape.vertices, shape.faces, process=False).volume, rel=1e-3)
+    fell_back = [r for r in caplog.records if "tile" in r.getMessage()]
+    assert len(fell_back) == (1 if method == "surface" else 0)
+    assert all(not world.get(f, Destructible).repaired for f in frags if world.get(f, Destructible))

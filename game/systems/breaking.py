@@ -131,12 +131,14 @@ def break_entity(world, eid: int, impact=None, reason: str = "script", frame=Non
         plan = dataclasses.replace(d.baked_plan)              # baked: no fracture (game/populate.py)
     else:
         mesh = shape_mesh(shape)
-        seeds = break_jobs.budget_seeds(world, eid, name, mesh, d.seeds, d.method)
+        seeds = break_jobs.budget_seeds(world, eid, name, mesh, d.seeds, d.method,
+                                        interior=break_jobs.cost_mask(d, shape))
         if seeds is None:
             return None
         try:
             plan = plan_break(mesh, seeds, d.method, res.rng, impact_body if d.method == "volume" else None, d.radius,
-                              ColliderOptions.from_settings(settings, bonds=graph), interior=shape.interior)
+                              ColliderOptions.from_settings(settings, bonds=graph), interior=shape.interior,
+                              repaired=d.repaired)
         except Exception as exc:
             log.warning("fracture of %s failed (%s: %s); it stays intact", name, type(exc).__name__, exc)
             return None
