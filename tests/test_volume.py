@@ -967,3 +967,27 @@ def test_cut_face_loops_ranked_and_paths_refused():
     order, size, _, bad = _loops(np.zeros(n, np.int64), np.arange(n)[perm], ((np.arange(n) + 1) % n)[perm])
     assert len(bad) == 0 and size.tolist() == [n]
     np.testing.assert_array_equal(np.arange(n)[perm][order], np.arange(n))
+
+
+def test_unique_helpers_match_numpy(monkeypatch):
+    """vec._unique_cell_points is np.unique over the rows' exact bits (grouped by cell), also when
+    its hash collides (then it falls back to np.unique); _unique_values and _used are np.unique."""
+    import fracture.volume.vec as vec
+
+    rng = np.random.default_rng(5)
+    pts = rng.random((400, 4))
+    pts[:, 0] = rng.integers(0, 30, 400)
+    pts[::3, 1:] = np.round(pts[::3, 1:], 1)
+    rows = np.vstack([pts, pts[rng.integers(0, 400, 300)], [[1.0, 0.0, 0.0, 0.0], [1.0, -0.0, 0.0, 0.0]]])
+    want = np.unique(np.ascontiguousarray(rows).view(np.dtype((np.void, 32))).reshape(-1))
+    for collide in (False, True):
+        if collide:  # every row of a cell on one key: the collision check must notice
+            monkeypatch.setattr(vec, "_HASH", np.zeros(3, np.uint64))
+        u, inv = vec._unique_cell_points(rows)
+        assert len(u) == len(want)
+        np.testing.assert_array_equal(u[inv].view(np.uint64), rows.view(np.uint64))
+        assert (np.diff(u[:, 0]) >= 0).all()
+    k = rng.integers(0, 1 << 40, 5000)
+    np.testing.assert_array_equal(vec._unique_values(k), np.unique(k))
+    idx = rng.integers(0, 77, (50, 3))
+    np.testing.assert_array_equal(vec._used(idx, 77), np.unique(idx))

@@ -55,7 +55,7 @@ from .convex_many import _plane_dist
 from .faces2d import _loops, _triangulate_faces, _triangulate_faces_one_by_one
 from .polytopes import _fan, _fan_polygons, _open_cells, _per_cell
 from .solid import _Solid
-from .vec import _corner_planar_uv, _ramp, _rows, _used
+from .vec import _corner_planar_uv, _ramp, _rows, _unique_cell_points, _used
 
 __all__ = ["_fracture_clipped", "_clip_pairs_tagged"]
 
@@ -436,10 +436,7 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
     pt_vid, pt_xyz, pt_tag = poly_vid[valid], poly[valid], poly_tag[valid]
     is_new = pt_vid < 0
     new_key = np.concatenate([pt_cell[is_new, None].astype(np.float64), pt_xyz[is_new]], axis=1)
-    new_key = np.ascontiguousarray(new_key).view(np.dtype((np.void, 32))).reshape(-1)
-    ukey, uinv = np.unique(new_key, return_inverse=True)
-    uinv = uinv.reshape(-1)
-    new_pts = np.ascontiguousarray(ukey).view(np.float64).reshape(-1, 4)
+    new_pts, uinv = _unique_cell_points(new_key)
     n_new = np.int64(len(new_pts))
     new_cell = new_pts[:, 0].astype(np.int64)
     new_tag = np.full((len(new_pts), 2), -1, np.int64)

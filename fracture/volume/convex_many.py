@@ -28,7 +28,7 @@ from ..finish import cross3, support_points_batch
 from ..voronoi import VoronoiCells
 from .polytopes import _convex_fragments, _fan, _fan_polygons, _open_cells, _per_cell
 from .solid import _Solid
-from .vec import _corner_planar_uv, _ramp, _unique_values, _used
+from .vec import _corner_planar_uv, _ramp, _unique_cell_points, _unique_values, _used
 
 __all__ = ["_fracture_convex_many"]
 
@@ -246,10 +246,7 @@ def _fracture_convex_many(solid: _Solid, cells: VoronoiCells):
     pt_xyz = poly[valid]
     is_new = pt_vid < 0
     new_key = np.concatenate([pt_cell[is_new, None].astype(np.float64), pt_xyz[is_new]], axis=1)
-    new_key = np.ascontiguousarray(new_key).view(np.dtype((np.void, 32))).reshape(-1)
-    ukey, uinv = np.unique(new_key, return_inverse=True)
-    uinv = uinv.reshape(-1)
-    new_pts = np.ascontiguousarray(ukey).view(np.float64).reshape(-1, 4)
+    new_pts, uinv = _unique_cell_points(new_key)
     pt_gid = np.empty(len(pt_vid), np.int64)                       # global point id: V + new index
     pt_gid[~is_new] = pt_vid[~is_new]
     pt_gid[is_new] = nV + uinv

@@ -31,6 +31,36 @@ def _unique_values(a: np.ndarray) -> np.ndarray:
     return s[keep]
 
 
+#: odd 64-bit multipliers of the row hash in :func:`_unique_cell_points`
+_HASH = np.array([0x9E3779B97F4A7C15, 0xC2B2AE3D27D4EB4F, 0x165667B19E3779F9], np.uint64)
+
+
+def _unique_cell_points(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Distinct rows of ``rows`` (N, 4) float64 (a cell id, then x y z), compared by their exact bits,
+    and the inverse (N,) int64: ``np.unique`` over 32-byte void keys, from one argsort of an int64
+    key (the cell in the high bits, a hash of the coordinates' bits below) instead of a byte-string
+    sort (about 4x faster at 10^4 rows). Rows come out grouped by cell. Equal keys of different
+    rows (a hash collision) are detected, and then the void-key ``np.unique`` runs instead.
+    """
+    n = len(rows)
+    b = np.ascontiguousarray(rows).view(np.uint64)
+    h = b[:, 1] * _HASH[0] + b[:, 2] * _HASH[1] + b[:, 3] * _HASH[2]       # (wraps: a hash)
+    key = (rows[:, 0].astype(np.uint64) << np.uint64(40)) | (h >> np.uint64(24))
+    o = np.argsort(key)
+    ks, bs = key[o], b[o]
+    first = np.empty(n, bool)
+    first[:1] = True
+    np.not_equal(ks[1:], ks[:-1], out=first[1:])
+    same = np.flatnonzero(~first[1:])
+    if len(same) and (bs[same + 1] != bs[same]).any():
+        vk = np.ascontiguousarray(rows).view(np.dtype((np.void, 32))).reshape(-1)
+        u, inv = np.unique(vk, return_inverse=True)
+        return np.ascontiguousarray(u).view(np.float64).reshape(-1, 4), inv.reshape(-1)
+    inv = np.empty(n, np.int64)
+    inv[o] = np.cumsum(first) - 1
+    return rows[o[first]], inv
+
+
 def _used(idx: np.ndarray, n: int) -> np.ndarray:
     """Sorted distinct entries of ``idx`` (any shape, values in ``[0, n)``), by marking."""
     mark = np.zeros(n, bool)
