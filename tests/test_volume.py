@@ -970,8 +970,9 @@ def test_cut_face_loops_ranked_and_paths_refused():
 
 
 def test_unique_helpers_match_numpy(monkeypatch):
-    """vec._unique_cell_points is np.unique over the rows' exact bits (grouped by cell), also when
-    its hash collides (then it falls back to np.unique); _unique_values and _used are np.unique."""
+    """vec._unique_cell_points is np.unique over the rows' exact bits (as a set, with its inverse),
+    also when its hash collides (then it falls back to np.unique); _unique_values and _used are
+    np.unique."""
     import fracture.volume.vec as vec
 
     rng = np.random.default_rng(5)
@@ -986,7 +987,7 @@ def test_unique_helpers_match_numpy(monkeypatch):
         u, inv = vec._unique_cell_points(rows)
         assert len(u) == len(want)
         np.testing.assert_array_equal(u[inv].view(np.uint64), rows.view(np.uint64))
-        assert (np.diff(u[:, 0]) >= 0).all()
+        assert len(np.unique(np.ascontiguousarray(u).view(np.dtype((np.void, 32))))) == len(u)
     k = rng.integers(0, 1 << 40, 5000)
     np.testing.assert_array_equal(vec._unique_values(k), np.unique(k))
     idx = rng.integers(0, 77, (50, 3))

@@ -39,8 +39,9 @@ def _unique_cell_points(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Distinct rows of ``rows`` (N, 4) float64 (a cell id, then x y z), compared by their exact bits,
     and the inverse (N,) int64: ``np.unique`` over 32-byte void keys, from one argsort of an int64
     key (the cell in the high bits, a hash of the coordinates' bits below) instead of a byte-string
-    sort (about 4x faster at 10^4 rows). Rows come out grouped by cell. Equal keys of different
-    rows (a hash collision) are detected, and then the void-key ``np.unique`` runs instead.
+    sort (about 4x faster at 10^4 rows). Equal keys of different rows (a hash collision) are
+    detected, and then the void-key ``np.unique`` runs instead. The order of the distinct rows is
+    unspecified (neither is numeric; callers use the inverse).
     """
     n = len(rows)
     b = np.ascontiguousarray(rows).view(np.uint64)
