@@ -55,7 +55,7 @@ from .convex_many import _plane_dist
 from .faces2d import _loops, _triangulate_faces, _triangulate_faces_one_by_one
 from .polytopes import _fan, _fan_polygons, _open_cells, _per_cell
 from .solid import _Solid
-from .vec import _corner_planar_uv, _ramp, _rows, _unique_cell_points, _used
+from .vec import _corner_planar_uv, _ramp, _rows, _stable_order, _unique_cell_points, _used
 
 __all__ = ["_fracture_clipped", "_clip_pairs_tagged"]
 
@@ -114,7 +114,7 @@ def _clip_pairs_tagged(V, F, pair_tri, vrow, vplane, bis_normal, bis_offset):
     viol_start = np.cumsum(n_viol) - n_viol
     # pairs by falling violation count: the pairs still clipping in round r are a prefix (views,
     # no gathers)
-    by = np.argsort(-n_viol, kind="stable")
+    by = _stable_order(int(n_viol.max()) - n_viol) if n_pairs else np.zeros(0, np.int64)
     n_viol, viol_start = n_viol[by], viol_start[by]
     rounds = int(n_viol[0]) if n_pairs else 0
     width = 3 + rounds
@@ -687,11 +687,11 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
     nu = len(ukey)
     g = coo_matrix((np.ones(2 * len(inv)), (np.r_[inv[:, 0], inv[:, 1]], np.r_[inv[:, 1], inv[:, 2]])), shape=(nu, nu))
     _, vlabel = connected_components(g, directed=False)
-    vorder = np.argsort(vlabel, kind="stable")
+    vorder = _stable_order(vlabel)
     pos = np.empty(nu, np.int64)
     pos[vorder] = np.arange(nu)
     tcomp = vlabel[inv[:, 0]]
-    o = np.argsort(tcomp, kind="stable")
+    o = _stable_order(tcomp)
     tri_all, tcell, tsrc, tplane, tcomp = pos[inv[o]], tcell[o], tsrc[o], tplane[o], tcomp[o]
     isl = _per_cell(_rows(all_pts, np.take(ukey, vorder) % n_all), tri_all, tcomp, owner=np.take(vlabel, vorder))
     comp_cell = tcell[isl.tstart]

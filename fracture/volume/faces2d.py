@@ -31,7 +31,7 @@ def _loops(edge_face: np.ndarray, edge_from: np.ndarray, edge_to: np.ndarray):
         return z, z, z, z
     big = np.int64(max(int(edge_from.max()), int(edge_to.max())) + 1)
     key = edge_face * big + edge_from
-    o = np.argsort(key, kind="stable")
+    o = np.argsort(key)  # (keys repeat only in faces refused below: no stable sort needed)
     ks = key[o]
     dup = np.zeros(ne, bool)
     dup[1:] = ks[1:] == ks[:-1]

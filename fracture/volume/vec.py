@@ -62,6 +62,14 @@ def _unique_cell_points(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return rows[o[first]], inv
 
 
+def _stable_order(labels: np.ndarray) -> np.ndarray:
+    """``np.argsort(labels, kind="stable")`` for non-negative integer labels (N,): through uint16
+    when they fit, where numpy sorts by radix (3-4x faster than its int32/int64 timsort)."""
+    if len(labels) and int(labels.max()) < (1 << 16) and int(labels.min()) >= 0:
+        return np.argsort(labels.astype(np.uint16), kind="stable")
+    return np.argsort(labels, kind="stable")
+
+
 def _used(idx: np.ndarray, n: int) -> np.ndarray:
     """Sorted distinct entries of ``idx`` (any shape, values in ``[0, n)``), by marking."""
     mark = np.zeros(n, bool)
