@@ -110,8 +110,9 @@ def _triangulate_faces(uv2, lstart, loop_size, loop_face_rank, rest, fan_loop, e
     cols = int(np.ceil(np.sqrt(n_rest)))
     fs = np.take(slot, rank)
     pts = pts + np.stack([fs % cols, fs // cols], axis=1) * pitch
-    bounds = np.cumsum(ls)[:-1]
-    t = np.asarray(m3.triangulate(np.split(pts, bounds), eps), np.int64).reshape(-1, 3)
+    ends = np.cumsum(ls).tolist()
+    # (slices by hand: np.split costs a few microseconds a piece)
+    t = np.asarray(m3.triangulate([pts[a:b] for a, b in zip([0] + ends[:-1], ends)], eps), np.int64).reshape(-1, 3)
     tr = np.take(rank, t)
     if not ((tr[:, 0] == tr[:, 1]) & (tr[:, 1] == tr[:, 2])).all():
         return None
