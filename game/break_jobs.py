@@ -50,7 +50,6 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-import trimesh
 
 from .break_plan import BreakPlan, ColliderOptions, plan_break
 from .components import (Destructible, FragmentOf, Island, Name, Projectile, RenderMesh, RigidBody, Shape, Transform,
@@ -626,7 +625,7 @@ def local_impact(world, job: BreakJob, bodies, units, object_velocity) -> None:
     ``bodies`` (NewBody, at the object's pose) and ``units`` (their fragment indices into ``job.plan``)
     are in the same order. The struck fragment is found in the parent's body frame, where the plan's
     geometry is: the projectile's path is cast against the triangles near the contact."""
-    from .impact import crater_transfer, first_hit
+    from .impact import crater_transfer, struck_fragment
 
     settings = world.resources.settings.destruction
     p = job.hit_by
@@ -640,35 +639,11 @@ def local_impact(world, job: BreakJob, bodies, units, object_velocity) -> None:
     R = quat_to_matrix(tr.orientation)
     contact = np.asarray(job.impact_world, np.float64)
     n = np.asarray(job.hit_impulse, np.float64) / float(np.linalg.norm(job.hit_impulse))
-    p_local = R.T @ (contact - np.asarray(tr.position, np.float64))
-    # only the fragments that reach near the contact are tested (their triangles, not all of the plan's)
-    back = 0.05 + 0.05 * float(np.ptp(plan.centers, axis=0).max(initial=0.0))   # the path starts this far out
-    reach = float(settings.impact_radius_m) + back
-    centre_d = np.linalg.norm(plan.centers - p_local, axis=1)
-    sizes = np.array([len(h) for h in plan.hulls])
-    hull_r2 = (np.concatenate(plan.hulls) ** 2).sum(1) if sizes.sum() else np.zeros(0)
-    extent = np.zeros(len(plan))
-    extent[sizes > 0] = np.sqrt(np.maximum.reduceat(hull_r2, (np.cumsum(sizes) - sizes)[sizes > 0]))
-    near = np.flatnonzero(centre_d - extent < reach)
-    frag_d = np.maximum(centre_d, reach)                 # the far ones: at least that far
-    tris, owner = np.zeros((0, 3, 3)), np.zeros(0, dtype=np.int64)
-    if len(near):
-        tris = np.concatenate([plan.vertices[i][plan.faces[i]] + plan.centers[i] for i in near])
-        owner = np.repeat(near, [len(plan.faces[i]) for i in near])
-        gap = np.maximum(np.maximum(tris.min(1) - p_local, p_local - tris.max(1)), 0.0)
-        keep = (gap * gap).sum(1) < reach * reach        # triangles whose box is within reach
-        tris, owner = tris[keep], owner[keep]
-        frag_d[near] = reach
-    k = -1
-    if len(tris):
-        hit, _t = first_hit(tris, p_local - back * (R.T @ n), R.T @ n)
-        k = int(owner[hit]) if hit >= 0 else -1
-        surf = np.linalg.norm(trimesh.triangles.closest_point(tris, np.broadcast_to(p_local, (len(tris), 3)))
-                              - p_local, axis=1)
-        np.minimum.at(frag_d, owner, surf)               # each near fragment's distance from its surface
+    k, frag_d = struck_fragment(plan.vertices, plan.faces, plan.centers, plan.hulls,
+                                R.T @ (contact - np.asarray(tr.position, np.float64)), R.T @ n,
+                                float(settings.impact_radius_m))
     body_of = np.full(len(plan), -1)
-    for b, unit in enumerate(units):
-        body_of[np.asarray(unit, dtype=np.int64)] = b
+    body_of[np.concatenate(units)] = np.repeat(np.arange(len(units)), [len(u) for u in units])
     dist = np.full(len(bodies), np.inf)
     np.minimum.at(dist, body_of[body_of >= 0], frag_d[body_of >= 0])
     struck = int(body_of[k]) if k >= 0 else int(np.argmin(dist))   # a grazing path: the nearest piece

@@ -39,6 +39,7 @@ The impulse model (per body: a free fragment or an island)
 from __future__ import annotations
 
 import numpy as np
+import trimesh
 
 #: Ray-triangle tests: determinants below this (relative to the edge lengths squared) are parallel.
 _PARALLEL = 1e-12
@@ -91,6 +92,70 @@ def first_hit(triangles: np.ndarray, origin, direction) -> tuple[int, float]:
     t = np.where(hit, t, np.inf)
     k = int(np.argmin(t))
     return k, float(t[k])
+
+
+def struck_fragment(vertices, faces, centers: np.ndarray, hulls, point, direction, radius: float):
+    """Which fragment a shot enters first, and how far each fragment's surface is from its contact.
+
+    Only fragments whose bounding sphere (about its centre, through its farthest collider point)
+    reaches near the contact are tested, and of those only the triangles whose box does: a break's
+    few thousand triangles are not all walked in the frame of the swap.
+
+    Parameters
+    ----------
+    vertices : list of (V_i, 3) float
+        Each fragment's vertices relative to its centre.
+    faces : list of (F_i, 3) int
+    centers : (N, 3) float
+        Fragment centres (one frame with ``point``).
+    hulls : list of (H_i, 3) float
+        Collider points relative to each centre (their extent bounds the fragment's).
+    point : (3,) float
+        The contact.
+    direction : (3,) float
+        The shot's direction into the object (unit).
+    radius : float
+        Distances are exact within ``radius`` of the contact (the crater); farther ones are only
+        known to be at least ``radius`` plus the path's start offset.
+
+    Returns
+    -------
+    struck : int
+        The fragment the path from a little outside ``point`` along ``direction`` enters first; -1
+        where it enters none near the contact.
+    distance : (N,) float
+        Each fragment's distance from ``point``: of its nearest triangle near the contact, else a lower
+        bound (its centre's distance, at least the reach).
+    """
+    p = np.asarray(point, dtype=np.float64).reshape(3)
+    d = np.asarray(direction, dtype=np.float64).reshape(3)
+    c = np.asarray(centers, dtype=np.float64).reshape(-1, 3)
+    # the path starts outside the contact by a little more than a collider's inset and a contact's depth
+    back = 0.05 + 0.05 * float(np.ptp(c, axis=0).max(initial=0.0))
+    reach = float(radius) + back
+    centre_d = np.linalg.norm(c - p, axis=1)
+    sizes = np.array([len(h) for h in hulls])
+    extent = np.zeros(len(c))
+    if sizes.sum():
+        r2 = (np.concatenate([np.asarray(h, np.float64).reshape(-1, 3) for h in hulls]) ** 2).sum(1)
+        extent[sizes > 0] = np.sqrt(np.maximum.reduceat(r2, (np.cumsum(sizes) - sizes)[sizes > 0]))
+    near = np.flatnonzero(centre_d - extent < reach)
+    distance = np.maximum(centre_d, reach)
+    if not len(near):
+        return -1, distance
+    tris = np.concatenate([np.asarray(vertices[i], np.float64)[np.asarray(faces[i])] + c[i] for i in near])
+    owner = np.repeat(near, [len(faces[i]) for i in near])
+    gap = np.maximum(np.maximum(tris.min(1) - p, p - tris.max(1)), 0.0)
+    keep = (gap * gap).sum(1) < reach * reach                   # triangles whose box is within reach
+    tris, owner = tris[keep], owner[keep]
+    distance[near] = reach
+    if not len(tris):
+        return -1, distance
+    hit, _t = first_hit(tris, p - back * d, d)
+    # trimesh's vectorised point-triangle distance, one point against every kept triangle
+    surf = np.linalg.norm(trimesh.triangles.closest_point(tris, np.broadcast_to(p, (len(tris), 3))) - p, axis=1)
+    np.minimum.at(distance, owner, surf)
+    return (int(owner[hit]) if hit >= 0 else -1), distance
 
 
 def crater_transfer(masses: np.ndarray, distance: np.ndarray, offsets: np.ndarray, free: np.ndarray, struck: int,

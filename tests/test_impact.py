@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from game.impact import crater_transfer, first_hit
+from game.impact import crater_transfer, first_hit, struck_fragment
 
 OPTS = dict(min_mass_ratio=2.0, restitution=0.1, radius=0.25, ejecta_share=0.5, spread=0.5)
 
@@ -100,3 +100,22 @@ def test_no_ejecta_share_is_the_plain_collision_and_a_light_sliver_meets_what_li
     moved = np.abs(dv).sum(1) > 0
     assert moved.tolist() == [True, True, True, False]   # 0.1 + 1.5 < 4 kg: the third piece too
     np.testing.assert_allclose(dv[:3] - dv[0], 0.0)      # the set moves as one
+
+
+def test_the_struck_fragment_is_the_first_one_on_the_shots_path_and_distances_are_to_surfaces():
+    """Three boxes in a row along -z (the shot's direction); the shot enters the front one at its face.
+    The side box touching the contact's edge is at distance 0 too; the far one only gets a lower bound."""
+    box = trimesh.creation.box((0.2, 0.2, 0.2))
+    centers = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, -0.2], [0.2, 0.0, 0.0], [0.0, 0.0, -3.0]])
+    verts = [box.vertices.copy() for _ in centers]
+    faces = [box.faces.copy() for _ in centers]
+    hulls = [box.vertices.copy() for _ in centers]
+    contact = np.array([0.1, 0.0, 0.1])          # on the front box's +z face, on its edge with the side box
+    struck, d = struck_fragment(verts, faces, centers, hulls, contact, np.array([0.0, 0.0, -1.0]), 0.2)
+    assert struck == 0
+    np.testing.assert_allclose(d[[0, 2]], 0.0, atol=1e-12)
+    assert d[1] == pytest.approx(0.2)           # the box behind: its front face is 0.2 m deeper
+    assert d[3] > 0.2 and d[3] <= np.linalg.norm(centers[3] - contact)
+    struck, d = struck_fragment(verts, faces, centers, hulls, np.array([3.0, 0.0, 0.1]), np.array([0.0, 0.0, -1.0]),
+                                0.2)
+    assert struck == -1 and (d > 0.2).all()      # a shot beside them all meets none
