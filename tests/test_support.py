@@ -78,18 +78,25 @@ def _moving(world):
             max(float(np.linalg.norm(v.linear)) for _, rb, v in rows))
 
 
+def _radius_break(w, y: float) -> Game:
+    """A 40-seed volume cube at height ``y`` broken within 0.45 m of its top corner (an island and some
+    free pieces); returns the game, the break done."""
+    e = spawn_body(w, fracture.cube(), (0, y, 0), destructible=Destructible(seeds=40, method="volume"))
+    w.events.post(BreakRequest(e, impact=np.array([0.5, y + 0.5, 0.5]), radius=0.45))
+    g = Game(w)
+    for _ in range(30):
+        g.frame(1 / 60)
+        if not w.alive(e):
+            break
+    assert not w.alive(e)
+    return g
+
+
 @pytest.mark.parametrize("mode", ["budgeted", "immediate"])
 def test_a_radius_break_leaves_an_island_that_stays_at_rest(mode):
     w = make_world(renderer=None, gravity=False, seed=2, settings={"rest_despawn_s": None, "break_mode": mode})
     try:
-        e = spawn_body(w, fracture.cube(), (0, 2, 0), destructible=Destructible(seeds=40, method="volume"))
-        w.events.post(BreakRequest(e, impact=np.array([0.5, 2.5, 0.5]), radius=0.45))
-        g = Game(w)
-        for _ in range(30):
-            g.frame(1 / 60)
-            if not w.alive(e):
-                break
-        assert not w.alive(e)
+        g = _radius_break(w, 2.0)
         rec = w.resources.breaks[-1]
         islands = [(eid, isl, rb) for eid, isl, rb in w.query(Island, RigidBody)]
         assert rec.islands == len(islands) >= 1 and rec.bodies_created < rec.fragments
@@ -372,14 +379,7 @@ def test_an_island_draws_only_the_faces_no_member_covers_and_looks_the_same(gl_c
     r = Renderer(gl_ctx, (320, 240), shadow_size=512)
     w = make_world(renderer=r, gravity=False, seed=2, settings={"rest_despawn_s": None})
     try:
-        e = spawn_body(w, fracture.cube(), (0, 1, 0), destructible=Destructible(seeds=40, method="volume"))
-        w.events.post(BreakRequest(e, impact=np.array([0.5, 1.5, 0.5]), radius=0.45))
-        g = Game(w)
-        for _ in range(30):
-            g.frame(1 / 60)
-            if not w.alive(e):
-                break
-        assert not w.alive(e)
+        _radius_break(w, 1.0)
         (eid, isl, shape, rm), = [row for row in w.query(Island, Shape, RenderMesh)]
         covered = np.concatenate([p >= 0 for p in isl.partner])
         assert covered.any() and rm.triangles == int((~covered).sum()) < len(shape.faces)
