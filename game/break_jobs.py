@@ -55,6 +55,7 @@ from .break_plan import BreakPlan, ColliderOptions, plan_break
 from .components import (Destructible, FragmentOf, Island, Name, Projectile, RenderMesh, RigidBody, Shape, Transform,
                          Velocity)
 from .fracture_cost import estimate_bonds_ms, estimate_fracture_ms, estimate_park_ms, estimate_swap_ms, seeds_within_budget
+from .impact import crater_transfer, struck_fragment
 from .physics import Physics
 from .quat import quat_to_matrix
 from .scene import (NewBody, ParkedBodies, discard_parked, extend_parked, park_bodies, shape_mesh, sim_time,
@@ -625,8 +626,6 @@ def local_impact(world, job: BreakJob, bodies, units, object_velocity) -> None:
     ``bodies`` (NewBody, at the object's pose) and ``units`` (their fragment indices into ``job.plan``)
     are in the same order. The struck fragment is found in the parent's body frame, where the plan's
     geometry is: the projectile's path is cast against the triangles near the contact."""
-    from .impact import crater_transfer, struck_fragment
-
     settings = world.resources.settings.destruction
     p = job.hit_by
     if p is None or not settings.impact_transfer or not world.alive(p) or job.impact_world is None:
