@@ -115,7 +115,7 @@ class VoronoiCells:
         ii, jj = np.triu_indices(4, 1)
         e = np.concatenate([tets[:, ii].reshape(-1, 1), tets[:, jj].reshape(-1, 1)], axis=1)
         e = e[(e < n).all(axis=1)]
-        key = np.unique(np.concatenate([e[:, 0] * n + e[:, 1], e[:, 1] * n + e[:, 0]]))
+        key = _unique_values(np.concatenate([e[:, 0] * n + e[:, 1], e[:, 1] * n + e[:, 0]]))
         self._indptr = np.searchsorted(key, np.arange(n + 1) * n).astype(np.int64)
         self._indices = (key % n).astype(np.int64)
 
@@ -159,6 +159,18 @@ class VoronoiCells:
         """All bisector planes, CSR-aligned with ``indices``: (E, 3) normals, (E,) offsets."""
         self.planes(0)
         return self._planes
+
+
+def _unique_values(a: np.ndarray) -> np.ndarray:
+    """Sorted distinct values of a 1-D array (``np.unique(a)``): a sort and a mask, several times
+    faster than numpy 2.4's hash-based ``np.unique`` without ``return_*`` (as
+    :func:`fracture.volume.vec._unique_values`, which this module cannot import: the volume
+    package imports it)."""
+    srt = np.sort(a.reshape(-1))
+    keep = np.empty(len(srt), bool)
+    keep[:1] = True
+    np.not_equal(srt[1:], srt[:-1], out=keep[1:])
+    return srt[keep]
 
 
 def dedupe_seeds(seeds: np.ndarray, scale: float) -> np.ndarray:
@@ -330,7 +342,9 @@ def cell_faces(cells: VoronoiCells):
     q, el_t = q[keep], el_t[keep]
     face_key = q[:, 0] * ns + q[:, 1]
     k2 = face_key * ns + q[:, 2]
-    order = np.argsort(k2, kind="stable")
+    # (any sort: keys that repeat make the cells degenerate, checked next, so the order is the
+    # one permutation that sorts distinct keys; numpy's default sort is 2-3x faster than stable)
+    order = np.argsort(k2)
     k2s = k2[order]
     if len(k2s) > 1 and (k2s[1:] == k2s[:-1]).any():
         return None
@@ -366,6 +380,10 @@ class ParityGrid:
     vertices : (V, 3) float
     faces : (F, 3) int
         Closed triangle mesh (any orientation; parity ignores winding).
+    reuse : bool
+        Build the per-triangle table the queries read (each triangle's canonical edges, its
+        plane) once, here, for a grid that answers many queries (the cached solid's); without,
+        each query computes the rows of the triangles it meets (a one-off grid). Same results.
 
     Notes
     -----
@@ -375,9 +393,11 @@ class ParityGrid:
     point's, is odd. Edge functions are computed once per undirected edge in
     a canonical direction (sign 0 counts as positive), so a ray passing
     exactly through a shared edge hits exactly one of its two triangles.
+    Triangles whose YZ projection is degenerate (zero area) are hit by no
+    ray and are not binned.
     """
 
-    def __init__(self, vertices: np.ndarray, faces: np.ndarray):
+    def __init__(self, vertices: np.ndarray, faces: np.ndarray, reuse: bool = False):
         v = np.asarray(vertices, dtype=np.float64)
         f = np.asarray(faces, dtype=np.int64)
         self._v, self._f = v, f
@@ -387,21 +407,6 @@ class ParityGrid:
         g = int(np.clip(np.sqrt(len(f)) / 2.0, 1, 256))
         self._g = g
         self._cell = span / g
-        t = yz[f]  # (F, 3, 2)
-        c0 = np.clip(((t.min(axis=1) - self._lo) / self._cell).astype(np.int64), 0, g - 1)
-        c1 = np.clip(((t.max(axis=1) - self._lo) / self._cell).astype(np.int64), 0, g - 1)
-        ny = c1[:, 0] - c0[:, 0] + 1
-        nz = c1[:, 1] - c0[:, 1] + 1
-        cnt = ny * nz
-        tri = np.repeat(np.arange(len(f)), cnt)
-        start = np.repeat(np.cumsum(cnt) - cnt, cnt)
-        k = np.arange(len(tri)) - start
-        by = c0[tri, 0] + k % ny[tri]
-        bz = c0[tri, 1] + k // ny[tri]
-        key = by * g + bz
-        order = np.argsort(key, kind="stable")
-        self._tri = tri[order]
-        self._ptr = np.searchsorted(key[order], np.arange(g * g + 1))
         # plane x = x0 + a*(y-y0) + b*(z-z0) per triangle, from its YZ projection
         p0, p1, p2 = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
         d1, d2 = p1 - p0, p2 - p0
@@ -411,6 +416,48 @@ class ParityGrid:
             b = (d2[:, 0] * d1[:, 1] - d1[:, 0] * d2[:, 1]) / det
         self._det_sign = np.sign(det)
         self._a, self._b = a, b
+        t = yz[f]  # (F, 3, 2)
+        c0 = np.clip(((t.min(axis=1) - self._lo) / self._cell).astype(np.int64), 0, g - 1)
+        c1 = np.clip(((t.max(axis=1) - self._lo) / self._cell).astype(np.int64), 0, g - 1)
+        ny = c1[:, 0] - c0[:, 0] + 1
+        nz = c1[:, 1] - c0[:, 1] + 1
+        cnt = np.where(det != 0, ny * nz, 0)
+        tri = np.repeat(np.arange(len(f)), cnt)
+        start = np.repeat(np.cumsum(cnt) - cnt, cnt)
+        k = np.arange(len(tri)) - start
+        by = c0[tri, 0] + k % ny[tri]
+        bz = c0[tri, 1] + k // ny[tri]
+        key = by * g + bz
+        order = np.argsort(key, kind="stable")
+        self._tri = tri[order]
+        self._ptr = np.searchsorted(key[order], np.arange(g * g + 1))
+        self._table = self._rows_of(np.arange(len(f))) if reuse else None
+
+    def _rows_of(self, tri: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """What a query reads of triangles ``tri`` (P,): (17, P) float64 (per edge k: the
+        canonical start's y and z, the edge's dy and dz; then the first corner's x y z and the
+        plane's a, b) and (3, P) bool (per edge: the edge-function sign, ``>= 0``, of a point the
+        triangle's projection covers)."""
+        f = self._f[tri]
+        v = self._v
+        out = np.empty((17, len(tri)))
+        want = np.empty((3, len(tri)), bool)
+        pos = self._det_sign[tri] > 0
+        for k in range(3):
+            ia, ib = f[:, k], f[:, (k + 1) % 3]
+            flip = ia > ib
+            lo_i = np.where(flip, ib, ia)
+            hi_i = np.where(flip, ia, ib)
+            ya, za = v[lo_i, 1], v[lo_i, 2]
+            out[4 * k] = ya
+            out[4 * k + 1] = za
+            out[4 * k + 2] = v[hi_i, 1] - ya
+            out[4 * k + 3] = v[hi_i, 2] - za
+            want[k] = flip ^ pos
+        out[12:15] = v[f[:, 0]].T
+        out[15] = self._a[tri]
+        out[16] = self._b[tri]
+        return out, want
 
     def contains(self, points: np.ndarray) -> np.ndarray:
         """Inside test.
@@ -441,24 +488,17 @@ class ParityGrid:
             return np.zeros(q, bool)
         start = np.repeat(np.cumsum(cnt) - cnt, cnt)
         tri = self._tri[s[pid] + np.arange(len(pid)) - start]
-        f = self._f[tri]
-        v = self._v
-        py, pz = p[pid, 1], p[pid, 2]
-        inside = np.ones(len(pid), bool)
-        for k in range(3):
-            ia, ib = f[:, k], f[:, (k + 1) % 3]
-            flip = ia > ib
-            lo_i = np.where(flip, ib, ia)
-            hi_i = np.where(flip, ia, ib)
-            ya, za = v[lo_i, 1], v[lo_i, 2]
-            yb, zb = v[hi_i, 1], v[hi_i, 2]
-            ev = (yb - ya) * (pz - za) - (zb - za) * (py - ya)
-            sg = np.where(ev >= 0, 1.0, -1.0)
-            sg = np.where(flip, -sg, sg)
-            inside &= sg == self._det_sign[tri]
-        inside &= self._det_sign[tri] != 0
-        x0 = v[f[:, 0]]
+        if self._table is None:
+            tab, want = self._rows_of(tri)
+        else:
+            tab, want = np.take(self._table[0], tri, axis=1), np.take(self._table[1], tri, axis=1)
+        py, pz = np.take(p[:, 1], pid), np.take(p[:, 2], pid)
+        # (every binned triangle's projection has a nonzero area: det_sign is +-1)
+        inside = ((tab[2] * (pz - tab[1]) - tab[3] * (py - tab[0])) >= 0) == want[0]
+        for k in (1, 2):
+            ya, za, dy, dz = tab[4 * k:4 * k + 4]
+            inside &= ((dy * (pz - za) - dz * (py - ya)) >= 0) == want[k]
         with np.errstate(invalid="ignore", over="ignore"):
-            xs = x0[:, 0] + self._a[tri] * (py - x0[:, 1]) + self._b[tri] * (pz - x0[:, 2])
-            hit = inside & (xs > p[pid, 0])
+            xs = tab[12] + tab[15] * (py - tab[13]) + tab[16] * (pz - tab[14])
+            hit = inside & (xs > np.take(p[:, 0], pid))
         return (np.bincount(pid[hit], minlength=q) % 2) == 1

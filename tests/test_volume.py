@@ -992,3 +992,66 @@ def test_unique_helpers_match_numpy(monkeypatch):
     np.testing.assert_array_equal(vec._unique_values(k), np.unique(k))
     idx = rng.integers(0, 77, (50, 3))
     np.testing.assert_array_equal(vec._used(idx, 77), np.unique(idx))
+
+
+@pytest.mark.parametrize("name", ["bunny.obj", "random_urdfs/014/014.obj", "torus"])
+def test_per_mesh_tables_are_what_the_clipping_path_computed(name):
+    """What the clipping path reads of the triangles is built once per solid (solid._Solid.triangles,
+    .uv_barycentric) and gathered per fracture: equal, bit for bit, to the per-pair arithmetic it
+    replaces, and reused by the next fracture of the same mesh."""
+    from fracture.finish import cross3
+
+    m = _clip_mesh(name)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FractureWarning)
+        solid = solid_for(m)
+        tab = solid.triangles
+        v, f = solid.prep.vertices, solid.prep.faces
+        sel = np.random.default_rng(2).integers(0, len(f), 500)  # (a subset, with repeats, as pairs are)
+        t = v[f[sel]]
+        c = t.mean(axis=1)
+        nrm = cross3(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
+        with np.errstate(invalid="ignore", divide="ignore"):
+            nrm /= np.sqrt(np.einsum("ij,ij->i", nrm, nrm))[:, None]
+        for got, want in [(tab.xyz[sel], t), (tab.lo_t[:, sel], t.min(axis=1).T), (tab.hi_t[:, sel], t.max(axis=1).T),
+                          (tab.centre[sel], c), (tab.radius[sel], np.sqrt(((t - c[:, None]) ** 2).sum(axis=2).max(axis=1))),
+                          (tab.normal[sel], nrm), (tab.offset[sel], np.einsum("ij,ij->i", nrm, t[:, 0]))]:
+            np.testing.assert_array_equal(got.view(np.uint64), np.ascontiguousarray(want).view(np.uint64))
+        pts = fracture.sample_seeds(m, 30, np.random.default_rng(3))
+        fracture_volume_detailed(m, 0, None, points=pts)
+        assert solid_for(m).triangles is tab and solid_for(m).grid is solid.grid
+
+
+def test_surface_uv_table_matches_barycentric_arithmetic():
+    """vec._surface_uv with the per-mesh table (solid._Solid.uv_barycentric) gives the bits of the
+    per-corner barycentric arithmetic, and _corner_planar_uv those of fracture.finish.planar_uv."""
+    import fracture.volume.vec as vec
+    from fracture.finish import planar_uv
+
+    m = fracture.icosphere(0.5, 2)
+    m.visual = trimesh.visual.TextureVisuals(uv=m.vertices[:, :2] * 0.5 + 0.5)
+    solid = solid_for(m)
+    assert solid.has_uv
+    v, f, uvs = solid.prep.vertices, solid.prep.faces, solid.prep.uv
+    rng = np.random.default_rng(4)
+    src = rng.integers(0, len(f), 300)
+    w = rng.dirichlet((1, 1, 1), (300, 3))                    # points on the source triangles
+    verts = np.einsum("tck,tkj->tcj", w, v[f[src]]).reshape(-1, 3)
+    tris = np.arange(900).reshape(-1, 3)
+    got = np.zeros((900, 2))
+    vec._surface_uv(got, verts, tris, src, solid.uv_barycentric)
+    s3 = np.repeat(src, 3)
+    a, b, c = (v[f[s3, k]] for k in range(3))
+    v0, v1, v2 = b - a, c - a, verts - a
+    d00, d01, d11 = (v0 * v0).sum(1), (v0 * v1).sum(1), (v1 * v1).sum(1)
+    d20, d21 = (v2 * v0).sum(1), (v2 * v1).sum(1)
+    den = d00 * d11 - d01 * d01
+    bv, bw = (d11 * d20 - d01 * d21) / den, (d00 * d21 - d01 * d20) / den
+    uvt = uvs[f[s3]]
+    want = (1 - bv - bw)[:, None] * uvt[:, 0] + bv[:, None] * uvt[:, 1] + bw[:, None] * uvt[:, 2]
+    np.testing.assert_array_equal(got.view(np.uint64), want.view(np.uint64))
+    nrm = rng.standard_normal((300, 3))
+    nrm[::7, 1] = nrm[::7, 0]  # ties
+    got = np.zeros((900, 2))
+    vec._corner_planar_uv(got, verts, tris, nrm)
+    np.testing.assert_array_equal(got.view(np.uint64), planar_uv(verts, np.repeat(nrm, 3, axis=0)).view(np.uint64))

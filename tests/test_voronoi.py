@@ -133,3 +133,31 @@ def test_degenerate_sites_are_reported_not_crashed():
     cells = voronoi_cells(grid, -0.5 * np.ones(3), 0.5 * np.ones(3))
     assert not cells.tet_ok.all()
     assert cell_faces(cells) is None
+
+
+@pytest.mark.parametrize("shape", ["torus", "bunny"])
+def test_parity_grid_reuse_table_changes_nothing(shape):
+    """ParityGrid(reuse=True) (the cached solid's: per-triangle table built once) answers exactly as
+    the one-off grid, and both as the test without unbinned degenerate projections: points on
+    vertices, edges and faces included."""
+    if shape == "torus":
+        m = trimesh.creation.torus(1.0, 0.3, 32, 16)
+    else:
+        pytest.importorskip("pybullet_data")
+        import os
+
+        import pybullet_data
+
+        m = trimesh.load(os.path.join(pybullet_data.getDataPath(), "bunny.obj"), force="mesh", process=False)
+    v, f = np.asarray(m.vertices), np.asarray(m.faces)
+    rng = np.random.default_rng(6)
+    lo, hi = v.min(axis=0), v.max(axis=0)
+    p = np.vstack([lo + (hi - lo) * rng.uniform(-0.1, 1.1, (5000, 3)), v[:300], v[f[:300]].mean(axis=1),
+                   0.5 * (v[f[:300, 0]] + v[f[:300, 1]])])
+    a = ParityGrid(v, f).contains(p)
+    b = ParityGrid(v, f, reuse=True).contains(p)
+    np.testing.assert_array_equal(a, b)
+    # a flat (zero-area in YZ) triangle added changes nothing: it is not binned
+    v2 = np.vstack([v, [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [2.0, 0.0, 0.0]]])
+    f2 = np.vstack([f, [[len(v), len(v) + 1, len(v) + 2]]])
+    np.testing.assert_array_equal(ParityGrid(v2, f2, reuse=True).contains(p), a)

@@ -55,7 +55,7 @@ from .convex_many import _plane_dist
 from .faces2d import _loops, _triangulate_faces, _triangulate_faces_one_by_one
 from .polytopes import _fan, _fan_polygons, _open_cells, _per_cell
 from .solid import _Solid
-from .vec import _corner_planar_uv, _ramp, _rows, _stable_order, _unique_cell_points, _used
+from .vec import _corner_planar_uv, _ramp, _rows, _stable_order, _surface_uv, _unique_cell_points, _used
 
 __all__ = ["_fracture_clipped", "_clip_pairs_tagged"]
 
@@ -76,7 +76,7 @@ def _shared_tag(ta: np.ndarray, tb: np.ndarray) -> np.ndarray:
     return np.where(in0, a0, np.where(in1, a1, -1))
 
 
-def _clip_pairs_tagged(V, F, pair_tri, vrow, vplane, bis_normal, bis_offset):
+def _clip_pairs_tagged(V, F, pair_tri, vrow, vplane, bis_normal, bis_offset, tri_xyz=None):
     """Clip each pair's triangle by the planes it violates, recording the planes of every point.
 
     Sutherland-Hodgman over all pairs at once, as
@@ -97,6 +97,9 @@ def _clip_pairs_tagged(V, F, pair_tri, vrow, vplane, bis_normal, bis_offset):
         Violation ``r``: pair ``vrow[r]`` crosses plane ``vplane[r]`` (sorted by pair, then plane).
     bis_normal, bis_offset : (E, 3), (E,) float64
         The bisector planes.
+    tri_xyz : (F, 3, 3) float64, optional
+        ``V[F]`` (the solid's cached :attr:`~fracture.volume.solid._Solid.triangles`), else
+        gathered here.
 
     Returns
     -------
@@ -125,7 +128,7 @@ def _clip_pairs_tagged(V, F, pair_tri, vrow, vplane, bis_normal, bis_offset):
     w1 = width + 1
     rec = np.full((n_pairs, w1, 7), -1.0)
     tri = F[pair_tri[by]]
-    rec[:, :3, :3] = _rows(V, tri)
+    rec[:, :3, :3] = _rows(V, tri) if tri_xyz is None else _rows(tri_xyz, pair_tri[by])
     rec[:, :3, 3] = tri
     rec[:, :3, 6] = _CORNER_EDGES
     rec[:, 3] = rec[:, 0]
@@ -236,10 +239,10 @@ def _pairs_and_sides(solid: _Solid, cells: VoronoiCells, tree: cKDTree, cell_lo,
     bis_normal, bis_offset = cells.all_planes()
     indptr = cells.indptr
     cell_nplanes = np.diff(indptr)
-    t = _rows(V, _rows(F, mixed))
+    tab = solid.triangles
     if len(cell_lo) * len(mixed) <= tol.CLIPPED_DENSE_PAIRS:
         # few enough for one dense (cells, triangles) bounding-box test
-        tlo, thi = t.min(axis=1).T, t.max(axis=1).T
+        tlo, thi = np.take(tab.lo_t, mixed, axis=1), np.take(tab.hi_t, mixed, axis=1)
         pad = tol.CONVEX_PLANE_RELATIVE * solid.prep.diagonal
         clo, chi = (cell_lo - pad).T[:, :, None], (cell_hi + pad).T[:, :, None]
         # one axis at a time: a reduction over a last axis of 3 costs more than the comparisons
@@ -250,8 +253,7 @@ def _pairs_and_sides(solid: _Solid, cells: VoronoiCells, tree: cKDTree, cell_lo,
     else:
         # a triangle within r of its centre c meets cell i only if |c - s_i| <= d_nn(c) + 2 r
         # (a point of it nearer s_i than any seed is within r of c): one ball query per triangle
-        c = t.mean(axis=1)
-        r = np.sqrt(((t - c[:, None]) ** 2).sum(axis=2).max(axis=1))
+        c, r = _rows(tab.centre, mixed), np.take(tab.radius, mixed)
         d_nn = tree.query(c)[0]
         reach = d_nn + 2.0 * r + tol.CONVEX_PLANE_RELATIVE * solid.prep.diagonal
         lists = tree.query_ball_point(c, reach, return_sorted=False)
@@ -263,7 +265,7 @@ def _pairs_and_sides(solid: _Solid, cells: VoronoiCells, tree: cKDTree, cell_lo,
     # margin scaled to match)
     pad = tol.CONVEX_PLANE_RELATIVE * solid.prep.diagonal
     tri = _rows(F, pair_tri)
-    p = _rows(V, tri)                                                  # (K, 3, 3)
+    p = _rows(tab.xyz, pair_tri)                                       # (K, 3, 3)
     si = _rows(cells.seeds, pair_cell)
     si2 = np.einsum("ij,ij->i", si, si)
     far = np.zeros(len(pair_cell), bool)
@@ -328,7 +330,6 @@ def _drop_redundant(solid: _Solid, pair_cell, pair_tri, vrow, vplane, corner_xyz
     pair_cell, pair_tri, vrow, vplane
         The same, with fewer pairs and violations (``vrow`` renumbered).
     """
-    V, F = solid.prep.vertices, solid.prep.faces
     eps = tol.CLIPPED_REDUNDANT_RELATIVE * solid.prep.diagonal
     n_pairs = len(pair_cell)
     n_viol = np.bincount(vrow, minlength=n_pairs)
@@ -342,14 +343,13 @@ def _drop_redundant(solid: _Solid, pair_cell, pair_tri, vrow, vplane, corner_xyz
     has = np.flatnonzero(np.take(is_heavy, vrow) & (f >= 0))
     fh = np.take(f, has)
     fs = np.take(face_size, fh)
-    t = _rows(V, _rows(F, pair_tri))
+    tab = solid.triangles
     with np.errstate(invalid="ignore", divide="ignore"):
-        nrm = cross3(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
-        nrm /= np.sqrt(np.einsum("ij,ij->i", nrm, nrm))[:, None]
-        off = np.einsum("ij,ij->i", nrm, t[:, 0])
-        # every corner of each violated face against its pair's triangle plane
-        pr = np.repeat(np.take(vrow, has), fs)
-        d = _plane_dist(_rows(corner_xyz, np.repeat(np.take(fstart, fh), fs) + _ramp(fs)), _rows(nrm, pr), np.take(off, pr))
+        # every corner of each violated face against its pair's triangle plane (the triangles'
+        # unit normals and offsets: per mesh, cached)
+        pt = np.take(pair_tri, np.repeat(np.take(vrow, has), fs))
+        d = _plane_dist(_rows(corner_xyz, np.repeat(np.take(fstart, fh), fs) + _ramp(fs)), _rows(tab.normal, pt),
+                        np.take(tab.offset, pt))
     runs = np.cumsum(fs) - fs
     dmin, dmax = np.minimum.reduceat(d, runs), np.maximum.reduceat(d, runs)
     # (NaN from a degenerate triangle or corner: neither test holds, every plane kept)
@@ -425,7 +425,8 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
     pair_cell, pair_tri, vrow, vplane = _pairs_and_sides(solid, cells, tree, cell_lo, cell_hi, mixed, vert_cell)
     pair_cell, pair_tri, vrow, vplane = _drop_redundant(
         solid, pair_cell, pair_tri, vrow, vplane, corner_xyz, fstart, face_size, face_of_plane)
-    poly, poly_vid, poly_size, poly_tag = _clip_pairs_tagged(V, F, pair_tri, vrow, vplane, bis_normal, bis_offset)
+    poly, poly_vid, poly_size, poly_tag = _clip_pairs_tagged(V, F, pair_tri, vrow, vplane, bis_normal, bis_offset,
+                                                           solid.triangles.xyz)
     ok = poly_size >= 3
     pair_cell, pair_tri, poly, poly_vid, poly_size, poly_tag = (
         pair_cell[ok], pair_tri[ok], poly[ok], poly_vid[ok], poly_size[ok], poly_tag[ok])
@@ -710,19 +711,7 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
             _corner_planar_uv(uv_all, verts, inv[int_tris], bis_normal[tplane[int_tris]])
         ext_tris = np.flatnonzero(exterior)
         if len(ext_tris):
-            corner = inv[ext_tris].reshape(-1)
-            src = np.repeat(tsrc[ext_tris], 3)
-            fs3 = _rows(F, src)
-            a, b, c = (_rows(V, fs3[:, kk]) for kk in range(3))
-            p = verts[corner]
-            v0, v1, v2 = b - a, c - a, p - a
-            d00, d01, d11 = (v0 * v0).sum(1), (v0 * v1).sum(1), (v1 * v1).sum(1)
-            d20, d21 = (v2 * v0).sum(1), (v2 * v1).sum(1)
-            den = d00 * d11 - d01 * d01
-            bv = (d11 * d20 - d01 * d21) / den
-            bw = (d00 * d21 - d01 * d20) / den
-            uvt = _rows(prep.uv, fs3)
-            uv_all[corner] = (1 - bv - bw)[:, None] * uvt[:, 0] + bv[:, None] * uvt[:, 1] + bw[:, None] * uvt[:, 2]
+            _surface_uv(uv_all, verts, inv[ext_tris], tsrc[ext_tris], solid.uv_barycentric)
     # source faces per island
     src_pairs = np.stack([isl.rank[exterior], prep.face_index[tsrc[exterior]]], axis=1)
     src_pairs = src_pairs[src_pairs[:, 1] >= 0]

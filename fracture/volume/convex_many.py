@@ -28,7 +28,7 @@ from ..finish import cross3, support_points_batch
 from ..voronoi import VoronoiCells
 from .polytopes import _convex_fragments, _fan, _fan_polygons, _open_cells, _per_cell
 from .solid import _Solid
-from .vec import _corner_planar_uv, _ramp, _unique_cell_points, _unique_values, _used
+from .vec import _corner_planar_uv, _ramp, _surface_uv, _unique_cell_points, _unique_values, _used
 
 __all__ = ["_fracture_convex_many"]
 
@@ -340,18 +340,7 @@ def _fracture_convex_many(solid: _Solid, cells: VoronoiCells):
             _corner_planar_uv(uv_all, verts, inv[int_tris], bis_normal[tplane[int_tris]])
         ext_tris = np.flatnonzero(exterior)
         if len(ext_tris):
-            corner = inv[ext_tris].reshape(-1)
-            src = np.repeat(tsrc[ext_tris], 3)
-            a, b, c = (V[F[src, k]] for k in range(3))
-            p = verts[corner]
-            v0, v1, v2 = b - a, c - a, p - a
-            d00, d01, d11 = (v0 * v0).sum(1), (v0 * v1).sum(1), (v1 * v1).sum(1)
-            d20, d21 = (v2 * v0).sum(1), (v2 * v1).sum(1)
-            den = d00 * d11 - d01 * d01
-            bv = (d11 * d20 - d01 * d21) / den
-            bw = (d00 * d21 - d01 * d20) / den
-            uvt = prep.uv[F[src]]
-            uv_all[corner] = (1 - bv - bw)[:, None] * uvt[:, 0] + bv[:, None] * uvt[:, 1] + bw[:, None] * uvt[:, 2]
+            _surface_uv(uv_all, verts, inv[ext_tris], tsrc[ext_tris], solid.uv_barycentric)
     # collider points: support points along the Fibonacci directions. An input vertex none of whose
     # triangles was clipped has the solid's own neighbourhood in the fragment, so (convex solid) it
     # is extreme in a direction only if it is the whole solid's support point there: the search

@@ -7,9 +7,12 @@ face index as ``face_id``, a reserved ``run_original_id``) in a small LRU
 cache, so repeated fractures of one mesh (the real-time case: a prop breaking
 again and again) skip this step. Everything else the methods derive from the
 mesh alone is built on first use and cached with it (:class:`_Solid`): the
-inside-test grid, the surface occupancy table and coarse material grid of the
-boolean path, its tree of solid pieces (:class:`_Chunk`), and the convexity
-descriptions of the two convex paths (:mod:`fracture.volume.convexity`).
+inside-test grid (with its per-triangle query table), the surface occupancy
+table and coarse material grid of the boolean path, its tree of solid pieces
+(:class:`_Chunk`), the convexity descriptions of the two convex paths
+(:mod:`fracture.volume.convexity`), and what the clipping path reads of every
+triangle (:class:`_Triangles`: corners, boxes, bounding spheres, planes; and
+the barycentric UV table of a textured mesh).
 
 Meshes that are several bodies become one solid: closed bodies that overlap
 (convex-decomposition collision meshes) or that touch along edges
@@ -28,7 +31,7 @@ import trimesh
 
 from .. import tolerances as tol
 from ..errors import FractureError, FractureWarning, UnrepairableMeshError
-from ..finish import fibonacci_directions
+from ..finish import cross3, fibonacci_directions
 from ..prepare import PreparedMesh, edge_topology, n_bodies, prepare_mesh
 from ..topology import weld_meshgl
 from ..voronoi import ParityGrid, VoronoiCells
@@ -74,13 +77,36 @@ class _Solid:
     _convex_local: bool | None = None
     _support_ids: np.ndarray | None = None
     _edge_max: float | None = None
+    _triangles: "_Triangles | None" = None
+    _uv_barycentric: np.ndarray | None = None
 
     @property
     def grid(self) -> ParityGrid:
         """Ray-parity inside test of the prepared mesh (cached)."""
         if self._grid is None:
-            self._grid = ParityGrid(self.prep.vertices, self.prep.faces)
+            self._grid = ParityGrid(self.prep.vertices, self.prep.faces, reuse=True)
         return self._grid
+
+    @property
+    def triangles(self) -> "_Triangles":
+        """What the clipping path reads of every prepared triangle, whatever the seeds (cached)."""
+        if self._triangles is None:
+            self._triangles = _Triangles.of(self.prep.vertices, self.prep.faces)
+        return self._triangles
+
+    @property
+    def uv_barycentric(self) -> np.ndarray:
+        """(F, 19) float64 per prepared triangle ``(a, b, c)``, for barycentric UVs of points on it
+        (``has_uv`` only; cached): ``a`` (3), ``v0 = b - a`` (3), ``v1 = c - a`` (3), ``v0.v0``,
+        ``v0.v1``, ``v1.v1``, ``v0.v0 * v1.v1 - (v0.v1)**2``, the corners' UVs (2 each)."""
+        if self._uv_barycentric is None:
+            v, f = self.prep.vertices, self.prep.faces
+            a, b, c = (np.take(v, f[:, k], axis=0) for k in range(3))
+            v0, v1 = b - a, c - a
+            d00, d01, d11 = (v0 * v0).sum(1), (v0 * v1).sum(1), (v1 * v1).sum(1)
+            uvt = np.take(self.prep.uv, f, axis=0).reshape(-1, 6)
+            self._uv_barycentric = np.column_stack([a, v0, v1, d00, d01, d11, d00 * d11 - d01 * d01, uvt])
+        return self._uv_barycentric
 
     def _touched_voxels(self, g: int) -> tuple[np.ndarray, np.ndarray]:
         """(voxel size (3,), touched (G, G, G) bool): the voxels of a ``g``-per-axis grid over the
@@ -288,6 +314,48 @@ class _Solid:
         if self._trimesh is None:
             self._trimesh = trimesh.Trimesh(self.prep.vertices, self.prep.faces, process=False, validate=False)
         return self._trimesh
+
+
+@dataclass(eq=False)
+class _Triangles:
+    """Per-triangle data of a prepared mesh that the clipping path (:mod:`fracture.volume.clipped`)
+    gathers for its (cell, triangle) pairs: built once per solid, not per fracture. Every row is
+    computed as the clipping path computed it for its pairs, so gathering gives the same bits.
+
+    Attributes
+    ----------
+    xyz : (F, 3, 3) float64
+        The corners.
+    lo_t, hi_t : (3, F) float64
+        The bounding box, one row per axis.
+    centre : (F, 3) float64
+        Mean of the corners.
+    radius : (F,) float64
+        Largest corner distance from ``centre``.
+    normal : (F, 3) float64
+        Unit normal ``(b - a) x (c - a)`` normalised (NaN for a degenerate triangle).
+    offset : (F,) float64
+        ``normal . a``.
+    """
+
+    xyz: np.ndarray
+    lo_t: np.ndarray
+    hi_t: np.ndarray
+    centre: np.ndarray
+    radius: np.ndarray
+    normal: np.ndarray
+    offset: np.ndarray
+
+    @classmethod
+    def of(cls, vertices: np.ndarray, faces: np.ndarray) -> "_Triangles":
+        t = np.take(vertices, faces, axis=0)
+        c = t.mean(axis=1)
+        r = np.sqrt(((t - c[:, None]) ** 2).sum(axis=2).max(axis=1))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            nrm = cross3(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
+            nrm /= np.sqrt(np.einsum("ij,ij->i", nrm, nrm))[:, None]
+            off = np.einsum("ij,ij->i", nrm, t[:, 0])
+        return cls(t, np.ascontiguousarray(t.min(axis=1).T), np.ascontiguousarray(t.max(axis=1).T), c, r, nrm, off)
 
 
 class _Chunk:

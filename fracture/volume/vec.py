@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..finish import planar_uv
 
 
 def _dots(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -86,5 +85,31 @@ def _corner_planar_uv(uv: np.ndarray, verts: np.ndarray, tris: np.ndarray, norma
     """Write planar UVs (:func:`fracture.finish.planar_uv`) of the corners of triangles ``tris``
     (T, 3) into ``uv`` (V, 2), each corner projected by its triangle's normal ``normals`` (T, 3)
     (a vertex shared by several such triangles gets the last one's)."""
+    # planar_uv's choice (the axis plane most perpendicular to the normal: |n_y| largest -> (x, z),
+    # |n_x| -> (z, y), else (x, y)) made once per triangle, and the coordinates copied as it copies them
     corner = tris.reshape(-1)
-    uv[corner] = planar_uv(verts[corner], np.repeat(normals, 3, axis=0))
+    ax = np.repeat(np.argmax(np.abs(normals), axis=1), 3)
+    cu = np.where(ax == 0, 2, 0)
+    cv = np.where(ax == 1, 2, 1)
+    flat = np.take(verts, corner, axis=0).reshape(-1)
+    base = 3 * np.arange(len(corner))
+    uv[corner, 0] = np.take(flat, base + cu)
+    uv[corner, 1] = np.take(flat, base + cv)
+
+
+def _surface_uv(uv: np.ndarray, verts: np.ndarray, tris: np.ndarray, src: np.ndarray, table: np.ndarray) -> None:
+    """Write the input UVs of the corners of triangles ``tris`` (T, 3) (into ``verts``) lying on
+    input triangles ``src`` (T,) into ``uv`` (V, 2): barycentric in the source triangle, from its
+    row of ``table`` (:attr:`fracture.volume.solid._Solid.uv_barycentric`, per mesh: corner ``a``,
+    edges ``v0``, ``v1``, their dot products and the corners' UVs), one gather per corner."""
+    corner = tris.reshape(-1)
+    tb = np.take(table, np.repeat(src, 3), axis=0)
+    v2 = np.take(verts, corner, axis=0) - tb[:, 0:3]
+    v0, v1 = tb[:, 3:6], tb[:, 6:9]
+    d00, d01, d11, den = tb[:, 9], tb[:, 10], tb[:, 11], tb[:, 12]
+    # (column by column: the same sums as ``(v2 * v0).sum(1)``, ((x0 + x1) + x2), several times faster)
+    d20 = v2[:, 0] * v0[:, 0] + v2[:, 1] * v0[:, 1] + v2[:, 2] * v0[:, 2]
+    d21 = v2[:, 0] * v1[:, 0] + v2[:, 1] * v1[:, 1] + v2[:, 2] * v1[:, 2]
+    bv = (d11 * d20 - d01 * d21) / den
+    bw = (d00 * d21 - d01 * d20) / den
+    uv[corner] = (1 - bv - bw)[:, None] * tb[:, 13:15] + bv[:, None] * tb[:, 15:17] + bw[:, None] * tb[:, 17:19]
