@@ -113,9 +113,10 @@ class VoronoiCells:
         n = len(self.seeds)
         tets = self.tets[self.tet_ok]
         ii, jj = np.triu_indices(4, 1)
-        e = np.concatenate([tets[:, ii].reshape(-1, 1), tets[:, jj].reshape(-1, 1)], axis=1)
-        e = e[(e < n).all(axis=1)]
-        key = _unique_values(np.concatenate([e[:, 0] * n + e[:, 1], e[:, 1] * n + e[:, 0]]))
+        ea, eb = np.take(tets, ii, axis=1).reshape(-1), np.take(tets, jj, axis=1).reshape(-1)
+        real = (ea < n) & (eb < n)
+        ea, eb = ea[real], eb[real]
+        key = _unique_values(np.concatenate([ea * n + eb, eb * n + ea]))
         self._indptr = np.searchsorted(key, np.arange(n + 1) * n).astype(np.int64)
         self._indices = (key % n).astype(np.int64)
 
@@ -148,9 +149,11 @@ class VoronoiCells:
         """
         if self._planes is None:
             src = np.repeat(np.arange(len(self.seeds)), np.diff(self.indptr))
-            d = self.seeds[self.indices] - self.seeds[src]
-            n = d / np.linalg.norm(d, axis=1, keepdims=True)
-            mid = 0.5 * (self.seeds[self.indices] + self.seeds[src])
+            sj, si = np.take(self.seeds, self.indices, axis=0), np.take(self.seeds, src, axis=0)
+            d = sj - si
+            # (np.linalg.norm's sum of squares, ((x0 + x1) + x2), column by column)
+            n = d / np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2])[:, None]
+            mid = 0.5 * (sj + si)
             self._planes = (n, np.einsum("ij,ij->i", n, mid))
         a, b = self.indptr[i], self.indptr[i + 1]
         return self._planes[0][a:b], self._planes[1][a:b]
