@@ -3,7 +3,7 @@
 //   texel 0: position.xyz, visible (1/0)
 //   texel 1: orientation quaternion (x, y, z, w)
 //   texel 2: colour rgb (sRGB), casts shadow (1/0)
-//   texel 3: reserved
+//   texel 3: moving (1/0: its pose changed in the last few frames; the shadow map's moving part), rest reserved
 uniform sampler2D u_bodies;
 
 const int BODY_TEXELS = 4;

@@ -415,3 +415,41 @@ def test_warm_up_leaves_no_trace(renderer):
     finally:
         fresh.release()
     assert r.add_mesh(cube(1.0).vertices, cube(1.0).faces) == h + 1   # slots continue where they were
+
+
+def test_a_moving_caster_over_resting_ones_patches_the_shadow_map_and_looks_the_same(gl_ctx):
+    """Once the resting casters hold still, a frame where one body moves restores the resting depth
+    around it and redraws only it (no full redraw); every frame's picture is the one a full redraw
+    gives; a body coming to rest, or one added, goes back to full redraws."""
+    from game.render import renderer as rmod
+
+    cam = Camera(eye=(4.0, 3.5, 5.0), target=(0.0, 0.5, 0.0), aspect=W / H)
+    pair = [Renderer(gl_ctx, (W, H), shadow_size=512) for _ in range(2)]
+    try:
+        rest = [(x, 0.5, z) for x in (-1.5, 0.0, 1.5) for z in (-1.5, 0.0)]
+        for r in pair:
+            for p in rest:
+                add_cube(r, p, 0.8)
+            add_cube(r, (0.0, 0.9, 1.6), 0.5, color=(0.3, 0.4, 0.8))
+        mover = pair[0].handles()[-1]
+        full = pair[1]
+        for k in range(40):
+            pos = [(np.sin(k * 0.3) * 0.4, 0.9, 1.2 + 0.1 * np.cos(k * 0.3))]   # inside the frustum
+            for r in pair:
+                r.set_transforms([mover], pos, [(0, 0, 0, 1)])
+            full._resting_since = full._frame            # never patched: every frame a full redraw
+            a = pair[0].render(cam)
+            full.render(cam)
+            diff = np.abs(pair[0].read_pixels().astype(int) - full.read_pixels().astype(int)).max(axis=2)
+            assert (diff > 8).sum() <= 2, f"frame {k}: {(diff > 8).sum()} pixels differ"
+            assert a.shadow_casters == len(rest) + 1
+        sm = pair[0]._shadow
+        # the resting cubes were placed in frame 0: they rest from SHADOW_SETTLE_FRAMES on, and hold still
+        assert sm.patches >= 40 - rmod.SHADOW_SETTLE_FRAMES - rmod.SHADOW_STABLE_FRAMES - 1 and sm.resting_draws == 1
+        drawn = sm.full_draws
+        add_cube(pair[0], (3.0, 0.5, 3.0), 0.5)                 # a new caster: the next frame redraws all
+        pair[0].render(cam)
+        assert sm.full_draws == drawn + 1
+    finally:
+        for r in pair:
+            r.release()

@@ -5,7 +5,8 @@ Layout (shaders/common.glsl): 4 texels a body, :data:`BODIES_PER_ROW` bodies a r
 * texel 0: position xyz, visible (1/0)
 * texel 1: orientation quaternion (x, y, z, w)
 * texel 2: colour rgb (sRGB), casts shadow (1/0)
-* texel 3: reserved
+* texel 3: moving (1/0: its pose changed within the last few frames, :meth:`BodyTable.update_moving`),
+  the rest reserved
 
 A numpy mirror holds the same rows; :meth:`BodyTable.upload` writes the used
 rows once a frame when something changed. Freed slots are reused (last freed
@@ -21,6 +22,7 @@ import numpy as np
 from .settings import BODIES_PER_ROW
 
 BODY_TEXELS = 4
+NEVER = -(1 << 40)            # the frame a slot that never moved last moved in
 BODY_TEX_WIDTH = BODY_TEXELS * BODIES_PER_ROW
 
 
@@ -40,6 +42,7 @@ class BodyTable:
         rows = max(1, math.ceil(capacity / BODIES_PER_ROW))
         self._data = np.zeros((rows * BODIES_PER_ROW, BODY_TEXELS, 4), np.float32)
         self._radius = np.zeros(rows * BODIES_PER_ROW, np.float32)
+        self._moved = np.full(rows * BODIES_PER_ROW, NEVER, np.int64)   # frame of each slot's last pose change
         self.texture = self._make_texture(rows)
         self._free: list[int] = []
         self.high_water = 0           # slots [0, high_water) have been handed out at some time
@@ -67,7 +70,9 @@ class BodyTable:
             data[:len(self._data)] = self._data
             radius = np.zeros(rows * BODIES_PER_ROW, np.float32)
             radius[:len(self._radius)] = self._radius
-            self._data, self._radius = data, radius
+            moved = np.full(rows * BODIES_PER_ROW, NEVER, np.int64)
+            moved[:len(self._moved)] = self._moved
+            self._data, self._radius, self._moved = data, radius, moved
             self.gpu.release(self.texture)
             self.texture = self._make_texture(rows)
         self.high_water += 1
@@ -94,15 +99,31 @@ class BodyTable:
         b[slots, 2, :3] = colors
         b[slots, 2, 3] = casts_shadow
         self._radius[slots] = radius
+        self._moved[slots] = NEVER
         self.dirty = True
 
-    def set_poses(self, slots: np.ndarray, positions, quats_xyzw) -> bool:
-        """Positions (K, 3) and quaternions (K, 4, x y z w); True when any pose changed."""
+    def set_poses(self, slots: np.ndarray, positions, quats_xyzw, frame: int = 0) -> bool:
+        """Positions (K, 3) and quaternions (K, 4, x y z w); True when any pose changed (those slots
+        are marked moved at ``frame``)."""
         before = self._data[slots, :2].copy()
         self._data[slots, 0, :3] = positions
         self._data[slots, 1, :] = quats_xyzw
-        if np.array_equal(before, self._data[slots, :2]):
+        changed = (before != self._data[slots, :2]).any(axis=(1, 2))
+        if not changed.any():
             return False
+        self._moved[np.asarray(slots, dtype=np.intp)[changed]] = frame
+        self.dirty = True
+        return True
+
+    def update_moving(self, frame: int, settle_frames: int) -> bool:
+        """Flag as moving the slots whose pose changed within the last ``settle_frames`` frames (texel
+        3.x, read by the shadow pass); True when a flag flipped (the resting casters changed)."""
+        n = self.high_water
+        moving = (frame - self._moved[:n]) < settle_frames
+        flags = self._data[:n, 3, 0] > 0.5
+        if np.array_equal(moving, flags):
+            return False
+        self._data[:n, 3, 0] = moving
         self.dirty = True
         return True
 
@@ -121,6 +142,7 @@ class BodyTable:
     def _clear(self, slots) -> None:
         self._data[slots] = 0.0
         self._radius[slots] = 0.0
+        self._moved[slots] = NEVER
         self.dirty = True
 
     def upload(self) -> None:
@@ -140,11 +162,14 @@ class BodyTable:
         """A copy of the slots' bounding radii (body frame, from the origin), (K,) float32."""
         return self._radius[np.asarray(slots, dtype=np.intp)].copy()
 
-    def casters(self) -> tuple[np.ndarray, np.ndarray]:
-        """Bodies that are visible and cast shadows: positions (C, 3) and radii (C,), float64."""
+    def casters(self, moving: bool | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Bodies that are visible and cast shadows (``moving``: only the moving ones, or only the
+        resting ones): positions (C, 3) and radii (C,), float64."""
         n = self.high_water
         body = self._data[:n]
         mask = (body[:, 0, 3] > 0.5) & (body[:, 2, 3] > 0.5)
+        if moving is not None:
+            mask &= (body[:, 3, 0] > 0.5) == moving
         return body[mask, 0, :3].astype(np.float64), self._radius[:n][mask].astype(np.float64)
 
     # -- undo -------------------------------------------------------------------------

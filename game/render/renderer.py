@@ -17,10 +17,15 @@ Design
   group by ``add_meshes``: a break's fragments overlap heavily on screen, and
   llvmpipe shades every fragment that passes the depth test in draw order),
   minus the shadow pass in frames where no caster moved (the map is kept).
-* Shadows: the light's orthographic frustum is fitted every frame to the
-  shadow casters (:func:`game.render.shadow.fit_light`: quantised size,
-  texel-snapped centre). The map (:mod:`game.render.shadowmap`) is redrawn
-  only when a caster moved, was added or removed, or the frustum changed. The
+* Shadows: the light's orthographic frustum is fitted to the shadow casters
+  (:func:`game.render.shadow.fit_light`: quantised size, texel-snapped centre)
+  and kept while they stay inside it and it is at most one size step too big.
+  The map (:mod:`game.render.shadowmap`) is redrawn only when a caster moved,
+  was added or removed, or the frustum changed; once the resting casters have
+  held for ``SHADOW_STABLE_FRAMES``, a frame in which a few bodies move only
+  patches it (the resting map restored where they were and are, then only they
+  are drawn: a settled pile of 100 fragments under one rolling ball, 1280x720,
+  frame 16.7-20.9 -> 14.0-15.8 ms, pixel for pixel the full redraw). The
   depth pass draws light-facing faces (culling front faces instead leaks light
   along contacts with the ground), with a slope-scaled polygon offset, and
   lookups are offset 1.5 texels along the normal: no acne on lit faces,
@@ -55,12 +60,22 @@ from .lighting import srgb_to_linear, tone_map
 from .packing import pack_meshes
 from .pool import VertexPool
 from .settings import DEFAULTS, PCF_TAP_CHOICES
-from .shadow import fit_light
+from .shadow import RADIUS_STEPS_PER_OCTAVE, caster_box, fit_light, ground_footprint, quantised_radius
 from .shadowmap import ShadowMap
 from .timer import FrameTimer
 from .uniforms import UniformWriter
 
 NORMAL_BIAS_TEXELS = 1.5      # shadow lookups move this many texels along the surface normal
+#: A body whose pose changed within this many frames is a *moving* caster; the others rest, and their
+#: shadow depth is kept in the resting map (game/render/shadowmap.py).
+SHADOW_SETTLE_FRAMES = 8
+#: Frames only patch the shadow map once the resting casters have not changed for this many frames
+#: (while a pile settles its bodies come to rest one by one, and each would redraw the resting map).
+SHADOW_STABLE_FRAMES = 12
+#: ... and while the moving casters' rectangle (this frame's and last frame's) is at most this fraction
+#: of the map; beyond it every caster is redrawn.
+SHADOW_PATCH_MAX_FRACTION = 0.25
+SHADOW_PATCH_PAD_TEXELS = 2   # the rectangle's margin around the casters' projected spheres
 
 
 @dataclass
@@ -128,10 +143,16 @@ class Renderer:
         self._set_uniforms = UniformWriter()
         self.prog_mesh = self.gpu.program("mesh", {"PCF_TAPS": mesh_pcf_taps})
         self.prog_shadow = self.gpu.program("shadow")
+        self.prog_restore = self.gpu.program("shadow_restore")
+        self._vao_restore = self.gpu.vertex_array(self.prog_restore, [])   # one triangle from gl_VertexID
         self._ground = Ground(self.gpu, pcf_taps)
 
         self._shadow = ShadowMap(self.gpu, self.shadow_size)
         self._light_vp = np.eye(4, dtype=np.float32)   # the last fitted light matrix (kept without casters)
+        self._light_texel = 1.0
+        self._light_fit = None           # (centre, half size) of the casters' box the frustum was fitted to
+        self._resting_since = 0          # the frame the resting casters last changed
+        self._moving_rect = None         # texel rectangle of the moving casters drawn into the map, or None
         self._normal_bias = 0.0
         self._footprint = None                         # where casters' shadows can fall on the ground
 
@@ -213,7 +234,7 @@ class Renderer:
         casts = [1.0 if d.get("casts_shadow", True) else 0.0 for d in meshes]
         self._bodies.init(slots, colors, casts, bounding_radii([d["vertices"] for d in meshes]), visible)
         self._pool.add(handles, block, counts)
-        self._shadow.stale = True
+        self._casters_changed()
         if (m > 1) if depth_prepass is None else depth_prepass:
             self._prepass.update(handles)
             self._prepass_span = False
@@ -225,7 +246,7 @@ class Renderer:
             raise KeyError(f"no mesh with handle {handle}")
         compacted = self._pool.remove(handle)
         self._bodies.free(handle)
-        self._shadow.stale = True
+        self._casters_changed()
         if handle in self._prepass or compacted:       # a compaction moves every range
             self._prepass.discard(handle)
             self._prepass_span = False
@@ -239,8 +260,13 @@ class Renderer:
         h = np.asarray(handles, dtype=np.intp)
         if h.size == 0:
             return
-        if self._bodies.set_poses(h, positions, quats_xyzw):   # a resting scene leaves the shadow map as it is
+        if self._bodies.set_poses(h, positions, quats_xyzw, self._frame):   # a resting scene keeps the shadow map
             self._shadow.stale = True
+
+    def _casters_changed(self) -> None:
+        """A mesh came, went, or changed visibility or shadow casting: the map and the resting set change."""
+        self._shadow.stale = True
+        self._resting_since = self._frame
 
     def poses(self, handles) -> tuple[np.ndarray, np.ndarray]:
         """The bodies' poses as last set: positions (K, 3) and quaternions (K, 4, x y z w), float32 copies."""
@@ -252,14 +278,14 @@ class Renderer:
         h = np.asarray(handles, dtype=np.intp)
         if h.size:
             self._bodies.set_visible(h, flag)
-            self._shadow.stale = True
+            self._casters_changed()
 
     def set_color(self, handle: int, color) -> None:
         self._bodies.set_color(handle, color)
 
     def set_casts_shadow(self, handle: int, flag: bool) -> None:
         self._bodies.set_casts_shadow(handle, flag)
-        self._shadow.stale = True
+        self._casters_changed()
 
     @property
     def mesh_count(self) -> int:
@@ -300,9 +326,17 @@ class Renderer:
         positions, radii = self._bodies.casters()
         if len(positions) == 0:
             return 0
+        lo, hi = caster_box(positions, radii, camera.target, self.max_shadow_radius)
+        if self._light_fit is not None and _frustum_holds(lo, hi, *self._light_fit):
+            # the frustum is kept while the casters stay inside it (a rolling ball does not refit it, so
+            # the map can be patched: _shadow_pass); only where shadows can fall follows them
+            self._footprint = ground_footprint(lo, hi, self.light_dir, self.ground_y, self._light_texel)
+            return len(positions)
         light = fit_light(positions, radii, camera.target, self.light_dir, shadow_size=self.shadow_size,
                           max_radius=self.max_shadow_radius, ground_y=self.ground_y)
+        self._light_fit = ((lo + hi) / 2.0, quantised_radius(lo, hi))
         self._light_vp = light.view_proj
+        self._light_texel = light.texel
         self._normal_bias = NORMAL_BIAS_TEXELS * light.texel
         self._footprint = light.footprint
         return len(positions)
@@ -346,7 +380,8 @@ class Renderer:
         and the ``<=`` shading pass only appear once fracture debris exists, so
         without this the first break's frame paid ~4 ms of LLVM compilation on
         top of the break itself. Two frames are drawn: one with a lone mesh
-        (shading with ``<``) and one with a debris group (pre-pass, ``<=``).
+        (shading with ``<``) and one with a debris group (pre-pass, ``<=``), then
+        the shadow map's restore pass once (used only once a scene settles).
         Vertex pool, body slots, frame count and stats are restored exactly as
         they were (the pool's and the body table's snapshots); the throw-away
         vertices are cleared on the GPU. Nothing is timed.
@@ -366,6 +401,16 @@ class Renderer:
                 made += hs
                 self.set_transforms(hs, np.tile(t, (len(hs), 1)), np.tile([0, 0, 0, 1.0], (len(hs), 1)))
                 self._render(camera, target)
+            # and the shadow map's restore pass (patches appear only once a scene settles)
+            sm = self._shadow
+            sm.fbo.use()
+            sm.fbo.scissor = (0, 0, 1, 1)
+            self.ctx.enable(self.ctx.DEPTH_TEST)
+            try:
+                self._restore_pass()
+            finally:
+                sm.fbo.scissor = None
+                self.ctx.disable(self.ctx.DEPTH_TEST)
             self.ctx.finish()
         finally:
             self._pool.restore(pool)
@@ -384,6 +429,8 @@ class Renderer:
         if self.auto_aspect:
             camera.aspect = width / max(height, 1)
         stats.gpu_ms = self._timer.select(self._frame)    # the GPU time of a frame a few frames ago
+        if self._bodies.update_moving(self._frame, SHADOW_SETTLE_FRAMES):
+            self._resting_since = self._frame               # a body came to rest or started moving
         self._bodies.upload()
         used = self._pool.used
         casters = self._update_light(camera) if used else 0
@@ -406,16 +453,82 @@ class Renderer:
     def _shadow_pass(self, light_vp: bytes, casters: int, used: int) -> None:
         """Faces towards the light (back faces culled: culling front faces instead leaks light
         where a body's bottom touches the ground); slope-scaled polygon offset + the normal
-        offset on lookup against acne. Only when the map must be redrawn."""
-        if not self._shadow.begin(light_vp) or not casters:
+        offset on lookup against acne. Only when the map must be redrawn.
+
+        Every caster is drawn, unless the resting casters have held for ``SHADOW_STABLE_FRAMES``
+        and the moving ones cover a small rectangle: then the map is patched (:meth:`_patch_shadow`)."""
+        sm = self._shadow
+        if not casters or (not sm.stale and sm.drawn_with(light_vp)):
             return
+        rect = self._caster_rect()
+        region = None
+        if (rect is not None and sm.drawn_with(light_vp)
+                and self._frame - self._resting_since >= SHADOW_STABLE_FRAMES):
+            region = rect if self._moving_rect is None else _rect_union(rect, self._moving_rect)
+            if _rect_area(region) > SHADOW_PATCH_MAX_FRACTION * sm.size * sm.size:
+                region = None
         ctx = self.ctx
         ctx.cull_face = "back"
-        ctx.polygon_offset = (2.0, 4.0)
         self._bodies.texture.use(0)
-        self._set_uniforms(self.prog_shadow, {"u_bodies": 0, "u_light_vp": light_vp, "u_all_bodies": 0.0})
-        self._draw(self._vao_shadow, ctx.TRIANGLES, used, used // 3)
+        if region is None:
+            sm.begin(light_vp)
+            self._draw_casters(light_vp, used, 0.0)
+        else:
+            self._patch_shadow(light_vp, used, region)
+        self._moving_rect = rect
         ctx.polygon_offset = (0.0, 0.0)
+
+    def _draw_casters(self, light_vp: bytes, used: int, subset: float) -> None:
+        """Casters into the bound map: ``subset`` 0 every one, 1 the resting ones, 2 the moving ones."""
+        self.ctx.polygon_offset = (2.0, 4.0)
+        self._set_uniforms(self.prog_shadow, {"u_bodies": 0, "u_light_vp": light_vp, "u_all_bodies": 0.0,
+                                              "u_subset": subset})
+        self._draw(self._vao_shadow, self.ctx.TRIANGLES, used, used // 3)
+
+    def _patch_shadow(self, light_vp: bytes, used: int, region) -> None:
+        """The resting map (redrawn if its light changed or it was invalidated), then, inside
+        ``region`` only: the resting depth restored over what the moving casters covered, and the
+        moving casters drawn again where they are now."""
+        sm = self._shadow
+        if sm.resting_light != light_vp or sm.resting_frame < self._resting_since:
+            sm.begin_resting(light_vp, self._frame)
+            self._draw_casters(light_vp, used, 1.0)
+        sm.begin_patch(light_vp)
+        x0, y0, x1, y1 = region
+        sm.fbo.scissor = (x0, y0, x1 - x0, y1 - y0)
+        try:
+            self._restore_pass()
+            self._draw_casters(light_vp, used, 2.0)
+        finally:
+            sm.fbo.scissor = None
+
+    def _restore_pass(self) -> None:
+        """Depth from the resting map into the bound map (under its scissor), compared with nothing."""
+        ctx = self.ctx
+        ctx.polygon_offset = (0.0, 0.0)
+        self._shadow.resting.use(2)
+        self._set_uniforms(self.prog_restore, {"u_resting": 2})
+        ctx.depth_func = "1"
+        try:
+            self._draw(self._vao_restore, ctx.TRIANGLES, 3, 1)
+        finally:
+            ctx.depth_func = "<"
+
+    def _caster_rect(self):
+        """Texel rectangle ``(x0, y0, x1, y1)`` of the moving casters' spheres in the light's view, or None."""
+        pos, rad = self._bodies.casters(moving=True)
+        if not len(pos):
+            return None
+        m = np.asarray(self._light_vp, dtype=np.float64)
+        clip = np.c_[pos, np.ones(len(pos))] @ m.T           # orthographic: w = 1
+        size = self._shadow.size
+        xy = (clip[:, :2] * 0.5 + 0.5) * size
+        r = rad / max(self._light_texel, 1e-12) + SHADOW_PATCH_PAD_TEXELS
+        lo = np.clip(np.floor((xy - r[:, None]).min(axis=0)), 0, size).astype(int)
+        hi = np.clip(np.ceil((xy + r[:, None]).max(axis=0)), 0, size).astype(int)
+        if (hi <= lo).any():
+            return None
+        return int(lo[0]), int(lo[1]), int(hi[0]), int(hi[1])
 
     def _main_pass(self, camera: Camera, target, view_proj: bytes, light_vp: bytes, casters: int, used: int) -> None:
         ctx = self.ctx
@@ -507,3 +620,21 @@ class Renderer:
 
     def __exit__(self, *exc):
         self.release()
+
+
+def _rect_union(a, b):
+    return min(a[0], b[0]), min(a[1], b[1]), max(a[2], b[2]), max(a[3], b[3])
+
+
+def _rect_area(r) -> int:
+    return max(r[2] - r[0], 0) * max(r[3] - r[1], 0)
+
+
+def _frustum_holds(lo: np.ndarray, hi: np.ndarray, center: np.ndarray, radius: float) -> bool:
+    """Whether a frustum fitted to a box of half size ``radius`` around ``center`` still serves the box
+    ``lo``/``hi``: its corners lie within ``radius`` of ``center`` (inside the frustum, depth included),
+    and it is not more than one quantisation step smaller (the shadows keep their resolution)."""
+    corners = np.array([[(lo, hi)[i][0], (lo, hi)[j][1], (lo, hi)[k][2]] for i in (0, 1) for j in (0, 1) for k in (0, 1)])
+    if np.linalg.norm(corners - center, axis=1).max() > radius:
+        return False
+    return quantised_radius(lo, hi) >= radius * 2.0 ** (-1.0 / RADIUS_STEPS_PER_OCTAVE) * (1 - 1e-9)
