@@ -1055,3 +1055,24 @@ def test_surface_uv_table_matches_barycentric_arithmetic():
     got = np.zeros((900, 2))
     vec._corner_planar_uv(got, verts, tris, nrm)
     np.testing.assert_array_equal(got.view(np.uint64), planar_uv(verts, np.repeat(nrm, 3, axis=0)).view(np.uint64))
+
+
+@pytest.mark.parametrize("name, clipping", [("bunny.obj", True), ("torus", True), ("cylinder", False)])
+def test_precompute_builds_the_per_mesh_data(name, clipping):
+    """fracture.precompute(mesh, "volume") (the game's load-time step) leaves the breaks only the
+    work their seeds decide: the inside-test grid with its query table, the convexity descriptions
+    and, where the clipping path can run, the per-triangle tables exist before the first fracture,
+    and fracturing builds none of them again."""
+    m = _clip_mesh(name) if name != "cylinder" else fracture.shape_by_name("cylinder")
+    fracture.clear_caches()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FractureWarning)
+        fracture.precompute(m, "volume")
+        s = solid_for(m)
+        assert s._grid is not None and s._grid._table is not None
+        assert s._convex is not None and s._convex_many is not None
+        assert (s._triangles is not None) == clipping
+        before = (s._grid, s._convex, s._triangles)
+        pts = fracture.sample_seeds(m, 20, np.random.default_rng(8))
+        fracture.fracture_mesh(m, method="volume", points=pts)
+        assert (s._grid, s._convex, s._triangles) == before

@@ -108,6 +108,25 @@ class _Solid:
             self._uv_barycentric = np.column_stack([a, v0, v1, d00, d01, d11, d00 * d11 - d01 * d01, uvt])
         return self._uv_barycentric
 
+    def warm(self) -> None:
+        """Build now the per-mesh data every fracture of this solid reads, whatever its seeds: the
+        inside-test grid, the convexity descriptions, and, where the clipping path can run (no caps,
+        neither convex path), the per-triangle tables (:attr:`triangles`, :attr:`uv_barycentric`).
+
+        :func:`solid_for` calls it when it prepares a solid, so that
+        :func:`fracture.precompute` (``method="volume"``, what the game runs at load) leaves the
+        first break only the work its seeds decide. Built lazily otherwise; the same values.
+        """
+        self.grid
+        cs, many = self.convex, self.convex_many
+        if cs is not None:
+            self.convex_local  # (read where the cost model prefers the many-plane path)
+        clipping = cs is None and not many and self.prep.cap is None
+        if clipping:
+            self.triangles
+        if self.has_uv and (many or clipping):
+            self.uv_barycentric
+
     def _touched_voxels(self, g: int) -> tuple[np.ndarray, np.ndarray]:
         """(voxel size (3,), touched (G, G, G) bool): the voxels of a ``g``-per-axis grid over the
         solid's box that some surface triangle's bounding box touches."""
@@ -497,6 +516,7 @@ def solid_for(mesh: trimesh.Trimesh) -> _Solid:
     if man.status() != m3.Error.NoError:
         raise FractureError(f"manifold3d rejects the prepared mesh ({man.status()}); it is not a closed 2-manifold")
     s = _Solid(prep=prep, manifold=man, run_id=rid, lo=v.min(axis=0), hi=v.max(axis=0), has_uv=has_uv)
+    s.warm()
     if key is not None:
         _CACHE[key] = s
         if len(_CACHE) > _CACHE_SIZE:
