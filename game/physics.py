@@ -313,10 +313,13 @@ class Physics:
         for k, h in enumerate(pieces):   # one %-format per piece (an island has ~100 pieces, ~1500 points)
             h = np.asarray(h, dtype=np.float64)
             n = len(h)
-            idx = np.arange(base_index, base_index + n - 2)
+            # Bullet's loader adds every face corner to the piece's hull, then reduces it to its hull
+            # (read in PhysicsServerCommandProcessor.cpp): faces that name each point once are enough,
+            # and a third of a fan's corners (88 pieces of 16 points: 5.2 -> 4.1 ms a compound)
+            tri = (np.minimum(np.arange(-(-n // 3) * 3), n - 1) + base_index).reshape(-1, 3)
             chunks.append(f"o p{k}\n")
             chunks.append(("v %.9g %.9g %.9g\n" * n) % tuple(h.ravel().tolist()))
-            chunks.append(("f %d %d %d\n" * len(idx)) % tuple(np.column_stack([idx, idx + 1, idx + 2]).ravel().tolist()))
+            chunks.append(("f %d %d %d\n" * len(tri)) % tuple(tri.ravel().tolist()))
             base_index += n
         path = os.path.join(self._tmpdir, f"c{next(self._names)}.obj")
         with open(path, "w") as fh:
