@@ -433,7 +433,7 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
     cols = np.arange(poly.shape[1])
     valid = cols[None, :] < poly_size[:, None]
     # vertex ids: input vertices by index, new points by (cell, exact coordinates)
-    pt_cell = np.broadcast_to(pair_cell[:, None], poly_vid.shape)[valid]
+    pt_cell = np.repeat(pair_cell, poly_size)                   # (the valid points in row order)
     pt_vid, pt_xyz, pt_tag = poly_vid[valid], poly[valid], poly_tag[valid]
     is_new = pt_vid < 0
     new_key = np.concatenate([pt_cell[is_new, None].astype(np.float64), pt_xyz[is_new]], axis=1)
@@ -445,19 +445,21 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
     pt_gid = np.empty(len(pt_vid), np.int64)
     pt_gid[~is_new] = pt_vid[~is_new]
     pt_gid[is_new] = nV + uinv
-    poly_gid = np.full(poly_vid.shape, -1, np.int64)
-    poly_gid[valid] = pt_gid
     all_pts = np.vstack([V, new_pts[:, 1:], np.where(np.isfinite(centres), centres, 0.0)])
     corner_base = nV + n_new
     # (a) clipped-triangle edges on a plane: reversed, they bound that plane's face of the cell
-    nxt = np.where(cols[None, :] + 1 < poly_size[:, None], cols[None, :] + 1, 0)
-    tag_next = np.take_along_axis(poly_tag, np.repeat(nxt[:, :, None], 2, axis=2), axis=1)
-    on = _shared_tag(poly_tag, tag_next)
-    on[~valid] = -1
-    rs, js = np.nonzero(on >= 0)
-    a_plane = on[rs, js]
-    a_from = poly_gid[rs, nxt[rs, js]]
-    a_to = poly_gid[rs, js]
+    # (over the polygons' points back to back, in row order: each point's successor is the next
+    # one, the last of a polygon's its first)
+    pt_next = np.arange(1, len(pt_vid) + 1)
+    pt_end = np.cumsum(poly_size)
+    pt_start = pt_end - poly_size
+    pt_next[pt_end - 1] = pt_start
+    on = _shared_tag(pt_tag, np.take(pt_tag, pt_next, axis=0))
+    sel = np.flatnonzero(on >= 0)
+    rs = np.take(np.repeat(np.arange(len(poly_size)), poly_size), sel)
+    a_plane = np.take(on, sel)
+    a_from = np.take(pt_gid, np.take(pt_next, sel))
+    a_to = np.take(pt_gid, sel)
 
     # ---- the cells' corners' inside tests
     used_tets = _used(corner_vertex, len(tets))
@@ -666,7 +668,8 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
 
     # ---- all triangles of all cells; exactness checks per cell
     tf, j = _fan(poly_size)
-    ext_tri = np.stack([poly_gid[tf, 0], poly_gid[tf, j], poly_gid[tf, j + 1]], axis=1)
+    tf0 = np.take(pt_start, tf)
+    ext_tri = np.stack([np.take(pt_gid, tf0), np.take(pt_gid, tf0 + j), np.take(pt_gid, tf0 + j + 1)], axis=1)
     whole_tris = np.flatnonzero(whole)
     tri_all = np.concatenate([int_tri, ext_tri, _rows(F, whole_tris)])
     tcell = np.concatenate([int_cell, pair_cell[tf], corner_cell[whole_tris, 0]])
