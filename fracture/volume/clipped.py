@@ -207,7 +207,7 @@ def _clip_pairs_tagged(V, F, pair_tri, vrow, vplane, bis_normal, bis_offset, tri
         src, dst, src_flat, dst_flat = dst, src, dst_flat, src_flat
     back = np.empty_like(by)
     back[by] = np.arange(n_pairs)
-    rec = rec[back, :width]
+    rec = np.take(rec, back, axis=0)[:, :width]                # (whole rows: a contiguous gather)
     poly, poly_vid, poly_size = rec[:, :, :3], rec[:, :, 3].astype(np.int64), size[back]
     poly_tag = rec[:, :, 4:6].astype(np.int64)
     poly_vid[cols[None, :width] >= poly_size[:, None]] = -1
@@ -427,11 +427,10 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
         solid, pair_cell, pair_tri, vrow, vplane, corner_xyz, fstart, face_size, face_of_plane)
     poly, poly_vid, poly_size, poly_tag = _clip_pairs_tagged(V, F, pair_tri, vrow, vplane, bis_normal, bis_offset,
                                                            solid.triangles.xyz)
+    # the points of the polygons with 3 or more, in row order (the others: nothing in the cell)
     ok = poly_size >= 3
-    pair_cell, pair_tri, poly, poly_vid, poly_size, poly_tag = (
-        pair_cell[ok], pair_tri[ok], poly[ok], poly_vid[ok], poly_size[ok], poly_tag[ok])
-    cols = np.arange(poly.shape[1])
-    valid = cols[None, :] < poly_size[:, None]
+    valid = (np.arange(poly.shape[1])[None, :] < poly_size[:, None]) & ok[:, None]
+    pair_cell, pair_tri, poly_size = pair_cell[ok], pair_tri[ok], poly_size[ok]
     # vertex ids: input vertices by index, new points by (cell, exact coordinates)
     pt_cell = np.repeat(pair_cell, poly_size)                   # (the valid points in row order)
     pt_vid, pt_xyz, pt_tag = poly_vid[valid], poly[valid], poly_tag[valid]
