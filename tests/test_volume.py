@@ -1076,3 +1076,17 @@ def test_precompute_builds_the_per_mesh_data(name, clipping):
         pts = fracture.sample_seeds(m, 20, np.random.default_rng(8))
         fracture.fracture_mesh(m, method="volume", points=pts)
         assert (s._grid, s._convex, s._triangles) == before
+
+
+def test_unique_inverse_matches_numpy():
+    """vec._unique_inverse is np.unique(return_inverse=True) (the inverse flat), on keys with and
+    without repeats, any shape, empty included."""
+    import fracture.volume.vec as vec
+
+    rng = np.random.default_rng(9)
+    for a in (rng.integers(0, 50, (400, 3)), rng.integers(0, 1 << 50, 1000), np.arange(7)[::-1], np.zeros(0, np.int64)):
+        u, inv = vec._unique_inverse(a)
+        wu, winv = np.unique(a, return_inverse=True)
+        np.testing.assert_array_equal(u, wu)
+        np.testing.assert_array_equal(inv, winv.reshape(-1))
+        assert inv.dtype == np.int64

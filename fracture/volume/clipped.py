@@ -55,7 +55,8 @@ from .convex_many import _plane_dist
 from .faces2d import _loops, _triangulate_faces, _triangulate_faces_one_by_one
 from .polytopes import _fan, _fan_polygons, _open_cells, _per_cell
 from .solid import _Solid
-from .vec import _corner_planar_uv, _ramp, _rows, _stable_order, _surface_uv, _unique_cell_points, _used
+from .vec import (_corner_planar_uv, _ramp, _rows, _stable_order, _surface_uv, _unique_cell_points, _unique_inverse,
+                  _used)
 
 __all__ = ["_fracture_clipped", "_clip_pairs_tagged"]
 
@@ -278,7 +279,7 @@ def _pairs_and_sides(solid: _Solid, cells: VoronoiCells, tree: cKDTree, cell_lo,
     pair_cell, pair_tri = np.take(pair_cell, near), np.take(pair_tri, near)
     # each (cell, corner) once against the cell's planes
     corner_key = pair_cell[:, None] * nV + _rows(F, pair_tri)
-    ucorner, corner_of = np.unique(corner_key, return_inverse=True)
+    ucorner, corner_of = _unique_inverse(corner_key)
     corner_of = corner_of.reshape(-1, 3)
     ucell, uvert = ucorner // nV, ucorner % nV
     cnt = cell_nplanes[ucell]
@@ -685,7 +686,7 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
     # ---- islands: connected components of each cell's triangles. Vertices are keyed by
     # (cell, point), so no component spans two cells, and as keys are sorted by cell and
     # connected_components numbers components by their first vertex, labels ascend with the cell
-    ukey, inv = np.unique((tcell[:, None] * n_all + tri_all).reshape(-1), return_inverse=True)
+    ukey, inv = _unique_inverse(tcell[:, None] * n_all + tri_all)
     inv = inv.reshape(-1, 3)
     nu = len(ukey)
     g = coo_matrix((np.ones(2 * len(inv)), (np.r_[inv[:, 0], inv[:, 1]], np.r_[inv[:, 1], inv[:, 2]])), shape=(nu, nu))

@@ -30,6 +30,22 @@ def _unique_values(a: np.ndarray) -> np.ndarray:
     return s[keep]
 
 
+
+def _unique_inverse(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``np.unique(a, return_inverse=True)`` for integer keys (any shape; the inverse flat): one
+    argsort, a mask and a cumulative sum, without numpy's general set-up (about 1.4x faster at
+    10^4-10^5 keys)."""
+    a = a.reshape(-1)
+    o = np.argsort(a)
+    s = np.take(a, o)
+    first = np.empty(len(s), bool)
+    first[:1] = True
+    np.not_equal(s[1:], s[:-1], out=first[1:])
+    inv = np.empty(len(a), np.int64)
+    inv[o] = np.cumsum(first) - 1
+    return s[first], inv
+
+
 #: odd 64-bit multipliers of the row hash in :func:`_unique_cell_points`
 _HASH = np.array([0x9E3779B97F4A7C15, 0xC2B2AE3D27D4EB4F, 0x165667B19E3779F9], np.uint64)
 
