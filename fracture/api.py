@@ -24,12 +24,6 @@ from .fragment import Fragment
 
 METHODS = ("surface", "volume")
 
-#: The surface method's fragments of a mesh that was not closed as given tile its solid when their
-#: volumes, their overlap and what they leave uncovered are each within this of the solid's volume
-#: (relative; :func:`fracture.solid_repair.tiles`), else the volume method breaks it. It is
-#: ``tolerances.VOLUME_RELATIVE``, the rounding of a partition: ``tolerances.OPEN_SURFACE_VOLUME_RELATIVE``
-#: (1e-3) let fans overlap by 0.1 % and leave as much uncovered (a damaged icosphere, 50 seeds).
-SURFACE_TILING_RELATIVE = tol.VOLUME_RELATIVE
 
 __all__ = ["fracture_mesh", "precompute", "sample_seeds", "clear_caches", "METHODS"]
 
@@ -274,7 +268,7 @@ def _surface_or_volume(mesh, n, rng, pts, impact, radius, stats, booleans=False,
     That is (issue 18) a mesh only the volume method can make one solid of (closed bodies
     touching along edges), and a mesh that was not closed as given where the fragments' fans do
     not tile its solid (their volumes, or the volume of their union, miss the solid's by more
-    than :data:`SURFACE_TILING_RELATIVE`: fans overlap or leave gaps; see
+    than ``tolerances.SURFACE_TILING_RELATIVE``: fans overlap or leave gaps; see
     :func:`fracture.solid_repair.tiles`). Not closed as given means: an open mesh closed by its
     winding-number solid (``PreparedMesh.cap``); one closed by trimesh's hole filling (faces with
     ``face_index == -1``); a mesh open at its UV seams, closed only once they are welded
@@ -312,7 +306,7 @@ def _surface_or_volume(mesh, n, rng, pts, impact, radius, stats, booleans=False,
                     else "this mesh closed by trimesh's hole filling")
         from .solid_repair import tiles
 
-        bad = tiles(frags, prep.volume, SURFACE_TILING_RELATIVE)
+        bad = tiles(frags, prep.volume, tol.SURFACE_TILING_RELATIVE)
         if bad is None:
             return frags
         why = f"the thesis closure does not tile {what} ({bad}: its fans cross the surface)"

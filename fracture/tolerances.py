@@ -103,9 +103,12 @@ WINDING_OFFSET_RELATIVE = 1e-5
 WINDING_SAMPLE_WORK = 16_000_000
 #: A shell bounds the solid when at least this fraction of its sampled faces separate w < 1/2 from w > 1/2.
 WINDING_SHELL_FRACTION = 0.05
-#: Surface method on an open mesh's solid: its fragments must sum to the solid's volume within this
-#: (relative), else the fans overlap and the volume method is used instead (with a FractureWarning).
-OPEN_SURFACE_VOLUME_RELATIVE = 1e-3
+#: The surface method's fragments of a mesh that was not closed as given tile its solid when their
+#: volumes, their overlap and what they leave uncovered are each within this of the solid's volume
+#: (relative; fracture.solid_repair.tiles), else the volume method breaks it. The rounding of a
+#: partition: 1e-3 (the value before) let fans overlap by 0.1 % and leave as much uncovered (a damaged
+#: icosphere, 50 seeds).
+SURFACE_TILING_RELATIVE = VOLUME_RELATIVE
 
 # --------------------------------------------------------------------------- issue 15: non-convex clipping
 #: ``epsilon`` of ``manifold3d.triangulate`` for the cut faces of the non-convex clipping path

@@ -131,6 +131,13 @@ min_volume = 0.0
     assert new[0] >= old_int * (1 - 1e-6)
 
 
+def _volume(shape) -> float:
+    """A Shape's enclosed volume (m^3)."""
+    import trimesh
+
+    return float(trimesh.Trimesh(shape.vertices, shape.faces, process=False).volume)
+
+
 @pytest.fixture
 def unbudgeted():
     """A world without the fracture budget (the surface teapot's estimate is over the default)."""
@@ -183,9 +190,7 @@ method = "{method}"
     assert got[1] == pytest.approx(ext, rel=1e-6)                     # the caps stayed interior
     assert got[0] >= cap * (1 - 1e-6)
     # the pieces are the solid: the surface method's fans, which do not tile it, fell back
-    solid = trimesh.Trimesh(shape.vertices, shape.faces, process=False).volume
-    vol = sum(trimesh.Trimesh(s.vertices, s.faces, process=False).volume for s in pieces)
-    assert vol == pytest.approx(solid, rel=1e-3)
+    assert sum(map(_volume, pieces)) == pytest.approx(_volume(shape), rel=1e-3)
 
 
 @pytest.mark.parametrize("method", ["surface", "volume"])
@@ -194,8 +199,6 @@ def test_a_mesh_open_at_its_uv_seams_breaks_into_pieces_that_are_its_solid(unbud
     break checks the thesis's fans (they do not tile the duck) and falls back to the volume method,
     logged; a closed file (the bunny) is not marked."""
     import logging
-
-    import trimesh
 
     from game.components import Shape
     from game.systems.breaking import break_entity
@@ -226,8 +229,7 @@ seeds = 8
         frags = break_entity(world, ids["duck"])
     assert len(frags) > 1
     pieces = [world.get(f, Shape) for f in frags]
-    vol = sum(trimesh.Trimesh(s.vertices, s.faces, process=False).volume for s in pieces)
-    assert vol == pytest.approx(trimesh.Trimesh(shape.vertices, shape.faces, process=False).volume, rel=1e-3)
+    assert sum(map(_volume, pieces)) == pytest.approx(_volume(shape), rel=1e-3)
     fell_back = [r for r in caplog.records if "tile" in r.getMessage()]
     assert len(fell_back) == (1 if method == "surface" else 0)
     assert all(not world.get(f, Destructible).repaired for f in frags if world.get(f, Destructible))
