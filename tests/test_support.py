@@ -81,14 +81,12 @@ def _moving(world):
 def _radius_break(w, y: float) -> Game:
     """A 40-seed volume cube at height ``y`` broken within 0.45 m of its top corner (an island and some
     free pieces); returns the game, the break done."""
+    from test_break_jobs import _run_until_broken
+
     e = spawn_body(w, fracture.cube(), (0, y, 0), destructible=Destructible(seeds=40, method="volume"))
     w.events.post(BreakRequest(e, impact=np.array([0.5, y + 0.5, 0.5]), radius=0.45))
     g = Game(w)
-    for _ in range(30):
-        g.frame(1 / 60)
-        if not w.alive(e):
-            break
-    assert not w.alive(e)
+    _run_until_broken(g, w, e, frames=30)
     return g
 
 
