@@ -176,6 +176,23 @@ def _unique_values(a: np.ndarray) -> np.ndarray:
     return srt[keep]
 
 
+def _sort_order(key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(np.sort(key), np.argsort(key, kind="stable"))`` for integer keys (N,): one ``np.sort`` of the
+    keys with each index packed below them where they fit in 63 bits (numpy sorts int64 with SIMD,
+    its argsort not: 2-2.5x faster on AVX2), else ``np.argsort`` (as
+    :func:`fracture.volume.vec._sort_order`, which this module cannot import)."""
+    n = len(key)
+    if n == 0:
+        return key.astype(np.int64), np.zeros(0, np.int64)
+    nb = max(int(n - 1).bit_length(), 1)
+    lo, hi = int(key.min()), int(key.max())
+    if lo < 0 or hi.bit_length() + nb > 63:
+        o = np.argsort(key, kind="stable")
+        return np.take(key, o), o
+    s = np.sort((key.astype(np.int64) << nb) | np.arange(n))
+    return s >> nb, s & ((1 << nb) - 1)
+
+
 def dedupe_seeds(seeds: np.ndarray, scale: float) -> np.ndarray:
     """Drop seeds closer than ``SEED_MERGE_RELATIVE * scale`` to an earlier one.
 
@@ -347,8 +364,7 @@ def cell_faces(cells: VoronoiCells):
     k2 = face_key * ns + q[:, 2]
     # (any sort: keys that repeat make the cells degenerate, checked next, so the order is the
     # one permutation that sorts distinct keys; numpy's default sort is 2-3x faster than stable)
-    order = np.argsort(k2)
-    k2s = k2[order]
+    k2s, order = _sort_order(k2)
     if len(k2s) > 1 and (k2s[1:] == k2s[:-1]).any():
         return None
     want = face_key[order] * ns + q[order, 3]

@@ -27,7 +27,8 @@ Algorithm, one module per step or strategy
    * :mod:`~fracture.volume.clipped`: any other closed solid (non-convex), where
      a cost model prefers it: the input triangles clipped to the cells, the cut
      faces built from the clipped edges and the cell edges inside the solid,
-     islands as separate fragments; manifold3d only for the cells it cannot
+     islands as separate fragments (closure and islands:
+     :mod:`~fracture.volume.islands`); manifold3d only for the cells it cannot
      build exactly;
    * :mod:`~fracture.volume.boolean`: one manifold3d intersection per cell
      (smaller solid pieces, cells taken whole, composed colour classes on big

@@ -44,8 +44,6 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from .. import tolerances as tol
@@ -53,10 +51,11 @@ from ..finish import _trusted_fragment, cross3
 from ..voronoi import VoronoiCells, cell_faces
 from .convex_many import _plane_dist
 from .faces2d import _loops, _triangulate_faces, _triangulate_faces_one_by_one
-from .polytopes import _fan, _fan_polygons, _open_cells, _per_cell
+from .islands import _cell_point_ids, _closed_islands
+from .polytopes import _fan, _fan_polygons
 from .solid import _Solid
-from .vec import (_corner_planar_uv, _ramp, _rows, _stable_order, _surface_uv, _unique_cell_points, _unique_inverse,
-                  _used)
+from .vec import (_corner_planar_uv, _ramp, _rows, _sort_order, _stable_order, _surface_uv, _unique_cell_points,
+                  _unique_inverse, _unique_values, _used)
 
 __all__ = ["_fracture_clipped", "_clip_pairs_tagged"]
 
@@ -500,8 +499,8 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
     sp = np.flatnonzero(two)
     sp_key = np.sort(new_tag[sp], axis=1)
     sp_key = sp_key[:, 0] * n_planes + sp_key[:, 1]
-    o = np.argsort(sp_key, kind="stable")
-    sp, sp_key = sp[o], sp_key[o]
+    sp_key, o = _sort_order(sp_key)
+    sp = np.take(sp, o)
     e_key = np.where(qplane >= 0, np.minimum(pplane, qplane) * n_planes + np.maximum(pplane, qplane), -1)
     lo_i = np.searchsorted(sp_key, e_key, side="left")
     cnt = np.searchsorted(sp_key, e_key, side="right") - lo_i
@@ -676,28 +675,13 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
     tsrc = np.concatenate([np.full(len(int_tri), -1, np.int64), pair_tri[tf], whole_tris])
     tplane = np.concatenate([int_plane, np.full(len(ext_tri) + len(whole_tris), -1, np.int64)])
     # (a kept input corner exactly on a plane is not tagged: its cell fails the closure test)
-    n_all = np.int64(len(all_pts))
-    bad[_open_cells(tri_all, tcell, n_all)] = True
-    keep_t = ~bad[tcell]
-    tri_all, tcell, tsrc, tplane = tri_all[keep_t], tcell[keep_t], tsrc[keep_t], tplane[keep_t]
-    if len(tri_all) == 0:
+    tcell, tsrc, tplane, gid, n_ids = _cell_point_ids(
+        tri_all, tcell, tsrc, tplane, bad, len(int_tri), vert_cell, corner_base, tets)
+    if len(tcell) == 0:
         return [], [], np.flatnonzero(bad)
-
-    # ---- islands: connected components of each cell's triangles. Vertices are keyed by
-    # (cell, point), so no component spans two cells, and as keys are sorted by cell and
-    # connected_components numbers components by their first vertex, labels ascend with the cell
-    ukey, inv = _unique_inverse(tcell[:, None] * n_all + tri_all)
-    inv = inv.reshape(-1, 3)
-    nu = len(ukey)
-    g = coo_matrix((np.ones(2 * len(inv)), (np.r_[inv[:, 0], inv[:, 1]], np.r_[inv[:, 1], inv[:, 2]])), shape=(nu, nu))
-    _, vlabel = connected_components(g, directed=False)
-    vorder = _stable_order(vlabel)
-    pos = np.empty(nu, np.int64)
-    pos[vorder] = np.arange(nu)
-    tcomp = vlabel[inv[:, 0]]
-    o = _stable_order(tcomp)
-    tri_all, tcell, tsrc, tplane, tcomp = pos[inv[o]], tcell[o], tsrc[o], tplane[o], tcomp[o]
-    isl = _per_cell(_rows(all_pts, np.take(ukey, vorder) % n_all), tri_all, tcomp, owner=np.take(vlabel, vorder))
+    isl, tri_all, tcell, tsrc, tplane = _closed_islands(all_pts, corner_base, n_ids, gid, tcell, tsrc, tplane, bad)
+    if isl is None:
+        return [], [], np.flatnonzero(bad)
     comp_cell = tcell[isl.tstart]
     dust = tol.MIN_FRAGMENT_VOLUME_RELATIVE * prep.volume
     neg = isl.volume < -dust
@@ -716,11 +700,13 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
         if len(ext_tris):
             _surface_uv(uv_all, verts, inv[ext_tris], tsrc[ext_tris], solid.uv_barycentric)
     # source faces per island
-    src_pairs = np.stack([isl.rank[exterior], prep.face_index[tsrc[exterior]]], axis=1)
-    src_pairs = src_pairs[src_pairs[:, 1] >= 0]
+    ext_at = np.flatnonzero(exterior)
+    src_face = np.take(prep.face_index, np.take(tsrc, ext_at))
+    has_src = np.flatnonzero(src_face >= 0)
     # keyed by (fragment, input face): input faces may outnumber the prepared ones (merged bodies)
     n_in = np.int64(max(int(prep.face_index.max()), 0) + 1)
-    src_pairs = src_pairs[np.unique(src_pairs[:, 0] * n_in + src_pairs[:, 1], return_index=True)[1]]
+    src_key = _unique_values(np.take(isl.rank, np.take(ext_at, has_src)) * n_in + np.take(src_face, has_src))
+    src_pairs = np.stack([src_key // n_in, src_key % n_in], axis=1)
     sstart = np.searchsorted(src_pairs[:, 0], np.arange(len(isl.cells) + 1))
     frags, cell_of = [], []
     interior = ~exterior
@@ -739,3 +725,4 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
             src_all[s0s[kk]:s1s[kk]], vol[kk], com[kk].copy(), None, None))
         cell_of.append(ccell[kk])
     return frags, cell_of, np.flatnonzero(bad)
+

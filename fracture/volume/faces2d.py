@@ -6,7 +6,7 @@ from __future__ import annotations
 import manifold3d as m3
 import numpy as np
 
-from .vec import _ramp, _rows, _unique_values
+from .vec import _ramp, _rows, _sort_order, _unique_values
 
 __all__ = ["_loops", "_triangulate_faces", "_triangulate_faces_one_by_one"]
 
@@ -31,8 +31,7 @@ def _loops(edge_face: np.ndarray, edge_from: np.ndarray, edge_to: np.ndarray):
         return z, z, z, z
     big = np.int64(max(int(edge_from.max()), int(edge_to.max())) + 1)
     key = edge_face * big + edge_from
-    o = np.argsort(key)  # (keys repeat only in faces refused below: no stable sort needed)
-    ks = key[o]
+    ks, o = _sort_order(key)  # (keys repeat only in faces refused below: any order would do)
     dup = np.zeros(ne, bool)
     dup[1:] = ks[1:] == ks[:-1]
     dup[:-1] |= dup[1:]

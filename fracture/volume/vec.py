@@ -31,13 +31,28 @@ def _unique_values(a: np.ndarray) -> np.ndarray:
 
 
 
+def _sort_order(key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(np.sort(key), np.argsort(key, kind="stable"))`` for integer keys (N,), from one ``np.sort``
+    of the keys with each index packed below them, where they fit in 63 bits (numpy sorts int64
+    with SIMD but argsorts without: on the AVX2 development machine 2-2.5x faster than its argsort,
+    4x than the stable one, at 10^3-10^5 keys); else through ``np.argsort``."""
+    n = len(key)
+    if n == 0:
+        return key.astype(np.int64), np.zeros(0, np.int64)
+    nb = max(int(n - 1).bit_length(), 1)
+    lo, hi = int(key.min()), int(key.max())
+    if lo < 0 or hi.bit_length() + nb > 63:
+        o = np.argsort(key, kind="stable")
+        return np.take(key, o), o
+    s = np.sort((key.astype(np.int64) << nb) | np.arange(n))
+    return s >> nb, s & ((1 << nb) - 1)
+
+
 def _unique_inverse(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``np.unique(a, return_inverse=True)`` for integer keys (any shape; the inverse flat): one
-    argsort, a mask and a cumulative sum, without numpy's general set-up (about 1.4x faster at
-    10^4-10^5 keys)."""
+    sort (:func:`_sort_order`), a mask and a cumulative sum, without numpy's general set-up."""
     a = a.reshape(-1)
-    o = np.argsort(a)
-    s = np.take(a, o)
+    s, o = _sort_order(a)
     first = np.empty(len(s), bool)
     first[:1] = True
     np.not_equal(s[1:], s[:-1], out=first[1:])
@@ -61,9 +76,22 @@ def _unique_cell_points(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     n = len(rows)
     b = np.ascontiguousarray(rows).view(np.uint64)
     h = b[:, 1] * _HASH[0] + b[:, 2] * _HASH[1] + b[:, 3] * _HASH[2]       # (wraps: a hash)
-    key = (rows[:, 0].astype(np.uint64) << np.uint64(40)) | (h >> np.uint64(24))
-    o = np.argsort(key)
-    ks, bs = key[o], b[o]
+    # the cell in the high bits, the hash's top bits, the row index in the low bits: one np.sort
+    # (:func:`_sort_order`) gives the order; equal (cell, hash) keys are checked below
+    cell = rows[:, 0].astype(np.int64) if n else np.zeros(0, np.int64)
+    nb = max(int(n - 1).bit_length(), 1)
+    cb = max(int(cell.max()).bit_length(), 1) if n else 1
+    hb = 63 - nb - cb
+    if n == 0 or hb < 24 or int(cell.min()) < 0:
+        key = (cell.astype(np.uint64) << np.uint64(40)) | (h >> np.uint64(24))
+        o = np.argsort(key)
+        ks = key[o]
+    else:
+        key = (cell.astype(np.uint64) << np.uint64(hb)) | (h >> np.uint64(64 - hb))
+        s = np.sort((key << np.uint64(nb)) | np.arange(n, dtype=np.uint64))
+        o = (s & np.uint64((1 << nb) - 1)).astype(np.int64)
+        ks = s >> np.uint64(nb)
+    bs = np.take(b, o, axis=0)
     first = np.empty(n, bool)
     first[:1] = True
     np.not_equal(ks[1:], ks[:-1], out=first[1:])
