@@ -66,6 +66,8 @@ _CORNER_EDGES = np.array([5.0, 3.0, 6.0])
 #: corner after each corner
 _EDGE_OF_BIT = np.array([-1, 0, 1, -1, 2, -1, -1, -1], np.int64)
 _NEXT3 = np.array([1, 2, 0], np.int64)
+#: one clipping record (x y z, vertex, two tags, edge bits: 7 float64) as one item
+_REC = np.dtype((np.void, 56))
 
 
 def _shared_tag(ta: np.ndarray, tb: np.ndarray) -> np.ndarray:
@@ -143,6 +145,9 @@ def _clip_pairs_tagged(V, F, pair_tri, vrow, vplane, bis_normal, bis_offset, tri
     # use masks by the size
     src, dst = rec, np.zeros_like(rec)
     src_flat, dst_flat = src.reshape(-1, 7), dst.reshape(-1, 7)
+    # (records also seen as one 56-byte item each: np.put of items scatters 2-3x faster than an
+    # assignment of (N, 7) rows)
+    src_v, dst_v = src_flat.view(_REC).reshape(-1), dst_flat.view(_REC).reshape(-1)
     for r in range(rounds):
         m = int(live[r])
         m_next = int(live[r + 1]) if r + 1 < rounds else 0
@@ -165,7 +170,7 @@ def _clip_pairs_tagged(V, F, pair_tri, vrow, vplane, bis_normal, bis_offset, tri
         slot_flat = slot.reshape(-1)
         kf = np.flatnonzero(keep_pt.reshape(-1))                   # r * w_in + j
         rs, js = kf // w_in, kf % w_in
-        dst_flat[rs * w1 + slot_flat[rs * (2 * w_in) + 2 * js]] = np.take(src_flat, rs * w1 + js, axis=0)
+        np.put(dst_v, rs * w1 + np.take(slot_flat, rs * (2 * w_in) + 2 * js), np.take(src_v, rs * w1 + js))
         cf = np.flatnonzero(crossing.reshape(-1))
         rs, js = cf // w_in, cf % w_in
         at = rs * w1 + js
@@ -197,14 +202,14 @@ def _clip_pairs_tagged(V, F, pair_tri, vrow, vplane, bis_normal, bis_offset, tri
         rec_new[:, 4] = pl
         rec_new[:, 5] = _shared_tag(a[:, 4:6], b[:, 4:6])
         rec_new[:, 6] = np.where(k_all >= 0, common, 0)
-        dst_flat[rs * w1 + slot_flat[rs * (2 * w_in) + 2 * js + 1]] = rec_new
+        np.put(dst_v, rs * w1 + np.take(slot_flat, rs * (2 * w_in) + 2 * js + 1), rec_new.view(_REC).reshape(-1))
         # the ring closed (an empty ring copies its stale first slot onto itself)
         base = np.arange(m) * w1
-        dst_flat[base + new_size] = np.take(dst_flat, base, axis=0)
+        np.put(dst_v, base + new_size, np.take(dst_v, base))
         size[:m] = new_size
         if m_next < m and dst is not rec:
             rec[m_next:m] = dst[m_next:m]
-        src, dst, src_flat, dst_flat = dst, src, dst_flat, src_flat
+        src, dst, src_flat, dst_flat, src_v, dst_v = dst, src, dst_flat, src_flat, dst_v, src_v
     back = np.empty_like(by)
     back[by] = np.arange(n_pairs)
     rec = np.take(rec, back, axis=0)[:, :width]                # (whole rows: a contiguous gather)
@@ -264,17 +269,26 @@ def _pairs_and_sides(solid: _Solid, cells: VoronoiCells, tree: cKDTree, cell_lo,
     # (any seed's bisector bounds the cell, Delaunay neighbour or not; unnormalised planes, the
     # margin scaled to match)
     pad = tol.CONVEX_PLANE_RELATIVE * solid.prep.diagonal
-    tri = _rows(F, pair_tri)
-    p = _rows(tab.xyz, pair_tri)                                       # (K, 3, 3)
-    si = _rows(cells.seeds, pair_cell)
-    si2 = np.einsum("ij,ij->i", si, si)
-    far = np.zeros(len(pair_cell), bool)
-    for k in range(3):  # (the corner index, not the triangles)
-        sj = _rows(cells.seeds, np.take(vert_cell, tri[:, k]))
-        nrm = sj - si
-        off = 0.5 * (np.einsum("ij,ij->i", sj, sj) - si2) + pad * np.sqrt(np.einsum("ij,ij->i", nrm, nrm))
-        far |= (np.einsum("kcj,kj->kc", p, nrm) > off[:, None]).all(axis=1)
-    near = np.flatnonzero(~far)
+    # corner j beyond the bisector of s_c and s_m: p_j . s_m - |s_m|^2 / 2 - (p_j . s_c - |s_c|^2 / 2)
+    # > pad |s_m - s_c|; the s_m terms per triangle (m: the corners' seeds), the s_c ones per pair
+    seeds = cells.seeds
+    n_s = len(seeds)
+    pm = _rows(tab.xyz, mixed)                                          # (M, 3, 3)
+    cm = np.take(vert_cell, _rows(F, mixed))                            # (M, 3)
+    sm = _rows(seeds, cm)
+    am = np.einsum("mjx,mkx->mkj", pm, sm) - 0.5 * np.einsum("mkx,mkx->mk", sm, sm)[:, :, None]
+    posm = np.empty(nF, np.int64)
+    posm[mixed] = np.arange(len(mixed))
+    r = np.take(posm, pair_tri)
+    si = _rows(seeds, pair_cell)
+    bp = np.einsum("kjx,kx->kj", _rows(pm, r), si) - 0.5 * np.einsum("kx,kx->k", si, si)[:, None]
+    gap = seeds[:, None, :] - seeds[None, :, :]
+    sep = pad * np.sqrt(gap[:, :, 0] * gap[:, :, 0] + gap[:, :, 1] * gap[:, :, 1] + gap[:, :, 2] * gap[:, :, 2])
+    cr = _rows(cm, r)                                                   # (K, 3)
+    beyond = (_rows(am, r) - bp[:, None, :]) > np.take(sep.reshape(-1), cr * n_s + pair_cell[:, None])[:, :, None]
+    # (k: the candidate seed; the cell's own seed bounds nothing)
+    far_k = beyond[:, :, 0] & beyond[:, :, 1] & beyond[:, :, 2] & (cr != pair_cell[:, None])
+    near = np.flatnonzero(~(far_k[:, 0] | far_k[:, 1] | far_k[:, 2]))
     pair_cell, pair_tri = np.take(pair_cell, near), np.take(pair_tri, near)
     # each (cell, corner) once against the cell's planes
     corner_key = pair_cell[:, None] * nV + _rows(F, pair_tri)
@@ -717,11 +731,13 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
     s0s, s1s = sstart[:-1].tolist(), sstart[1:].tolist()
     ccell = comp_cell.tolist()
     com = np.ascontiguousarray(isl.com)
+    # (the triangles into their island's vertices, all islands at once)
+    local = inv - np.take(isl.vstart, isl.rank)[:, None]
     for kk in np.flatnonzero(keep).tolist():
         v0, v1, t0, t1 = v0s[kk], v1s[kk], t0s[kk], t1s[kk]
         # the arrays already in make_fragment's output form; hull points built lazily as there
         frags.append(_trusted_fragment(
-            verts[v0:v1], inv[t0:t1] - v0, interior[t0:t1], None if uv_all is None else uv_all[v0:v1], None,
+            verts[v0:v1], local[t0:t1], interior[t0:t1], None if uv_all is None else uv_all[v0:v1], None,
             src_all[s0s[kk]:s1s[kk]], vol[kk], com[kk].copy(), None, None))
         cell_of.append(ccell[kk])
     return frags, cell_of, np.flatnonzero(bad)
