@@ -28,14 +28,20 @@ def gpu_rows(pool):
 
 
 def assert_mirror(pool):
-    """What the pool says each handle holds is on the GPU, and garbage below ``used`` is zero there."""
+    """What the pool says each handle holds is on the GPU, and garbage below ``used`` is zero there;
+    each handle's weld indices stay inside its range and name bit-identical vertices (garbage: itself)."""
     rows = gpu_rows(pool)
     live = np.zeros(pool.used, bool)
     for h in pool.handles():
         s, c = pool.range(h)
         assert np.array_equal(rows[s:s + c], pool.vertices(h))
         live[s:s + c] = True
+        w = pool.weld(h).astype(np.int64)
+        assert ((w >= s) & (w < s + c)).all() and (w <= np.arange(s, s + c)).all()
+        assert np.array_equal(rows[w].view(np.uint32), rows[s:s + c].view(np.uint32))
     assert not rows[:pool.used][~live].any()
+    garbage = np.flatnonzero(~live)
+    assert np.array_equal(pool._weld[garbage], garbage)
 
 
 def test_add_is_one_contiguous_range(gpu):
@@ -94,7 +100,8 @@ def test_growth_keeps_the_data_and_one_buffer(gpu):
     pool.add([1, 2], *block([40, 100], base=1))
     assert pool.capacity == 256 and pool.grows == 1
     assert replaced == [pool.buffer] and pool.buffer is not first
-    assert gpu.counts()["buffer"] == 1                  # the old buffer was released
+    assert gpu.counts()["buffer"] == 2                  # the old vertex and index buffers were released
+    assert pool.index_buffer.size == pool.capacity * 4
     assert_mirror(pool)
 
 
@@ -121,3 +128,19 @@ def test_forget_drops_ranges(gpu):
     pool.add([1], *block([3]))
     pool.forget()
     assert len(pool) == 0 and pool.handles() == []
+
+
+def test_write_order_puts_the_ranges_weld_indices_in_the_given_order(gpu):
+    """The index buffer holds the chosen ranges one after another; drawn through it, each corner reads a
+    vertex equal to its own (here every mesh's rows are equal: all weld to the range's first row)."""
+    pool = VertexPool(gpu, 256)
+    pool.add([1, 2, 3], *block([6, 3, 9]))
+    version = pool.version
+    n = pool.write_order([3, 1])
+    assert n == 15
+    idx = np.frombuffer(pool.index_buffer.read(size=n * 4), np.uint32)
+    assert np.array_equal(idx, [9] * 9 + [0] * 6)
+    assert np.array_equal(pool.order_indices([2]), [6, 6, 6])
+    pool.remove(1)
+    assert pool.version > version                       # an order written before is out of date
+    assert pool.write_order([]) == 0

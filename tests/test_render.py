@@ -85,8 +85,8 @@ def test_batches_do_not_grow_with_bodies(gl_ctx):
             seen[n] = s
         finally:
             r.release()
-    assert seen[10].batches == seen[100].batches == seen[1000].batches == 5   # + depth pre-pass (one add_meshes group)
-    assert seen[1000].triangles == 1000 * 12 * 3 + 4
+    assert seen[10].batches == seen[100].batches == seen[1000].batches == 4   # shadow, bodies, ground (2)
+    assert seen[1000].triangles == 1000 * 12 * 2 + 4
     assert [seen[n].shadow_casters for n in (10, 100, 1000)] == [10, 100, 1000]
 
 
@@ -240,6 +240,22 @@ def _batch_of_meshes():
     return ms
 
 
+def test_weld_indices_name_the_first_identical_vertex_of_the_same_mesh():
+    from game.render.packing import pack_meshes, weld_indices
+
+    m = cube(1.0)
+    block, counts = pack_meshes([dict(vertices=m.vertices, faces=m.faces)] * 2
+                                + [dict(vertices=m.vertices, faces=m.faces, interior=np.ones(12, bool))])
+    w = weld_indices(block, counts)
+    assert np.array_equal(block[w].view(np.uint32), block.view(np.uint32))     # same triangles, bit for bit
+    owner = np.repeat(np.arange(3), counts)
+    assert np.array_equal(owner[w], owner) and (w <= np.arange(len(w))).all()   # never another mesh, never later
+    distinct = [len(np.unique(w[owner == k])) for k in range(3)]
+    assert distinct[:2] == [24, 24] and 24 <= distinct[2] < 36    # a flat cube: 4 corners a face (interior
+                                                                  # faces: per-triangle normals, a few bits apart)
+    assert len(weld_indices(block[:0], np.zeros(0, np.int64))) == 0
+
+
 def test_batched_packing_equals_per_mesh_packing():
     from game.render import pack_meshes
 
@@ -379,6 +395,8 @@ def test_depth_prepass_keeps_the_image(renderer):
     rng = np.random.default_rng(3)
     q = rng.normal(size=(n, 4))
     r.set_transforms(handles, rng.uniform(-0.4, 0.4, (n, 3)) + [0, 0.8, 0], q / np.linalg.norm(q, axis=1, keepdims=True))
+    assert not r.depth_prepass                   # off by default (nearest-first order does its job cheaper)
+    r.depth_prepass = True
     s = r.render(cam)
     with_pre = r.read_pixels().astype(int)
     r.depth_prepass = False
@@ -391,6 +409,73 @@ def test_depth_prepass_keeps_the_image(renderer):
     r.depth_prepass = True
     r.remove_meshes(handles)
     assert r.render(cam).batches == 4 and r.has_mesh(single)
+
+
+def _pool_order(r):
+    """Make ``r`` draw its meshes in pool order (no nearest-first sort), weld indices and all."""
+    def order(camera):
+        hs = np.array(r.handles(), np.intp)
+        hs = hs[r.bodies.rows(hs)[:, 0, 3] > 0.5]
+        return r.pool.write_order(hs)
+    r._draw_order = order
+
+
+def test_nearest_first_welded_draws_keep_depth_and_picture(gl_ctx):
+    """The shadow and main passes draw through the pool's index buffer: visible meshes only, nearest
+    body first, weld indices. The shadow map is bit for bit the un-welded draw of every vertex; the
+    picture is the pool-order picture but for a few tie pixels; hidden meshes cost no triangles."""
+    from game.render.camera import gl_bytes
+
+    cam = Camera(eye=(0.0, 2.0, 5.0), target=(0.0, 0.6, 0.0), aspect=W / H)
+    n = 30
+    rng = np.random.default_rng(5)
+    q = rng.normal(size=(n, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    pos = rng.uniform(-0.6, 0.6, (n, 3)) + [0, 0.8, 0]
+    sizes = rng.uniform(0.2, 0.6, n)
+    pair = [Renderer(gl_ctx, (W, H), shadow_size=512) for _ in range(2)]
+    try:
+        for r in pair:
+            hs = r.add_meshes([dict(vertices=cube(float(e)).vertices, faces=cube(float(e)).faces,
+                                    interior=np.arange(12) % 3 == 0, color=(0.7, 0.6, 0.5)) for e in sizes])
+            r.set_transforms(hs, pos, q)
+            r.set_visible(hs[:3], False)
+        r, ref = pair
+        _pool_order(ref)
+        s = r.render(cam)
+        ref.render(cam)
+        assert s.batches == 4 and s.triangles == 2 * (n - 3) * 12 + 4       # hidden meshes not drawn
+        visible = np.array(r.handles()[3:])
+        near = visible[np.argsort(((r.poses(visible)[0] - cam.eye) ** 2).sum(axis=1), kind="stable")]
+        drawn = np.frombuffer(r.pool.index_buffer.read(size=(n - 3) * 36 * 4), np.uint32)
+        assert np.array_equal(drawn, r.pool.order_indices(near))
+        differ = (np.abs(r.read_pixels().astype(int) - ref.read_pixels().astype(int)).max(axis=2) > 8).sum()
+        assert differ <= 5, differ
+        # the shadow map drawn again without indices, every vertex in pool order: the same depth
+        sm = r._shadow
+        ordered = np.frombuffer(sm.texture.read(), np.float32).copy()
+        assert (ordered < 1.0).sum() > 1000
+        ctx = gl_ctx
+        sm.fbo.use()
+        sm.fbo.clear(depth=1.0)
+        ctx.enable(ctx.DEPTH_TEST | ctx.CULL_FACE)
+        ctx.cull_face = "back"
+        ctx.polygon_offset = (2.0, 4.0)
+        r.bodies.texture.use(0)
+        r.prog_shadow["u_light_vp"].write(gl_bytes(r._light_vp))
+        r.prog_shadow["u_all_bodies"].value = 0.0
+        r.prog_shadow["u_subset"].value = 0.0
+        r._vao_shadow.render(ctx.TRIANGLES, vertices=r.pool.used)
+        ctx.polygon_offset = (0.0, 0.0)
+        ctx.disable(ctx.DEPTH_TEST | ctx.CULL_FACE)
+        assert np.array_equal(np.frombuffer(sm.texture.read(), np.float32), ordered)
+        counts = r.resource_counts()
+        r.set_visible(r.handles()[:3], True)            # the order changes; no GL object is made for it
+        assert r.render(cam).triangles == 2 * n * 12 + 4
+        assert r.resource_counts() == counts
+    finally:
+        for r in pair:
+            r.release()
 
 
 def test_warm_up_leaves_no_trace(renderer):

@@ -3,6 +3,9 @@
 Layout, 10 float32 per vertex: position(3) normal(3) uv(2) interior(1) body(1).
 Faces are un-welded (3 vertices per triangle) so each corner carries its face's
 material flag and a flat-or-smooth normal. Also used by the GLB writer.
+:func:`weld_indices` finds, for each packed vertex, the first vertex of its mesh with
+the same record (the renderer draws through those indices: llvmpipe shades each
+distinct vertex once).
 """
 from __future__ import annotations
 
@@ -13,6 +16,9 @@ import numpy as np
 FLOATS_PER_VERTEX = 10
 VERTEX_BYTES = FLOATS_PER_VERTEX * 4
 _SMOOTH_COS = math.cos(math.radians(35.0))   # crease angle for smooth exterior normals
+# odd 64-bit multipliers hashing a vertex record (five 64-bit words) and its mesh number into one key
+_WELD_MULT = (np.random.default_rng(0x5EED).integers(1, 2 ** 63, FLOATS_PER_VERTEX // 2 + 1, dtype=np.uint64)
+              | np.uint64(1))
 
 
 def pack_mesh(vertices, faces, interior=None, uv=None) -> np.ndarray:
@@ -145,3 +151,29 @@ def _smooth_corner_normals(F, fn, fn_unit, ext, normals):
     corner_pos = (np.repeat(ef, 3) * 3 + np.tile(np.arange(3), len(ef)))[order]
     out[corner_pos] = acc
     return out.reshape(normals.shape)
+
+
+def weld_indices(block: np.ndarray, counts) -> np.ndarray:
+    """For each row of a packed ``block`` ((N, 10) float32, mesh k in rows ``[sum(counts[:k]),
+    sum(counts[:k+1]))``): the row number of the first row of the same mesh with a bit-identical
+    record, (N,) int64 (a row with no earlier twin maps to itself).
+
+    Drawing ``block[weld_indices(block, counts)]`` as triangles draws exactly ``block``: every
+    corner reads a vertex equal to its own, so each triangle is the same; only the number of
+    distinct vertices (the vertex work of a GPU's or llvmpipe's vertex cache) shrinks (a fracture
+    cell: ~126 corners, ~66 distinct records). Rows are grouped by a 64-bit hash and each checked
+    against its group's first row, so a hash collision only leaves that row unwelded."""
+    n = len(block)
+    if n == 0:
+        return np.zeros(0, np.int64)
+    words = np.ascontiguousarray(block, dtype=np.float32).view(np.uint64)      # (N, 5): a record, bit for bit
+    owner = np.repeat(np.arange(len(counts), dtype=np.uint64), np.asarray(counts, dtype=np.int64))
+    key = (words * _WELD_MULT[:-1]).sum(axis=1) + owner * _WELD_MULT[-1]      # wraps modulo 2**64
+    order = np.argsort(key, kind="stable")                  # stable: a group's first entry is its first row
+    sorted_key = key[order]
+    first = np.r_[True, sorted_key[1:] != sorted_key[:-1]]
+    weld = np.empty(n, np.int64)
+    weld[order] = order[first][np.cumsum(first) - 1]
+    bad = (words[weld] != words).any(axis=1) | (owner[weld] != owner)
+    weld[bad] = np.flatnonzero(bad)
+    return weld

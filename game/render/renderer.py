@@ -9,14 +9,25 @@ Design
 * Per-body data (pose, colour, flags) lives in a texture (:mod:`game.render.bodies`);
   ``set_transforms`` writes its numpy mirror, ``render`` uploads the used rows
   once per frame. Handles are body slots; freed slots are reused.
-* Each pass draws all bodies with ONE call (``vao.render`` over the used vertex
-  range): the shadow pass (depth only), the main pass, then the ground in two
-  quads (:mod:`game.render.ground`). Draw calls per frame: 4 whatever the number
-  of bodies (1 for an empty scene: the ground alone), plus one depth pre-pass
-  over the vertex span of fracture debris while there is any (meshes added as a
-  group by ``add_meshes``: a break's fragments overlap heavily on screen, and
-  llvmpipe shades every fragment that passes the depth test in draw order),
-  minus the shadow pass in frames where no caster moved (the map is kept).
+* Each pass draws all bodies with ONE call: the shadow pass (depth only), the
+  main pass, then the ground in two quads (:mod:`game.render.ground`). Draw
+  calls per frame: 4 whatever the number of bodies (1 for an empty scene: the
+  ground alone), minus the shadow pass in frames where no caster moved (the map
+  is kept).
+* Draw order: the shadow and main passes draw through the pool's index buffer
+  (:meth:`Renderer._draw_order`): the visible meshes, nearest body first, each
+  corner through its mesh's first bit-identical vertex (weld indices: a fracture
+  cell's ~126 corners are ~66 distinct vertices). llvmpipe shades every fragment
+  that passes the depth test in draw order; nearest first, a break's fragments
+  (which overlap heavily on screen) are shaded about once per pixel without a
+  depth pre-pass. The order is rewritten (one write) only when it changes.
+* Depth pre-pass (``depth_prepass``, off by default): one more draw laying the
+  depth of fracture debris (meshes added as a group by ``add_meshes``) before
+  shading. It paid with the pool's order (pile of 100 fragments, 1280x720: about
+  -1.4 ms of shading for +4 ms of depth-only raster and vertex work, net under
+  1 ms); with nearest-first order it costs more than it saves in every case
+  measured (pile settled/moving, the break's assembled cells, the camera close
+  over the pile: frames 10-18 % faster without it), so it is kept as an option.
 * Shadows: the light's orthographic frustum is fitted to the shadow casters
   (:func:`game.render.shadow.fit_light`: quantised size, texel-snapped centre)
   and kept while they stay inside it and it is at most one size step too big.
@@ -83,7 +94,8 @@ class RenderStats:
     """One frame's numbers, as Unity's Stats window shows them."""
 
     batches: int = 0          # draw calls issued, all passes
-    triangles: int = 0        # triangles those calls drew (degenerate garbage included)
+    triangles: int = 0        # triangles those calls drew (hidden meshes included, except in the shadow and
+                              # main passes, which draw visible meshes only; pre-pass: garbage included)
     vertices: int = 0
     shadow_casters: int = 0   # bodies drawn into the shadow map
     render_ms: float = 0.0    # CPU time to submit the frame
@@ -130,8 +142,9 @@ class Renderer:
         self._frame = 0
         #: set the camera's aspect from the target size on every render (resizes just work)
         self.auto_aspect = True
-        #: lay the bodies' depth before shading them (one more draw; each body pixel shaded once)
-        self.depth_prepass = True
+        #: lay fracture debris' depth before shading it (one more draw; each debris pixel shaded once).
+        #: Off: with nearest-first draw order the shading it saves is less than its own cost (module docstring)
+        self.depth_prepass = False
 
         # PCF taps on the ground (where shadows are big and seen) and on bodies (small,
         # busy surfaces: one bilinear 2x2 comparison is enough and saves llvmpipe time).
@@ -157,7 +170,9 @@ class Renderer:
         self._footprint = None                         # where casters' shadows can fall on the ground
 
         self._bodies = BodyTable(self.gpu, initial_bodies)
-        self._vao_mesh = self._vao_shadow = None
+        self._vao_mesh = self._vao_shadow = self._vao_casters = None
+        self._order_key = None            # (pool version, ordered handles) the index buffer holds
+        self._order_count = 0             # ... and how many indices that is
         self._pool = VertexPool(self.gpu, initial_vertices, on_replace=self._build_vaos)
         self._build_vaos(self._pool.buffer)
         self._prepass: set[int] = set()   # handles drawn in the depth pre-pass (fracture debris)
@@ -172,13 +187,18 @@ class Renderer:
         self._timer = FrameTimer(self.gpu, timer)
 
     def _build_vaos(self, buffer) -> None:
-        """(Re)build both vertex arrays over the vertex pool's ``buffer``."""
-        self.gpu.release(self._vao_mesh)
-        self.gpu.release(self._vao_shadow)
+        """(Re)build the vertex arrays over the vertex pool's ``buffer`` (and its index buffer)."""
+        for vao in (self._vao_mesh, self._vao_shadow, self._vao_casters):
+            self.gpu.release(vao)
+        index = self._pool.index_buffer
         self._vao_mesh = self.gpu.vertex_array(self.prog_mesh, [
-            (buffer, "3f 3f 2f 1f 1f", "in_position", "in_normal", "in_uv", "in_interior", "in_body")])
+            (buffer, "3f 3f 2f 1f 1f", "in_position", "in_normal", "in_uv", "in_interior", "in_body")], index)
+        # depth only: the shadow map through the draw order (indexed), the pre-pass over a vertex span
+        self._vao_casters = self.gpu.vertex_array(self.prog_shadow, [
+            (buffer, "3f 24x 1f", "in_position", "in_body")], index)
         self._vao_shadow = self.gpu.vertex_array(self.prog_shadow, [
             (buffer, "3f 24x 1f", "in_position", "in_body")])
+        self._order_key = None                       # the new index buffer holds no order yet
 
     def _release_fbo(self, fbo) -> None:
         self._warmed = [t for t in self._warmed if t is not fbo]
@@ -377,10 +397,10 @@ class Renderer:
 
         Why: llvmpipe (like GPU drivers with pipeline caches) compiles a shader
         variant per render state the first time it is used. The depth pre-pass
-        and the ``<=`` shading pass only appear once fracture debris exists, so
-        without this the first break's frame paid ~4 ms of LLVM compilation on
-        top of the break itself. Two frames are drawn: one with a lone mesh
-        (shading with ``<``) and one with a debris group (pre-pass, ``<=``), then
+        and the ``<=`` shading pass (when ``depth_prepass`` is on) only appear once
+        fracture debris exists, so without this the first break's frame paid ~4 ms
+        of LLVM compilation on top of the break itself. Two frames are drawn: one
+        with a lone mesh and one with a debris group (pre-pass and ``<=`` if on), then
         the shadow map's restore pass once (used only once a scene settles).
         Vertex pool, body slots, frame count and stats are restored exactly as
         they were (the pool's and the body table's snapshots); the throw-away
@@ -433,6 +453,7 @@ class Renderer:
             self._resting_since = self._frame               # a body came to rest or started moving
         self._bodies.upload()
         used = self._pool.used
+        drawn = self._draw_order(camera) if used else 0
         casters = self._update_light(camera) if used else 0
         stats.shadow_casters = casters
         light_vp = gl_bytes(self._light_vp)
@@ -441,14 +462,34 @@ class Renderer:
         self._timer.start()
         try:
             ctx.enable(ctx.DEPTH_TEST | ctx.CULL_FACE)
-            self._shadow_pass(light_vp, casters, used)
-            self._main_pass(camera, target, view_proj, light_vp, casters, used)
+            self._shadow_pass(light_vp, casters, drawn)
+            self._main_pass(camera, target, view_proj, light_vp, casters, used, drawn)
             ctx.disable(ctx.DEPTH_TEST | ctx.CULL_FACE)
         finally:
             self._timer.stop()
         self._frame += 1
         stats.render_ms = (time.perf_counter() - t0) * 1000.0
         return stats
+
+    def _draw_order(self, camera: Camera) -> int:
+        """Write the draw order to the pool's index buffer if it changed; returns its index count.
+
+        The order: every live, visible mesh, the nearest body (position to the camera's eye) first,
+        through the pool's weld indices. Nearest first, llvmpipe's early depth test rejects most
+        fragments hidden behind nearer bodies before they are shaded; a body's mesh draws as before
+        (convex fragments, back faces culled, do not overdraw themselves); hidden meshes and garbage
+        ranges cost nothing. Rewritten only when the order, the visible set or the pool changed."""
+        handles = np.fromiter(self._pool.handles(), dtype=np.intp)
+        rows = self._bodies.rows(handles)
+        shown = rows[:, 0, 3] > 0.5
+        handles = handles[shown]
+        eye = np.asarray(camera.eye, dtype=np.float32).reshape(3)
+        order = handles[np.argsort(((rows[shown, 0, :3] - eye) ** 2).sum(axis=1), kind="stable")]
+        key = (self._pool.version, order.tobytes())
+        if key != self._order_key:
+            self._order_count = self._pool.write_order(order)
+            self._order_key = key
+        return self._order_count
 
     def _shadow_pass(self, light_vp: bytes, casters: int, used: int) -> None:
         """Faces towards the light (back faces culled: culling front faces instead leaks light
@@ -479,11 +520,12 @@ class Renderer:
         ctx.polygon_offset = (0.0, 0.0)
 
     def _draw_casters(self, light_vp: bytes, used: int, subset: float) -> None:
-        """Casters into the bound map: ``subset`` 0 every one, 1 the resting ones, 2 the moving ones."""
+        """Casters into the bound map: ``subset`` 0 every one, 1 the resting ones, 2 the moving ones.
+        ``used``: the draw order's index count (:meth:`_draw_order`)."""
         self.ctx.polygon_offset = (2.0, 4.0)
         self._set_uniforms(self.prog_shadow, {"u_bodies": 0, "u_light_vp": light_vp, "u_all_bodies": 0.0,
                                               "u_subset": subset})
-        self._draw(self._vao_shadow, self.ctx.TRIANGLES, used, used // 3)
+        self._draw(self._vao_casters, self.ctx.TRIANGLES, used, used // 3)
 
     def _patch_shadow(self, light_vp: bytes, used: int, region) -> None:
         """The resting map (redrawn if its light changed or it was invalidated), then, inside
@@ -530,7 +572,8 @@ class Renderer:
             return None
         return int(lo[0]), int(lo[1]), int(hi[0]), int(hi[1])
 
-    def _main_pass(self, camera: Camera, target, view_proj: bytes, light_vp: bytes, casters: int, used: int) -> None:
+    def _main_pass(self, camera: Camera, target, view_proj: bytes, light_vp: bytes, casters: int, used: int,
+                   drawn: int) -> None:
         ctx = self.ctx
         width, height = self.size
         target.use()
@@ -556,7 +599,7 @@ class Renderer:
             p = self.prog_mesh
             self._set_uniforms(p, common)
             self._set_uniforms(p, {"u_bodies": 0, "u_view_proj": view_proj, "u_light_vp": light_vp})
-            self._draw(self._vao_mesh, ctx.TRIANGLES, used, used // 3)
+            self._draw(self._vao_mesh, ctx.TRIANGLES, drawn, drawn // 3)
             ctx.depth_func = "<"
         if self.ground:
             cx, cz = float(camera.target[0]), float(camera.target[2])
