@@ -480,13 +480,28 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
     in_box = np.isfinite(cc).all(axis=1) & (cc > solid.lo).all(axis=1) & (cc < solid.hi).all(axis=1)
     tet_in = np.zeros(len(tets), bool)
     tet_in[used_tets[in_box]] = solid.grid.contains(cc[in_box])
-    # ring edges (corner k -> k + 1) of real faces, and the second plane q of each (the third site)
-    ring_face = np.repeat(np.arange(len(face_size)), face_size)
-    k = _ramp(face_size)
-    ta = corner_vertex
-    tb = corner_vertex[fstart[ring_face] + (k + 1) % face_size[ring_face]]
-    sel = real_face[ring_face]
-    ring_face, ta, tb = ring_face[sel], ta[sel], tb[sel]
+    # faces the surface touches: those with clipped-triangle edges on them, and the two faces of
+    # every cell edge a clipped point lies on (its two tags); only their rings are split below
+    n_faces = len(face_size)
+    a_face_all = np.take(face_of_plane, a_plane)
+    touched = np.zeros(n_faces, bool)
+    touched[a_face_all[a_face_all >= 0]] = True
+    f_tag = np.take(face_of_plane, new_tag[(new_tag >= 0).all(axis=1)].reshape(-1))
+    touched[f_tag[f_tag >= 0]] = True
+    # an untouched face is wholly inside (a fan) or wholly outside: corners on both sides with no
+    # crossing between them contradict each other (the parity test below, for untouched faces)
+    all_ring_face = np.repeat(np.arange(n_faces), face_size)
+    corner_in = np.take(tet_in, corner_vertex)
+    n_in_face = np.bincount(all_ring_face, weights=corner_in, minlength=n_faces)
+    all_in = real_face & (n_in_face == face_size)
+    mixed_face = real_face & ~touched & (n_in_face > 0) & ~all_in
+    bad[face_cell[mixed_face]] = True
+    # ring edges (corner k -> k + 1) of touched faces, and the second plane q of each (the third site)
+    sel = np.flatnonzero(np.take(touched, all_ring_face))
+    ring_face = np.take(all_ring_face, sel)
+    k = sel - np.take(fstart, ring_face)
+    ta = np.take(corner_vertex, sel)
+    tb = np.take(corner_vertex, np.take(fstart, ring_face) + (k + 1) % np.take(face_size, ring_face))
     x, y = face_cell[ring_face], face_site[ring_face]
     # consecutive tetrahedra around edge (x, y) share a third site l: with a, b their other
     # sites, sums and sums of squares give a - b and a + b, hence a and l (integer arithmetic;
@@ -576,17 +591,13 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
     b_from, b_to = node[s0[seg_in]], node[s0[seg_in] + 1]
 
     # ---- faces: whole rings inside and untouched -> fan; the others -> loops, triangulated
-    a_face = face_of_plane[a_plane]
+    a_face = a_face_all
     bad[pair_cell[rs[a_face < 0]]] = True
     a_ok = a_face >= 0
     a_face, a_from, a_to = a_face[a_ok], a_from[a_ok], a_to[a_ok]
-    touched = np.zeros(len(face_size), bool)
-    touched[a_face] = True
-    touched[ring_face[cnt > 0]] = True
-    all_in = real_face & (np.bincount(ring_face, weights=~in_a, minlength=len(face_size)) == 0)
     fan_face = all_in & ~touched
     loop_face = touched
-    fan_sel = fan_face[np.repeat(np.arange(len(face_size)), face_size)]
+    fan_sel = np.take(fan_face, all_ring_face)
     fan_corners = corner_base + corner_vertex[fan_sel]
     fan_tri, fan_of = _fan_polygons(fan_corners, face_size[fan_face])
     fan_tri_face = np.flatnonzero(fan_face)[fan_of]
