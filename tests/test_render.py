@@ -372,12 +372,13 @@ def test_shadow_map_redrawn_only_when_a_caster_moves(renderer):
     first = r.render(cam)
     img1 = r.read_pixels()
     again = r.render(cam)                       # nothing moved: the shadow map is kept
-    assert first.batches == 4 and again.batches == 3
+    assert first.batches == 4 and again.batches == 3   # (and the ground layer drawn: the same camera twice)
     assert np.array_equal(img1, r.read_pixels())
     r.set_transforms([h], [(0.0, 1.5, 0.0)], [(0, 0, 0, 1)])   # same pose: still kept
-    assert r.render(cam).batches == 3
+    assert r.render(cam).batches == 2           # bodies, footprint (the sky and the square: the ground layer)
+    assert np.array_equal(img1, r.read_pixels())
     r.set_transforms([h], [(0.5, 1.5, 0.0)], [(0, 0, 0, 1)])   # moved: redrawn
-    assert r.render(cam).batches == 4
+    assert r.render(cam).batches == 3
     r.set_transforms([h], [(0.0, 1.5, 0.0)], [(0, 0, 0, 1)])
     r.render(cam)
     assert np.array_equal(img1, r.read_pixels())
@@ -408,7 +409,7 @@ def test_depth_prepass_keeps_the_image(renderer):
     single = add_cube(r, (2.0, 0.5, 0.0), 0.5)   # one mesh alone: no pre-pass of its own
     r.depth_prepass = True
     r.remove_meshes(handles)
-    assert r.render(cam).batches == 4 and r.has_mesh(single)
+    assert r.render(cam).batches == 3 and r.has_mesh(single)    # shadow, bodies, footprint (+ ground layer)
 
 
 def _pool_order(r):
@@ -476,6 +477,59 @@ def test_nearest_first_welded_draws_keep_depth_and_picture(gl_ctx):
     finally:
         for r in pair:
             r.release()
+
+
+def test_ground_layer_gives_the_pictures_of_drawing_the_ground_every_frame(gl_ctx):
+    """Under a camera that holds still the sky and the ground square come from the ground layer (one
+    blit, colour and depth); every frame is pixel for pixel the frame that clears and draws the
+    square: casters moving over it, the camera moving and stopping again, a resize. The layer is
+    drawn only in the second frame of a still camera; its target is made once, counted, released."""
+    pair = [Renderer(gl_ctx, (W, H), shadow_size=512) for _ in range(2)]
+    r, plain = pair
+    plain._layer.enabled = False
+    try:
+        counts = r.resource_counts()
+        for x in pair:
+            add_cube(x, (0.0, 0.5, 0.0), 0.8)
+            h = add_cube(x, (1.0, 1.2, 0.5), 0.5, color=(0.3, 0.4, 0.8))
+        cam = Camera(eye=(4.0, 3.0, 5.0), target=(0.0, 0.5, 0.0), aspect=W / H)
+        layered = 0
+        for k in range(12):
+            if k in (5, 6):
+                cam.eye = cam.eye + [0.3, 0.0, 0.0]          # the camera moves for two frames
+            if k == 9:
+                for x in pair:
+                    x.resize(W // 2, H // 2)
+            for x in pair:
+                x.set_transforms([h], [(np.sin(k) * 0.5, 1.2, 0.5)], [(0, 0, 0, 1)])
+            a, b = r.render(cam), plain.render(cam)
+            assert np.array_equal(r.read_pixels(), plain.read_pixels()), f"frame {k}"
+            layered += a.batches < b.batches
+        assert r._layer.draws == 3 and layered == 5   # drawn in frames 1, 7, 10; copied in 2-4, 8, 11
+        assert plain._layer.draws == 0
+        assert r.resource_counts() == plain.resource_counts()
+        assert {k: v for k, v in r.resource_counts().items() if k not in ("buffer", "texture")} == {
+            k: v for k, v in counts.items() if k not in ("buffer", "texture")}
+    finally:
+        for x in pair:
+            x.release()
+    assert sum(r.resource_counts().values()) == 0
+
+
+def test_ground_layer_only_into_targets_of_its_formats(gl_ctx):
+    r = Renderer(gl_ctx, (W, H), shadow_size=256)
+    try:
+        assert r._layer.fits(r.fbo)
+        small = r.gpu.target((W // 2, H))
+        no_depth = r.gpu.framebuffer([r.gpu.renderbuffer((W, H), 4)])
+        assert not r._layer.fits(small) and not r._layer.fits(no_depth) and not r._layer.fits(gl_ctx.screen)
+        cam = Camera(aspect=W / H)
+        add_cube(r, (0, 0.5, 0))
+        for _ in range(3):
+            s = r.render(cam, fbo=no_depth)
+        assert s.batches == 3 and r._layer.draws == 0    # bodies, footprint, square: drawn as before
+    finally:
+        r.release()
 
 
 def test_warm_up_leaves_no_trace(renderer):

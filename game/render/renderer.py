@@ -65,7 +65,7 @@ from fracture import cube
 
 from .bodies import BodyTable, bounding_radii
 from .camera import Camera, gl_bytes
-from .ground import Ground
+from .ground import Ground, GroundLayer
 from .gpu import GpuResources
 from .lighting import srgb_to_linear, tone_map
 from .packing import pack_meshes
@@ -185,6 +185,7 @@ class Renderer:
         self._own_fbo = fbo is None
         self.fbo = fbo if fbo is not None else self.gpu.target(self.size)
         self._timer = FrameTimer(self.gpu, timer)
+        self._layer = GroundLayer(self.gpu, self.size)   # the sky and the ground square, kept
 
     def _build_vaos(self, buffer) -> None:
         """(Re)build the vertex arrays over the vertex pool's ``buffer`` (and its index buffer)."""
@@ -328,6 +329,7 @@ class Renderer:
         if (width, height) == self.size:
             return
         self.size = (width, height)
+        self._layer.resize(self.size)
         if self._own_fbo:
             self._release_fbo(self.fbo)
             self.fbo = self.gpu.target(self.size)
@@ -340,6 +342,7 @@ class Renderer:
         self.fbo = fbo
         if size is not None:
             self.size = (int(size[0]), int(size[1]))
+            self._layer.resize(self.size)
 
     def _update_light(self, camera: Camera) -> int:
         """Fit the shadow frustum to the casters; returns how many there are (0: the last frustum is kept)."""
@@ -410,6 +413,7 @@ class Renderer:
         self._warmed.append(target)
         pool, slots = self._pool.snapshot(), self._bodies.snapshot()
         frame, stats = self._frame, self.stats
+        layer = (self._layer.key, self._layer.last, self._layer.draws)
         self._timer.paused = True
         box = cube(0.2)
         t = np.asarray(camera.target, dtype=np.float32).reshape(3)
@@ -439,6 +443,7 @@ class Renderer:
             self._prepass_span = False
             self._timer.paused = False
             self._frame, self.stats = frame, stats
+            self._layer.key, self._layer.last, self._layer.draws = layer
             self._shadow.stale = True
 
     def _render(self, camera: Camera, target) -> RenderStats:
@@ -576,13 +581,23 @@ class Renderer:
                    drawn: int) -> None:
         ctx = self.ctx
         width, height = self.size
+        common = self._common_uniforms(camera, casters)
+        square = ground = None
+        if self.ground:
+            cx, cz = float(camera.target[0]), float(camera.target[2])
+            square = Ground.square(cx, cz, self.ground_half_size)
+            ground = {**common, **self._ground_uniforms(view_proj, light_vp)}
+        layered = self._ground_layer(target, view_proj, square, ground)
         target.use()
         target.viewport = (0, 0, width, height)
-        target.clear(*self.sky, 1.0, depth=1.0)
+        if layered:                      # the sky and the square as they were drawn, colour and depth
+            ctx.copy_framebuffer(target, self._layer.fbo)
+            target.use()
+        else:
+            target.clear(*self.sky, 1.0, depth=1.0)
         ctx.cull_face = "back"
         self._bodies.texture.use(0)
         self._shadow.texture.use(1)
-        common = self._common_uniforms(camera, casters)
         span = self._prepass_range() if used and self.depth_prepass else None
         if span is not None:
             # depth pre-pass over the fracture debris (the depth-only program, camera
@@ -602,11 +617,33 @@ class Renderer:
             self._draw(self._vao_mesh, ctx.TRIANGLES, drawn, drawn // 3)
             ctx.depth_func = "<"
         if self.ground:
-            cx, cz = float(camera.target[0]), float(camera.target[2])
             footprint = self._footprint if casters > 0 else None
-            uniforms = {**common, **self._ground_uniforms(view_proj, light_vp)}
-            self._ground.draw(ctx, self._draw, self._set_uniforms, uniforms,
-                              Ground.square(cx, cz, self.ground_half_size), footprint)
+            self._ground.draw(ctx, self._draw, self._set_uniforms, ground, square, footprint,
+                              with_square=not layered)
+
+    def _ground_layer(self, target, view_proj: bytes, square, uniforms) -> bool:
+        """Whether this frame starts from the ground layer (:class:`game.render.ground.GroundLayer`),
+        drawing it first if the sky and the square are what they were last frame and it holds
+        something else."""
+        layer = self._layer
+        if square is None or not layer.enabled or not layer.fits(target):
+            layer.last = None
+            return False
+        key = GroundLayer.key(self.size, view_proj, square, self.sky, uniforms)
+        if key != layer.key:
+            if key != layer.last:
+                layer.last = key
+                return False
+            ctx = self.ctx
+            layer.fbo.use()
+            layer.fbo.viewport = (0, 0, *self.size)
+            layer.fbo.clear(*self.sky, 1.0, depth=1.0)
+            self._ground.draw(ctx, self._draw, self._set_uniforms, uniforms, square, None)
+            ctx.enable(ctx.CULL_FACE)
+            layer.key = key
+            layer.draws += 1
+        layer.last = key
+        return True
 
     def _ground_uniforms(self, view_proj: bytes, light_vp: bytes) -> dict:
         albedo = np.asarray(srgb_to_linear(self.ground_color))
