@@ -105,14 +105,15 @@ def _clip_pairs_tagged(V, F, pair_tri, vrow, vplane, bis_normal, bis_offset, tri
 
     Returns
     -------
-    poly : (K, W, 3) float64
-        Polygon points per pair (the first ``poly_size`` columns), counter-clockwise like the triangle.
-    poly_vid : (K, W) int64
-        Input vertex index of each point, -1 for a crossing.
+    rec : (K, W, 7) float64
+        One row of point records per pair (row ``pair_row[k]`` for pair ``k``), its first
+        ``poly_size`` records the polygon, counter-clockwise like the triangle; a record is x y z,
+        the input vertex index (-1 for a crossing), the (up to two) planes (indices into
+        ``bis_normal``, -1 for none) the point was cut on, and its input-edge bits. Slots past a
+        ring's end are stale.
+    pair_row : (K,) int64
     poly_size : (K,) int64
         Point count per polygon (below 3: nothing of the triangle is in the cell).
-    poly_tag : (K, W, 2) int64
-        The planes (indices into ``bis_normal``) each point was cut on, -1 for none.
     """
     n_pairs = len(pair_tri)
     n_viol = np.bincount(vrow, minlength=n_pairs)
@@ -212,11 +213,7 @@ def _clip_pairs_tagged(V, F, pair_tri, vrow, vplane, bis_normal, bis_offset, tri
         src, dst, src_flat, dst_flat, src_v, dst_v = dst, src, dst_flat, src_flat, dst_v, src_v
     back = np.empty_like(by)
     back[by] = np.arange(n_pairs)
-    rec = np.take(rec, back, axis=0)[:, :width]                # (whole rows: a contiguous gather)
-    poly, poly_vid, poly_size = rec[:, :, :3], rec[:, :, 3].astype(np.int64), size[back]
-    poly_tag = rec[:, :, 4:6].astype(np.int64)
-    poly_vid[cols[None, :width] >= poly_size[:, None]] = -1
-    return poly, poly_vid, poly_size, poly_tag
+    return rec, back, np.take(size, back)
 
 
 def _pairs_and_sides(solid: _Solid, cells: VoronoiCells, tree: cKDTree, cell_lo, cell_hi, mixed: np.ndarray,
@@ -439,15 +436,18 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
     pair_cell, pair_tri, vrow, vplane = _pairs_and_sides(solid, cells, tree, cell_lo, cell_hi, mixed, vert_cell)
     pair_cell, pair_tri, vrow, vplane = _drop_redundant(
         solid, pair_cell, pair_tri, vrow, vplane, corner_xyz, fstart, face_size, face_of_plane)
-    poly, poly_vid, poly_size, poly_tag = _clip_pairs_tagged(V, F, pair_tri, vrow, vplane, bis_normal, bis_offset,
-                                                           solid.triangles.xyz)
-    # the points of the polygons with 3 or more, in row order (the others: nothing in the cell)
-    ok = poly_size >= 3
-    valid = (np.arange(poly.shape[1])[None, :] < poly_size[:, None]) & ok[:, None]
-    pair_cell, pair_tri, poly_size = pair_cell[ok], pair_tri[ok], poly_size[ok]
+    rec, pair_row, poly_size = _clip_pairs_tagged(V, F, pair_tri, vrow, vplane, bis_normal, bis_offset,
+                                                  solid.triangles.xyz)
+    # the points of the polygons with 3 or more, in pair order (the others: nothing in the cell),
+    # gathered straight from the clipping records (one 56-byte item each)
+    ok = np.flatnonzero(poly_size >= 3)
+    pair_cell, pair_tri, poly_size = np.take(pair_cell, ok), np.take(pair_tri, ok), np.take(poly_size, ok)
+    w1 = rec.shape[1]
+    pt_rec = np.take(rec.reshape(-1, 7).view(_REC).reshape(-1),
+                     np.repeat(np.take(pair_row, ok) * w1, poly_size) + _ramp(poly_size)).view(np.float64).reshape(-1, 7)
     # vertex ids: input vertices by index, new points by (cell, exact coordinates)
     pt_cell = np.repeat(pair_cell, poly_size)                   # (the valid points in row order)
-    pt_vid, pt_xyz, pt_tag = poly_vid[valid], poly[valid], poly_tag[valid]
+    pt_vid, pt_xyz, pt_tag = pt_rec[:, 3].astype(np.int64), pt_rec[:, :3], pt_rec[:, 4:6].astype(np.int64)
     is_new = pt_vid < 0
     new_key = np.concatenate([pt_cell[is_new, None].astype(np.float64), pt_xyz[is_new]], axis=1)
     new_pts, uinv = _unique_cell_points(new_key)
