@@ -116,8 +116,33 @@ def test_ground_footprint_holds_every_shadow_point():
         lo, hi = caster_box(pos, rad, (0, 0, 0), 40.0)
         light = fit(pos, rad)
         fp = ground_footprint(lo, hi, TO_LIGHT, 0.0, light.texel)
-        assert np.array_equal(fp, light.footprint) and fp.shape == (4, 2) and fp.dtype == np.float32
+        assert fp.shape == (4, 2) and fp.dtype == np.float32
         pts = lo + rng.uniform(size=(200, 3)) * (hi - lo)       # points of the box, cast down the light
         t = pts[:, 1] / TO_LIGHT[1]
         shadow = (pts - TO_LIGHT * t[:, None])[:, [0, 2]]
         assert np.all(shadow >= fp[0] - 1e-5) and np.all(shadow <= fp[3] + 1e-5)
+
+
+def test_footprint_with_the_spheres_holds_their_shadows_and_is_no_bigger():
+    """Cut down to the spheres' shadows, the footprint still holds every point of every sphere cast
+    along the light onto the ground (the renderer skips shadow lookups outside it)."""
+    rng = np.random.default_rng(7)
+    for _ in range(50):
+        pos, rad = random_casters(rng, 8)
+        lo, hi = caster_box(pos, rad, (0, 0, 0), 40.0)
+        light = fit(pos, rad)
+        box = ground_footprint(lo, hi, TO_LIGHT, 0.0, light.texel)
+        fp = ground_footprint(lo, hi, TO_LIGHT, 0.0, light.texel, pos, rad)
+        assert np.array_equal(fp, light.footprint)
+        assert np.all(fp[0] >= box[0]) and np.all(fp[3] <= box[3])
+        d = rng.normal(size=(len(pos), 300, 3))
+        d *= (rng.uniform(size=(len(pos), 300, 1)) ** (1 / 3)) / np.linalg.norm(d, axis=2, keepdims=True)
+        pts = (pos[:, None, :] + d * np.asarray(rad)[:, None, None]).reshape(-1, 3)   # points in the spheres
+        t = pts[:, 1] / TO_LIGHT[1]
+        shadow = (pts - TO_LIGHT * t[:, None])[:, [0, 2]]
+        assert np.all(shadow >= fp[0] - 1e-5) and np.all(shadow <= fp[3] + 1e-5)
+    lo, hi = np.array([-1.0, 0.0, -1.0]), np.array([1.0, 2.0, 1.0])       # one sphere of radius 1 at y = 1
+    area = [float(np.prod(f[3] - f[0])) for f in (ground_footprint(lo, hi, TO_LIGHT, 0.0, 0.0),
+                                                   ground_footprint(lo, hi, TO_LIGHT, 0.0, 0.0,
+                                                                    np.array([[0.0, 1.0, 0.0]]), np.array([1.0])))]
+    assert area[1] < 0.8 * area[0]

@@ -353,7 +353,8 @@ class Renderer:
         if self._light_fit is not None and _frustum_holds(lo, hi, *self._light_fit):
             # the frustum is kept while the casters stay inside it (a rolling ball does not refit it, so
             # the map can be patched: _shadow_pass); only where shadows can fall follows them
-            self._footprint = ground_footprint(lo, hi, self.light_dir, self.ground_y, self._light_texel)
+            self._footprint = ground_footprint(lo, hi, self.light_dir, self.ground_y, self._light_texel,
+                                               positions, radii)
             return len(positions)
         light = fit_light(positions, radii, camera.target, self.light_dir, shadow_size=self.shadow_size,
                           max_radius=self.max_shadow_radius, ground_y=self.ground_y)

@@ -9,8 +9,9 @@
    same texel size (shadow edges would shimmer otherwise);
 3. :func:`snap_offset` - the frustum's centre moved to whole texels in the
    light's frame, so the texel grid stays fixed in the world while casters move;
-4. :func:`ground_footprint` - the box projected along the light onto the ground:
-   where a shadow can fall (shadow lookups outside it are skipped).
+4. :func:`ground_footprint` - the box projected along the light onto the ground,
+   cut down to the rectangle round the casters' spheres' shadows when they are
+   given: where a shadow can fall (shadow lookups outside it are skipped).
 """
 from __future__ import annotations
 
@@ -80,8 +81,12 @@ def snap_offset(view: np.ndarray, center: np.ndarray, texel: float) -> tuple[flo
 
 
 def ground_footprint(lo: np.ndarray, hi: np.ndarray, to_light: np.ndarray, ground_y: float,
-                     texel: float) -> np.ndarray:
-    """Where the box's shadow can fall: its corners projected along the light onto y = ``ground_y``.
+                     texel: float, positions: np.ndarray | None = None, radii: np.ndarray | None = None) -> np.ndarray:
+    """Where the box's shadow can fall: its corners projected along the light onto y = ``ground_y``;
+    with the casters' spheres (``positions`` (C, 3), ``radii`` (C,)): only the part of that
+    rectangle that also holds the spheres' shadows (:func:`spheres_shadow_rect`; a sphere's
+    bounding box casts a shadow up to a third wider, and the ground's shadow lookups are paid
+    per pixel of this rectangle).
 
     Returns
     -------
@@ -93,10 +98,34 @@ def ground_footprint(lo: np.ndarray, hi: np.ndarray, to_light: np.ndarray, groun
                     for i in (0, 1) for j in (0, 1) for k in (0, 1)])
     t = (box[:, 1] - ground_y) / max(L[1], 1e-3)
     proj = box - L[None, :] * t[:, None]
+    x0, z0 = proj[:, 0].min(), proj[:, 2].min()
+    x1, z1 = proj[:, 0].max(), proj[:, 2].max()
+    if positions is not None and len(positions):
+        sx0, sz0, sx1, sz1 = spheres_shadow_rect(positions, radii, L, ground_y)
+        x0, z0, x1, z1 = max(x0, sx0), max(z0, sz0), min(x1, sx1), min(z1, sz1)
+        x1, z1 = max(x1, x0), max(z1, z0)          # (spheres wholly outside the clipped box: an empty rectangle)
     pad = FOOTPRINT_PAD_TEXELS * texel + FOOTPRINT_PAD
-    x0, z0 = proj[:, 0].min() - pad, proj[:, 2].min() - pad
-    x1, z1 = proj[:, 0].max() + pad, proj[:, 2].max() + pad
+    x0, z0, x1, z1 = x0 - pad, z0 - pad, x1 + pad, z1 + pad
     return np.array([(x0, z0), (x1, z0), (x0, z1), (x1, z1)], dtype=np.float32)
+
+
+def spheres_shadow_rect(positions: np.ndarray, radii: np.ndarray, to_light: np.ndarray,
+                        ground_y: float) -> tuple[float, float, float, float]:
+    """(x0, z0, x1, z1): the rectangle round the shadows of spheres on y = ``ground_y``.
+
+    A sphere's shadow is the ellipse where the cylinder of its radius along the light meets
+    the ground: centred on the centre's projection, half as wide along x as
+    ``r * sqrt(1 + (Lx / Ly) ** 2)`` (z likewise), which holds every point of the sphere
+    cast along the light either way."""
+    L = np.asarray(to_light, dtype=np.float64)
+    ly = max(float(L[1]), 1e-3)
+    p = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
+    r = np.asarray(radii, dtype=np.float64).reshape(-1)
+    t = (p[:, 1] - ground_y) / ly
+    cx, cz = p[:, 0] - L[0] * t, p[:, 2] - L[2] * t
+    hx = r * math.sqrt(1.0 + (L[0] / ly) ** 2)
+    hz = r * math.sqrt(1.0 + (L[2] / ly) ** 2)
+    return float((cx - hx).min()), float((cz - hz).min()), float((cx + hx).max()), float((cz + hz).max())
 
 
 def fit_light(positions: np.ndarray, radii: np.ndarray, focus, to_light: np.ndarray, *, shadow_size: int,
@@ -117,4 +146,5 @@ def fit_light(positions: np.ndarray, radii: np.ndarray, focus, to_light: np.ndar
     # the view has its eye at the centre; ortho near/far are distances from it
     proj = orthographic(-radius + dx, radius + dx, -radius + dy, radius + dy,
                         -(radius + 1.0), depth_to_ground).astype(np.float64)
-    return LightFrustum((proj @ view).astype(np.float32), texel, ground_footprint(lo, hi, L, ground_y, texel))
+    return LightFrustum((proj @ view).astype(np.float32), texel,
+                        ground_footprint(lo, hi, L, ground_y, texel, positions, radii))
