@@ -5,8 +5,8 @@
 in vec3 v_world;
 in vec3 v_normal;
 in vec2 v_uv;
-in float v_interior;
-in vec3 v_color;
+flat in float v_interior;
+flat in vec3 v_color;
 in vec4 v_light;
 
 out vec4 f_color;

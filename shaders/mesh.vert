@@ -14,8 +14,8 @@ in float in_body;                // body slot in u_bodies
 out vec3 v_world;
 out vec3 v_normal;
 out vec2 v_uv;
-out float v_interior;
-out vec3 v_color;              // linear
+flat out float v_interior;   // per face: no interpolation (llvmpipe sets up and interpolates what is not flat)
+flat out vec3 v_color;         // linear, per body
 out vec4 v_light;
 
 invariant gl_Position;           // same depth as the pre-pass (shadow.vert), which runs first

@@ -41,6 +41,14 @@ Design
   along contacts with the ground), with a slope-scaled polygon offset, and
   lookups are offset 1.5 texels along the normal: no acne on lit faces,
   shadows meet bodies at contacts.
+* Ground layer (:class:`game.render.ground.GroundLayer`): under a camera that
+  holds still, the sky and the ground square come from a target of their own,
+  copied into the frame (one blit, colour and depth) instead of the clear and
+  the square's ~12 ms of per-pixel work on llvmpipe at 1280x720; the footprint
+  quad (the ground's shadows) is drawn every frame. Drawn in a still camera's
+  second frame, kept while its key (size, camera matrix, square, uniforms)
+  holds; pixel for pixel the frame that draws the square. Draw calls: the
+  square's drops out while the layer is used.
 * Stats (:class:`RenderStats`): ``render_ms`` is the wall time of
   :meth:`Renderer.render` (submission; on llvmpipe it includes vertex shading
   and the wait for the shadow pass, which the main pass samples); ``gpu_ms``
