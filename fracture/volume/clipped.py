@@ -163,16 +163,18 @@ def _clip_pairs_tagged(V, F, pair_tri, vrow, vplane, bis_normal, bis_offset, tri
         valid = cols[None, :w_in] < ring_size[:, None]
         keep_pt = valid & (d0 <= 0)
         crossing = valid & (((d0 < 0) & (d1 > 0)) | ((d0 > 0) & (d1 < 0)))
-        flags = np.stack([keep_pt, crossing], axis=2).reshape(m, 2 * w_in)
-        slot = np.cumsum(flags, axis=1) - 1
-        new_size = slot[:, -1] + 1
+        # output slots, point j's kept copy before its edge's crossing: with cs the running count
+        # of both, cs[j] - crossing[j] - 1 and cs[j] - 1
+        cs = np.cumsum(np.add(keep_pt, crossing, dtype=np.int64), axis=1)
+        new_size = cs[:, -1]
         # flat row indices and np.take: 2D fancy indexing costs several times more here
         dist_flat = dist.reshape(-1)
-        slot_flat = slot.reshape(-1)
+        cs_flat = cs.reshape(-1)
+        cross_flat = crossing.reshape(-1)
         kf = np.flatnonzero(keep_pt.reshape(-1))                   # r * w_in + j
         rs, js = kf // w_in, kf % w_in
-        np.put(dst_v, rs * w1 + np.take(slot_flat, rs * (2 * w_in) + 2 * js), np.take(src_v, rs * w1 + js))
-        cf = np.flatnonzero(crossing.reshape(-1))
+        np.put(dst_v, rs * w1 + np.take(cs_flat, kf) - 1 - np.take(cross_flat, kf), np.take(src_v, rs * w1 + js))
+        cf = np.flatnonzero(cross_flat)
         rs, js = cf // w_in, cf % w_in
         at = rs * w1 + js
         a, b = np.take(src_flat, at, axis=0), np.take(src_flat, at + 1, axis=0)
@@ -203,7 +205,7 @@ def _clip_pairs_tagged(V, F, pair_tri, vrow, vplane, bis_normal, bis_offset, tri
         rec_new[:, 4] = pl
         rec_new[:, 5] = _shared_tag(a[:, 4:6], b[:, 4:6])
         rec_new[:, 6] = np.where(k_all >= 0, common, 0)
-        np.put(dst_v, rs * w1 + np.take(slot_flat, rs * (2 * w_in) + 2 * js + 1), rec_new.view(_REC).reshape(-1))
+        np.put(dst_v, rs * w1 + np.take(cs_flat, cf) - 1, rec_new.view(_REC).reshape(-1))
         # the ring closed (an empty ring copies its stale first slot onto itself)
         base = np.arange(m) * w1
         np.put(dst_v, base + new_size, np.take(dst_v, base))
