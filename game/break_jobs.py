@@ -14,7 +14,12 @@ A :class:`BreakJob` goes through three stages (``world.resources.breaking.jobs``
    is done in, so a slow worker delays the break instead of stalling a frame;
 2. **park**: the new bodies and their hidden GPU meshes are made a slice per
    frame, nearest the impact first (:func:`game.scene.park_bodies`); parked
-   bodies collide with nothing and sleep, so the scene does not change. The
+   bodies collide with nothing and sleep, so the scene does not change. A unit
+   too big for a frame's budget (a support-graph island of ~90 members: ~17 ms
+   of work at load 3) is parked a step per frame (:class:`StagedUnit`): its
+   merged record, its collision shape (from its members' collider texts,
+   written with the plan in the worker), then its body and mesh, as long as
+   the fragments still move within ``LATENCY_FRAMES`` of the hit. The
    bodies are the job's *units*: one per fragment with ``support = "none"``;
    with the support graph (game/support.py) the hit's damage decides them
    (:func:`decide_units`): each group of still-bonded fragments is one island
@@ -78,6 +83,20 @@ NOMINAL_FRAME_MS = 1000.0 / 60.0
 PREDICTION_IMPULSE_TOLERANCE = 0.25
 #: ... and whose contact is within this of the predicted hit point (m) keeps the parked bodies as predicted.
 PREDICTION_POINT_TOLERANCE_M = 0.15
+#: A big unit's steps (:func:`_park_staged`) are spread one per frame only while that still has the
+#: fragments moving within this many frames of the hit (the latency target); else they run back to back.
+LATENCY_FRAMES = 2
+
+
+@dataclass
+class StagedUnit:
+    """A big unit being parked a step per frame (plain data): the members and static flag it is for, then
+    what each step made: its NewBody, its collider's Wavefront file, its pybullet collision shape."""
+
+    key: tuple                      # (frozenset of fragment indices, static)
+    body: NewBody | None = None
+    path: str | None = None
+    shape: int | None = None
 
 
 @dataclass
@@ -119,6 +138,8 @@ class BreakJob:
     damage_point: np.ndarray | None = None  # (3,) body frame: where the triggering hit was
     predicted_impulse: float = 0.0         # anticipation: the projectile's momentum on arrival (N s)
     speculative: bool = False              # units decided from the prediction, confirmed at the hit
+    staged: StagedUnit | None = None       # the next unit, too big for one frame, part made
+    predicted_time: float | None = None    # anticipation: when the projectile should arrive (sim s)
 
     @property
     def fully_parked(self) -> bool:
@@ -269,6 +290,9 @@ def anticipate(world, frame_index: int) -> None:
                                 deadline=sim_time(world) + ts[k + 1] + ANTICIPATION_SLACK_S)
                 if job is not None:
                     job.predicted_impulse = proj.mass * float(np.linalg.norm(v0 + ts[k] * g))
+                    seg = float(np.linalg.norm(path[k + 1] - path[k]))
+                    frac = float(np.linalg.norm(hit[1] - path[k])) / seg if seg > 0 else 0.0
+                    job.predicted_time = sim_time(world) + ts[k] + frac * (ts[k + 1] - ts[k])
             break
 
 
@@ -431,6 +455,7 @@ def confirm_units(world, job: BreakJob) -> bool:
         job.speculative = False
         return True
     old_units, old_static, parked = job.units, job.unit_static, job.parked
+    discard_staged(world, job)                     # its record holds the predicted island's bonds
     job.units = job.unit_static = job.partition = None
     job.speculative = False
     if not decide_units(world, job):
@@ -515,10 +540,15 @@ def bodies_of_units(world, entity: int, name: str, plan: BreakPlan, units, stati
         r = R @ c
         out.append(NewBody(geo["vertices"], geo["faces"], collider=geo["pieces"],
                            mass=0.0 if static else float(density * vol), inertia=inertia * density,
-                           position=tr.position + r, velocity=np.zeros(3) if static else v0 + np.cross(w0, r),
+                           position=tr.position + r, velocity=np.zeros(3) if static else v0 + _cross(w0, r),
                            density=density, name=label, interior=geo["interior"], uv=geo["uv"], hull=geo["hull"],
                            components=tuple(extra), drawn=geo.get("drawn")))
     return out
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b for two (3,) vectors (np.cross takes 50-130 us a call on (3,) arrays here, this 3-8)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
 def unit_center(plan: BreakPlan, unit) -> np.ndarray:
@@ -529,25 +559,39 @@ def unit_center(plan: BreakPlan, unit) -> np.ndarray:
     return (w[:, None] * plan.centers[unit]).sum(0) / w.sum()
 
 
+def _unit_cost(plan: BreakPlan, unit) -> float:
+    return sum(estimate_park_ms(plan.pieces[int(i)], len(plan.faces[int(i)])) for i in unit)
+
+
 def _park_some(world, job: BreakJob, budget_left: float, first: bool, frame_index: int) -> float:
     """Park as many of the job's next fragments as the budget allows (at least one if ``first``);
-    returns the estimated ms spent."""
+    returns the estimated ms spent. A next unit that is an island estimated over the whole budget
+    goes a step per frame instead (:func:`_park_staged`)."""
     plan = job.plan
     done = 0 if job.parked is None else len(job.parked.ids)
+    if done < len(job.units) and len(job.units[done]) > 1:
+        budget = float(world.resources.settings.destruction.break_budget_ms)
+        if job.staged is not None or _unit_cost(plan, job.units[done]) > budget:
+            return _park_staged(world, job, done, budget_left, first, frame_index)
     take, spent = [], 0.0
     for k in range(done, len(job.units)):
-        cost = sum(estimate_park_ms(plan.pieces[int(i)], len(plan.faces[int(i)])) for i in job.units[k])
+        cost = _unit_cost(plan, job.units[k])
         if take and spent + cost > budget_left:
             break
         if not take and not first and cost > budget_left:
             break
+        if take and len(job.units[k]) > 1 and cost > float(world.resources.settings.destruction.break_budget_ms):
+            break                                   # a big island starts its steps in a frame of its own
         take.append(k)
         spent += cost
     if not take:
         return 0.0
-    t0 = time.perf_counter()
+    _park_bodies(world, job, unit_bodies(world, job, take), frame_index, time.perf_counter())
+    return spent
+
+
+def _park_bodies(world, job: BreakJob, bodies, frame_index: int, t0: float) -> None:
     timings: dict = {}
-    bodies = unit_bodies(world, job, take)
     tr, rb, shape = world.get(job.entity, Transform), world.get(job.entity, RigidBody), world.get(job.entity, Shape)
     if job.parked is None:
         job.parked = park_bodies(world, bodies, orientation=tr.orientation, friction=rb.friction,
@@ -559,7 +603,88 @@ def _park_some(world, job: BreakJob, budget_left: float, first: bool, frame_inde
     _note(job, "park", frame_index, ms - upload)
     if upload:
         _note(job, "upload", frame_index, upload)
-    return spent
+
+
+def _steps_left(job: BreakJob, st: StagedUnit | None) -> int:
+    """Frames the job still needs with one step per frame: this unit's steps, the units after it, the swap."""
+    texts = job.plan.collider_obj is not None
+    if st is None:
+        steps = 3 if texts else 4
+    else:
+        steps = 1 + (st.body is None) + (st.shape is None) + (st.shape is None and st.path is None and not texts)
+    rest = len(job.units) - (0 if job.parked is None else len(job.parked.ids)) - 1
+    return steps + (1 if rest > 0 else 0) + 1
+
+
+def _frames_left(world, job: BreakJob) -> float:
+    """Frames from now until the fragments should move: ``LATENCY_FRAMES`` after the hit (the actual
+    one, or the predicted arrival of an anticipated projectile); inf for a job with no hit to meet."""
+    due = job.impact_time if job.triggered else job.predicted_time
+    if due is None:
+        return 0.0 if job.triggered else float("inf")
+    return (due - sim_time(world)) * 1000.0 / NOMINAL_FRAME_MS + LATENCY_FRAMES
+
+
+def _park_staged(world, job: BreakJob, k: int, budget_left: float, first: bool, frame_index: int) -> float:
+    """Steps of parking unit ``k``, a big island: (1) its NewBody (members merged), (2) its collision
+    shape from the plan's collider texts (``BreakPlan.collider_obj``; a plan without them, an island split
+    again, takes two steps: its collider's file, then its shape), (3) its body and hidden mesh.
+
+    One step a frame, as the frame's first break work, counting as the rest of the budget, while the
+    steps left still end within ``LATENCY_FRAMES`` of the hit; where they would not (the hit is close,
+    or came) this frame runs as many more as it takes, over the budget: a late break costs a frame, not
+    latency. Both are decided on simulated time and frame counts, so runs repeat exactly."""
+    if not first and _steps_left(job, job.staged) <= _frames_left(world, job):
+        return 0.0
+    while not _park_step(world, job, k, frame_index):
+        if _steps_left(job, job.staged) <= _frames_left(world, job):
+            break                                  # the rest fits a step per frame
+    return budget_left
+
+
+def _park_step(world, job: BreakJob, k: int, frame_index: int) -> bool:
+    """One step of :func:`_park_staged`; True when the unit is parked."""
+    key = (frozenset(int(i) for i in job.units[k]), bool(job.unit_static[k]))
+    st = job.staged
+    if st is not None and st.key != key:           # the units were decided again: start over
+        discard_staged(world, job)
+        st = None
+    if st is None:
+        st = job.staged = StagedUnit(key)
+    t0 = time.perf_counter()
+    ph = world.resources.physics
+    plan = job.plan
+    if st.body is None:
+        st.body = unit_bodies(world, job, [k])[0]
+    elif st.shape is None and plan.collider_obj is not None:   # the members' texts, made with the plan
+        unit = job.units[k]
+        st.shape = ph.compound_shape_from_text("".join(plan.collider_obj[int(i)] for i in unit), st.body.mass,
+                                               st.body.inertia, unit_center(plan, unit))
+    elif st.shape is None and st.path is None:
+        st.path = ph.compound_file(st.body.collider, st.body.mass, st.body.inertia)
+    elif st.shape is None:
+        path, st.path = st.path, None
+        st.shape = ph.compound_shape(path)
+    else:
+        body = dataclasses.replace(st.body, collider_shape=st.shape)
+        job.staged = None
+        _park_bodies(world, job, [body], frame_index, t0)
+        return True
+    _note(job, "park", frame_index, (time.perf_counter() - t0) * 1e3)
+    return False
+
+
+def discard_staged(world, job: BreakJob) -> None:
+    """Forget a part-made unit: its collision shape or collider file goes."""
+    st, job.staged = job.staged, None
+    if st is None:
+        return
+    ph = world.resources.physics
+    if ph is None or ph.client is None:
+        return
+    if st.shape is not None:
+        ph.free_shape(st.shape)
+    Physics.discard_compound(st.path)
 
 
 def _swap(world, job: BreakJob, frame, frame_index: int) -> None:
@@ -573,10 +698,12 @@ def _swap(world, job: BreakJob, frame, frame_index: int) -> None:
     R = quat_to_matrix(tr.orientation)
     v0 = np.zeros(3) if vel is None else np.asarray(vel.linear, np.float64)
     w0 = np.zeros(3) if vel is None else np.asarray(vel.angular, np.float64)
-    for b, unit in zip(parked.bodies, job.units):
-        r = R @ unit_center(job.plan, unit)
+    # every body's offset and velocity at once (np.cross per pair took a third of a 100-body swap)
+    rs = np.array([unit_center(job.plan, unit) for unit in job.units]).reshape(-1, 3) @ R.T
+    vs = v0 + np.cross(w0, rs)
+    for b, r, v in zip(parked.bodies, rs, vs):
         b.position = tr.position + r
-        b.velocity = np.zeros(3) if b.mass <= 0 else v0 + np.cross(w0, r)
+        b.velocity = np.zeros(3) if b.mass <= 0 else v
     local_impact(world, job, parked.bodies, job.units, v0)
     state = res.breaking
     state.break_count += 1
@@ -640,7 +767,7 @@ def local_impact(world, job: BreakJob, bodies, units, object_velocity) -> None:
     n = np.asarray(job.hit_impulse, np.float64) / float(np.linalg.norm(job.hit_impulse))
     k, frag_d = struck_fragment(plan.vertices, plan.faces, plan.centers, plan.hulls,
                                 R.T @ (contact - np.asarray(tr.position, np.float64)), R.T @ n,
-                                float(settings.impact_radius_m))
+                                float(settings.impact_radius_m), plan.extents)
     body_of = np.full(len(plan), -1)
     body_of[np.concatenate(units)] = np.repeat(np.arange(len(units)), [len(u) for u in units])
     dist = np.full(len(bodies), np.inf)
@@ -671,6 +798,7 @@ def remove_intact(world, eid: int) -> None:
 
 def drop_job(world, job: BreakJob) -> None:
     """Forget a job: its parked bodies and meshes go, a pending worker plan is cancelled."""
+    discard_staged(world, job)
     if job.parked is not None:
         discard_parked(world, job.parked)
     if job.future is not None:

@@ -19,7 +19,8 @@ import trimesh
 
 import fracture
 
-from .colliders import collider_pieces_batch, colliders_disjoint
+from .colliders import collider_pieces_batch, colliders_disjoint, obj_chunks
+from .impact import hull_extents
 
 log = logging.getLogger("game.break_plan")
 
@@ -148,6 +149,13 @@ class BreakPlan:
     face_partner : list of (F_i,) int or None
         With the bonds: per face, the fragment whose faces cover it (-1: none); while the two are one
         island the face is hidden and is not drawn (:func:`fracture.bonds_from_arrays`).
+    extents : (N,) float or None
+        Each fragment's farthest collider point from its centre (:func:`game.impact.hull_extents`),
+        made with the plan: the swap's search for the struck piece reads it.
+    collider_obj : list of str or None
+        With the bonds: per fragment the Wavefront text of its pieces in the parent's body frame
+        (:func:`game.colliders.obj_chunks`), made with the plan (in the worker): an island's collider is
+        its members' texts joined.
     """
 
     vertices: list
@@ -175,6 +183,8 @@ class BreakPlan:
     source: np.ndarray | None = None
     baked: bool = False         # the fragments came from a GLB (game/populate.py: baked_plan)
     face_partner: list | None = None
+    collider_obj: list | None = None
+    extents: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.volumes)
@@ -277,4 +287,5 @@ def plan_from_fragments(frags, mesh: trimesh.Trimesh, method: str, seeds: int, o
         total_ms=(time.perf_counter() - t1) * 1e3, warnings=[],
         bond_pairs=None if bonds is None else bonds.pairs, bond_area=None if bonds is None else bonds.area,
         bond_centroid=None if bonds is None else bonds.centroid, bond_lo=None if bonds is None else bonds.lo,
-        bond_hi=None if bonds is None else bonds.hi, face_partner=partner)
+        bond_hi=None if bonds is None else bonds.hi, face_partner=partner,
+        collider_obj=obj_chunks(pieces, coms) if options.bonds else None, extents=hull_extents(hulls))

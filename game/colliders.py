@@ -256,3 +256,28 @@ def _nearly_convex(hull: np.ndarray, volume: float, tolerance: float) -> bool:
         return ConvexHull(np.asarray(hull, dtype=np.float64)).volume <= (1.0 + tolerance) * volume
     except Exception:
         return False
+
+
+def obj_chunks(pieces, centers) -> list[str]:
+    """Per fragment, the Wavefront text of its convex pieces in the parent's frame, position independent
+    (faces by relative, negative indices), so an island's collider file is its members' texts joined
+    (:meth:`game.physics.Physics.compound_shape_from_text`). ``pieces`` (N,): per fragment an (H, 3) hull or a list of
+    them, relative to its centre; ``centers`` (N, 3) those centres in the parent's frame.
+
+    Made where the break is planned (the fracture worker), off the frame: formatting ~2,000 points is
+    half of a 90-piece island's collider cost. Each object's faces name each point once (see
+    :meth:`game.physics.Physics._write_compound`)."""
+    out = []
+    centers = np.asarray(centers, dtype=np.float64).reshape(-1, 3)
+    for pc, c in zip(pieces, centers):
+        hulls = pc if isinstance(pc, (list, tuple)) else [pc]
+        text = []
+        for h in hulls:
+            h = np.asarray(h, dtype=np.float64).reshape(-1, 3) + c
+            n = len(h)
+            tri = (np.minimum(np.arange(-(-n // 3) * 3), n - 1) - n).reshape(-1, 3)
+            text.append("o p\n")
+            text.append(("v %.9g %.9g %.9g\n" * n) % tuple(h.ravel().tolist()))
+            text.append(("f %d %d %d\n" * len(tri)) % tuple(tri.ravel().tolist()))
+        out.append("".join(text))
+    return out

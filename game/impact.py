@@ -94,7 +94,17 @@ def first_hit(triangles: np.ndarray, origin, direction) -> tuple[int, float]:
     return k, float(t[k])
 
 
-def struck_fragment(vertices, faces, centers: np.ndarray, hulls, point, direction, radius: float):
+def hull_extents(hulls) -> np.ndarray:
+    """(N,) each fragment's farthest collider point from its centre; ``hulls`` (N,) of (H_i, 3)."""
+    sizes = np.array([len(h) for h in hulls])
+    extent = np.zeros(len(sizes))
+    if sizes.sum():
+        r2 = (np.concatenate([np.asarray(h, np.float64).reshape(-1, 3) for h in hulls]) ** 2).sum(1)
+        extent[sizes > 0] = np.sqrt(np.maximum.reduceat(r2, (np.cumsum(sizes) - sizes)[sizes > 0]))
+    return extent
+
+
+def struck_fragment(vertices, faces, centers: np.ndarray, hulls, point, direction, radius: float, extents=None):
     """Which fragment a shot enters first, and how far each fragment's surface is from its contact.
 
     Only fragments whose bounding sphere (about its centre, through its farthest collider point)
@@ -117,6 +127,8 @@ def struck_fragment(vertices, faces, centers: np.ndarray, hulls, point, directio
     radius : float
         Distances are exact within ``radius`` of the contact (the crater); farther ones are only
         known to be at least ``radius`` plus the path's start offset.
+    extents : (N,) float, optional
+        :func:`hull_extents` of ``hulls``, where made beforehand (a plan made in the worker has them).
 
     Returns
     -------
@@ -134,11 +146,7 @@ def struck_fragment(vertices, faces, centers: np.ndarray, hulls, point, directio
     back = 0.05 + 0.05 * float(np.ptp(c, axis=0).max(initial=0.0))
     reach = float(radius) + back
     centre_d = np.linalg.norm(c - p, axis=1)
-    sizes = np.array([len(h) for h in hulls])
-    extent = np.zeros(len(c))
-    if sizes.sum():
-        r2 = (np.concatenate([np.asarray(h, np.float64).reshape(-1, 3) for h in hulls]) ** 2).sum(1)
-        extent[sizes > 0] = np.sqrt(np.maximum.reduceat(r2, (np.cumsum(sizes) - sizes)[sizes > 0]))
+    extent = hull_extents(hulls) if extents is None else np.asarray(extents, dtype=np.float64)
     near = np.flatnonzero(centre_d - extent < reach)
     distance = np.maximum(centre_d, reach)
     if not len(near):

@@ -30,6 +30,7 @@ game/systems/ghosts.py): bodies sharing a ghost bit ignore each other.
 """
 from __future__ import annotations
 
+import contextlib
 import itertools
 import os
 import tempfile
@@ -64,24 +65,41 @@ def boxes_touch(lo_a, hi_a, lo_b, hi_b, margin: float = 0.0) -> np.ndarray:
     return np.all((lo_a[:, None, :] <= np.asarray(hi_b)[None]) & (np.asarray(lo_b)[None] <= hi_a[:, None, :]), axis=2)
 
 
-def _connect_quietly() -> bullet_client.BulletClient:
-    """A DIRECT client, with file descriptor 1 silenced while it connects: pybullet's C
-    code prints ``argv[0]=`` on stdout, which would pollute the CLI's one-line summaries."""
+@contextlib.contextmanager
+def _quiet_stdout():
+    """File descriptor 1 silenced while pybullet's C code prints to it (``argv[0]=`` when connecting,
+    ``b3Warning``s), which would pollute the CLI's one-line summaries."""
     import sys
 
     try:
         fd = sys.stdout.fileno()
     except (AttributeError, OSError, ValueError):  # stdout replaced: nothing to silence
-        return bullet_client.BulletClient(connection_mode=p.DIRECT)
+        yield
+        return
     sys.stdout.flush()
     saved = os.dup(fd)
     try:
         with open(os.devnull, "w") as null:
             os.dup2(null.fileno(), fd)
-            return bullet_client.BulletClient(connection_mode=p.DIRECT)
+            yield
     finally:
         os.dup2(saved, fd)
         os.close(saved)
+
+
+def _connect_quietly() -> bullet_client.BulletClient:
+    """A DIRECT client, connected with stdout silenced (:func:`_quiet_stdout`)."""
+    with _quiet_stdout():
+        return bullet_client.BulletClient(connection_mode=p.DIRECT)
+
+
+def _without_pybullet_renderer(client) -> None:
+    """Unload pybullet's built-in TinyRenderer plugin: we never ask pybullet for images (moderngl draws),
+    and with it every new body gets a visual shape converted from its collider; a compound's collider
+    file is parsed a second time for it (an island of 89 pieces: createMultiBody 5-8 -> 2 ms)."""
+    uid = client.loadPlugin("tinyRendererPlugin")      # a plugin already loaded: its id
+    if uid >= 0:
+        client.unloadPlugin(uid)
 
 class Physics:
     """pybullet world in DIRECT mode: ground plane, hull and sphere bodies, one-pass state reads.
@@ -104,7 +122,11 @@ class Physics:
                  contact_breaking_threshold: float | None = CONTACT_BREAKING_THRESHOLD, maximal: bool = True):
         self.step_size = float(step)
         self.client = _connect_quietly()
+        _without_pybullet_renderer(self.client)
         self._row_pools: dict[int, list] = {}
+        #: compound shapes made ahead (:meth:`compound_shape`) -> their Wavefront file, deleted once a body has
+        #: the shape: pybullet reads the file again in createMultiBody (its visual shape converter)
+        self._shape_files: dict[int, str] = {}
         self._tmpdir = None
         self._names = itertools.count()
         self.gravity = GRAVITY if gravity else (0.0, 0.0, 0.0)
@@ -162,6 +184,10 @@ class Physics:
         self._bodies.clear()
         self._filters.clear()
         self._forget_frozen(list(self._frozen))
+        for path in self._shape_files.values():
+            if os.path.exists(path):
+                os.remove(path)
+        self._shape_files.clear()
         self.client.resetSimulation()
         self._setup()
 
@@ -197,7 +223,7 @@ class Physics:
 
     def add_hulls(self, pieces, masses, inertias, positions, orientation=(0, 0, 0, 1), linear_velocities=None,
                   angular_velocity=(0, 0, 0), friction: float = 0.6, restitution: float = 0.05,
-                  group: int | None = None, mask: int | None = None) -> list[int]:
+                  group: int | None = None, mask: int | None = None, shapes=None) -> list[int]:
         """Many bodies at once (the fragments of one break): :meth:`add_hull` semantics per body.
 
         ``pieces[i]``: an (H, 3) array (one convex hull) or a list of them (a
@@ -210,51 +236,23 @@ class Physics:
         calls. Bodies are created with ``useMaximalCoordinates`` = :attr:`maximal`.
         Cost: about 0.12 ms per body, nearly all of it inside ``createMultiBody``
         (pybullet serialises every new body and parses it again on the client).
+        ``shapes`` (M,), optional: per body a collision shape made beforehand by
+        :meth:`compound_shape` from the same pieces, mass and inertia (or None: made here).
         """
         m = len(pieces)
         if m == 0:
             return []
         masses = np.asarray(masses, dtype=np.float64).reshape(m)
         estimate = inertias is None
-        inertias = np.tile(np.eye(3), (m, 1, 1)) if estimate else np.asarray(inertias, np.float64).reshape(m, 3, 3)
         positions = np.asarray(positions, dtype=np.float64).reshape(m, 3)
         lin = np.zeros((m, 3)) if linear_velocities is None else np.asarray(linear_velocities, np.float64).reshape(m, 3)
         ang = [float(x) for x in np.asarray(angular_velocity, dtype=np.float64).reshape(3)]
         orn = np.asarray(orientation, dtype=np.float64).reshape(4)
-        sym = 0.5 * (inertias + np.swapaxes(inertias, 1, 2))
-        vals, vecs = np.linalg.eigh(sym)
-        flip = np.linalg.det(vecs) < 0
-        vecs[flip, :, 2] *= -1.0
-        diag_in = np.einsum("nii->ni", sym)
-        off = np.abs(sym - diag_in[:, :, None] * np.eye(3)).max(axis=(1, 2))
-        already = off <= 1e-9 * np.maximum(np.abs(diag_in).max(axis=1), 1e-300)
-        quats = matrices_to_quats(vecs)
-        rotate = (masses > 0) & ~already & (np.abs(quats[:, 3]) < 1.0 - 1e-15)
-        diags = np.maximum(np.where(already[:, None], diag_in, vals), 1e-12)
+        rotate, quats, diags, per_body, single = _principal_pieces(pieces, masses, inertias)
         orns = np.broadcast_to(orn, (m, 4)).copy()
         if rotate.any():
             orns[rotate] = quat_mul(orn[None, :], quats[rotate])
-        # every piece of every body in one matmul: body -> principal is v @ Rp (principal axes as columns)
-        flat, owner, single = [], [], []
-        for i, pc in enumerate(pieces):
-            if isinstance(pc, (list, tuple)):
-                single.append(len(pc) == 1)
-                for h in pc:
-                    flat.append(np.asarray(h, dtype=np.float64).reshape(-1, 3))
-                    owner.append(i)
-            else:
-                single.append(True)
-                flat.append(np.asarray(pc, dtype=np.float64).reshape(-1, 3))
-                owner.append(i)
-        counts = np.array([len(h) for h in flat])
-        pts = np.concatenate(flat)
-        own = np.repeat(np.array(owner), counts)
-        rot = np.where(rotate[:, None, None], vecs, np.eye(3))
-        pts = np.einsum("nj,njk->nk", pts, rot[own])
-        split = np.split(pts, np.cumsum(counts)[:-1])
-        per_body: list[list] = [[] for _ in range(m)]
-        for k, i in enumerate(owner):
-            per_body[i].append(split[k])
+        made = [None] * m if shapes is None else list(shapes)
         c = self.client
         kw_dyn = dict(lateralFriction=friction, restitution=restitution, linearDamping=self.linear_damping,
                       angularDamping=self.angular_damping, activationState=p.ACTIVATION_STATE_ENABLE_SLEEPING)
@@ -274,7 +272,10 @@ class Physics:
         for i in range(m):
             plist = per_body[i]
             path = None
-            if single[i]:
+            if made[i] is not None:
+                shape = int(made[i])
+                path = self._shape_files.pop(shape, None)
+            elif single[i]:
                 shape = create_shape(p.GEOM_MESH, vertices=self._vertex_rows(plist[0]))
             else:
                 shape, path = self._compound_shape(plist)
@@ -299,15 +300,80 @@ class Physics:
             out.append(body)
         return out
 
+    def compound_file(self, pieces, mass: float, inertia) -> str:
+        """First half of a compound collision shape made ahead of its body: the Wavefront file of
+        ``pieces`` (list of (H_i, 3) hulls, body frame) in the principal frame :meth:`add_hulls` gives a
+        body of this ``mass`` and ``inertia`` (3, 3). :meth:`compound_shape` makes the shape from it, in
+        this frame or a later one; :meth:`discard_compound` deletes a file no shape was made from.
+
+        Why in halves: a big island's collider (89 pieces, 2,072 points) took 12-17 ms at load 3, half of it
+        writing the file and half pybullet reading it, and a break's budget is 4 ms a frame."""
+        pieces = [np.asarray(h, dtype=np.float64).reshape(-1, 3) for h in pieces]
+        if len(pieces) < 2:
+            raise ValueError(f"a compound needs 2 or more pieces, got {len(pieces)}")
+        _, _, _, per_body, _ = _principal_pieces([pieces], np.array([float(mass)]),
+                                                 None if inertia is None else [inertia])
+        return self._write_compound(per_body[0])
+
+    def compound_shape(self, path: str) -> int:
+        """The collision shape of a :meth:`compound_file`, to pass in :meth:`add_hulls`' ``shapes``; the file
+        goes once a body has the shape (or with :meth:`free_shape`)."""
+        try:
+            shape = self.client.createCollisionShape(p.GEOM_MESH, fileName=path)
+        except Exception:
+            self.discard_compound(path)
+            raise
+        self._shape_files[shape] = path
+        return shape
+
+    def compound_shape_from_text(self, text: str, mass: float, inertia, center) -> int:
+        """A compound collision shape from Wavefront text in the *parent's* frame (:func:`game.colliders.obj_chunks` of a
+        break's fragments, joined for an island's members): the body of ``mass`` and ``inertia`` (3, 3)
+        centred at ``center`` (3,) of that frame gets the same collider as from :meth:`add_hulls`, its
+        points moved into the body's principal frame by pybullet (the shape's collision frame) instead
+        of rewritten here. Pass it in :meth:`add_hulls`' ``shapes``."""
+        rotate, vecs, _, _ = _principal_frames(np.array([float(mass)]), None if inertia is None else [inertia])
+        rt = vecs[0].T if rotate[0] else np.eye(3)           # parent axes -> principal axes
+        t = -rt @ np.asarray(center, dtype=np.float64).reshape(3)
+        q = matrices_to_quats(rt[None])[0]
+        path = self._new_compound_path()
+        with open(path, "w") as fh:
+            fh.write(text)
+        try:
+            shape = self.client.createCollisionShape(p.GEOM_MESH, fileName=path, collisionFramePosition=t.tolist(),
+                                                     collisionFrameOrientation=q.tolist())
+        except Exception:
+            self.discard_compound(path)
+            raise
+        self._shape_files[shape] = path
+        return shape
+
+    def free_shape(self, shape: int) -> None:
+        """Free a collision shape made by :meth:`compound_shape` that no body took."""
+        self.discard_compound(self._shape_files.pop(int(shape), None))
+        with _quiet_stdout():             # pybullet frees it with a b3Warning ("TODO: dealloc") on stdout
+            self.client.removeCollisionShape(int(shape))
+
+    @staticmethod
+    def discard_compound(path: str | None) -> None:
+        """Delete a :meth:`compound_file` (None and a file already gone are ignored)."""
+        if path is not None and os.path.exists(path):
+            os.remove(path)
+
     def _compound_shape(self, pieces) -> tuple[int, str]:
         """Compound of convex hulls: ``(collision shape id, path of its Wavefront file)``; the caller
         deletes the file once the body exists. pybullet builds a compound from a file with one object
-        per hull (createCollisionShapeArray takes no vertex lists); the file lives in a private temp
-        folder (RAM-backed where /dev/shm exists). File caching is off (enableFileCaching=0), so names
-        never alias."""
-        if self._tmpdir is None:
-            base = "/dev/shm" if os.path.isdir("/dev/shm") and os.access("/dev/shm", os.W_OK) else None
-            self._tmpdir = tempfile.mkdtemp(prefix="shatter-hulls-", dir=base)
+        per hull (createCollisionShapeArray takes no vertex lists)."""
+        path = self._write_compound(pieces)
+        try:
+            return self.client.createCollisionShape(p.GEOM_MESH, fileName=path), path
+        except Exception:
+            os.remove(path)
+            raise
+
+    def _write_compound(self, pieces) -> str:
+        """The Wavefront file of a compound, one object per hull, in a private temp folder (RAM-backed
+        where /dev/shm exists). File caching is off (enableFileCaching=0), so names never alias."""
         chunks = []
         base_index = 1
         for k, h in enumerate(pieces):   # one %-format per piece (an island has ~100 pieces, ~1500 points)
@@ -321,14 +387,16 @@ class Physics:
             chunks.append(("v %.9g %.9g %.9g\n" * n) % tuple(h.ravel().tolist()))
             chunks.append(("f %d %d %d\n" * len(tri)) % tuple(tri.ravel().tolist()))
             base_index += n
-        path = os.path.join(self._tmpdir, f"c{next(self._names)}.obj")
+        path = self._new_compound_path()
         with open(path, "w") as fh:
             fh.write("".join(chunks))
-        try:
-            return self.client.createCollisionShape(p.GEOM_MESH, fileName=path), path
-        except Exception:
-            os.remove(path)
-            raise
+        return path
+
+    def _new_compound_path(self) -> str:
+        if self._tmpdir is None:
+            base = "/dev/shm" if os.path.isdir("/dev/shm") and os.access("/dev/shm", os.W_OK) else None
+            self._tmpdir = tempfile.mkdtemp(prefix="shatter-hulls-", dir=base)
+        return os.path.join(self._tmpdir, f"c{next(self._names)}.obj")
 
     def add_sphere(self, radius: float, mass: float, position=(0, 0, 0), velocity=(0, 0, 0), friction: float = 0.6,
                    restitution: float = 0.1, angular_velocity=(0, 0, 0)) -> int:
@@ -657,3 +725,58 @@ class Physics:
             except OSError:
                 pass
             self._tmpdir = None
+
+
+def _principal_frames(masses: np.ndarray, inertias):
+    """Bodies' principal frames: ``rotate`` (M,) bool (the body frame is turned to its principal axes:
+    dynamic, and the inertia not diagonal already), ``vecs`` (M, 3, 3) those axes as columns,
+    ``quats`` (M, 4) x y z w of them, ``diags`` (M, 3) principal moments. ``inertias`` (M, 3, 3) or
+    None (pybullet's estimate: no rotation)."""
+    m = len(masses)
+    inertias = np.tile(np.eye(3), (m, 1, 1)) if inertias is None else np.asarray(inertias, np.float64).reshape(m, 3, 3)
+    sym = 0.5 * (inertias + np.swapaxes(inertias, 1, 2))
+    vals, vecs = np.linalg.eigh(sym)
+    flip = np.linalg.det(vecs) < 0
+    vecs[flip, :, 2] *= -1.0
+    diag_in = np.einsum("nii->ni", sym)
+    off = np.abs(sym - diag_in[:, :, None] * np.eye(3)).max(axis=(1, 2))
+    already = off <= 1e-9 * np.maximum(np.abs(diag_in).max(axis=1), 1e-300)
+    quats = matrices_to_quats(vecs)
+    rotate = (masses > 0) & ~already & (np.abs(quats[:, 3]) < 1.0 - 1e-15)
+    diags = np.maximum(np.where(already[:, None], diag_in, vals), 1e-12)
+    return rotate, vecs, quats, diags
+
+
+def _principal_pieces(pieces, masses: np.ndarray, inertias):
+    """Bodies' principal frames and their collider points rotated into them (one numpy pass for all).
+
+    ``pieces`` (M,): per body an (H, 3) hull or a list of them; ``masses`` (M,); ``inertias`` (M, 3, 3)
+    or None (pybullet's estimate: no rotation). Returns ``rotate`` (M,) bool (the body frame is turned
+    to its principal axes), ``quats`` (M, 4) x y z w of those axes, ``diags`` (M, 3) principal moments,
+    ``per_body`` (M,) lists of (H_i, 3) points in the principal frame, ``single`` (M,) bool (one hull).
+    """
+    m = len(pieces)
+    rotate, vecs, quats, diags = _principal_frames(masses, inertias)
+    # every piece of every body in one matmul: body -> principal is v @ Rp (principal axes as columns)
+    flat, owner, single = [], [], []
+    for i, pc in enumerate(pieces):
+        if isinstance(pc, (list, tuple)):
+            single.append(len(pc) == 1)
+            for h in pc:
+                flat.append(np.asarray(h, dtype=np.float64).reshape(-1, 3))
+                owner.append(i)
+        else:
+            single.append(True)
+            flat.append(np.asarray(pc, dtype=np.float64).reshape(-1, 3))
+            owner.append(i)
+    counts = np.array([len(h) for h in flat])
+    pts = np.concatenate(flat)
+    own = np.repeat(np.array(owner), counts)
+    rot = np.where(rotate[:, None, None], vecs, np.eye(3))
+    pts = np.einsum("nj,njk->nk", pts, rot[own])
+    split = np.split(pts, np.cumsum(counts)[:-1])
+    per_body: list[list] = [[] for _ in range(m)]
+    for k, i in enumerate(owner):
+        per_body[i].append(split[k])
+    return rotate, quats, diags, per_body, single
+

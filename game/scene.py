@@ -151,6 +151,8 @@ class NewBody:
     components: tuple = ()              # more components: Destructible, FragmentOf, Projectile
     drawn: np.ndarray | None = None     # (F,) bool: the faces uploaded to the GPU (None: all); an island
                                         # leaves out the faces one member covers on another (never seen)
+    collider_shape: int | None = None   # a pybullet collision shape made ahead from ``collider``
+                                        # (Physics.compound_file / compound_shape), or None: made with the body
 
 
 def _is_sphere(body: NewBody) -> bool:
@@ -197,9 +199,10 @@ def _create_bodies(world, bodies, orientation, angular_velocity, friction, resti
             j += 1
         run = bodies[k:j]
         inertias = None if run[0].inertia is None else [b.inertia for b in run]
+        made = [b.collider_shape for b in run]
         ids += ph.add_hulls([b.collider for b in run], [b.mass for b in run], inertias, [b.position for b in run],
                             orientation, [b.velocity for b in run], angular_velocity, friction, restitution,
-                            group=group, mask=mask)
+                            group=group, mask=mask, shapes=None if all(m is None for m in made) else made)
         k = j
     return ids
 

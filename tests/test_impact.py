@@ -119,3 +119,21 @@ def test_the_struck_fragment_is_the_first_one_on_the_shots_path_and_distances_ar
     struck, d = struck_fragment(verts, faces, centers, hulls, np.array([3.0, 0.0, 0.1]), np.array([0.0, 0.0, -1.0]),
                                 0.2)
     assert struck == -1 and (d > 0.2).all()      # a shot beside them all meets none
+
+
+def test_extents_made_with_the_plan_give_the_same_search():
+    """A plan made in the worker carries its fragments' extents (game/break_plan.py); the search with them
+    is the search that computes them (every one a collider point's distance from its centre)."""
+    from game.impact import hull_extents
+
+    rng = np.random.default_rng(4)
+    hulls = [rng.normal(0, 0.1, (int(n), 3)) for n in rng.integers(4, 30, 12)]
+    ext = hull_extents(hulls)
+    np.testing.assert_allclose(ext, [np.linalg.norm(h, axis=1).max() for h in hulls])
+    box = trimesh.creation.box((0.2, 0.2, 0.2))
+    centers = rng.uniform(-0.5, 0.5, (12, 3))
+    verts, faces = [box.vertices.copy()] * 12, [box.faces.copy()] * 12
+    for contact in rng.uniform(-0.5, 0.5, (5, 3)):
+        a = struck_fragment(verts, faces, centers, hulls, contact, np.array([0.0, 0.0, -1.0]), 0.2)
+        b = struck_fragment(verts, faces, centers, hulls, contact, np.array([0.0, 0.0, -1.0]), 0.2, ext)
+        assert a[0] == b[0] and np.array_equal(a[1], b[1])

@@ -1,4 +1,6 @@
 """pybullet wrapper: resting, rolling, removal, state reads, contacts (physics-only, no GL)."""
+import os
+
 import numpy as np
 import pytest
 import trimesh
@@ -138,6 +140,81 @@ def test_add_hulls_matches_add_hull():
         for a, b in zip(ids, ref):
             assert ph.client.getDynamicsInfo(a, -1)[2] == pytest.approx(ph.client.getDynamicsInfo(b, -1)[2])
     finally:
+        ph.release()
+
+
+def _island(n=12, seed=3):
+    """Pieces of ``n`` Voronoi cells of a cylinder: per cell (H, 3) relative to its centre, the centres,
+    the island's mass, centre and a non-diagonal inertia."""
+    import fracture
+
+    frags = fracture.fracture_mesh(fracture.cylinder(), 30, "volume", seed=seed)[:n]
+    cents = np.array([np.asarray(f.hull_vertices).mean(0) for f in frags])
+    pieces = [np.asarray(f.hull_vertices) - c for f, c in zip(frags, cents)]
+    com = cents.mean(0)
+    inertia = np.array([[3.0, 0.4, 0.2], [0.4, 2.0, 0.1], [0.2, 0.1, 1.0]])
+    return pieces, cents, 5.0, com, inertia
+
+
+def _distances(ph, body, at, probes):
+    import pybullet as pb
+
+    ball = ph.client.createCollisionShape(pb.GEOM_SPHERE, radius=0.01)
+    return np.array([min(c[8] for c in ph.client.getClosestPoints(bodyA=body, bodyB=-1, distance=5.0,
+                                                                  collisionShapeB=ball,
+                                                                  collisionShapePositionB=(q + at).tolist()))
+                     for q in probes])
+
+
+@pytest.mark.parametrize("mass", [5.0, 0.0])
+def test_a_compound_made_ahead_is_the_collider_add_hulls_makes(mass):
+    """Both ways of making an island's collider ahead of its body (its members' texts in the parent's frame,
+    moved by the shape's collision frame; or a file of its points) give the collider add_hulls makes itself:
+    the same distances from probe points, the same pose and mass; no file is left behind."""
+    from game.colliders import obj_chunks
+
+    pieces, cents, _, com, inertia = _island()
+    island = [h + c - com for h, c in zip(pieces, cents)]
+    probes = np.random.default_rng(0).uniform(-0.7, 0.7, (30, 3))
+    ph = Physics(gravity=False)
+    try:
+        ref = ph.add_hulls([island], [mass], [inertia], [(0, 1, 0)])[0]
+        text = "".join(obj_chunks(pieces, cents))
+        s1 = ph.compound_shape_from_text(text, mass, inertia, com)
+        s2 = ph.compound_shape(ph.compound_file(island, mass, inertia))
+        a = ph.add_hulls([island], [mass], [inertia], [(0, 1, 4)], shapes=[s1])[0]
+        b = ph.add_hulls([island], [mass], [inertia], [(0, 1, 8)], shapes=[s2])[0]
+        d0 = _distances(ph, ref, np.array([0, 1, 0]), probes)
+        assert np.abs(_distances(ph, a, np.array([0, 1, 4]), probes) - d0).max() < 1e-4
+        assert np.abs(_distances(ph, b, np.array([0, 1, 8]), probes) - d0).max() < 1e-6
+        for body in (a, b):
+            assert ph.client.getBasePositionAndOrientation(body)[1] == pytest.approx(
+                ph.client.getBasePositionAndOrientation(ref)[1], abs=1e-12)
+            assert ph.client.getDynamicsInfo(body, -1)[0] == pytest.approx(mass)
+        assert os.listdir(ph._tmpdir) == []          # each file went once its body had the shape
+        s3 = ph.compound_shape(ph.compound_file(island, mass, inertia))
+        ph.free_shape(s3)                             # a shape no body took: freed, its file gone
+        assert os.listdir(ph._tmpdir) == []
+    finally:
+        ph.release()
+
+
+def test_pybullets_own_renderer_is_unloaded():
+    """We draw with moderngl; pybullet's TinyRenderer would convert a visual shape for every new body
+    (and parse a compound's file a second time for it)."""
+    import pybullet as pb
+    from pybullet_utils import bullet_client
+
+    raw = bullet_client.BulletClient(connection_mode=pb.DIRECT)    # pybullet as it comes: it has one
+    ph = Physics(gravity=False)
+    try:
+        shape = raw.createCollisionShape(pb.GEOM_MESH, vertices=cube(0.3).vertices.tolist())
+        assert len(raw.getVisualShapeData(raw.createMultiBody(1.0, shape))) == 1
+        body = ph.add_hull(cube(0.3).vertices, 1.0)
+        with pytest.raises(pb.error):                                # ours has none to ask
+            ph.client.getVisualShapeData(body)
+    finally:
+        raw.disconnect()
         ph.release()
 
 

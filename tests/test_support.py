@@ -213,7 +213,10 @@ def test_the_wall_loses_a_hole_and_the_rest_stands_then_a_part_falls():
         end = _fragment_centres(w)
         assert cut_loose and all(start[k][1] > 1.0 for k in cut_loose)     # a part of the wall (it spans y 1..2.6)
         assert all(end[k][1] < 1.0 for k in cut_loose)                      # ... that fell to the ground
-        assert min(p[1] for p in end.values()) > 0.0                        # nothing below the ground
+        # nothing below the ground, as Table 1 counts it (no centre more than 1 cm under it): a thin piece
+        # pinned under a 17x heavier one sinks ~1.5 cm into the ground (Bullet's soft contact), its
+        # centre ~0.1 mm under it
+        assert min(p[1] for p in end.values()) > -0.01
         for eid, _f, shape, tr in w.query(FragmentOf, Shape, Transform):         # no vertex below it either
             assert (shape.vertices @ quat_to_matrix(tr.orientation).T + tr.position)[:, 1].min() > -0.02
     finally:
@@ -322,7 +325,8 @@ def test_an_anticipated_hit_keeps_the_bodies_parked_for_it_unless_it_is_not_the_
     try:
         e = spawn_body(w, fracture.cylinder(), (0, 1, 0), destructible=Destructible(seeds=100, method="volume"))
         shot = {}
-        w.resources.script.add(0.5, lambda w_: shot.setdefault("p", spawn_projectile(w_, (0.2, 1.2, 3.0),
+        # 4 m at 20 m/s: time to park the big island a step per frame before the hit
+        w.resources.script.add(0.5, lambda w_: shot.setdefault("p", spawn_projectile(w_, (0.2, 1.2, 4.0),
                                                                                    (0, 0, -20.0), 0.1, 2.0)))
         g = Game(w)
         while "p" not in shot or w.resources.clock.time < 0.55:
@@ -346,6 +350,59 @@ def test_an_anticipated_hit_keeps_the_bodies_parked_for_it_unless_it_is_not_the_
         else:
             assert parked_until >= triggered                  # some were parked again after it
         assert swapped >= parked_until
+    finally:
+        release(w)
+
+
+def test_a_big_island_is_parked_a_step_per_frame_when_the_shot_gives_time(monkeypatch):
+    """The 100-seed cylinder's big island (~20 ms of main-thread work) is parked a step per frame (merged,
+    its shape, its body) when the shot is seen far enough ahead, not in one frame; the fragments still
+    move within LATENCY_FRAMES of the hit, and no collider file or shape is left over."""
+    import game.break_jobs as bj
+
+    steps = []
+    real = bj._park_step
+    monkeypatch.setattr(bj, "_park_step", lambda world, job, k, f: (steps.append(f), real(world, job, k, f))[1])
+    w = make_world(renderer=None, gravity=True, seed=1)
+    try:
+        e = spawn_body(w, fracture.cylinder(), (0, 1, 0), destructible=Destructible(seeds=100, method="volume"))
+        w.resources.script.add(0.3, lambda w_: spawn_projectile(w_, (0.1, 1.2, 6.0), (0, 0, -20.0), 0.1, 2.0))
+        g = Game(w)
+        for _ in range(120):
+            g.frame(1 / 60)
+            if not w.alive(e):
+                break
+        rec = w.resources.breaks[-1]
+        islands = [x for x in w.query(Island)]
+        assert rec.anticipated and islands and len(steps) >= 3
+        assert len(set(steps)) == len(steps)                       # one step per frame
+        assert rec.time - rec.impact_time <= bj.LATENCY_FRAMES / 60 + 1e-9
+        ph = w.resources.physics
+        assert ph._shape_files == {} and (ph._tmpdir is None or os.listdir(ph._tmpdir) == [])
+    finally:
+        release(w)
+
+
+def test_a_big_island_for_a_shot_seen_late_is_parked_in_time(monkeypatch):
+    """Seen too late for a step per frame, the island's steps run back to back: latency, not a frame,
+    is what the budget gives up (the fragments move within LATENCY_FRAMES of the hit)."""
+    import game.break_jobs as bj
+
+    steps = []
+    real = bj._park_step
+    monkeypatch.setattr(bj, "_park_step", lambda world, job, k, f: (steps.append(f), real(world, job, k, f))[1])
+    w = make_world(renderer=None, gravity=True, seed=1)
+    try:
+        e = spawn_body(w, fracture.cylinder(), (0, 1, 0), destructible=Destructible(seeds=100, method="volume"))
+        w.resources.script.add(0.3, lambda w_: spawn_projectile(w_, (0.1, 1.2, 2.0), (0, 0, -20.0), 0.1, 2.0))
+        g = Game(w)
+        for _ in range(120):
+            g.frame(1 / 60)
+            if not w.alive(e):
+                break
+        rec = w.resources.breaks[-1]
+        assert steps and len(set(steps)) < len(steps)              # some frame took several steps
+        assert rec.time - rec.impact_time <= bj.LATENCY_FRAMES / 60 + 1e-9
     finally:
         release(w)
 
