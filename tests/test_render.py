@@ -516,6 +516,36 @@ def test_ground_layer_gives_the_pictures_of_drawing_the_ground_every_frame(gl_ct
     assert sum(r.resource_counts().values()) == 0
 
 
+def test_ground_layer_with_shadows_while_the_scene_rests(gl_ctx):
+    """Camera and casters at rest: from the third frame the ground's shadows (the footprint quad) come
+    from the second layer too, and a frame is one blit and the bodies; a caster that moves brings the
+    footprint back for as long as it moves. Every frame pixel for pixel the frame drawn in full."""
+    pair = [Renderer(gl_ctx, (W, H), shadow_size=512) for _ in range(2)]
+    r, plain = pair
+    plain._layer.enabled = plain._layer_shadows.enabled = False
+    try:
+        for x in pair:
+            add_cube(x, (0.0, 0.5, 0.0), 0.8)
+            h = add_cube(x, (1.0, 1.2, 0.5), 0.5, color=(0.3, 0.4, 0.8))
+        cam = Camera(eye=(4.0, 3.0, 5.0), target=(0.0, 0.5, 0.0), aspect=W / H)
+        batches = []
+        for k in range(10):
+            if k in (5, 6):
+                for x in pair:
+                    x.set_transforms([h], [(1.0 + 0.2 * k, 1.2, 0.5)], [(0, 0, 0, 1)])
+            a, b = r.render(cam), plain.render(cam)
+            assert np.array_equal(r.read_pixels(), plain.read_pixels()), f"frame {k}"
+            batches.append(a.batches)
+        # 0: all; 1: square layer drawn; 2: shadows layer drawn; 3, 4: one blit + bodies; 5, 6: a caster
+        # moves (shadow pass, bodies, footprint); 7: at rest, the shadow map and footprint of frame 6 held:
+        # shadows layer drawn; 8, 9: one blit + bodies
+        assert batches == [4, 3, 2, 1, 1, 3, 3, 2, 1, 1], batches
+        assert r._layer.draws == 1 and r._layer_shadows.draws == 2
+    finally:
+        for x in pair:
+            x.release()
+
+
 def test_ground_layer_only_into_targets_of_its_formats(gl_ctx):
     r = Renderer(gl_ctx, (W, H), shadow_size=256)
     try:

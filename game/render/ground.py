@@ -66,7 +66,9 @@ class GroundLayer:
     every frame never pays for it) and from then on copied into the frame (``ctx.copy_framebuffer``:
     colour and depth, as the clear and the square would leave them) until the key changes.
     Only into a target with the layer's formats (:meth:`fits`: one RGBA8 colour attachment,
-    a depth attachment, no multisampling, the layer's size); others are drawn as before."""
+    a depth attachment, no multisampling, the layer's size); others are drawn as before.
+    The renderer keeps a second one holding the footprint quad too, for scenes at rest
+    (its key adds the footprint, the shadow uniforms and the shadow map's redraw counts)."""
 
     def __init__(self, gpu, size):
         self.gpu = gpu
@@ -87,9 +89,9 @@ class GroundLayer:
         self.key = self.last = None
 
     @staticmethod
-    def key(size, view_proj: bytes, square: np.ndarray, sky, uniforms: dict) -> tuple:
-        """Everything the sky and the square's pixels depend on."""
-        values = tuple((k, v) for k, v in sorted(uniforms.items()) if k not in _NOT_THE_SQUARES)
+    def key(size, view_proj: bytes, square: np.ndarray, sky, uniforms: dict, every: bool = False) -> tuple:
+        """Everything the sky and the square's pixels depend on (``every``: and the footprint's uniforms)."""
+        values = tuple((k, v) for k, v in sorted(uniforms.items()) if every or k not in _NOT_THE_SQUARES)
         return tuple(size), view_proj, square.tobytes(), tuple(sky), repr(values)
 
     def fits(self, target) -> bool:

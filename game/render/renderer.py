@@ -47,8 +47,10 @@ Design
   the square's ~12 ms of per-pixel work on llvmpipe at 1280x720; the footprint
   quad (the ground's shadows) is drawn every frame. Drawn in a still camera's
   second frame, kept while its key (size, camera matrix, square, uniforms)
-  holds; pixel for pixel the frame that draws the square. Draw calls: the
-  square's drops out while the layer is used.
+  holds; pixel for pixel the frame that draws the square. A second layer adds
+  the footprint while the shadow map, the light and the footprint hold too (a
+  scene at rest: a frame is one blit and the bodies). Draw calls: the square's
+  (and the footprint's) drop out while a layer is used.
 * Stats (:class:`RenderStats`): ``render_ms`` is the wall time of
   :meth:`Renderer.render` (submission; on llvmpipe it includes vertex shading
   and the wait for the shadow pass, which the main pass samples); ``gpu_ms``
@@ -194,6 +196,7 @@ class Renderer:
         self.fbo = fbo if fbo is not None else self.gpu.target(self.size)
         self._timer = FrameTimer(self.gpu, timer)
         self._layer = GroundLayer(self.gpu, self.size)   # the sky and the ground square, kept
+        self._layer_shadows = GroundLayer(self.gpu, self.size)   # ... and the footprint (the ground's shadows)
 
     def _build_vaos(self, buffer) -> None:
         """(Re)build the vertex arrays over the vertex pool's ``buffer`` (and its index buffer)."""
@@ -338,6 +341,7 @@ class Renderer:
             return
         self.size = (width, height)
         self._layer.resize(self.size)
+        self._layer_shadows.resize(self.size)
         if self._own_fbo:
             self._release_fbo(self.fbo)
             self.fbo = self.gpu.target(self.size)
@@ -351,6 +355,7 @@ class Renderer:
         if size is not None:
             self.size = (int(size[0]), int(size[1]))
             self._layer.resize(self.size)
+            self._layer_shadows.resize(self.size)
 
     def _update_light(self, camera: Camera) -> int:
         """Fit the shadow frustum to the casters; returns how many there are (0: the last frustum is kept)."""
@@ -422,7 +427,7 @@ class Renderer:
         self._warmed.append(target)
         pool, slots = self._pool.snapshot(), self._bodies.snapshot()
         frame, stats = self._frame, self.stats
-        layer = (self._layer.key, self._layer.last, self._layer.draws)
+        layers = [(x, x.key, x.last, x.draws) for x in (self._layer, self._layer_shadows)]
         self._timer.paused = True
         box = cube(0.2)
         t = np.asarray(camera.target, dtype=np.float32).reshape(3)
@@ -452,7 +457,8 @@ class Renderer:
             self._prepass_span = False
             self._timer.paused = False
             self._frame, self.stats = frame, stats
-            self._layer.key, self._layer.last, self._layer.draws = layer
+            for x, key, last, draws in layers:
+                x.key, x.last, x.draws = key, last, draws
             self._shadow.stale = True
 
     def _render(self, camera: Camera, target) -> RenderStats:
@@ -596,11 +602,12 @@ class Renderer:
             cx, cz = float(camera.target[0]), float(camera.target[2])
             square = Ground.square(cx, cz, self.ground_half_size)
             ground = {**common, **self._ground_uniforms(view_proj, light_vp)}
-        layered = self._ground_layer(target, view_proj, square, ground)
+        footprint = self._footprint if casters > 0 else None
+        layered = self._ground_layer(target, view_proj, square, ground, footprint) if self.ground else None
         target.use()
         target.viewport = (0, 0, width, height)
-        if layered:                      # the sky and the square as they were drawn, colour and depth
-            ctx.copy_framebuffer(target, self._layer.fbo)
+        if layered is not None:          # the sky and the square (and the footprint) as drawn, colour and depth
+            ctx.copy_framebuffer(target, layered.fbo)
             target.use()
         else:
             target.clear(*self.sky, 1.0, depth=1.0)
@@ -625,25 +632,27 @@ class Renderer:
             self._set_uniforms(p, {"u_bodies": 0, "u_view_proj": view_proj, "u_light_vp": light_vp})
             self._draw(self._vao_mesh, ctx.TRIANGLES, drawn, drawn // 3)
             ctx.depth_func = "<"
-        if self.ground:
-            footprint = self._footprint if casters > 0 else None
+        if self.ground and layered is not self._layer_shadows:
             self._ground.draw(ctx, self._draw, self._set_uniforms, ground, square, footprint,
-                              with_square=not layered)
+                              with_square=layered is None)
 
-    def _ground_layer(self, target, view_proj: bytes, square, uniforms) -> bool:
-        """Whether this frame starts from the ground layer (:class:`game.render.ground.GroundLayer`),
-        drawing it first if the sky and the square are what they were last frame and it holds
-        something else."""
-        layer = self._layer
+    def _ground_layer(self, target, view_proj: bytes, square, uniforms, footprint):
+        """The ground layer this frame starts from (:class:`game.render.ground.GroundLayer`), or None.
+
+        ``_layer``: the sky and the square, drawn first if they are what they were last frame
+        and it holds something else; ``_layer_shadows``: that and the footprint quad (the shadows
+        on the ground), while the shadow map, the light and the footprint hold too (a scene at
+        rest: the frame is one blit and the bodies), made from ``_layer`` the same way."""
+        layer, shadows = self._layer, self._layer_shadows
         if square is None or not layer.enabled or not layer.fits(target):
-            layer.last = None
-            return False
+            layer.last = shadows.last = None
+            return None
         key = GroundLayer.key(self.size, view_proj, square, self.sky, uniforms)
+        ctx = self.ctx
         if key != layer.key:
             if key != layer.last:
-                layer.last = key
-                return False
-            ctx = self.ctx
+                layer.last = shadows.last = key
+                return None
             layer.fbo.use()
             layer.fbo.viewport = (0, 0, *self.size)
             layer.fbo.clear(*self.sky, 1.0, depth=1.0)
@@ -652,7 +661,26 @@ class Renderer:
             layer.key = key
             layer.draws += 1
         layer.last = key
-        return True
+        if footprint is None or not shadows.enabled:
+            shadows.last = None
+            return layer
+        sm = self._shadow
+        with_shadows = (key, footprint.tobytes(), sm.full_draws, sm.patches, sm.resting_draws,
+                        GroundLayer.key(self.size, view_proj, square, self.sky, uniforms, every=True))
+        if with_shadows != shadows.key:
+            if with_shadows != shadows.last:
+                shadows.last = with_shadows
+                return layer
+            ctx.copy_framebuffer(shadows.fbo, layer.fbo)
+            shadows.fbo.use()
+            shadows.fbo.viewport = (0, 0, *self.size)
+            sm.texture.use(1)
+            self._ground.draw(ctx, self._draw, self._set_uniforms, uniforms, square, footprint, with_square=False)
+            ctx.enable(ctx.CULL_FACE)
+            shadows.key = with_shadows
+            shadows.draws += 1
+        shadows.last = with_shadows
+        return shadows
 
     def _ground_uniforms(self, view_proj: bytes, light_vp: bytes) -> dict:
         albedo = np.asarray(srgb_to_linear(self.ground_color))
