@@ -651,7 +651,7 @@ class Renderer:
         ctx = self.ctx
         if key != layer.key:
             if key != layer.last:
-                layer.last = shadows.last = key
+                layer.last, shadows.last = key, None
                 return None
             layer.fbo.use()
             layer.fbo.viewport = (0, 0, *self.size)
