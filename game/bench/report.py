@@ -183,7 +183,8 @@ def plot_frametimes(curves: list[dict], path: Path, title: str, impact_frame: in
 
     panels = list(dict.fromkeys((c["shape"], c["method"]) for c in curves))
     seeds = sorted({c["seeds"] for c in curves})
-    modes = list(dict.fromkeys(c["mode"] for c in curves))
+    # a line style per (break mode, support, source): rows of one seed count differ by these
+    variants = list(dict.fromkeys(_variant(c) for c in curves))
     stage_names = list(dict.fromkeys(s for c in curves for s, _a, _b in c["stages"]))
     palette = plt.get_cmap("tab10").colors
     seed_colour = {n: palette[k % len(palette)] for k, n in enumerate(seeds)}
@@ -204,9 +205,9 @@ def plot_frametimes(curves: list[dict], path: Path, title: str, impact_frame: in
         top = 1.0
         for lane, c in enumerate(rows):
             ms = np.asarray(c["ms"], dtype=np.float64)
-            style = dict(lw=0.9, ls=styles[modes.index(c["mode"]) % len(styles)], color=seed_colour[c["seeds"]])
+            style = dict(lw=0.9, ls=styles[variants.index(_variant(c)) % len(styles)], color=seed_colour[c["seeds"]])
             x = np.arange(len(ms))
-            full.plot(x, ms, label=f"{c['seeds']} seeds, {c['mode']}", **style)
+            full.plot(x, ms, label=f"{c['seeds']} seeds, " + ", ".join(_variant(c)), **style)
             zoom.plot(x, ms, marker=".", ms=2.5, **style)
             # the first frames (shader compilation) would flatten everything else: the axis ends above the rest
             top = max(top, float(ms[3:].max()) if len(ms) > 3 else float(ms.max()))
@@ -229,7 +230,7 @@ def plot_frametimes(curves: list[dict], path: Path, title: str, impact_frame: in
         zoom.set_title(f"{panel[0]}, {panel[1]}: frames {lo}-{hi}, around the break", fontsize=9)
         zoom.set_xlim(lo, hi)
         zoom.tick_params(labelbottom=False)
-        lane_ax.set_yticks(range(len(rows)), [f"{c['seeds']} {c['mode']}" for c in rows], fontsize=6)
+        lane_ax.set_yticks(range(len(rows)), [f"{c['seeds']} " + " ".join(_variant(c)) for c in rows], fontsize=6)
         lane_ax.set_ylim(len(rows) - 0.5, -0.5)
         lane_ax.tick_params(axis="x", labelsize=7)
         lane_ax.grid(axis="x", lw=0.3, alpha=0.5)
@@ -321,3 +322,14 @@ def write_report(rows: list[dict], curves: list[dict], out: Path, size, machine:
                      f"({'constant' if len(b) == 1 else 'NOT constant'}; Unity rose 53 -> 112 -> 189)")
     lines += ["", "![frame time](frametime.png)", ""]
     (out / "report.md").write_text("\n".join(lines))
+
+
+def _variant(curve) -> tuple:
+    """What tells a plot curve from the others of its seed count: break mode, then support and source where
+    the row has them (``support none`` and ``runtime`` are the defaults, left out)."""
+    out = (curve["mode"],)
+    if curve.get("support", "none") != "none":
+        out += (f"support {curve['support']}",)
+    if curve.get("source", "runtime") != "runtime":
+        out += (curve["source"],)
+    return out

@@ -254,7 +254,8 @@ def run_row(ctx, shape: str, method: str, seeds: int, size, out: Path, shots: bo
         curve = {
             "label": f"{shape} {method} {seeds} {mode}" + ("" if support == SUPPORTS[0] else f" {support}")
             + ("" if source == SOURCES[0] else f" {source}"),
-            "shape": shape, "method": method, "seeds": seeds, "mode": mode, "support": support, "ms": ms,
+            "shape": shape, "method": method, "seeds": seeds, "mode": mode, "support": support, "source": source,
+            "ms": ms,
             "stages": [(name, int(span[0]), int(span[1])) for r in breaks
                        for name, span in (r.stage_frames or {}).items()],
             "breaks": [stats[min(int(np.searchsorted(times_a, r.time - metrics.EPS)), len(stats) - 1)].index
