@@ -812,11 +812,30 @@ def test_clipping_path_equals_manifold_path(name, n, monkeypatch):
 def test_clipping_path_most_cells_without_booleans():
     """On the smooth meshes every cell is built by clipping; on random_urdfs/000 (a union of 15
     overlapping bodies, nearly coincident sheets) crossings swapped by rounding are put back in
-    order, and the few cells still not exact go to manifold3d."""
+    order, crossings on exactly coincident sheets are counted apart, and the few cells still not
+    exact would go to manifold3d."""
     for name, most in (("bunny.obj", 0), ("teddy2_VHACD_CHs.obj", 0), ("random_urdfs/014/014.obj", 0),
-                       ("random_urdfs/000/000.obj", 6)):
+                       ("random_urdfs/000/000.obj", 2)):
         st = _fracture(name, 100).stats
         assert st.get("clipped") and st["clipped_redo"] <= most, (name, st)
+
+
+def test_clipping_path_coincident_sheets_without_booleans(monkeypatch):
+    """random_urdfs/000's union keeps pairs of exactly coplanar, opposite triangles of touching
+    bodies (zero-thickness sheets): a cell edge through them crosses both at bit-identical points.
+    Crossings inside a triangle are numbered per polygon, not merged by coordinates, so the edge
+    counts both and its corners' parity agrees: the cells are built by clipping, equal to the
+    boolean path's cell by cell (these seeds left 5 cells to manifold3d when they were merged)."""
+    monkeypatch.setattr("fracture.volume.solid._Solid.clipping_cheaper", lambda self, n_seeds: True)
+    m = _clip_mesh("random_urdfs/000/000.obj")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FractureWarning)  # bodies merged
+        solid = solid_for(m)
+        pts = fracture.sample_seeds(m, 100, np.random.default_rng(100))
+        fast = fracture_volume_detailed(m, 0, None, points=pts)
+        slow = fracture_volume_detailed(m, 0, None, points=pts, convex_path=False)
+    assert fast.stats.get("clipped") and fast.stats["clipped_redo"] == 0
+    _assert_same_as_boolean_path(fast, slow, solid)
 
 
 def test_clipping_path_uv_and_determinism():

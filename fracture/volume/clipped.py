@@ -447,19 +447,31 @@ def _fracture_clipped(solid: _Solid, cells: VoronoiCells):
     w1 = rec.shape[1]
     pt_rec = np.take(rec.reshape(-1, 7).view(_REC).reshape(-1),
                      np.repeat(np.take(pair_row, ok) * w1, poly_size) + _ramp(poly_size)).view(np.float64).reshape(-1, 7)
-    # vertex ids: input vertices by index, new points by (cell, exact coordinates)
+    # vertex ids: input vertices by index, new points on input edges by (cell, exact coordinates)
     pt_cell = np.repeat(pair_cell, poly_size)                   # (the valid points in row order)
     pt_vid, pt_xyz, pt_tag = pt_rec[:, 3].astype(np.int64), pt_rec[:, :3], pt_rec[:, 4:6].astype(np.int64)
+    # a crossing on an input edge is made by both triangles of the edge (the same bits): those are
+    # merged by (cell, exact coordinates); one inside a triangle (no input-edge bit) is made once,
+    # by its own polygon, and numbered as it comes
     is_new = pt_vid < 0
-    new_key = np.concatenate([pt_cell[is_new, None].astype(np.float64), pt_xyz[is_new]], axis=1)
-    new_pts, uinv = _unique_cell_points(new_key)
+    on_edge = pt_rec[:, 6] != 0
+    shared = np.flatnonzero(is_new & on_edge)
+    own = np.flatnonzero(is_new & ~on_edge)
+    new_key = np.concatenate([np.take(pt_cell, shared)[:, None].astype(np.float64), _rows(pt_xyz, shared)], axis=1)
+    u_pts, uinv = _unique_cell_points(new_key)
+    n_shared = len(u_pts)
+    new_pts = np.concatenate([u_pts, np.concatenate([np.take(pt_cell, own)[:, None].astype(np.float64),
+                                                     _rows(pt_xyz, own)], axis=1)])
     n_new = np.int64(len(new_pts))
     new_cell = new_pts[:, 0].astype(np.int64)
     new_tag = np.full((len(new_pts), 2), -1, np.int64)
-    new_tag[uinv] = pt_tag[is_new]
+    new_tag[uinv] = _rows(pt_tag, shared)
+    new_tag[n_shared:] = _rows(pt_tag, own)
     pt_gid = np.empty(len(pt_vid), np.int64)
-    pt_gid[~is_new] = pt_vid[~is_new]
-    pt_gid[is_new] = nV + uinv
+    old_pt = np.flatnonzero(~is_new)
+    pt_gid[old_pt] = np.take(pt_vid, old_pt)
+    pt_gid[shared] = nV + uinv
+    pt_gid[own] = nV + n_shared + np.arange(len(own))
     all_pts = np.vstack([V, new_pts[:, 1:], np.where(np.isfinite(centres), centres, 0.0)])
     corner_base = nV + n_new
     # (a) clipped-triangle edges on a plane: reversed, they bound that plane's face of the cell
