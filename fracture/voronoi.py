@@ -179,8 +179,8 @@ def _unique_values(a: np.ndarray) -> np.ndarray:
 def _sort_order(key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``(np.sort(key), np.argsort(key, kind="stable"))`` for integer keys (N,): one ``np.sort`` of the
     keys with each index packed below them where they fit in 63 bits (numpy sorts int64 with SIMD,
-    its argsort not: 2-2.5x faster on AVX2), else ``np.argsort`` (as
-    :func:`fracture.volume.vec._sort_order`, which this module cannot import)."""
+    its argsort not: 2-2.5x faster on AVX2), else ``np.argsort``. The volume package uses it too
+    (:mod:`fracture.volume.vec`)."""
     n = len(key)
     if n == 0:
         return key.astype(np.int64), np.zeros(0, np.int64)

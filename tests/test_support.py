@@ -354,27 +354,34 @@ def test_an_anticipated_hit_keeps_the_bodies_parked_for_it_unless_it_is_not_the_
         release(w)
 
 
-def test_a_big_island_is_parked_a_step_per_frame_when_the_shot_gives_time(monkeypatch):
-    """The 100-seed cylinder's big island (~20 ms of main-thread work) is parked a step per frame (merged,
-    its shape, its body) when the shot is seen far enough ahead, not in one frame; the fragments still
-    move within LATENCY_FRAMES of the hit, and no collider file or shape is left over."""
+def _shoot_the_100_seed_cylinder(monkeypatch, z: float):
+    """A shot from ``z`` m at 20 m/s into the 100-seed volume cylinder (support graph): the frame of each
+    big-island parking step (game/break_jobs.py), the break record and the world (to release)."""
     import game.break_jobs as bj
 
     steps = []
     real = bj._park_step
     monkeypatch.setattr(bj, "_park_step", lambda world, job, k, f: (steps.append(f), real(world, job, k, f))[1])
     w = make_world(renderer=None, gravity=True, seed=1)
+    e = spawn_body(w, fracture.cylinder(), (0, 1, 0), destructible=Destructible(seeds=100, method="volume"))
+    w.resources.script.add(0.3, lambda w_: spawn_projectile(w_, (0.1, 1.2, z), (0, 0, -20.0), 0.1, 2.0))
+    g = Game(w)
+    for _ in range(120):
+        g.frame(1 / 60)
+        if not w.alive(e):
+            break
+    return steps, w.resources.breaks[-1], w
+
+
+def test_a_big_island_is_parked_a_step_per_frame_when_the_shot_gives_time(monkeypatch):
+    """The 100-seed cylinder's big island (~20 ms of main-thread work) is parked a step per frame (merged,
+    its shape, its body) when the shot is seen far enough ahead, not in one frame; the fragments still
+    move within LATENCY_FRAMES of the hit, and no collider file or shape is left over."""
+    import game.break_jobs as bj
+
+    steps, rec, w = _shoot_the_100_seed_cylinder(monkeypatch, 6.0)
     try:
-        e = spawn_body(w, fracture.cylinder(), (0, 1, 0), destructible=Destructible(seeds=100, method="volume"))
-        w.resources.script.add(0.3, lambda w_: spawn_projectile(w_, (0.1, 1.2, 6.0), (0, 0, -20.0), 0.1, 2.0))
-        g = Game(w)
-        for _ in range(120):
-            g.frame(1 / 60)
-            if not w.alive(e):
-                break
-        rec = w.resources.breaks[-1]
-        islands = [x for x in w.query(Island)]
-        assert rec.anticipated and islands and len(steps) >= 3
+        assert rec.anticipated and list(w.query(Island)) and len(steps) >= 3
         assert len(set(steps)) == len(steps)                       # one step per frame
         assert rec.time - rec.impact_time <= bj.LATENCY_FRAMES / 60 + 1e-9
         ph = w.resources.physics
@@ -388,19 +395,8 @@ def test_a_big_island_for_a_shot_seen_late_is_parked_in_time(monkeypatch):
     is what the budget gives up (the fragments move within LATENCY_FRAMES of the hit)."""
     import game.break_jobs as bj
 
-    steps = []
-    real = bj._park_step
-    monkeypatch.setattr(bj, "_park_step", lambda world, job, k, f: (steps.append(f), real(world, job, k, f))[1])
-    w = make_world(renderer=None, gravity=True, seed=1)
+    steps, rec, w = _shoot_the_100_seed_cylinder(monkeypatch, 2.0)
     try:
-        e = spawn_body(w, fracture.cylinder(), (0, 1, 0), destructible=Destructible(seeds=100, method="volume"))
-        w.resources.script.add(0.3, lambda w_: spawn_projectile(w_, (0.1, 1.2, 2.0), (0, 0, -20.0), 0.1, 2.0))
-        g = Game(w)
-        for _ in range(120):
-            g.frame(1 / 60)
-            if not w.alive(e):
-                break
-        rec = w.resources.breaks[-1]
         assert steps and len(set(steps)) < len(steps)              # some frame took several steps
         assert rec.time - rec.impact_time <= bj.LATENCY_FRAMES / 60 + 1e-9
     finally:

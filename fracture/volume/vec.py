@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..voronoi import _sort_order  # noqa: F401  (one integer sort for the whole library; re-exported here)
 
 
 def _dots(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -29,23 +30,6 @@ def _unique_values(a: np.ndarray) -> np.ndarray:
     np.not_equal(s[1:], s[:-1], out=keep[1:])
     return s[keep]
 
-
-
-def _sort_order(key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(np.sort(key), np.argsort(key, kind="stable"))`` for integer keys (N,), from one ``np.sort``
-    of the keys with each index packed below them, where they fit in 63 bits (numpy sorts int64
-    with SIMD but argsorts without: on the AVX2 development machine 2-2.5x faster than its argsort,
-    4x than the stable one, at 10^3-10^5 keys); else through ``np.argsort``."""
-    n = len(key)
-    if n == 0:
-        return key.astype(np.int64), np.zeros(0, np.int64)
-    nb = max(int(n - 1).bit_length(), 1)
-    lo, hi = int(key.min()), int(key.max())
-    if lo < 0 or hi.bit_length() + nb > 63:
-        o = np.argsort(key, kind="stable")
-        return np.take(key, o), o
-    s = np.sort((key.astype(np.int64) << nb) | np.arange(n))
-    return s >> nb, s & ((1 << nb) - 1)
 
 
 def _unique_inverse(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
