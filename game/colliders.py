@@ -265,8 +265,8 @@ def obj_chunks(pieces, centers) -> list[str]:
     them, relative to its centre; ``centers`` (N, 3) those centres in the parent's frame.
 
     Made where the break is planned (the fracture worker), off the frame: formatting ~2,000 points is
-    half of a 90-piece island's collider cost. Each object's faces name each point once (see
-    :meth:`game.physics.Physics._write_compound`)."""
+    half of a 90-piece island's collider cost. Also every compound file pybullet reads
+    (:meth:`game.physics.Physics._write_compound`)."""
     out = []
     centers = np.asarray(centers, dtype=np.float64).reshape(-1, 3)
     for pc, c in zip(pieces, centers):
@@ -275,6 +275,9 @@ def obj_chunks(pieces, centers) -> list[str]:
         for h in hulls:
             h = np.asarray(h, dtype=np.float64).reshape(-1, 3) + c
             n = len(h)
+            # Bullet's loader adds every face corner to the piece's hull, then reduces it to its hull
+            # (read in PhysicsServerCommandProcessor.cpp): faces that name each point once are enough,
+            # and a third of a fan's corners (88 pieces of 16 points: 5.2 -> 4.1 ms a compound)
             tri = (np.minimum(np.arange(-(-n // 3) * 3), n - 1) - n).reshape(-1, 3)
             text.append("o p\n")
             text.append(("v %.9g %.9g %.9g\n" * n) % tuple(h.ravel().tolist()))

@@ -39,6 +39,7 @@ import numpy as np
 import pybullet as p
 from pybullet_utils import bullet_client
 
+from .colliders import obj_chunks
 from .quat import matrices_to_quats, quat_conj, quat_mul
 from .settings import PhysicsSettings
 
@@ -124,9 +125,6 @@ class Physics:
         self.client = _connect_quietly()
         _without_pybullet_renderer(self.client)
         self._row_pools: dict[int, list] = {}
-        #: compound shapes made ahead (:meth:`compound_shape`) -> their Wavefront file, deleted once a body has
-        #: the shape: pybullet reads the file again in createMultiBody (its visual shape converter)
-        self._shape_files: dict[int, str] = {}
         self._tmpdir = None
         self._names = itertools.count()
         self.gravity = GRAVITY if gravity else (0.0, 0.0, 0.0)
@@ -184,10 +182,6 @@ class Physics:
         self._bodies.clear()
         self._filters.clear()
         self._forget_frozen(list(self._frozen))
-        for path in self._shape_files.values():
-            if os.path.exists(path):
-                os.remove(path)
-        self._shape_files.clear()
         self.client.resetSimulation()
         self._setup()
 
@@ -274,7 +268,6 @@ class Physics:
             path = None
             if made[i] is not None:
                 shape = int(made[i])
-                path = self._shape_files.pop(shape, None)
             elif single[i]:
                 shape = create_shape(p.GEOM_MESH, vertices=self._vertex_rows(plist[0]))
             else:
@@ -315,42 +308,34 @@ class Physics:
                                                  None if inertia is None else [inertia])
         return self._write_compound(per_body[0])
 
-    def compound_shape(self, path: str) -> int:
-        """The collision shape of a :meth:`compound_file`, to pass in :meth:`add_hulls`' ``shapes``; the file
-        goes once a body has the shape (or with :meth:`free_shape`)."""
+    def compound_shape(self, path: str, frame_position=None, frame_orientation=None) -> int:
+        """The collision shape of a :meth:`compound_file` (the file is deleted), to pass in :meth:`add_hulls`'
+        ``shapes``; ``frame_position`` / ``frame_orientation`` (x y z w): the shape's collision frame. The
+        file can go at once: without pybullet's renderer (:func:`_without_pybullet_renderer`) nothing reads
+        it again."""
+        kw = {} if frame_position is None else dict(collisionFramePosition=[float(x) for x in frame_position],
+                                                    collisionFrameOrientation=[float(x) for x in frame_orientation])
         try:
-            shape = self.client.createCollisionShape(p.GEOM_MESH, fileName=path)
-        except Exception:
+            return self.client.createCollisionShape(p.GEOM_MESH, fileName=path, **kw)
+        finally:
             self.discard_compound(path)
-            raise
-        self._shape_files[shape] = path
-        return shape
 
     def compound_shape_from_text(self, text: str, mass: float, inertia, center) -> int:
-        """A compound collision shape from Wavefront text in the *parent's* frame (:func:`game.colliders.obj_chunks` of a
-        break's fragments, joined for an island's members): the body of ``mass`` and ``inertia`` (3, 3)
-        centred at ``center`` (3,) of that frame gets the same collider as from :meth:`add_hulls`, its
-        points moved into the body's principal frame by pybullet (the shape's collision frame) instead
+        """A compound collision shape from Wavefront text in the *parent's* frame (:func:`game.colliders.obj_chunks`
+        of a break's fragments, joined for an island's members): the body of ``mass`` and ``inertia``
+        (3, 3) centred at ``center`` (3,) of that frame gets the same collider as from :meth:`add_hulls`,
+        its points moved into the body's principal frame by pybullet (the shape's collision frame) instead
         of rewritten here. Pass it in :meth:`add_hulls`' ``shapes``."""
         rotate, vecs, _, _ = _principal_frames(np.array([float(mass)]), None if inertia is None else [inertia])
         rt = vecs[0].T if rotate[0] else np.eye(3)           # parent axes -> principal axes
-        t = -rt @ np.asarray(center, dtype=np.float64).reshape(3)
-        q = matrices_to_quats(rt[None])[0]
         path = self._new_compound_path()
         with open(path, "w") as fh:
             fh.write(text)
-        try:
-            shape = self.client.createCollisionShape(p.GEOM_MESH, fileName=path, collisionFramePosition=t.tolist(),
-                                                     collisionFrameOrientation=q.tolist())
-        except Exception:
-            self.discard_compound(path)
-            raise
-        self._shape_files[shape] = path
-        return shape
+        return self.compound_shape(path, -rt @ np.asarray(center, dtype=np.float64).reshape(3),
+                                   matrices_to_quats(rt[None])[0])
 
     def free_shape(self, shape: int) -> None:
         """Free a collision shape made by :meth:`compound_shape` that no body took."""
-        self.discard_compound(self._shape_files.pop(int(shape), None))
         with _quiet_stdout():             # pybullet frees it with a b3Warning ("TODO: dealloc") on stdout
             self.client.removeCollisionShape(int(shape))
 
@@ -372,24 +357,12 @@ class Physics:
             raise
 
     def _write_compound(self, pieces) -> str:
-        """The Wavefront file of a compound, one object per hull, in a private temp folder (RAM-backed
-        where /dev/shm exists). File caching is off (enableFileCaching=0), so names never alias."""
-        chunks = []
-        base_index = 1
-        for k, h in enumerate(pieces):   # one %-format per piece (an island has ~100 pieces, ~1500 points)
-            h = np.asarray(h, dtype=np.float64)
-            n = len(h)
-            # Bullet's loader adds every face corner to the piece's hull, then reduces it to its hull
-            # (read in PhysicsServerCommandProcessor.cpp): faces that name each point once are enough,
-            # and a third of a fan's corners (88 pieces of 16 points: 5.2 -> 4.1 ms a compound)
-            tri = (np.minimum(np.arange(-(-n // 3) * 3), n - 1) + base_index).reshape(-1, 3)
-            chunks.append(f"o p{k}\n")
-            chunks.append(("v %.9g %.9g %.9g\n" * n) % tuple(h.ravel().tolist()))
-            chunks.append(("f %d %d %d\n" * len(tri)) % tuple(tri.ravel().tolist()))
-            base_index += n
+        """The Wavefront file of a compound, one object per hull (:func:`game.colliders.obj_chunks`), in a
+        private temp folder (RAM-backed where /dev/shm exists). File caching is off (enableFileCaching=0),
+        so names never alias."""
         path = self._new_compound_path()
         with open(path, "w") as fh:
-            fh.write("".join(chunks))
+            fh.write(obj_chunks([list(pieces)], np.zeros((1, 3)))[0])
         return path
 
     def _new_compound_path(self) -> str:

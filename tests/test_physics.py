@@ -191,7 +191,7 @@ def test_a_compound_made_ahead_is_the_collider_add_hulls_makes(mass):
             assert ph.client.getBasePositionAndOrientation(body)[1] == pytest.approx(
                 ph.client.getBasePositionAndOrientation(ref)[1], abs=1e-12)
             assert ph.client.getDynamicsInfo(body, -1)[0] == pytest.approx(mass)
-        assert os.listdir(ph._tmpdir) == []          # each file went once its body had the shape
+        assert os.listdir(ph._tmpdir) == []          # each file went once its shape was made
         s3 = ph.compound_shape(ph.compound_file(island, mass, inertia))
         ph.free_shape(s3)                             # a shape no body took: freed, its file gone
         assert os.listdir(ph._tmpdir) == []

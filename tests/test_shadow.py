@@ -109,6 +109,13 @@ def test_small_growth_keeps_the_texel_size():
     assert len(sizes) == 1
 
 
+def _assert_shadows_inside(pts, fp):
+    """Points (P, 3) cast down the light onto the ground y = 0 all fall inside footprint ``fp`` (4, 2)."""
+    t = pts[:, 1] / TO_LIGHT[1]
+    shadow = (pts - TO_LIGHT * t[:, None])[:, [0, 2]]
+    assert np.all(shadow >= fp[0] - 1e-5) and np.all(shadow <= fp[3] + 1e-5)
+
+
 def test_ground_footprint_holds_every_shadow_point():
     rng = np.random.default_rng(5)
     for _ in range(50):
@@ -117,10 +124,7 @@ def test_ground_footprint_holds_every_shadow_point():
         light = fit(pos, rad)
         fp = ground_footprint(lo, hi, TO_LIGHT, 0.0, light.texel)
         assert fp.shape == (4, 2) and fp.dtype == np.float32
-        pts = lo + rng.uniform(size=(200, 3)) * (hi - lo)       # points of the box, cast down the light
-        t = pts[:, 1] / TO_LIGHT[1]
-        shadow = (pts - TO_LIGHT * t[:, None])[:, [0, 2]]
-        assert np.all(shadow >= fp[0] - 1e-5) and np.all(shadow <= fp[3] + 1e-5)
+        _assert_shadows_inside(lo + rng.uniform(size=(200, 3)) * (hi - lo), fp)     # points of the box
 
 
 def test_footprint_with_the_spheres_holds_their_shadows_and_is_no_bigger():
@@ -137,10 +141,7 @@ def test_footprint_with_the_spheres_holds_their_shadows_and_is_no_bigger():
         assert np.all(fp[0] >= box[0]) and np.all(fp[3] <= box[3])
         d = rng.normal(size=(len(pos), 300, 3))
         d *= (rng.uniform(size=(len(pos), 300, 1)) ** (1 / 3)) / np.linalg.norm(d, axis=2, keepdims=True)
-        pts = (pos[:, None, :] + d * np.asarray(rad)[:, None, None]).reshape(-1, 3)   # points in the spheres
-        t = pts[:, 1] / TO_LIGHT[1]
-        shadow = (pts - TO_LIGHT * t[:, None])[:, [0, 2]]
-        assert np.all(shadow >= fp[0] - 1e-5) and np.all(shadow <= fp[3] + 1e-5)
+        _assert_shadows_inside((pos[:, None, :] + d * np.asarray(rad)[:, None, None]).reshape(-1, 3), fp)
     lo, hi = np.array([-1.0, 0.0, -1.0]), np.array([1.0, 2.0, 1.0])       # one sphere of radius 1 at y = 1
     area = [float(np.prod(f[3] - f[0])) for f in (ground_footprint(lo, hi, TO_LIGHT, 0.0, 0.0),
                                                    ground_footprint(lo, hi, TO_LIGHT, 0.0, 0.0,

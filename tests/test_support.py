@@ -385,7 +385,7 @@ def test_a_big_island_is_parked_a_step_per_frame_when_the_shot_gives_time(monkey
         assert len(set(steps)) == len(steps)                       # one step per frame
         assert rec.time - rec.impact_time <= bj.LATENCY_FRAMES / 60 + 1e-9
         ph = w.resources.physics
-        assert ph._shape_files == {} and (ph._tmpdir is None or os.listdir(ph._tmpdir) == [])
+        assert ph._tmpdir is None or os.listdir(ph._tmpdir) == []
     finally:
         release(w)
 
