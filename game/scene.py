@@ -153,6 +153,8 @@ class NewBody:
                                         # leaves out the faces one member covers on another (never seen)
     collider_shape: int | None = None   # a pybullet collision shape made ahead from ``collider``
                                         # (Physics.compound_file / compound_shape), or None: made with the body
+    mesh_key: Any = None                # names geometry uploaded unchanged again and again (a projectile's
+                                        # sphere): the renderer reuses its packed vertices (Renderer.add_mesh)
 
 
 def _is_sphere(body: NewBody) -> bool:
@@ -217,7 +219,7 @@ def _upload(world, bodies, color, visible: bool, timings: dict | None):
                       interior=b.interior if b.drawn is None or b.interior is None else b.interior[b.drawn],
                       uv=b.uv, color=rgb) for b in bodies]
         if len(bodies) == 1 and visible:   # one body: add_mesh, the same upload as a batch of one
-            handles = [renderer.add_mesh(**items[0])]
+            handles = [renderer.add_mesh(**items[0], key=bodies[0].mesh_key)]
         else:
             handles = renderer.add_meshes(items, visible=visible)
     if timings is not None:
@@ -382,5 +384,5 @@ def spawn_projectile(world: World, position, velocity, radius: float = 0.1, mass
     body = NewBody(np.asarray(mesh.vertices), np.asarray(mesh.faces), collider=r, mass=m, inertia=None,
                    position=np.asarray(position, dtype=np.float64).reshape(3),
                    velocity=np.asarray(velocity, dtype=np.float64).reshape(3), density=m / (4.0 / 3.0 * np.pi * r ** 3),
-                   name=name, mesh=mesh, components=(Projectile(r, m, sim_time(world)),))
+                   name=name, mesh=mesh, components=(Projectile(r, m, sim_time(world)),), mesh_key=("sphere", r))
     return spawn_bodies(world, [body], friction=0.6, restitution=0.1, kind="sphere", color=color)[0]

@@ -286,6 +286,36 @@ def test_add_meshes_matches_add_mesh_one_by_one(gl_ctx):
         b.release()
 
 
+def test_a_keyed_mesh_is_packed_once_and_draws_as_unkeyed(gl_ctx):
+    """Renderer.add_mesh(key=...): the second upload under a key reuses the packed vertices and weld
+    indices (a projectile's sphere), with the same rows, the same picture and the same counts."""
+    from fracture import sphere
+
+    ball = sphere(0.3)
+    cam = Camera(eye=(0.0, 1.5, 3.5), target=(0.0, 0.4, 0.0), aspect=W / H)
+    pics, rows = [], []
+    for keyed in (False, True):
+        r = Renderer(gl_ctx, (W, H))
+        try:
+            key = ("sphere", 0.3) if keyed else None
+            hs = [r.add_mesh(ball.vertices, ball.faces, None, None, (0.3, 0.3, 0.35), key=key) for _ in range(3)]
+            r.set_transforms(hs, [(-0.8, 0.4, 0.0), (0.0, 0.4, 0.0), (0.8, 0.4, 0.0)], [(0, 0, 0, 1.0)] * 3)
+            assert r.packed_hits == (2 if keyed else 0)
+            r.render(cam)
+            r.render(cam)
+            pics.append(r.read_pixels())
+            rows.append([(r.pool.range(h)[1], r.pool.vertices(h)[:, :9].copy(), r.pool.vertices(h)[:, 9].copy())
+                         for h in hs])
+            r.remove_mesh(hs[1])                      # a reused block is a copy: the cache survives a removal
+            h = r.add_mesh(ball.vertices, ball.faces, None, None, (0.3, 0.3, 0.35), key=key)
+            assert np.array_equal(r.pool.vertices(h)[:, :9], rows[-1][0][1])
+        finally:
+            r.release()
+    for (na, va, sa), (nb, vb, sb) in zip(*rows):
+        assert na == nb and np.array_equal(va, vb) and np.array_equal(sa, sb)
+    assert np.array_equal(pics[0], pics[1])
+
+
 def test_screenshot_png(renderer, tmp_path):
     from PIL import Image
 

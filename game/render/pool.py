@@ -100,9 +100,10 @@ class VertexPool:
                 "compactions": self.compactions, "grows": self.grows}
 
     # -- adding -----------------------------------------------------------------------
-    def add(self, handles, block: np.ndarray, counts) -> int:
+    def add(self, handles, block: np.ndarray, counts, weld: np.ndarray | None = None) -> int:
         """Store ``block`` ((sum counts, 10) float32) as one range; handle k gets the k-th ``counts`` rows.
 
+        ``weld``: ``weld_indices(block, counts)`` if the caller has it already (a cached mesh).
         Returns the first vertex of the range (0 for an empty block)."""
         total = len(block)
         start = self._alloc(total) if total else 0
@@ -112,7 +113,7 @@ class VertexPool:
             pos += c
         if total:
             self._cpu[start:start + total] = block
-            self._weld[start:start + total] = start + weld_indices(block, counts)
+            self._weld[start:start + total] = start + (weld_indices(block, counts) if weld is None else weld)
             self.buffer.write(block.tobytes(), offset=start * VERTEX_BYTES)
         self.version += 1
         return start

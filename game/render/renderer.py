@@ -78,7 +78,7 @@ from .camera import Camera, gl_bytes
 from .ground import Ground, GroundLayer
 from .gpu import GpuResources
 from .lighting import srgb_to_linear, tone_map
-from .packing import pack_meshes
+from .packing import pack_meshes, weld_indices
 from .pool import VertexPool
 from .settings import DEFAULTS, PCF_TAP_CHOICES
 from .shadow import RADIUS_STEPS_PER_OCTAVE, caster_box, fit_light, ground_footprint, quantised_radius
@@ -97,6 +97,8 @@ SHADOW_STABLE_FRAMES = 12
 #: of the map; beyond it every caster is redrawn.
 SHADOW_PATCH_MAX_FRACTION = 0.25
 SHADOW_PATCH_PAD_TEXELS = 2   # the rectangle's margin around the casters' projected spheres
+#: Meshes kept packed under their ``key`` (:meth:`Renderer.add_mesh`): a game fires a few projectile sizes.
+PACKED_CACHE_SIZE = 16
 
 
 @dataclass
@@ -187,6 +189,8 @@ class Renderer:
         self._build_vaos(self._pool.buffer)
         self._prepass: set[int] = set()   # handles drawn in the depth pre-pass (fracture debris)
         self._prepass_span = False        # cached (first, count) or None; False: recompute
+        self._packed: dict = {}           # key -> (block, counts, weld) of a keyed one-mesh upload (add_mesh)
+        self.packed_hits = 0              # uploads that reused a packed block
         #: run :meth:`warm_up` before the first frame into each target
         self.warm = True
         self._warmed: list = []
@@ -237,10 +241,14 @@ class Renderer:
 
     # -- public mesh API (used by the scene code) -------------------------------------------
     def add_mesh(self, vertices, faces, interior=None, uv=None, color=DEFAULTS.body_color,
-                 casts_shadow: bool = True) -> int:
-        """Upload one mesh (body frame); returns its handle. Hidden at the origin until a transform arrives."""
+                 casts_shadow: bool = True, key=None) -> int:
+        """Upload one mesh (body frame); returns its handle. Hidden at the origin until a transform arrives.
+
+        ``key`` (hashable, optional) names a mesh uploaded again and again unchanged (a projectile):
+        its packed vertices and weld indices are kept under it (:data:`PACKED_CACHE_SIZE` keys at most)
+        and reused by the next upload with the same key, which must come with the same geometry."""
         return self.add_meshes([dict(vertices=vertices, faces=faces, interior=interior, uv=uv,
-                                     color=color, casts_shadow=casts_shadow)])[0]
+                                     color=color, casts_shadow=casts_shadow, key=key)])[0]
 
     def add_meshes(self, meshes, depth_prepass: bool | None = None, visible: bool = True) -> list[int]:
         """Upload many meshes with a single buffer write (one contiguous range); returns their handles.
@@ -257,7 +265,7 @@ class Renderer:
         m = len(meshes)
         if m == 0:
             return []
-        block, counts = pack_meshes(meshes)
+        block, counts, weld = self._packed_block(meshes)
         handles = self._bodies.alloc(m)
         slots = np.array(handles, dtype=np.intp)
         if len(block):
@@ -265,12 +273,31 @@ class Renderer:
         colors = [d.get("color") if d.get("color") is not None else DEFAULTS.body_color for d in meshes]
         casts = [1.0 if d.get("casts_shadow", True) else 0.0 for d in meshes]
         self._bodies.init(slots, colors, casts, bounding_radii([d["vertices"] for d in meshes]), visible)
-        self._pool.add(handles, block, counts)
+        self._pool.add(handles, block, counts, weld)
         self._casters_changed()
         if (m > 1) if depth_prepass is None else depth_prepass:
             self._prepass.update(handles)
             self._prepass_span = False
         return handles
+
+    def _packed_block(self, meshes):
+        """(block, counts, weld or None) of ``meshes``: :func:`pack_meshes`, or a copy of what a one-mesh
+        upload with the same ``key`` packed before. Why: packing (winding, crease-angle normals, UVs) and
+        welding a projectile's 320-triangle sphere took about 2.5 of the 3-4.5 ms a shot cost the frame
+        it was fired in; the sphere is the same every time."""
+        key = meshes[0].get("key") if len(meshes) == 1 else None
+        if key is not None and key in self._packed:
+            block, counts, weld = self._packed[key]
+            self.packed_hits += 1
+            return block.copy(), counts, weld
+        block, counts = pack_meshes(meshes)
+        if key is None:
+            return block, counts, None
+        weld = weld_indices(block, counts)
+        if len(self._packed) >= PACKED_CACHE_SIZE:
+            self._packed.pop(next(iter(self._packed)))      # the oldest key
+        self._packed[key] = (block.copy(), counts, weld)
+        return block, counts, weld
 
     def remove_mesh(self, handle: int) -> None:
         handle = int(handle)
