@@ -652,3 +652,67 @@ def test_a_moving_caster_over_resting_ones_patches_the_shadow_map_and_looks_the_
     finally:
         for r in pair:
             r.release()
+
+
+def test_ground_shadows_of_resting_casters_kept_in_a_layer_under_a_moving_one(gl_ctx):
+    """While the map is patched (one body moving over resting ones), the ground's shadows come from a
+    layer holding the resting casters' shadows, and only the screen rectangle the mover's shadow can
+    reach is drawn again: the same picture as drawing the whole footprint every frame (up to rounding
+    and ties where bodies meet the ground), and the layer drawn once."""
+    from fracture import sphere
+
+    cam = Camera(eye=(4.0, 3.5, 5.0), target=(0.0, 0.5, 0.0), aspect=W / H)
+    pair = [Renderer(gl_ctx, (W, H), shadow_size=512) for _ in range(2)]
+    pair[1]._layer_resting.enabled = False
+    ball = sphere(0.25)
+    try:
+        for r in pair:
+            for p in [(x, 0.5, z) for x in (-1.5, 0.0, 1.5) for z in (-1.5, 0.0)]:
+                add_cube(r, p, 0.8)
+            r.add_mesh(ball.vertices, ball.faces, None, None, (0.3, 0.4, 0.8))
+        mover = pair[0].handles()[-1]
+        worst = []
+        for k in range(45):
+            for r in pair:   # rolling across the front, its shadow falling on the ground and on cubes
+                r.set_transforms([mover], [(-1.5 + 0.07 * k, 0.25, 1.0)], [(0, 0, 0, 1)])
+            a, b = pair[0].render(cam), pair[1].render(cam)
+            assert a.batches <= b.batches + 1      # (+1: the frame that draws the layer)
+            diff = np.abs(pair[0].read_pixels().astype(int) - pair[1].read_pixels().astype(int)).max(axis=2)
+            worst.append(int((diff > 8).sum()))
+        assert max(worst) <= 2, worst
+        r0 = pair[0]
+        assert r0.ground_patches >= 15 and r0._layer_resting.draws == 1 and r0._shadow.resting_draws == 1
+        x, y, w, h = r0._movers_scissor(cam)
+        assert 0 < w * h < 0.2 * W * H            # a small part of the frame is drawn again
+        assert pair[1].ground_patches == 0
+    finally:
+        for r in pair:
+            r.release()
+
+
+def test_a_caster_creeping_by_less_than_a_fraction_of_a_texel_keeps_the_shadow_map(renderer):
+    """A body settling by micrometres a frame has not moved for the shadow map until the creep adds up
+    to SHADOW_MOVE_TEXELS of a texel (then the map is redrawn, and the creep is measured from there);
+    the body itself is drawn where it is."""
+    from game.render import renderer as rmod
+
+    r = renderer
+    cam = Camera(eye=(0.0, 3.5, 9.0), target=(0.0, 0.8, 0.0), aspect=W / H)
+    h = add_cube(r, (0.0, 1.5, 0.0), 1.0)
+    r.render(cam)
+    r.render(cam)
+    sm = r._shadow
+    drawn = sm.full_draws
+    tol = rmod.SHADOW_MOVE_TEXELS * r._light_texel
+    step = tol / 10.0
+    redraws = []
+    for k in range(1, 31):
+        r.set_transforms([h], [(step * k, 1.5, 0.0)], [(0, 0, 0, 1)])
+        r.render(cam)
+        redraws.append(sm.full_draws - drawn)
+        assert np.allclose(r.bodies.rows([h])[0, 0, :3], (step * k, 1.5, 0.0))
+    # the map follows the creep once every ~10 steps (0.25 texel), not every frame
+    assert redraws[8] == 0 and 1 <= redraws[-1] <= 3, redraws
+    r.set_transforms([h], [(0.5, 1.5, 0.0)], [(0, 0, 0, 1)])   # a real move: redrawn at once
+    r.render(cam)
+    assert sm.full_draws - drawn == redraws[-1] + 1

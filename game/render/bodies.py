@@ -43,6 +43,8 @@ class BodyTable:
         self._data = np.zeros((rows * BODIES_PER_ROW, BODY_TEXELS, 4), np.float32)
         self._radius = np.zeros(rows * BODIES_PER_ROW, np.float32)
         self._moved = np.full(rows * BODIES_PER_ROW, NEVER, np.int64)   # frame of each slot's last pose change
+        # ... and that pose (position, quaternion x y z w; NaN: none yet), which later poses are measured from
+        self._moved_pose = np.full((rows * BODIES_PER_ROW, 7), np.nan, np.float64)
         self.texture = self._make_texture(rows)
         self._free: list[int] = []
         self.high_water = 0           # slots [0, high_water) have been handed out at some time
@@ -72,7 +74,9 @@ class BodyTable:
             radius[:len(self._radius)] = self._radius
             moved = np.full(rows * BODIES_PER_ROW, NEVER, np.int64)
             moved[:len(self._moved)] = self._moved
-            self._data, self._radius, self._moved = data, radius, moved
+            pose = np.full((rows * BODIES_PER_ROW, 7), np.nan, np.float64)
+            pose[:len(self._moved_pose)] = self._moved_pose
+            self._data, self._radius, self._moved, self._moved_pose = data, radius, moved, pose
             self.gpu.release(self.texture)
             self.texture = self._make_texture(rows)
         self.high_water += 1
@@ -100,19 +104,35 @@ class BodyTable:
         b[slots, 2, 3] = casts_shadow
         self._radius[slots] = radius
         self._moved[slots] = NEVER
+        self._moved_pose[slots] = np.nan
         self.dirty = True
 
-    def set_poses(self, slots: np.ndarray, positions, quats_xyzw, frame: int = 0) -> bool:
-        """Positions (K, 3) and quaternions (K, 4, x y z w); True when any pose changed (those slots
-        are marked moved at ``frame``)."""
+    def set_poses(self, slots: np.ndarray, positions, quats_xyzw, frame: int = 0, tolerance: float = 0.0) -> bool:
+        """Positions (K, 3) and quaternions (K, 4, x y z w); True when a body *moved*: its pose changed
+        and, with ``tolerance`` (m) > 0, no point of its bounding sphere is within ``tolerance`` of where
+        it was when it last moved (those slots are marked moved at ``frame``). Why: a body settling on a
+        pile creeps by micrometres a frame for seconds; as a shadow caster it has not moved until that adds
+        up to a fraction of a shadow texel (the renderer passes one), and every frame until then would
+        redraw the shadow map and the ground's shadows for nothing. The pose itself is always written."""
+        slots = np.asarray(slots, dtype=np.intp)
         before = self._data[slots, :2].copy()
         self._data[slots, 0, :3] = positions
         self._data[slots, 1, :] = quats_xyzw
         changed = (before != self._data[slots, :2]).any(axis=(1, 2))
         if not changed.any():
             return False
-        self._moved[np.asarray(slots, dtype=np.intp)[changed]] = frame
         self.dirty = True
+        now = np.concatenate([self._data[slots, 0, :3], self._data[slots, 1, :]], axis=1).astype(np.float64)
+        if tolerance > 0.0:
+            ref = self._moved_pose[slots]
+            dq = np.minimum(np.linalg.norm(now[:, 3:] - ref[:, 3:], axis=1), np.linalg.norm(now[:, 3:] + ref[:, 3:], axis=1))
+            # a rotation by angle a moves a point at distance r by at most r a, and |q - q'| >= a / 2 ... about
+            reach = np.linalg.norm(now[:, :3] - ref[:, :3], axis=1) + 2.0 * dq * self._radius[slots]
+            changed &= ~(reach <= tolerance)            # (NaN: never moved yet, so it moves)
+            if not changed.any():
+                return False
+        self._moved_pose[slots[changed]] = now[changed]
+        self._moved[slots[changed]] = frame
         return True
 
     def update_moving(self, frame: int, settle_frames: int) -> bool:
@@ -143,6 +163,7 @@ class BodyTable:
         self._data[slots] = 0.0
         self._radius[slots] = 0.0
         self._moved[slots] = NEVER
+        self._moved_pose[slots] = np.nan
         self.dirty = True
 
     def upload(self) -> None:

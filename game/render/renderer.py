@@ -49,8 +49,19 @@ Design
   second frame, kept while its key (size, camera matrix, square, uniforms)
   holds; pixel for pixel the frame that draws the square. A second layer adds
   the footprint while the shadow map, the light and the footprint hold too (a
-  scene at rest: a frame is one blit and the bodies). Draw calls: the square's
-  (and the footprint's) drop out while a layer is used.
+  scene at rest: a frame is one blit and the bodies). A third holds the square
+  and the resting casters' shadows (drawn once per resting map, from it) for the
+  frames that patch the map: the footprint is then drawn again only inside the
+  screen rectangle the moving casters' shadows can reach (a pile at rest under a
+  rolling ball, 1280x720: 13.2-14.7 -> 11.9-12.9 ms a frame; the picture up to
+  one level of rounding, and ties where bodies meet the ground). Draw calls: the
+  square's (and the footprint's) drop out while a layer is used.
+* Creep: a caster has moved, for the shadow map, only once a point of its
+  bounding sphere is ``SHADOW_MOVE_TEXELS`` of a texel from where it last moved
+  (:meth:`BodyTable.set_poses`): a settling pile creeps by micrometres a frame
+  for a second or more, and each frame would redraw the map and the ground's
+  shadows for a shadow that moves by nothing visible. The bodies are drawn
+  where they are.
 * Stats (:class:`RenderStats`): ``render_ms`` is the wall time of
   :meth:`Renderer.render` (submission; on llvmpipe it includes vertex shading
   and the wait for the shadow pass, which the main pass samples); ``gpu_ms``
@@ -81,7 +92,8 @@ from .lighting import srgb_to_linear, tone_map
 from .packing import pack_meshes, weld_indices
 from .pool import VertexPool
 from .settings import DEFAULTS, PCF_TAP_CHOICES
-from .shadow import RADIUS_STEPS_PER_OCTAVE, caster_box, fit_light, ground_footprint, quantised_radius
+from .shadow import (FOOTPRINT_PAD, FOOTPRINT_PAD_TEXELS, RADIUS_STEPS_PER_OCTAVE, caster_box, fit_light,
+                     ground_footprint, quantised_radius, spheres_shadow_rect)
 from .shadowmap import ShadowMap
 from .timer import FrameTimer
 from .uniforms import UniformWriter
@@ -97,6 +109,9 @@ SHADOW_STABLE_FRAMES = 12
 #: of the map; beyond it every caster is redrawn.
 SHADOW_PATCH_MAX_FRACTION = 0.25
 SHADOW_PATCH_PAD_TEXELS = 2   # the rectangle's margin around the casters' projected spheres
+#: A caster has moved (for the shadow map) once a point of its bounding sphere is this many shadow texels
+#: from where it was when it last moved: a pile settling creeps by micrometres a frame for a second or two.
+SHADOW_MOVE_TEXELS = 0.25
 #: Meshes kept packed under their ``key`` (:meth:`Renderer.add_mesh`): a game fires a few projectile sizes.
 PACKED_CACHE_SIZE = 16
 
@@ -201,6 +216,10 @@ class Renderer:
         self._timer = FrameTimer(self.gpu, timer)
         self._layer = GroundLayer(self.gpu, self.size)   # the sky and the ground square, kept
         self._layer_shadows = GroundLayer(self.gpu, self.size)   # ... and the footprint (the ground's shadows)
+        self._layer_resting = GroundLayer(self.gpu, self.size)   # ... and only the resting casters' shadows
+        self._patched = False            # the shadow map's contents: the resting map patched (not a full draw)
+        self._resting_fp = None          # (resting map's draw count, its casters' ground footprint or None)
+        self.ground_patches = 0          # frames whose ground shadows were the resting layer + a scissored redraw
 
     def _build_vaos(self, buffer) -> None:
         """(Re)build the vertex arrays over the vertex pool's ``buffer`` (and its index buffer)."""
@@ -319,7 +338,9 @@ class Renderer:
         h = np.asarray(handles, dtype=np.intp)
         if h.size == 0:
             return
-        if self._bodies.set_poses(h, positions, quats_xyzw, self._frame):   # a resting scene keeps the shadow map
+        # a resting scene keeps the shadow map; so does one creeping by less than SHADOW_MOVE_TEXELS
+        if self._bodies.set_poses(h, positions, quats_xyzw, self._frame,
+                                  SHADOW_MOVE_TEXELS * self._light_texel if self._light_fit is not None else 0.0):
             self._shadow.stale = True
 
     def _casters_changed(self) -> None:
@@ -367,8 +388,8 @@ class Renderer:
         if (width, height) == self.size:
             return
         self.size = (width, height)
-        self._layer.resize(self.size)
-        self._layer_shadows.resize(self.size)
+        for x in (self._layer, self._layer_shadows, self._layer_resting):
+            x.resize(self.size)
         if self._own_fbo:
             self._release_fbo(self.fbo)
             self.fbo = self.gpu.target(self.size)
@@ -381,8 +402,8 @@ class Renderer:
         self.fbo = fbo
         if size is not None:
             self.size = (int(size[0]), int(size[1]))
-            self._layer.resize(self.size)
-            self._layer_shadows.resize(self.size)
+            for x in (self._layer, self._layer_shadows, self._layer_resting):
+                x.resize(self.size)
 
     def _update_light(self, camera: Camera) -> int:
         """Fit the shadow frustum to the casters; returns how many there are (0: the last frustum is kept)."""
@@ -454,7 +475,8 @@ class Renderer:
         self._warmed.append(target)
         pool, slots = self._pool.snapshot(), self._bodies.snapshot()
         frame, stats = self._frame, self.stats
-        layers = [(x, x.key, x.last, x.draws) for x in (self._layer, self._layer_shadows)]
+        layers = [(x, x.key, x.last, x.draws) for x in (self._layer, self._layer_shadows, self._layer_resting)]
+        patched, ground_patches = self._patched, self.ground_patches
         self._timer.paused = True
         box = cube(0.2)
         t = np.asarray(camera.target, dtype=np.float32).reshape(3)
@@ -486,6 +508,7 @@ class Renderer:
             self._frame, self.stats = frame, stats
             for x, key, last, draws in layers:
                 x.key, x.last, x.draws = key, last, draws
+            self._patched, self.ground_patches = patched, ground_patches
             self._shadow.stale = True
 
     def _render(self, camera: Camera, target) -> RenderStats:
@@ -563,6 +586,7 @@ class Renderer:
             self._draw_casters(light_vp, used, 0.0)
         else:
             self._patch_shadow(light_vp, used, region)
+        self._patched = region is not None
         self._moving_rect = rect
         ctx.polygon_offset = (0.0, 0.0)
 
@@ -630,7 +654,7 @@ class Renderer:
             square = Ground.square(cx, cz, self.ground_half_size)
             ground = {**common, **self._ground_uniforms(view_proj, light_vp)}
         footprint = self._footprint if casters > 0 else None
-        layered = self._ground_layer(target, view_proj, square, ground, footprint) if self.ground else None
+        layered = self._ground_layer(target, view_proj, square, ground, footprint, camera.target) if self.ground else None
         target.use()
         target.viewport = (0, 0, width, height)
         if layered is not None:          # the sky and the square (and the footprint) as drawn, colour and depth
@@ -641,6 +665,8 @@ class Renderer:
         ctx.cull_face = "back"
         self._bodies.texture.use(0)
         self._shadow.texture.use(1)
+        if layered is self._layer_resting:
+            self._ground_patch(camera, target, ground, square, footprint)
         span = self._prepass_range() if used and self.depth_prepass else None
         if span is not None:
             # depth pre-pass over the fracture debris (the depth-only program, camera
@@ -659,11 +685,96 @@ class Renderer:
             self._set_uniforms(p, {"u_bodies": 0, "u_view_proj": view_proj, "u_light_vp": light_vp})
             self._draw(self._vao_mesh, ctx.TRIANGLES, drawn, drawn // 3)
             ctx.depth_func = "<"
-        if self.ground and layered is not self._layer_shadows:
+        if self.ground and layered is not self._layer_shadows and layered is not self._layer_resting:
             self._ground.draw(ctx, self._draw, self._set_uniforms, ground, square, footprint,
                               with_square=layered is None)
 
-    def _ground_layer(self, target, view_proj: bytes, square, uniforms, footprint):
+    def _ground_patch(self, camera: Camera, target, uniforms, square, footprint) -> None:
+        """Over the resting layer (the resting casters' shadows): the footprint quad again, with this frame's
+        map, inside the screen rectangle where the moving casters' shadows can fall only. Drawn before the
+        bodies, depth written as is (the layer holds only the sky and the ground): the pixels of drawing
+        the whole footprint after them."""
+        rect = self._movers_scissor(camera)
+        self.ground_patches += 1
+        if rect[2] <= 0 or rect[3] <= 0:
+            return
+        ctx = self.ctx
+        target.scissor = rect
+        ctx.depth_func = "1"
+        try:
+            self._ground.draw(ctx, self._draw, self._set_uniforms, uniforms, square, footprint, with_square=False)
+        finally:
+            target.scissor = None
+            ctx.depth_func = "<"
+            ctx.enable(ctx.CULL_FACE)
+
+    def _movers_scissor(self, camera: Camera) -> tuple[int, int, int, int]:
+        """Scissor ``(x, y, w, h)`` (pixels) round the ground rectangle that the moving casters' spheres can
+        shadow, grown by the lookups' reach (PCF taps and the normal offset); the whole target where a
+        corner is behind the camera; empty (w = 0) without moving casters."""
+        pos, rad = self._bodies.casters(moving=True)
+        width, height = self.size
+        if not len(pos):
+            return 0, 0, 0, 0
+        x0, z0, x1, z1 = spheres_shadow_rect(pos, rad, self.light_dir, self.ground_y)
+        ly = max(float(np.asarray(self.light_dir, dtype=np.float64)[1]), 0.2)
+        pad = (FOOTPRINT_PAD_TEXELS + 2.0 * NORMAL_BIAS_TEXELS / ly) * self._light_texel + FOOTPRINT_PAD
+        corners = np.array([[x, self.ground_y, z, 1.0] for x in (x0 - pad, x1 + pad) for z in (z0 - pad, z1 + pad)])
+        clip = corners @ np.asarray(camera.view_projection, dtype=np.float64).T
+        if (clip[:, 3] <= 1e-6).any():
+            return 0, 0, width, height
+        px = (clip[:, :2] / clip[:, 3:4] * 0.5 + 0.5) * np.array([width, height])
+        lo = np.clip(np.floor(px.min(axis=0)) - 2, 0, [width, height]).astype(int)
+        hi = np.clip(np.ceil(px.max(axis=0)) + 2, 0, [width, height]).astype(int)
+        if (hi <= lo).any():
+            return 0, 0, 0, 0
+        return int(lo[0]), int(lo[1]), int(hi[0] - lo[0]), int(hi[1] - lo[1])
+
+    def _resting_layer(self, key, view_proj: bytes, square, uniforms, focus):
+        """``_layer_resting`` (the square and the resting casters' shadows, drawn with the resting map) when this
+        frame's map is that map patched with the moving casters and the resting set is the map's; else None.
+        Drawn in the second frame with the same key, as the other layers."""
+        rl, sm = self._layer_resting, self._shadow
+        if (not rl.enabled or not self._patched or sm.resting_light is None
+                or sm.resting_frame < self._resting_since):
+            rl.last = None
+            return None
+        if self._resting_fp is None or self._resting_fp[0] != sm.resting_draws:
+            # where the resting casters' shadows fall, once per resting map (they may creep within
+            # SHADOW_MOVE_TEXELS; the footprint's PCF margin holds that)
+            pos, rad = self._bodies.casters(moving=False)
+            fp = None
+            if len(pos):
+                lo, hi = caster_box(pos, rad, focus, self.max_shadow_radius)
+                fp = ground_footprint(lo, hi, self.light_dir, self.ground_y, self._light_texel, pos, rad)
+            self._resting_fp = (sm.resting_draws, fp)
+        fp = self._resting_fp[1]
+        if fp is None:
+            rl.last = None
+            return None
+        rkey = (key, fp.tobytes(), sm.resting_draws, sm.resting_light,
+                GroundLayer.key(self.size, view_proj, square, self.sky, uniforms, every=True))
+        if rkey != rl.key:
+            if rkey != rl.last:
+                rl.last = rkey
+                return None
+            ctx = self.ctx
+            ctx.copy_framebuffer(rl.fbo, self._layer.fbo)
+            rl.fbo.use()
+            rl.fbo.viewport = (0, 0, *self.size)
+            sm.resting.compare_func = "<="                 # looked up as the map is (a shadow sampler)
+            try:
+                sm.resting.use(1)
+                self._ground.draw(ctx, self._draw, self._set_uniforms, uniforms, square, fp, with_square=False)
+            finally:
+                sm.resting.compare_func = ""
+            ctx.enable(ctx.CULL_FACE)
+            rl.key = rkey
+            rl.draws += 1
+        rl.last = rkey
+        return rl
+
+    def _ground_layer(self, target, view_proj: bytes, square, uniforms, footprint, focus=(0.0, 0.0, 0.0)):
         """The ground layer this frame starts from (:class:`game.render.ground.GroundLayer`), or None.
 
         ``_layer``: the sky and the square, drawn first if they are what they were last frame
@@ -672,7 +783,7 @@ class Renderer:
         rest: the frame is one blit and the bodies), made from ``_layer`` the same way."""
         layer, shadows = self._layer, self._layer_shadows
         if square is None or not layer.enabled or not layer.fits(target):
-            layer.last = shadows.last = None
+            layer.last = shadows.last = self._layer_resting.last = None
             return None
         key = GroundLayer.key(self.size, view_proj, square, self.sky, uniforms)
         ctx = self.ctx
@@ -697,7 +808,9 @@ class Renderer:
         if with_shadows != shadows.key:
             if with_shadows != shadows.last:
                 shadows.last = with_shadows
-                return layer
+                # a few casters move over resting ones: the resting shadows from a layer of their own
+                resting = self._resting_layer(key, view_proj, square, uniforms, focus)
+                return layer if resting is None else resting
             ctx.copy_framebuffer(shadows.fbo, layer.fbo)
             shadows.fbo.use()
             shadows.fbo.viewport = (0, 0, *self.size)

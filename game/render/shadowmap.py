@@ -24,6 +24,7 @@ class ShadowMap:
         self.fbo = gpu.framebuffer(depth_attachment=self.texture)
         self.resting = gpu.depth_texture((self.size, self.size))
         self.resting.compare_func = ""                 # read texel for texel by the restore pass
+        self.resting.repeat_x = self.resting.repeat_y = False   # (and looked up as the map by the ground's layer)
         self.resting_fbo = gpu.framebuffer(depth_attachment=self.resting)
         self.resting_light: bytes | None = None       # the light matrix of the resting map (None: invalid)
         self.resting_frame = -1                        # the frame it was drawn in
