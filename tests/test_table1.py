@@ -98,8 +98,46 @@ def test_one_row_per_mode_writes_every_output(tmp_path):
         assert (tmp_path / name).stat().st_size > 0
 
 
+@pytest.mark.gl
+def test_rows_that_wait_for_a_late_worker_plan_repeat_their_physics(gl_ctx, tmp_path):
+    """worker_late = "wait" (shatter bench --worker-late wait): the plan is taken in its due frame however
+    late the worker is, so a row whose worker hands every plan over 0.4 s late has the same break as one
+    whose worker is on time: latency, bodies, islands, bonds and what is still awake 2-3 s after."""
+    import threading
+    from concurrent.futures import Future
+
+    from game.fracture_worker import FractureWorker
+
+    class LateWorker:                       # the real worker, each plan handed over 0.4 s after it is done
+        def __init__(self, inner):
+            self.inner = inner
+
+        def prepare(self, *a, **k):
+            return self.inner.prepare(*a, **k)
+
+        def submit(self, *a, **k):
+            out = Future()
+            done = self.inner.submit(*a, **k)
+            done.add_done_callback(lambda f: threading.Timer(0.4, out.set_result, (f.result(),)).start())
+            return out
+
+    worker = FractureWorker()
+    try:
+        rows = [table1.run_row(gl_ctx, "cube", "volume", 10, (160, 90), tmp_path, False, worker=w,
+                               support="graph", worker_late="wait")[0] for w in (worker, LateWorker(worker))]
+    finally:
+        worker.close()
+    keys = ("fragments", "bodies_created", "islands", "bonds_broken", "break_latency_ms", "release_all_ms",
+            "awake_bodies_settled", "below_ground")
+    assert [rows[0][k] for k in keys] == [rows[1][k] for k in keys]
+    assert rows[0]["worker_late"] == "wait" and rows[0]["fragments"] > 1
+    assert rows[1]["frame_ms_hitch"] >= 300.0            # the frame that waited for the late plan
+
+
 def test_unknown_shape_or_mode_is_a_usage_error(tmp_path):
     with pytest.raises(UsageError, match="unknown shape 'teapot'"):
         table1.main(["teapot"], [10], ["surface"], size=(160, 90), out=tmp_path)
     with pytest.raises(UsageError, match="unknown break mode 'lazy'"):
         table1.main(["cube"], [10], ["surface"], size=(160, 90), out=tmp_path, modes=["lazy"])
+    with pytest.raises(UsageError, match="unknown worker_late 'later'; expected one of wait, defer"):
+        table1.main(["cube"], [10], ["surface"], size=(160, 90), out=tmp_path, worker_late="later")

@@ -246,6 +246,19 @@ def plot_frametimes(curves: list[dict], path: Path, title: str, impact_frame: in
     plt.close(fig)
 
 
+def _worker_late_text(rows: list[dict]) -> str:
+    """How the budgeted rows took a worker plan that was late at its frame."""
+    policies = sorted({r["worker_late"] for r in rows if r.get("worker_late")})
+    if policies == ["wait"]:
+        return ("A worker plan late at its frame was waited for in that frame (worker_late = wait): the rows' "
+                "physics repeat from run to run, and the wait is in that frame's time.")
+    if policies == ["defer"]:
+        return ("A worker plan late at its frame was taken in the first frame it was done in (worker_late = "
+                "defer, as shatter play): no frame waits, but when the break comes depends on the machine's "
+                "load, so the rows' physics differ from run to run.")
+    return ""
+
+
 def write_report(rows: list[dict], curves: list[dict], out: Path, size, machine: str, impact_time: float,
                  frame_delta: float) -> None:
     """Write ``out/report.md`` and ``out/frametime.png``."""
@@ -263,7 +276,8 @@ def write_report(rows: list[dict], curves: list[dict], out: Path, size, machine:
         "'before' = median of the second before the impact (before the break's first work where it was anticipated); "
         "'after' = 0-2 s after the impact (p99 / max after: the second after the frame the fragments appeared in); "
         "'settled' = 2-3 s after. mode: 'budgeted' spreads a break's main-thread work over frames; 'immediate' is "
-        "the thesis's behaviour, every fragment a body in the impact frame."
+        "the thesis's behaviour, every fragment a body in the impact frame. "
+        + _worker_late_text(rows)
         + (" clip: the row's video, 0.5 s before the impact to 2.5 s after, with the stats overlay; recorded "
            "outside each frame's timing, but ffmpeg encodes it on the same CPU, so time a bench without --video."
            if any(r.get("video") for r in rows) else ""),

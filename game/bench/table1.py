@@ -38,7 +38,8 @@ KEYS = ("shape", "method", "seeds", "fragments", "batches", "triangles", "vertic
         "frame_ms_before", "impact_frame_ms", "frame_ms_p99_after", "frame_ms_max_after", "fps_before",
         "fps_after", "fracture_ms", "spawn_ms", "upload_ms", "release_max_speed", "below_ground",
         "mode", *metrics.ROW_KEYS, "support", "bodies_created", "islands", "bonds_broken",
-        "near_momentum_share", "projectile_speed_after", "max_fragment_speed", "energy_ratio", "source")
+        "near_momentum_share", "projectile_speed_after", "max_fragment_speed", "energy_ratio", "source",
+        "worker_late")
 #: where a row's fragments come from: fractured at the impact, or baked beforehand (a GLB, game/populate.py)
 SOURCES = ("runtime", "baked")
 BAKE_SEED = 1
@@ -60,11 +61,15 @@ WALL_SIZE = (3.0, 1.6, 0.25)     # m: a wall standing on the ground, its face to
 SUPPORTS = ("none", "graph")
 
 
-def mode_settings(mode: str) -> dict:
+def mode_settings(mode: str, worker_late: str = "defer") -> dict:
     """A row's world settings: the break mode, and for the thesis's (immediate) one no fracture budget, as the
     thesis had none (its fracture runs in the impact frame however long it takes); the budgeted mode
-    defers a late worker plan as play does (``worker_late``), so its frames never wait on the worker."""
-    return {"break_mode": mode, **({"fracture_budget_ms": None} if mode == "immediate" else {"worker_late": "defer"})}
+    defers a late worker plan as play does (``worker_late = "defer"``: its frames never wait on the worker,
+    so when the plan comes, and what the shot has done by then, depends on the machine's load), or waits for it
+    in its due frame (``"wait"``, as ``shatter run``: the row's physics repeat exactly from run to run, for
+    A/B comparisons; the wait is in that frame's time)."""
+    return {"break_mode": mode,
+            **({"fracture_budget_ms": None} if mode == "immediate" else {"worker_late": worker_late})}
 
 
 def machine_description() -> str:
@@ -138,7 +143,7 @@ def placement(mesh, hit_fraction: float) -> tuple[np.ndarray, float, float]:
 
 def run_row(ctx, shape: str, method: str, seeds: int, size, out: Path, shots: bool, pbar=None,
             mode: str = "budgeted", worker=None, video: bool = False, support: str = "none",
-            source: str = "runtime") -> tuple[dict, dict]:
+            source: str = "runtime", worker_late: str = "defer") -> tuple[dict, dict]:
     """One Table 1 row; returns (the results.json row, the plot's curve: see game/bench/report.py).
 
     ``worker``: a :class:`game.fracture_worker.FractureWorker` the row's world fractures in (the game's
@@ -156,7 +161,7 @@ def run_row(ctx, shape: str, method: str, seeds: int, size, out: Path, shots: bo
     position, surface, hit_y = placement(mesh, SHAPES[shape])
     renderer = Renderer(ctx, size)
     camera = Camera(eye=(3.2, 2.2, 3.6), target=(0.0, position[1] * 0.8, 0.0), aspect=size[0] / size[1])
-    world = make_world(renderer=renderer, gravity=True, seed=seeds, settings=mode_settings(mode))
+    world = make_world(renderer=renderer, gravity=True, seed=seeds, settings=mode_settings(mode, worker_late))
     world.resources.camera = camera
     world.resources.worker = worker
     shot = f"{shape}_{method}_{seeds}" + ("" if mode == BREAK_MODES[0] else f"_{mode}") \
@@ -250,6 +255,7 @@ def run_row(ctx, shape: str, method: str, seeds: int, size, out: Path, shots: bo
             "islands": b.islands if b else 0,
             "bonds_broken": b.bonds_broken if b else 0,
             "source": source,
+            "worker_late": worker_late if mode == "budgeted" else None,
         }
         curve = {
             "label": f"{shape} {method} {seeds} {mode}" + ("" if support == SUPPORTS[0] else f" {support}")
@@ -388,13 +394,15 @@ def impact_momentum(shape, seeds: int, method: str = "surface", seed: int = 0, s
 
 
 def main(shapes, seeds, methods, size=RENDER_DEFAULTS.size, out="out/bench", shots: bool = True,
-         modes=BREAK_MODES, video: bool = False, supports=SUPPORTS, baked: bool = True) -> int:
+         modes=BREAK_MODES, video: bool = False, supports=SUPPORTS, baked: bool = True,
+         worker_late: str = "defer") -> int:
     """Run every shape x method x seeds x mode x support row; write results.json, report.md, frametime.png,
     screenshots (``video``: and one clip per row, linked from report.md).
 
     The modes and supports of one case run back to back, so that the machine's drift
     between them is as small as it can be. ``baked``: each case also gets one row whose fragments were
-    baked beforehand (budgeted, with the last of ``supports``), beside its runtime rows.
+    baked beforehand (budgeted, with the last of ``supports``), beside its runtime rows. ``worker_late``:
+    the budgeted rows' policy for a worker plan late at its frame (:func:`mode_settings`).
     """
     from tqdm import tqdm
 
@@ -410,6 +418,10 @@ def main(shapes, seeds, methods, size=RENDER_DEFAULTS.size, out="out/bench", sho
     bad = [s for s in supports if s not in SUPPORTS]
     if bad:
         raise UsageError(f"unknown support {bad[0]!r}; expected one of {', '.join(SUPPORTS)}")
+    from game.settings import WORKER_LATE
+
+    if worker_late not in WORKER_LATE:
+        raise UsageError(f"unknown worker_late {worker_late!r}; expected one of {', '.join(WORKER_LATE)}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     combos = []
@@ -431,7 +443,7 @@ def main(shapes, seeds, methods, size=RENDER_DEFAULTS.size, out="out/bench", sho
                 pbar.set_postfix_str(f"{shape}/{method}/{n}/{mode}/{sup}/{src}")
                 row, curve = run_row(backend.ctx, shape, method, n, size, out, shots, pbar, mode=mode,
                                      worker=worker if mode == "budgeted" else None, video=video, support=sup,
-                                     source=src)
+                                     source=src, worker_late=worker_late)
                 rows.append({k: row[k] for k in (*KEYS, "video") if k in row})
                 curves.append(curve)
     finally:

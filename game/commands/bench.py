@@ -44,6 +44,11 @@ def add_arguments(p):
     p.add_argument("--no-baked", action="store_true",
                    help="leave out the baked rows (per case one budgeted row whose fragments were baked into a GLB "
                         "beforehand, as shatter bake writes them, and loaded at spawn: no fracture at the break)")
+    p.add_argument("--worker-late", default="defer", choices=["defer", "wait"],
+                   help="Table 1, budgeted rows: a worker fracture not done by its frame is taken in the first frame "
+                        "it is done in (defer, as shatter play; default: no frame waits, but when the break comes "
+                        "depends on the machine's load, so the rows differ from run to run) or waited for in its "
+                        "frame (wait, as shatter run: the rows' physics repeat exactly, for A/B comparisons)")
     p.add_argument("--bodies", default="100,1000", help="body counts for --scene bodies (default 100,1000)")
     p.add_argument("--size", default=DEFAULT_SIZE, help=f"framebuffer WxH (default {DEFAULT_SIZE})")
     p.add_argument("--video", action="store_true",
@@ -76,7 +81,7 @@ def run(args) -> int:
         return bench_main(shapes=shapes, seeds=seeds, methods=methods, size=size, out=args.out or "out/bench",
                           modes=modes, video=getattr(args, "video", False),
                           supports=["none", "graph"] if args.support == "both" else [args.support],
-                          baked=not args.no_baked)
+                          baked=not args.no_baked, worker_late=args.worker_late)
     except VideoError as exc:        # one line, as `shatter run --video` reports it
         import sys
 
