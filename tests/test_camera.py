@@ -69,3 +69,26 @@ def test_set_viewport_changes_aspect():
     cam = Camera()
     cam.set_viewport(800, 400)
     assert cam.aspect == pytest.approx(2.0)
+
+
+def test_matrices_follow_every_change_and_are_the_callers_to_keep():
+    """The matrices are kept between changes: any change of eye, target, up (replaced or in place), field
+    of view or aspect gives new ones, equal to those of a new camera; what a caller gets is its own copy."""
+    from game.render.camera import Camera, look_at, perspective
+
+    cam = Camera(eye=(3.0, 2.0, 4.0), target=(0.0, 0.5, 0.0), aspect=1.5)
+
+    def fresh():
+        v = look_at(cam.eye, cam.target, cam.up)
+        p = perspective(cam.fov_deg, cam.aspect, cam.near, cam.far)
+        return v, p, (p.astype(np.float64) @ v.astype(np.float64)).astype(np.float32)
+
+    for change in (lambda: None, lambda: cam.eye.__setitem__(0, 5.0), lambda: setattr(cam, "target", cam.target + 1),
+                   lambda: setattr(cam, "fov_deg", 70.0), lambda: cam.set_viewport(800, 800),
+                   lambda: cam.orbit(30.0, 10.0), lambda: cam.up.__setitem__(2, 0.1)):
+        change()
+        for got, want in zip((cam.view, cam.projection, cam.view_projection), fresh()):
+            assert np.array_equal(got, want)
+    vp = cam.view_projection
+    vp[:] = 0.0
+    assert np.array_equal(cam.view_projection, fresh()[2])

@@ -15,15 +15,20 @@ def gl_bytes(m: np.ndarray) -> bytes:
     return np.ascontiguousarray(np.asarray(m, dtype=np.float32).T).tobytes()
 
 
+def _cross(a, b) -> np.ndarray:
+    """a x b of two (3,) vectors (np.cross spends ~50 us a call on axis handling for these)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
 def look_at(eye, target, up=(0.0, 1.0, 0.0)) -> np.ndarray:
     eye = np.asarray(eye, dtype=np.float64)
     f = np.asarray(target, dtype=np.float64) - eye
-    f /= np.linalg.norm(f)
-    s = np.cross(f, np.asarray(up, dtype=np.float64))
-    if np.linalg.norm(s) < 1e-9:  # looking along up: pick any side vector
-        s = np.cross(f, [0.0, 0.0, 1.0] if abs(f[2]) < 0.9 else [1.0, 0.0, 0.0])
-    s /= np.linalg.norm(s)
-    u = np.cross(s, f)
+    f /= math.sqrt(float(f @ f))
+    s = _cross(f, np.asarray(up, dtype=np.float64))
+    if math.sqrt(float(s @ s)) < 1e-9:  # looking along up: pick any side vector
+        s = _cross(f, [0.0, 0.0, 1.0] if abs(f[2]) < 0.9 else [1.0, 0.0, 0.0])
+    s /= math.sqrt(float(s @ s))
+    u = _cross(s, f)
     m = np.eye(4)
     m[0, :3], m[1, :3], m[2, :3] = s, u, -f
     m[:3, 3] = -m[:3, :3] @ eye
@@ -64,17 +69,29 @@ class Camera:
         self.aspect = float(aspect)
 
     # -- matrices -------------------------------------------------------------
+    # Made again only when the camera changed (a frame reads them several times; eye, target and up may be
+    # replaced or changed in place, so the key is their values). Copies are handed out: callers may write.
+    def _matrices(self) -> tuple:
+        key = (*(np.asarray(v, dtype=np.float64).tobytes() for v in (self.eye, self.target, self.up)),
+               self.fov_deg, self.aspect, self.near, self.far)
+        if getattr(self, "_key", None) != key:
+            view = look_at(self.eye, self.target, self.up)
+            proj = perspective(self.fov_deg, self.aspect, self.near, self.far)
+            self._mats = (view, proj, (proj.astype(np.float64) @ view.astype(np.float64)).astype(np.float32))
+            self._key = key
+        return self._mats
+
     @property
     def view(self) -> np.ndarray:
-        return look_at(self.eye, self.target, self.up)
+        return self._matrices()[0].copy()
 
     @property
     def projection(self) -> np.ndarray:
-        return perspective(self.fov_deg, self.aspect, self.near, self.far)
+        return self._matrices()[1].copy()
 
     @property
     def view_projection(self) -> np.ndarray:
-        return (self.projection.astype(np.float64) @ self.view.astype(np.float64)).astype(np.float32)
+        return self._matrices()[2].copy()
 
     def set_viewport(self, width: int, height: int) -> None:
         self.aspect = max(width, 1) / max(height, 1)
