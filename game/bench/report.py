@@ -248,7 +248,8 @@ def plot_frametimes(curves: list[dict], path: Path, title: str, impact_frame: in
 
 def _worker_late_text(rows: list[dict]) -> str:
     """How the budgeted rows took a worker plan that was late at its frame."""
-    policies = sorted({r["worker_late"] for r in rows if r.get("worker_late")})
+    # every row of a run has the key (None on the immediate rows, which have no worker)
+    policies = sorted({r["worker_late"] for r in rows if r["worker_late"]})
     if policies == ["wait"]:
         return ("A worker plan late at its frame was waited for in that frame (worker_late = wait): the rows' "
                 "physics repeat from run to run, and the wait is in that frame's time.")
