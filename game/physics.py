@@ -115,12 +115,15 @@ class Physics:
         pybullet ``numSolverIterations``.
     ground : bool
         Create the static ground plane at y = 0.
+    rolling_friction : float
+        Bullet rolling and spinning friction (m) of spheres (:meth:`add_sphere`).
     """
 
     def __init__(self, step: float = DEFAULT_STEP, gravity: bool = PhysicsSettings.gravity,
                  solver_iterations: int = PhysicsSettings.solver_iterations, ground: bool = True,
                  linear_damping: float = 0.0, angular_damping: float = 0.05, ground_friction: float = 0.8,
-                 contact_breaking_threshold: float | None = CONTACT_BREAKING_THRESHOLD, maximal: bool = True):
+                 contact_breaking_threshold: float | None = CONTACT_BREAKING_THRESHOLD, maximal: bool = True,
+                 rolling_friction: float = PhysicsSettings.rolling_friction):
         self.step_size = float(step)
         self.client = _connect_quietly()
         _without_pybullet_renderer(self.client)
@@ -133,6 +136,7 @@ class Physics:
         self.solver_iterations = int(solver_iterations)
         self.ground = bool(ground)
         self.ground_friction = float(ground_friction)
+        self.rolling_friction = float(rolling_friction)
         self.contact_breaking_threshold = contact_breaking_threshold
         #: pybullet useMaximalCoordinates for hull bodies (:meth:`add_hull`, :meth:`add_hulls`): 1 makes each a
         #: btRigidBody, whose contacts take the plain sequential-impulse path; a link-less btMultiBody (0)
@@ -378,7 +382,8 @@ class Physics:
         self._bodies[body] = (None, shape)
         inertia = 0.4 * mass * radius * radius
         self._finish(body, mass, friction, restitution, (inertia,) * 3 if mass > 0 else None)
-        self.client.changeDynamics(body, -1, rollingFriction=0.001)
+        self.client.changeDynamics(body, -1, rollingFriction=self.rolling_friction,
+                                   spinningFriction=self.rolling_friction)
         if mass > 0:
             self.client.resetBaseVelocity(body, [float(x) for x in velocity], [float(x) for x in angular_velocity])
         return body
@@ -657,6 +662,18 @@ class Physics:
             out.append((a, b, np.array([(pa[0] + pb[0]) * 0.5, (pa[1] + pb[1]) * 0.5, (pa[2] + pb[2]) * 0.5]),
                         np.array(c[7]), imp))
         return out
+
+    def touching(self, body_ids) -> set[int]:
+        """Ids of the bodies in contact with any of ``body_ids`` (a contact point of the last step, within
+        the contact breaking threshold), those bodies left out. A sleeping pair keeps its contact points, so
+        a resting pile's contacts are seen too. One pybullet call per id."""
+        ids = {int(b) for b in body_ids}
+        out: set[int] = set()
+        for b in ids:
+            for c in self.client.getContactPoints(bodyA=b):
+                out.add(c[1])
+                out.add(c[2])
+        return out - ids
 
     def closest_distance(self, a: int, b: int, within: float = 0.0) -> float | None:
         """Smallest signed distance between two bodies if below ``within`` (negative = overlap), else None."""

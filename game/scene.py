@@ -54,7 +54,8 @@ def make_world(renderer=None, settings: Mapping[str, Any] | Settings | None = No
     world = World()
     res = world.resources
     res.settings = s
-    res.physics = Physics(step=ps.step, gravity=ps.gravity, solver_iterations=ps.solver_iterations)
+    res.physics = Physics(step=ps.step, gravity=ps.gravity, solver_iterations=ps.solver_iterations,
+                          rolling_friction=ps.rolling_friction)
     res.clock = FixedClock(step=ps.step, max_steps=ps.max_steps, max_delta=ps.max_delta)
     res.renderer = renderer
     res.rng = np.random.default_rng(seed)

@@ -25,6 +25,11 @@ class PhysicsSettings:
     solver_iterations: int = 20        # pybullet numSolverIterations
     max_steps: int = 8                 # physics steps per frame at most (time beyond is dropped)
     max_delta: float = 0.25            # s: a longer frame delta (a stall) is clamped to this
+    # m: rolling resistance of spheres (projectiles): Bullet's rolling and spinning friction, a torque of this
+    # times the normal force (times the other body's friction). A spent ball on the ground then stops like one
+    # on grass (from 3 m/s in about 1.5 s at 0.02) instead of rolling, or spinning in place, for tens of
+    # seconds, through a settled pile, keeping its shadow moving and the pile's neighbours awake
+    rolling_friction: float = 0.02
 
 
 BREAK_MODES = ("budgeted", "immediate")

@@ -41,6 +41,29 @@ def test_sphere_rolls_off_a_slope(world):
     assert end[1] > 0.0
 
 
+@pytest.mark.parametrize("rolling_friction, stops", [(None, True), (0.0, False)])
+def test_a_spent_ball_stops_rolling_and_spinning(rolling_friction, stops):
+    """Rolling resistance (the rolling_friction setting) stops a ball on the ground, rolling or spinning in
+    place (its contact patch turning about the vertical); without it, it rolls and spins on."""
+    settings = {} if rolling_friction is None else {"rolling_friction": rolling_friction}
+    w = make_world(settings=settings)
+    try:
+        roll = spawn_projectile(w, (0.0, 0.1, 0.0), (3.0, 0.0, 0.0), radius=0.1, mass=2.0)
+        spin = spawn_projectile(w, (0.0, 0.1, 5.0), (0.0, 0.0, 0.0), radius=0.1, mass=2.0)
+        w.resources.physics.client.resetBaseVelocity(w.get(spin, RigidBody).body_id, [0, 0, 0], [0, 10.0, 0])
+        Game(w).run_for(3.0)
+        v, s = w.get(roll, Velocity), w.get(spin, Velocity)
+        if stops:
+            assert np.linalg.norm(v.linear) < 0.05 and np.linalg.norm(v.angular) < 0.5
+            assert np.linalg.norm(s.angular) < 0.5
+            assert w.get(roll, Transform).position[0] > 1.0, "it rolled before it stopped"
+        else:
+            assert np.linalg.norm(v.linear) > 0.8
+            assert np.linalg.norm(s.angular) > 2.0
+    finally:
+        release(w)
+
+
 def test_bodies_are_removed_cleanly(world):
     ph = world.resources.physics
     start = ph.body_count()

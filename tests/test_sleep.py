@@ -51,6 +51,26 @@ def test_destructible_bodies_and_their_neighbours_are_left_to_bullet():
         release(w)
 
 
+def test_a_body_in_a_destructibles_box_that_does_not_touch_it_is_frozen():
+    """Touching means a contact, not overlapping bounding boxes: a cube turned 45 degrees has a box 41 %
+    wider than itself, and a pile's pieces around a standing remnant lie in its box without touching it."""
+    w = make_world(renderer=None, gravity=True, settings={"rest_despawn_s": None})
+    try:
+        half = np.radians(45.0) / 2
+        q = (0.0, np.sin(half), 0.0, np.cos(half))
+        target = spawn_body(w, cube(1.0), (0.0, 0.5, 0.0), orientation=q, destructible=Destructible(seeds=10))
+        corner = spawn_body(w, cube(0.2), (0.6, 0.1, 0.6))          # in its box, ~0.25 m from its faces
+        touching = spawn_body(w, cube(0.2), (0.807, 0.1, 0.0))      # against its corner edge
+        Game(w).run_for(2.0)
+        ph = w.resources.physics
+        ids = {e: w.get(e, RigidBody).body_id for e in (target, corner, touching)}
+        lo, hi = ph.aabbs([ids[target], ids[corner]])
+        assert (lo[1] <= hi[0]).all() and (lo[0] <= hi[1]).all(), "the corner cube lies in the target's box"
+        assert {e: ph.is_frozen(b) for e, b in ids.items()} == {target: False, corner: True, touching: False}
+    finally:
+        release(w)
+
+
 def test_a_frozen_body_reads_at_rest_and_is_drawn_where_it_stopped():
     from game.components import Transform, Velocity
 

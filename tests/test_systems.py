@@ -130,6 +130,34 @@ def test_ghosts_release_siblings_that_no_longer_overlap(world):
     assert not world.resources.ghosts.groups                                  # the last member released too
 
 
+def test_ghosts_do_not_retest_frozen_pairs_and_keep_them_ghosts(world, monkeypatch):
+    """Two frozen overlapping siblings are static (never paired by the broadphase): not tested again, and
+    neither is released (it may still overlap the other); once one thaws, the pair is tested again."""
+    from game.physics import Physics
+
+    ph = world.resources.physics
+    cube = fracture.cube(0.5)
+    ents = [spawn_body(world, cube, (x, 2.0, 0.0)) for x in (0.0, 0.2)]   # overlapping
+    ids = [world.get(e, RigidBody).body_id for e in ents]
+    bit = world.resources.ghosts.free_bit()
+    group, mask = Physics.ghost_filter(bit)
+    for b in ids:
+        ph.set_filter(b, group, mask)
+    world.resources.ghosts.add(bit, set(ents), 0.0)
+    tests = []
+    real = ph.penetrating
+    monkeypatch.setattr(ph, "penetrating", lambda a, b: tests.append((a, b)) or real(a, b))
+    ph.freeze(ids)
+    for _ in range(3):
+        world.resources.clock.time += 1.0
+        ghosts.run(world, advance(world, 1))
+    assert tests == [] and world.resources.ghosts.groups[bit].members == set(ents)
+    ph.thaw(ids[:1])
+    world.resources.clock.time += 1.0
+    ghosts.run(world, advance(world, 1))
+    assert len(tests) == 1 and world.resources.ghosts.groups[bit].members == set(ents)   # still overlapping
+
+
 def test_cleanup_despawns_resting_fallen_and_old(world):
     st = world.resources.settings.cleanup
     rest = spawn_body(world, fracture.cube(0.3), (0, 0.15, 0))

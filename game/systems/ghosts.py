@@ -10,6 +10,7 @@ re-tested (bounding boxes first, then the colliders, at most
 ``ghost_pairs_per_frame`` pair tests per frame) and a fragment that overlaps no
 sibling gets its normal filter back. A fragment that still interpenetrates a
 sibling stays a ghost until they have moved apart - it is never pushed out.
+Pairs of frozen siblings are not re-tested (neither moves until it thaws).
 
 The groups are ``world.resources.ghosts`` (:class:`game.resources.GhostState`).
 """
@@ -46,7 +47,17 @@ def run(world, frame) -> None:
             ph.restore_filter(ids[0])
             del groups[bit]
             continue
+        # Two frozen siblings are static and never paired by the broadphase (game/physics.py), so
+        # whether they still overlap changes nothing until one thaws: a settled pile's overlapping
+        # pairs are not re-tested every ghost_check_s (in play, 80 collider tests a frame, 3-4 ms)
+        frozen = np.array([ph.is_frozen(b) for b in ids])
+        if frozen.all():
+            continue
         ov = ph.box_overlaps(ids)
+        both = frozen[:, None] & frozen[None, :]
+        np.fill_diagonal(both, False)
+        untested = (ov & both).any(axis=1)      # ... and such a member is not freed: it may still overlap
+        ov &= ~both
         iu, ju = np.nonzero(np.triu(ov, 1))
         m = len(iu)
         overlapping = np.zeros(len(ents), bool)
@@ -65,7 +76,7 @@ def run(world, frame) -> None:
                     continue
                 if ph.penetrating(ids[i], ids[j]):
                     overlapping[i] = overlapping[j] = True
-        free = (~overlapping) & (checked >= need)
+        free = (~overlapping) & (checked >= need) & ~untested
         for k in np.nonzero(free)[0]:
             ph.restore_filter(ids[k])
             alive.discard(ents[k])

@@ -27,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..components import Destructible, RigidBody, Transform
-from ..physics import WAKE_MARGIN, boxes_touch
+
 from ..rest import limits, unfrozen_rows
 
 
@@ -82,13 +82,16 @@ def run(world, frame) -> None:
 
 
 def _not_by_destructibles(world, ready: list) -> tuple[list, list]:
-    """``ready`` split into those to freeze and those kept from it: destructible bodies and the bodies whose
-    box touches a dynamic destructible's.
+    """``ready`` split into those to freeze and those kept from it: destructible bodies and the bodies in
+    contact with a dynamic destructible (:meth:`game.physics.Physics.touching`).
 
     Why: a destructible body breaks on contact impulses above their resting level, and a frozen
     neighbour is a static support that changes them. Freezing them split the 744 kg island of a
     support-graph cylinder three times while its pile lay at rest (2.0, 2.7, 4.5 s after the hit). So
-    what can break, and what touches it, is left to Bullet's sleep."""
+    what can break, and what touches it, is left to Bullet's sleep. Contacts, not bounding boxes: the
+    box of a standing remnant (1 m x 2 m) held some 50 pieces of the pile around its foot that do not
+    touch it out of freezing, and one of them still rocking kept them all awake (Bullet sleeps an
+    island only as a whole): in play, 61 bodies left to Bullet 2.5 s after the cylinder's break."""
     if not ready:
         return ready, []
     kept = [r for r in ready if world.has(r[0], Destructible)]
@@ -96,8 +99,6 @@ def _not_by_destructibles(world, ready: list) -> tuple[list, list]:
     dyn = [rb.body_id for _, _, rb in world.query(Destructible, RigidBody) if rb.mass > 0 and rb.body_id >= 0]
     if not ready or not dyn:
         return ready, kept
-    ph = world.resources.physics
-    dlo, dhi = ph.aabbs(dyn)
-    lo, hi = ph.aabbs([rb.body_id for _, rb, _ in ready])
-    near = boxes_touch(lo, hi, dlo, dhi, WAKE_MARGIN).any(axis=1).tolist()
-    return [r for r, n in zip(ready, near) if not n], kept + [r for r, n in zip(ready, near) if n]
+    near = world.resources.physics.touching(dyn)
+    return ([r for r in ready if r[1].body_id not in near],
+            kept + [r for r in ready if r[1].body_id in near])
