@@ -711,7 +711,7 @@ def _swap(world, job: BreakJob, frame, frame_index: int) -> None:
         for c in b.components:
             if isinstance(c, FragmentOf):
                 c.break_id, c.born_time = state.break_count, sim_time(world)
-    bit = res.ghosts.free_bit()
+    bit = res.ghosts.bit_for(eid)
     group, mask = Physics.ghost_filter(bit) if job.plan.ghosts else (None, None)
     remove_intact(world, eid)
     out = unpark_bodies(world, parked, orientation=tr.orientation, angular_velocity=w0, group=group, mask=mask)

@@ -106,6 +106,16 @@ class GhostState(SystemState):
                 return b
         return min(self.groups, key=lambda b: self.groups[b].born)
 
+    def bit_for(self, entity: int) -> int:
+        """The ghost bit for the fragments of ``entity``'s break: the bit of the group ``entity`` is still a
+        ghost in, or a free one (:meth:`free_bit`). Its pieces lie where it lay, so they overlap the
+        siblings it overlaps: with a bit of their own they collided with those (an island of the surface
+        method split into pieces up to 5 cm deep in its old siblings, and the pile never came to rest)."""
+        for b, grp in self.groups.items():
+            if entity in grp.members:
+                return b
+        return self.free_bit()
+
     def add(self, bit: int, members: set[int], now: float) -> None:
         """Register a break's fragments under ``bit``; the ghosts system tests them first in the next frame."""
         grp = self.groups.get(bit)

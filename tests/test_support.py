@@ -139,6 +139,38 @@ def test_momentum_is_conserved_when_an_island_splits():
         release(w)
 
 
+def test_an_island_splits_into_ghosts_of_the_siblings_it_overlapped():
+    """The surface method's pieces of a non-convex mesh overlap (a shared apex) and start as ghosts of
+    one bit; an island of them splits into pieces that keep that bit, so they go on ignoring the siblings
+    they overlap: with gravity off nothing moves. (With a bit of their own they collided with those,
+    5 cm deep, and flew apart at 1.6 m/s.)"""
+    from game.bench.table1 import bunny_mesh
+
+    w = make_world(renderer=None, gravity=False, seed=5, settings={"rest_despawn_s": None, "fracture_budget_ms": None})
+    try:
+        e = spawn_body(w, bunny_mesh(), (0, 2, 0), destructible=Destructible(seeds=10, method="surface"))
+        w.events.post(BreakRequest(e, impact=np.array([0.6, 2.0, 0.0]), radius=0.4))
+        g = Game(w)
+        g.run(60)
+        groups = w.resources.ghosts.groups
+        eid = next(eid for eid, _ in w.query(Island))
+        bit = next(b for b, grp in groups.items() if eid in grp.members)
+        w.events.post(BreakRequest(eid))
+        for _ in range(30):
+            g.frame(1 / 60)
+            if not w.alive(eid):
+                break
+        rec = w.resources.breaks[-1]
+        assert rec.island and rec.bodies_created > 1
+        split = {be for be, f in w.query(FragmentOf) if f.break_id == max(x.break_id for _, x in w.query(FragmentOf))}
+        assert len(split) == rec.bodies_created and split <= groups[bit].members and len(groups) == 1
+        g.run_for(1.0)
+        _, fastest = _moving(w)
+        assert fastest < 0.01
+    finally:
+        release(w)
+
+
 def test_a_graze_takes_a_chunk_and_a_hard_hit_more():
     """The same 100-seed volume cylinder hit at its edge, softly and hard: the soft hit leaves one big island
     and few free fragments; the hard one breaks more bonds, farther out."""

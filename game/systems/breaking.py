@@ -164,8 +164,8 @@ def break_entity(world, eid: int, impact=None, reason: str = "script", frame=Non
     bodies = break_jobs.bodies_of_units(world, eid, name, plan, units, statics, part, anchored, state.break_count)
     w0 = vel.angular if vel is not None else np.zeros(3)
     break_jobs.local_impact(world, job, bodies, units, np.zeros(3) if vel is None else np.asarray(vel.linear, np.float64))
+    bit = res.ghosts.bit_for(eid)
     break_jobs.remove_intact(world, eid)
-    bit = res.ghosts.free_bit()
     group, mask = Physics.ghost_filter(bit) if plan.ghosts else (None, None)
     timings: dict = {}
     out = spawn_bodies(world, bodies, orientation=tr.orientation, angular_velocity=w0, friction=rb.friction,
