@@ -13,7 +13,7 @@ class Contact:
 
     entity_a: int | None
     entity_b: int | None
-    position: np.ndarray   # (3,) on body A
+    position: np.ndarray   # (3,) midway between the two bodies' witness points
     normal: np.ndarray     # (3,) from B to A
     impulse: float         # normal impulse in N s over the step
     step: int

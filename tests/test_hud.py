@@ -88,3 +88,34 @@ def test_hud_draws_its_panels_and_releases(gl_ctx):
         hud.overlay.release()
         fbo.release()
     assert sum(hud.overlay.gpu.counts().values()) == 0
+
+
+@pytest.mark.gl
+def test_overlay_text_from_its_line_cache_draws_the_same_pixels(gl_ctx):
+    from game.play import overlay as ov
+
+    fbo = gl_ctx.simple_framebuffer((320, 120))
+    o = ov.Overlay(gl_ctx, (320, 120))
+
+    def frame(*texts):
+        fbo.use()
+        fbo.clear(0.0, 0.0, 0.0, 1.0)
+        o.begin()
+        for k, s in enumerate(texts):
+            o.text(10, 10 + 30 * k, s)
+        o.draw(fbo)
+        return np.frombuffer(fbo.read(components=3), np.uint8).copy()
+
+    try:
+        first = frame("fps 60.0", "label")
+        assert len(o._lines) == 2
+        again = frame("fps 60.0", "label")                 # both lines from the cache
+        assert np.array_equal(first, again) and first.max() > 100
+        changed = frame("fps 59.0", "label")
+        assert not np.array_equal(first, changed) and len(o._lines) == 3
+        for i in range(ov.LINE_CACHE_SIZE + 5):             # lines that change every frame: the cache stays bounded
+            o.text(0, 0, f"frame {i}")
+        assert len(o._lines) <= ov.LINE_CACHE_SIZE
+    finally:
+        o.release()
+        fbo.release()

@@ -25,6 +25,7 @@ from .settings import DEFAULTS
 FIRST_CHAR, LAST_CHAR = 32, 126
 TEXT_FLOATS = 8          # pos(2) uv(2) rgba(4)
 GRAPH_FLOATS = 6         # pos(2) rgba(4)
+LINE_CACHE_SIZE = 1024   # text lines whose quads are kept (Overlay.text)
 
 
 def find_font() -> str:
@@ -124,6 +125,7 @@ class Overlay:
         self._ensure("text", 4096)
         self._ensure("graph", 2048)
         self._text: list[np.ndarray] = []
+        self._lines: dict = {}          # (x, y, text, rgba) -> that line's quads (see text)
         self._graph: list[np.ndarray] = []
         self.draw_calls = 0
 
@@ -173,21 +175,34 @@ class Overlay:
                                       one * u, one * v, rgba))
 
     def text(self, x, y, s: str, rgba=(0.92, 0.94, 0.96, 1.0)) -> float:
-        """Draw ``s`` with its top-left at (x, y); returns the x after the last character."""
+        """Draw ``s`` with its top-left at (x, y); returns the x after the last character.
+
+        A line's quads are kept by (position, text, colour) for the next frames: most of the overlay
+        (labels, the help panel) is the same from frame to frame, and building a line's quads is ~20
+        numpy calls (in play about 80 lines a frame)."""
         if not s:
             return x
         f = self.font
-        codes = f.codes(s)
-        pen = np.round(x) + np.arange(len(codes)) * f.advance
-        keep = f.visible[codes]
-        if keep.any():
-            c = codes[keep]
-            px = np.round(pen[keep])
-            base = np.round(y) + f.ascender
-            off, uv = f.offset[c], f.uv[c]
-            self._text.append(self._quads(px + off[:, 0], base + off[:, 1], px + off[:, 2], base + off[:, 3],
-                                          uv[:, 0], uv[:, 1], uv[:, 2], uv[:, 3], rgba))
-        return x + len(codes) * f.advance
+        key = (float(x), float(y), s, tuple(rgba))
+        quads = self._lines.get(key)
+        if quads is None:
+            codes = f.codes(s)
+            pen = np.round(x) + np.arange(len(codes)) * f.advance
+            keep = f.visible[codes]
+            quads = False
+            if keep.any():
+                c = codes[keep]
+                px = np.round(pen[keep])
+                base = np.round(y) + f.ascender
+                off, uv = f.offset[c], f.uv[c]
+                quads = self._quads(px + off[:, 0], base + off[:, 1], px + off[:, 2], base + off[:, 3],
+                                    uv[:, 0], uv[:, 1], uv[:, 2], uv[:, 3], rgba)
+            if len(self._lines) >= LINE_CACHE_SIZE:     # lines that change every frame would grow it forever
+                self._lines.clear()
+            self._lines[key] = quads
+        if quads is not False:
+            self._text.append(quads)
+        return x + len(s) * f.advance
 
     def rect(self, x, y, w, h, rgba) -> None:
         """A solid rectangle in the graph batch."""
