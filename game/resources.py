@@ -81,6 +81,7 @@ class SleepState(SystemState):
 
     calm_since: dict[int, float] = field(default_factory=dict)
     last_try: float = float("-inf")
+    radius: dict[int, float] = field(default_factory=dict)   # entity -> farthest vertex from its centre of mass (m)
 
 
 @dataclass

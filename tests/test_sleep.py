@@ -71,6 +71,24 @@ def test_a_body_in_a_destructibles_box_that_does_not_touch_it_is_frozen():
         release(w)
 
 
+def test_a_sliver_spinning_faster_than_the_spin_limit_but_moving_no_point_fast_is_at_rest():
+    """At rest is about how fast its points move: a 2 cm cube turning at 3 rad/s (5 times the spin limit)
+    moves its corners at 5 cm/s, under the 0.12 m/s speed limit, and freezes; a 0.5 m cube turning as
+    fast moves its corners at 1.3 m/s and does not."""
+    w = make_world(renderer=None, gravity=False, settings={"rest_despawn_s": None})
+    try:
+        small = spawn_body(w, cube(0.02), (0.0, 2.0, 0.0))
+        big = spawn_body(w, cube(0.5), (3.0, 2.0, 0.0))
+        ph = w.resources.physics
+        for e in (small, big):
+            ph.set_velocity(w.get(e, RigidBody).body_id, (0.0, 0.0, 0.0), (0.0, 3.0, 0.0))
+        Game(w).run_for(1.0)
+        assert ph.is_frozen(w.get(small, RigidBody).body_id)
+        assert not ph.is_frozen(w.get(big, RigidBody).body_id)
+    finally:
+        release(w)
+
+
 def test_a_frozen_body_reads_at_rest_and_is_drawn_where_it_stopped():
     from game.components import Transform, Velocity
 

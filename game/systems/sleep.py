@@ -6,7 +6,8 @@ one fragment still rocking at the edge of a pile keeps the whole pile awake
 (and in the solver) for seconds. Forcing Bullet's sleep on the calm ones does
 not help: the island wakes them again at the next step. So, like Jolt (0.5 s)
 and PhysX (a 0.4 s wake counter) but per body, a dynamic body at rest (speed
-and spin below the limits of game/rest.py) for ``sleep_after_s`` simulated
+below the limit of game/rest.py, and spin below its limit or too slow to move
+any point of the body faster than the speed limit) for ``sleep_after_s`` simulated
 seconds is *frozen* (:meth:`game.physics.Physics.freeze`: static
 where it lies, in no island, read no more by the physics system) and its
 velocity set to zero. game/systems/wake.py thaws what a moving body is about
@@ -26,7 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..components import Destructible, RigidBody, Transform
+from ..components import Destructible, RigidBody, Shape, Transform
 
 from ..rest import limits, unfrozen_rows
 
@@ -51,7 +52,11 @@ def run(world, frame) -> None:
     if not st.sleep or frame.steps <= 0:
         return
     v_lim, w_lim = limits(world, [eid for eid, _, _ in rows], now)
-    calm = moving & (speed2 < v_lim ** 2) & (spin2 < w_lim ** 2)
+    # At rest: slower than the speed limit, and turning slower than the spin limit or so slowly that no
+    # point of it moves faster than the speed limit (a 1 cm sliver of the surface method, a few grams,
+    # spun at 10 rad/s on the ground for seconds, and what lay on it was thawed again and again)
+    r = _radii(world, state, [eid for eid, _, _ in rows])
+    calm = moving & (speed2 < v_lim ** 2) & ((spin2 < w_lim ** 2) | (spin2 * r * r < v_lim ** 2))
     since = state.calm_since
     ready = []
     for (eid, rb, vel), is_calm in zip(rows, calm.tolist()):
@@ -79,6 +84,23 @@ def run(world, frame) -> None:
         alive = {eid for eid, _, _ in rows}
         for eid in [e for e in since if e not in alive]:
             del since[eid]
+    if len(state.radius) > 2 * len(rows) + 64:
+        alive = {eid for eid, _, _ in rows}
+        state.radius = {e: r for e, r in state.radius.items() if e in alive}
+
+
+def _radii(world, state, eids) -> np.ndarray:
+    """(K,) each entity's farthest vertex from its centre of mass (its Shape's body frame), kept per
+    entity (entity ids are never reused); inf where it has no Shape (the spin limit alone applies)."""
+    cache = state.radius
+    missing = [e for e in eids if e not in cache]
+    if missing:
+        shapes = world.store(Shape)
+        for e in missing:
+            sh = shapes.get(e)
+            v = None if sh is None else np.asarray(sh.vertices, dtype=np.float64)
+            cache[e] = float(np.sqrt((v * v).sum(axis=1).max())) if v is not None and len(v) else float("inf")
+    return np.array([cache[e] for e in eids], dtype=np.float64)
 
 
 def _not_by_destructibles(world, ready: list) -> tuple[list, list]:
