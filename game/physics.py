@@ -31,6 +31,7 @@ game/systems/ghosts.py): bodies sharing a ghost bit ignore each other.
 from __future__ import annotations
 
 import contextlib
+import functools
 import itertools
 import os
 import tempfile
@@ -102,6 +103,16 @@ def _without_pybullet_renderer(client) -> None:
     if uid >= 0:
         client.unloadPlugin(uid)
 
+def _changes(method):
+    """Marks a :class:`Physics` method that changes what the next step does (a body added, removed, woken,
+    moved, frozen, filtered): the physics system steps the next frame even where every body slept."""
+    @functools.wraps(method)
+    def wrapper(self, *args, **kwargs):
+        self.changed = True
+        return method(self, *args, **kwargs)
+    return wrapper
+
+
 class Physics:
     """pybullet world in DIRECT mode: ground plane, hull and sphere bodies, one-pass state reads.
 
@@ -144,6 +155,10 @@ class Physics:
         #: though it is about 40 % cheaper to create. Spheres (projectiles) stay multibodies.
         self.maximal = int(bool(maximal))
         self.steps = 0
+        #: True after a change a step has not seen yet (see _changes); the physics system runs no step while
+        #: this is False and the last step left every body that is not frozen asleep (velocity exactly 0)
+        self.changed = True
+        self.resting = False
         #: body id -> (principal rotation xyzw, collision shape id)
         self._bodies: dict[int, tuple[np.ndarray | None, int]] = {}
         #: frozen body id -> (mass, inertia diagonal) to give back at thaw; their boxes, in freezing order
@@ -178,6 +193,7 @@ class Physics:
             # ground have no broadphase pair to visit every step
             self.client.setCollisionFilterGroupMask(self.ground_id, -1, STATIC_GROUP, ALL_MASK ^ STATIC_GROUP)
 
+    @_changes
     def reset(self) -> None:
         """Empty the world: ``resetSimulation`` (which frees every body *and* collision shape; removing
         bodies one by one leaves their shapes allocated, about 4 KB each, and ``removeCollisionShape``
@@ -219,6 +235,7 @@ class Physics:
         return self.add_hulls([pieces], [mass], None if inertia is None else [inertia], [position], orientation,
                               [linear_velocity], angular_velocity, friction, restitution, group, mask)[0]
 
+    @_changes
     def add_hulls(self, pieces, masses, inertias, positions, orientation=(0, 0, 0, 1), linear_velocities=None,
                   angular_velocity=(0, 0, 0), friction: float = 0.6, restitution: float = 0.05,
                   group: int | None = None, mask: int | None = None, shapes=None) -> list[int]:
@@ -375,6 +392,7 @@ class Physics:
             self._tmpdir = tempfile.mkdtemp(prefix="shatter-hulls-", dir=base)
         return os.path.join(self._tmpdir, f"c{next(self._names)}.obj")
 
+    @_changes
     def add_sphere(self, radius: float, mass: float, position=(0, 0, 0), velocity=(0, 0, 0), friction: float = 0.6,
                    restitution: float = 0.1, angular_velocity=(0, 0, 0)) -> int:
         shape = self.client.createCollisionShape(p.GEOM_SPHERE, radius=float(radius))
@@ -388,6 +406,7 @@ class Physics:
             self.client.resetBaseVelocity(body, [float(x) for x in velocity], [float(x) for x in angular_velocity])
         return body
 
+    @_changes
     def remove(self, body: int, wake: bool = True) -> None:
         """Remove a body (unknown ids are ignored).
 
@@ -412,6 +431,7 @@ class Physics:
         self.client.removeBody(int(body))
 
     # -- parking, sleeping ------------------------------------------------------
+    @_changes
     def park(self, body_ids) -> None:
         """Hold bodies out of the simulation: no collisions (group and mask 0), asleep (not integrated).
 
@@ -424,6 +444,7 @@ class Physics:
             c.changeDynamics(int(b), -1, activationState=p.ACTIVATION_STATE_SLEEP)
             self._note_filter(int(b), 0, 0)
 
+    @_changes
     def unpark(self, body_ids, positions, orientation, linear_velocities, angular_velocity,
                group: int = DEFAULT_GROUP, mask: int = ALL_MASK) -> None:
         """Parked bodies enter the simulation at these poses and velocities, awake, under ``group``/``mask``.
@@ -453,6 +474,7 @@ class Physics:
             reset_vel(b, lin, ang)
             self._note_filter(b, int(group), int(mask))
 
+    @_changes
     def set_velocity(self, body: int, linear, angular) -> None:
         """Set one body's linear and angular velocity (world, m/s and rad/s); a frozen body is thawed first."""
         if int(body) in self._frozen:
@@ -460,12 +482,14 @@ class Physics:
         self.client.resetBaseVelocity(int(body), [float(x) for x in np.asarray(linear).reshape(3)],
                                       [float(x) for x in np.asarray(angular).reshape(3)])
 
+    @_changes
     def sleep(self, body_ids) -> None:
         """Put bodies to Bullet's sleep now; Bullet wakes them (their whole island) when an awake body touches one."""
         change = self.client.changeDynamics
         for b in body_ids:
             change(int(b), -1, activationState=p.ACTIVATION_STATE_SLEEP)
 
+    @_changes
     def freeze(self, body_ids) -> None:
         """Make settled dynamic bodies static (mass 0, at rest) where they are, until :meth:`thaw`.
 
@@ -493,6 +517,7 @@ class Physics:
         self._frozen_lo = np.concatenate([self._frozen_lo, lo])
         self._frozen_hi = np.concatenate([self._frozen_hi, hi])
 
+    @_changes
     def thaw(self, body_ids) -> None:
         """Give frozen bodies their mass and inertia back, awake and at rest (others are ignored)."""
         c = self.client
@@ -543,6 +568,7 @@ class Physics:
             return None
         return int(hit[0]), np.asarray(hit[3], dtype=np.float64)
 
+    @_changes
     def set_filter(self, body: int, group: int, mask: int) -> None:
         """A body's collision filter; a frozen body keeps it for its thaw (frozen, it has its frozen form)."""
         self._set_filter(int(body), int(group), int(mask))
@@ -611,6 +637,7 @@ class Physics:
     def step(self) -> None:
         self.client.stepSimulation()
         self.steps += 1
+        self.changed = False
 
     def skip(self, steps: int) -> None:
         """Count ``steps`` steps without running them: for a world with no dynamic body that is not frozen or

@@ -386,6 +386,34 @@ def test_frozen_bodies_leave_the_broadphase_to_each_other_and_keep_ghost_sibling
         ph.release()
 
 
+def test_a_world_asleep_in_bullet_runs_no_step_until_something_changes(monkeypatch):
+    """Destructible bodies are not frozen but put to Bullet's sleep; once everything sleeps and nothing
+    changed since the last step, no step is run; a projectile fired at them changes that, and they move."""
+    from game.components import Destructible, Transform
+
+    w = make_world(renderer=None, settings={"rest_despawn_s": None})
+    try:
+        e = spawn_body(w, cube(0.3), (0.0, 0.15, 0.0), destructible=Destructible(seeds=10, threshold=1e9))
+        other = spawn_body(w, cube(0.3), (0.3, 0.15, 0.0), destructible=Destructible(seeds=10, threshold=1e9))
+        g = Game(w)
+        g.run_for(2.0)
+        ph = w.resources.physics
+        assert not any(ph.is_frozen(w.get(x, RigidBody).body_id) for x in (e, other))
+        calls = []
+        real = ph.client.stepSimulation
+        monkeypatch.setattr(ph.client, "stepSimulation", lambda: (calls.append(1), real())[1])
+        steps = ph.steps
+        g.run(10)
+        assert calls == [] and ph.steps == steps + 10 * 4             # asleep: counted, not run
+        start = w.get(e, Transform).position.copy()
+        spawn_projectile(w, (0.0, 0.15, 2.0), (0.0, 0.0, -15.0), 0.08, 2.0)
+        g.run(30)
+        assert len(calls) == 30 * 4                                   # a new body: every step runs again
+        assert np.linalg.norm(w.get(e, Transform).position - start) > 0.01   # and what it hit moved
+    finally:
+        release(w)
+
+
 def test_a_world_of_frozen_bodies_runs_no_step_until_something_moves(monkeypatch):
     w = make_world(renderer=None, settings={"rest_despawn_s": None})
     try:

@@ -5,7 +5,8 @@ destructible body (posted as :class:`game.events.Contact`, one per contact
 point, with the step's normal impulse). The previous-step pose needed for
 render interpolation is the pose one step before the last, back-stepped
 from the velocities read after step ``n`` (one pybullet read per body per frame; none for frozen bodies).
-While every dynamic body is frozen (or parked), no step is run: it would change nothing.
+While every dynamic body is frozen (or parked), or asleep in Bullet with nothing changed since the last
+step (:attr:`game.physics.Physics.changed`), no step is run: it would change nothing.
 Transforms and velocities are written back to the
 components.
 """
@@ -46,9 +47,11 @@ def run(world, frame) -> None:
     # frozen bodies (game/systems/sleep.py) are static: their pose and zero velocity need no read
     trs = world.store(Transform)
     rows = [(eid, rb, trs[eid], vel) for eid, rb, vel in unfrozen_rows(world) if eid in trs]
-    if not rows:
-        # nothing dynamic but frozen (or parked) bodies: a step would change nothing, so none is run
-        # (a settled scene of 100 frozen bodies still cost 0.35 ms of Bullet's steps a frame)
+    if not rows or (ph.resting and not ph.changed):
+        # nothing dynamic but frozen (or parked) bodies, or every other one asleep in Bullet after the last
+        # step and nothing changed since (no body added, removed, woken or moved: see Physics.changed): a
+        # step would change nothing, so none is run (a settled scene of 100 frozen bodies still cost
+        # 0.35 ms of Bullet's steps a frame; a settled support-graph pile, its islands asleep, 0.7-1.5 ms)
         ph.skip(steps)
         return
     be = world.resources.body_entity
@@ -60,6 +63,7 @@ def run(world, frame) -> None:
             for a, b, pos, normal, imp in ph.contacts(0.0, watch):
                 world.events.post(Contact(be.get(a), be.get(b), pos, normal, imp, base_step + s + 1))
     pos, orn, lin, ang = ph.read_states([r[1].body_id for r in rows])
+    ph.resting = not lin.any() and not ang.any()      # Bullet zeroes the velocities of what it put to sleep
     if steps >= 2:
         ppos, porn = _back_step(pos, orn, lin, ang, ph.step_size)
         for (eid, rb, tr, vel), pp, pq, p, q, l, a in zip(rows, ppos, porn, pos, orn, lin, ang):
