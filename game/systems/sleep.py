@@ -28,7 +28,6 @@ from __future__ import annotations
 import numpy as np
 
 from ..components import Destructible, RigidBody, Shape, Transform
-
 from ..rest import limits, unfrozen_rows
 
 
