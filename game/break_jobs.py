@@ -10,8 +10,9 @@ A :class:`BreakJob` goes through three stages (``world.resources.breaking.jobs``
    run (with the worker or without it; the two differ, since a fracture on
    the main thread spends that frame's budget and one in the worker does not).
    With ``worker_late = "defer"`` (play, the Table 1 benchmark) no frame
-   waits: a plan not done at its frame is taken at the first later frame it
-   is done in, so a slow worker delays the break instead of stalling a frame;
+   waits and no frame is fixed: a plan is taken in the first frame it is done
+   in, before its frame or after it, so a slow worker delays the break instead
+   of stalling a frame and a fast one does not delay it;
 2. **park**: the new bodies and their hidden GPU meshes are made a slice per
    frame, nearest the impact first (:func:`game.scene.park_bodies`); parked
    bodies collide with nothing and sleep, so the scene does not change. A unit
@@ -830,8 +831,12 @@ def advance(world, frame, frame_index: int) -> None:
             drop_job(world, job)                          # the anticipated hit did not come
             continue
         if job.plan is None:
-            if frame_index < job.due_frame:
-                continue    # not due yet: a fixed frame, so runs repeat exactly
+            early = job.future is not None and settings.worker_late == "defer" and job.future.done()
+            if frame_index < job.due_frame and not early:
+                # not due yet: a fixed frame, so runs repeat exactly ("defer" promises no fixed frame, so a
+                # plan the worker has done is taken at once: the due frame is the cost model's estimate
+                # times WORKER_SLOWDOWN, 16 frames for the bunny's surface plan that was done in 6)
+                continue
             if job.future is not None and settings.worker_late == "defer" and not job.future.done():
                 late = time.perf_counter()
                 job.late_since = late if job.late_since is None else job.late_since

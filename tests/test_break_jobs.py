@@ -216,6 +216,44 @@ def test_a_late_worker_plan_is_waited_for_or_deferred_without_waiting(late, capl
         release(w)
 
 
+def test_a_deferred_worker_plan_done_early_is_taken_before_its_due_frame():
+    """"defer" fixes no frame: a plan the worker has done is taken at once, not at the cost model's due
+    frame; "wait" takes it at that frame, the same every run."""
+    from game.break_plan import ColliderOptions, plan_break
+    from game.settings import DestructionSettings
+
+    mesh = fracture.cube()
+    plan = plan_break(mesh, 8, "volume", 0, None, None, ColliderOptions.from_settings(DestructionSettings()))
+
+    class DoneWorker:                       # every plan done as it is submitted
+        def submit(self, *a, **k):
+            f = Future()
+            f.set_result(plan)
+            return f
+
+        def prepare(self, *a, **k):
+            pass
+
+    frames = {}
+    for late in ("defer", "wait"):
+        w = make_world(renderer=FakeRenderer(), gravity=False,
+                       settings={"rest_despawn_s": None, "worker_late": late, "worker_frames": 6})
+        try:
+            w.resources.worker = DoneWorker()
+            e = spawn_body(w, mesh, (0, 1, 0), destructible=Destructible(seeds=8, method="volume"))
+            w.events.post(BreakRequest(e))
+            g = Game(w)
+            for k in range(30):
+                g.frame(1 / 60)
+                if not w.alive(e):
+                    frames[late] = k
+                    break
+        finally:
+            w.resources.worker = None
+            release(w)
+    assert frames["defer"] + 4 <= frames["wait"]               # not held back to the due frame, 6 frames on
+
+
 def test_the_worker_gives_the_plan_the_main_thread_gives():
     from game.break_plan import ColliderOptions, plan_break
     from game.fracture_worker import FractureWorker
