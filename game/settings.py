@@ -55,9 +55,10 @@ class DestructionSettings:
     worker_frames: int = 2                 # a fracture sent to the worker is taken this many frames later (waiting
                                            # if it is not done: the same frame every run, so results are repeatable)
     worker_timeout_s: float = 2.0          # a worker fracture not back this long after it is due: the object stays intact
-    worker_late: str = "wait"              # a worker fracture not done at its due frame: "wait" for it in that frame
-                                           # (repeatable runs: scenarios, tests) or "defer" the break to the first
-                                           # frame it is done in (no frame waits: play, the Table 1 benchmark)
+    worker_late: str = "wait"              # "wait": a worker fracture is taken at its due frame, waiting for it
+                                           # there if not done (repeatable runs: scenarios, tests); "defer": in the
+                                           # first frame it is done in, before or after that frame (no frame waits:
+                                           # play, the Table 1 benchmark)
     impact_transfer: bool = True           # a projectile's impulse goes to the pieces it hits (game/impact.py) ...
     impact_min_mass_ratio: float = 3.0     # ... the struck one and its nearest neighbours until they weigh this
                                            #     many times the projectile

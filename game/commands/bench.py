@@ -45,10 +45,11 @@ def add_arguments(p):
                    help="leave out the baked rows (per case one budgeted row whose fragments were baked into a GLB "
                         "beforehand, as shatter bake writes them, and loaded at spawn: no fracture at the break)")
     p.add_argument("--worker-late", default="defer", choices=["defer", "wait"],
-                   help="Table 1, budgeted rows: a worker fracture not done by its frame is taken in the first frame "
-                        "it is done in (defer, as shatter play; default: no frame waits, but when the break comes "
-                        "depends on the machine's load, so the rows differ from run to run) or waited for in its "
-                        "frame (wait, as shatter run: the rows' physics repeat exactly, for A/B comparisons)")
+                   help="Table 1, budgeted rows: a worker fracture is taken in the first frame it is done in, "
+                        "before or after the frame the cost model gives it (defer, as shatter play; default: no "
+                        "frame waits, but when the break comes depends on the machine's load, so the rows differ "
+                        "from run to run) or at that frame, waiting for it if it is not done (wait, as shatter "
+                        "run: the rows' physics repeat exactly, for A/B comparisons)")
     p.add_argument("--bodies", default="100,1000", help="body counts for --scene bodies (default 100,1000)")
     p.add_argument("--size", default=DEFAULT_SIZE, help=f"framebuffer WxH (default {DEFAULT_SIZE})")
     p.add_argument("--video", action="store_true",
