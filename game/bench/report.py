@@ -247,16 +247,17 @@ def plot_frametimes(curves: list[dict], path: Path, title: str, impact_frame: in
 
 
 def _worker_late_text(rows: list[dict]) -> str:
-    """How the budgeted rows took a worker plan that was late at its frame."""
+    """When the budgeted rows took a worker plan: at its frame (waiting for it), or as soon as it was done."""
     # every row of a run has the key (None on the immediate rows, which have no worker)
     policies = sorted({r["worker_late"] for r in rows if r["worker_late"]})
     if policies == ["wait"]:
-        return ("A worker plan late at its frame was waited for in that frame (worker_late = wait): the rows' "
-                "physics repeat from run to run, and the wait is in that frame's time.")
+        return ("A worker plan was taken at the frame the cost model gave it, and waited for there if it was "
+                "late (worker_late = wait): the rows' physics repeat from run to run, and the wait is in that "
+                "frame's time.")
     if policies == ["defer"]:
-        return ("A worker plan late at its frame was taken in the first frame it was done in (worker_late = "
-                "defer, as shatter play): no frame waits, but when the break comes depends on the machine's "
-                "load, so the rows' physics differ from run to run.")
+        return ("A worker plan was taken in the first frame it was done in, before or after the frame the cost "
+                "model gave it (worker_late = defer, as shatter play): no frame waits, but when the break comes "
+                "depends on the machine's load, so the rows' physics differ from run to run.")
     return ""
 
 

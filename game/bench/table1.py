@@ -402,7 +402,7 @@ def main(shapes, seeds, methods, size=RENDER_DEFAULTS.size, out="out/bench", sho
     The modes and supports of one case run back to back, so that the machine's drift
     between them is as small as it can be. ``baked``: each case also gets one row whose fragments were
     baked beforehand (budgeted, with the last of ``supports``), beside its runtime rows. ``worker_late``:
-    the budgeted rows' policy for a worker plan late at its frame (:func:`mode_settings`).
+    the budgeted rows' policy for taking a worker plan (:func:`mode_settings`).
     """
     from tqdm import tqdm
 
