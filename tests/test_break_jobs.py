@@ -158,6 +158,16 @@ def test_a_failed_worker_fracture_leaves_the_object_intact(world, caplog):
     world.resources.worker = None
 
 
+def _cube_break_in_worker(worker, mesh, settings):
+    """A world whose fracture worker is ``worker``, a destructible ``mesh`` in it and a break requested:
+    (world, entity, game)."""
+    w = make_world(renderer=FakeRenderer(), gravity=False, settings={"rest_despawn_s": None, **settings})
+    w.resources.worker = worker
+    e = spawn_body(w, mesh, (0, 1, 0), destructible=Destructible(seeds=8, method="volume"))
+    w.events.post(BreakRequest(e))
+    return w, e, Game(w)
+
+
 @pytest.mark.parametrize("late", ["wait", "defer"])
 def test_a_late_worker_plan_is_waited_for_or_deferred_without_waiting(late, caplog):
     """"wait": the due frame blocks until the plan is in (repeatable runs); "defer": no frame waits, the
@@ -183,13 +193,8 @@ def test_a_late_worker_plan_is_waited_for_or_deferred_without_waiting(late, capl
         def prepare(self, *a, **k):
             pass
 
-    w = make_world(renderer=FakeRenderer(), gravity=False,
-                   settings={"rest_despawn_s": None, "worker_late": late, "worker_timeout_s": 0.5})
+    w, e, g = _cube_break_in_worker(SlowWorker(), mesh, {"worker_late": late, "worker_timeout_s": 0.5})
     try:
-        w.resources.worker = SlowWorker()
-        e = spawn_body(w, mesh, (0, 1, 0), destructible=Destructible(seeds=8, method="volume"))
-        w.events.post(BreakRequest(e))
-        g = Game(w)
         slowest = 0.0
         for _ in range(30):
             t0 = _time.perf_counter()
@@ -236,13 +241,8 @@ def test_a_deferred_worker_plan_done_early_is_taken_before_its_due_frame():
 
     frames = {}
     for late in ("defer", "wait"):
-        w = make_world(renderer=FakeRenderer(), gravity=False,
-                       settings={"rest_despawn_s": None, "worker_late": late, "worker_frames": 6})
+        w, e, g = _cube_break_in_worker(DoneWorker(), mesh, {"worker_late": late, "worker_frames": 6})
         try:
-            w.resources.worker = DoneWorker()
-            e = spawn_body(w, mesh, (0, 1, 0), destructible=Destructible(seeds=8, method="volume"))
-            w.events.post(BreakRequest(e))
-            g = Game(w)
             for k in range(30):
                 g.frame(1 / 60)
                 if not w.alive(e):
