@@ -690,17 +690,24 @@ class Physics:
                         np.array(c[7]), imp))
         return out
 
-    def touching(self, body_ids) -> set[int]:
-        """Ids of the bodies in contact with any of ``body_ids`` (a contact point of the last step, within
-        the contact breaking threshold), those bodies left out. A sleeping pair keeps its contact points, so
-        a resting pile's contacts are seen too. One pybullet call per id."""
-        ids = {int(b) for b in body_ids}
+    def touching(self, body_ids, among) -> set[int]:
+        """The ids in ``among`` of the bodies in contact with any of ``body_ids`` (a contact point of the
+        last step, within the contact breaking threshold). A sleeping pair keeps its contact points, so a
+        resting pile's contacts are seen too. Bounding boxes first (grown by :data:`WAKE_MARGIN`), then one
+        pybullet call per body of ``body_ids`` whose box meets one of ``among``'s: each call walks every
+        contact manifold of the world (~0.07 ms with a settled pile), too much for every intact object."""
+        ids, cand = [int(b) for b in body_ids], [int(b) for b in among]
+        if not ids or not cand:
+            return set()
+        lo, hi = self.aabbs(ids)
+        clo, chi = self.aabbs(cand)
+        near = boxes_touch(lo, hi, clo, chi, WAKE_MARGIN)              # (len(ids), len(cand))
+        want = {cand[j] for j in np.flatnonzero(near.any(axis=0)).tolist()}
         out: set[int] = set()
-        for b in ids:
-            for c in self.client.getContactPoints(bodyA=b):
-                out.add(c[1])
-                out.add(c[2])
-        return out - ids
+        for i in np.flatnonzero(near.any(axis=1)).tolist():
+            for c in self.client.getContactPoints(bodyA=ids[i]):
+                out.add(c[2])                                          # pybullet puts the asked-for body first
+        return out & want
 
     def closest_distance(self, a: int, b: int, within: float = 0.0) -> float | None:
         """Smallest signed distance between two bodies if below ``within`` (negative = overlap), else None."""

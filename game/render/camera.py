@@ -67,6 +67,8 @@ class Camera:
         self.near = float(near)
         self.far = float(far)
         self.aspect = float(aspect)
+        self._key = None            # the values the cached matrices were made from (see _matrices)
+        self._mats = None
 
     # -- matrices -------------------------------------------------------------
     # Made again only when the camera changed (a frame reads them several times; eye, target and up may be
@@ -74,7 +76,7 @@ class Camera:
     def _matrices(self) -> tuple:
         key = (*(np.asarray(v, dtype=np.float64).tobytes() for v in (self.eye, self.target, self.up)),
                self.fov_deg, self.aspect, self.near, self.far)
-        if getattr(self, "_key", None) != key:
+        if self._key != key:
             view = look_at(self.eye, self.target, self.up)
             proj = perspective(self.fov_deg, self.aspect, self.near, self.far)
             self._mats = (view, proj, (proj.astype(np.float64) @ view.astype(np.float64)).astype(np.float32))

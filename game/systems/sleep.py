@@ -120,6 +120,6 @@ def _not_by_destructibles(world, ready: list) -> tuple[list, list]:
     dyn = [rb.body_id for _, _, rb in world.query(Destructible, RigidBody) if rb.mass > 0 and rb.body_id >= 0]
     if not ready or not dyn:
         return ready, kept
-    near = world.resources.physics.touching(dyn)
+    near = world.resources.physics.touching(dyn, [rb.body_id for _, rb, _ in ready])
     return ([r for r in ready if r[1].body_id not in near],
             kept + [r for r in ready if r[1].body_id in near])
