@@ -19,7 +19,7 @@ from .errors import ScenarioError, UsageError
 from .populate import schedule_scenario, spawn_object
 from .render.settings import DEFAULTS as RENDER_DEFAULTS
 from .scenario import Scenario
-from .scene import make_world, release
+from .scene import make_world, preload_projectiles, release
 
 log = logging.getLogger("game.runner")
 FRAME_DELTA = 1.0 / 60.0
@@ -139,6 +139,7 @@ def run_scenario(sc: Scenario, out: str | Path | None = None, shots=(), render: 
             world.resources.worker = FractureWorker()
         _populate_checked(world, sc)
         prepare_worker(world)
+        preload_projectiles(world, [p.radius for p in sc.projectiles])
         game = Game(world)
         freeze_heap()
         clock = world.resources.clock

@@ -377,11 +377,21 @@ def _sphere(radius: float) -> trimesh.Trimesh:
     return fracture.sphere(radius)
 
 
+def preload_projectiles(world: World, radii) -> None:
+    """Make the meshes of projectiles of these radii (m) now, at load: the sphere and its packed GPU
+    vertices, which :func:`spawn_projectile` then reuses (without a renderer, only the sphere)."""
+    renderer = world.resources.renderer
+    for r in sorted({float(r) for r in radii}):
+        mesh = _sphere(r)
+        if renderer is not None:
+            renderer.preload_mesh(np.asarray(mesh.vertices), np.asarray(mesh.faces), key=("sphere", r))
+
+
 def spawn_projectile(world: World, position, velocity, radius: float = 0.1, mass: float = 2.0,
                      color=(0.2, 0.2, 0.22), name: str = "projectile") -> int:
     """A sphere body shot with ``velocity`` (m/s)."""
     r, m = float(radius), float(mass)
-    mesh = _sphere(r)
+    mesh = _sphere(r)                  # its GPU packing too is made once per radius (preload_projectiles)
     body = NewBody(np.asarray(mesh.vertices), np.asarray(mesh.faces), collider=r, mass=m, inertia=None,
                    position=np.asarray(position, dtype=np.float64).reshape(3),
                    velocity=np.asarray(velocity, dtype=np.float64).reshape(3), density=m / (4.0 / 3.0 * np.pi * r ** 3),

@@ -59,6 +59,10 @@ class FakeRenderer:
         self.hidden = set()
         self.n = 0
         self.batches = []
+        self.preloaded = []
+
+    def preload_mesh(self, vertices, faces, interior=None, uv=None, *, key):
+        self.preloaded.append(key)
 
     def add_mesh(self, vertices, faces, interior=None, uv=None, color=None, **_):
         self.n += 1

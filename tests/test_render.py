@@ -316,6 +316,34 @@ def test_a_keyed_mesh_is_packed_once_and_draws_as_unkeyed(gl_ctx):
     assert np.array_equal(pics[0], pics[1])
 
 
+def test_a_preloaded_mesh_is_packed_once_and_takes_no_slot(gl_ctx):
+    """Renderer.preload_mesh: packs under its key without a slot or a draw; the first add_mesh with the
+    key then reuses it (a projectile packed at load), drawing what an unkeyed upload draws."""
+    from fracture import sphere
+
+    ball = sphere(0.3)
+    cam = Camera(eye=(0.0, 1.5, 3.5), target=(0.0, 0.4, 0.0), aspect=W / H)
+    pics = []
+    for preload in (False, True):
+        r = Renderer(gl_ctx, (W, H))
+        try:
+            if preload:
+                before = (r.mesh_count, r.pool.used, r.bodies.high_water)
+                r.preload_mesh(ball.vertices, ball.faces, key=("sphere", 0.3))
+                r.preload_mesh(ball.vertices, ball.faces, key=("sphere", 0.3))     # again: a lookup
+                assert (r.mesh_count, r.pool.used, r.bodies.high_water) == before and r.packed_hits == 0
+            h = r.add_mesh(ball.vertices, ball.faces, None, None, (0.3, 0.3, 0.35), key=("sphere", 0.3) if preload else None)
+            assert r.packed_hits == (1 if preload else 0)
+            r.set_transforms([h], [(0.0, 0.4, 0.0)], [(0, 0, 0, 1.0)])
+            r.render(cam)
+            pics.append(r.read_pixels())
+        finally:
+            r.release()
+    assert np.array_equal(pics[0], pics[1])
+    with pytest.raises(ValueError, match="needs a key"):
+        Renderer.preload_mesh(None, ball.vertices, ball.faces, key=None)
+
+
 def test_screenshot_png(renderer, tmp_path):
     from PIL import Image
 

@@ -75,6 +75,19 @@ def test_spawn_projectile_is_a_moving_sphere(world):
     assert np.allclose(lin[0], (0.0, 0.0, -10.0)) and np.allclose(world.get(e, Velocity).linear, lin[0])
 
 
+def test_preloaded_projectiles_are_packed_by_radius_once(world):
+    from game.scene import preload_projectiles
+
+    preload_projectiles(world, [0.1, 0.2, 0.1])
+    assert world.resources.renderer.preloaded == [("sphere", 0.1), ("sphere", 0.2)]
+    assert world.entity_count == 0 and world.resources.renderer.n == 0      # nothing spawned
+    bare = make_world()
+    try:
+        preload_projectiles(bare, [0.1])                                    # no renderer: the sphere only
+    finally:
+        release(bare)
+
+
 def test_spawn_bodies_batch_shares_one_upload_and_conserves_momentum(world):
     cube = fracture.cube(0.5)
     vol, _, inertia = fracture.mass_properties_batch([cube.vertices], [cube.faces])

@@ -28,6 +28,7 @@ FRAME_DELTA = 1.0 / 60.0
 IMPACT_TIME = 1.0
 END_TIME = 4.0
 PROJECTILE_SPEED = 20.0
+PROJECTILE_RADIUS = 0.1    # m
 PROJECTILE_LEAD = 2.0      # metres between projectile and object surface at launch
 BUNNY_HEIGHT = 1.0         # m: pybullet's bunny (1.44 m tall in its file) scaled to the 1 m cube's size
 CLIP_BEFORE = 0.5          # s of a --video clip before the impact ...
@@ -155,7 +156,7 @@ def run_row(ctx, shape: str, method: str, seeds: int, size, out: Path, shots: bo
     from game.loop import Game, freeze_heap
     from game.render.camera import Camera
     from game.render.renderer import Renderer
-    from game.scene import make_world, release, spawn_body, spawn_projectile
+    from game.scene import make_world, preload_projectiles, release, spawn_body, spawn_projectile
 
     mesh = shape_mesh(shape)
     position, surface, hit_y = placement(mesh, SHAPES[shape])
@@ -186,10 +187,11 @@ def run_row(ctx, shape: str, method: str, seeds: int, size, out: Path, shots: bo
         spawn_body(world, mesh, tuple(position), density=500.0, name=shape, kind=shape if shape != "wall" else "cube",
                    static=shape in STATIC_SHAPES, destructible=d)
         prepare_worker(world)          # the mesh is sent and prepared at load, as a game would
+        preload_projectiles(world, [PROJECTILE_RADIUS])    # and the projectile's mesh made
         launch = IMPACT_TIME - PROJECTILE_LEAD / PROJECTILE_SPEED
         z0 = surface + 0.1 + PROJECTILE_LEAD
         world.resources.script.add(
-            launch, lambda w: spawn_projectile(w, (0.0, hit_y, z0), (0.0, 0.0, -PROJECTILE_SPEED), 0.1, 2.0))
+            launch, lambda w: spawn_projectile(w, (0.0, hit_y, z0), (0.0, 0.0, -PROJECTILE_SPEED), PROJECTILE_RADIUS, 2.0))
         game = Game(world)
         freeze_heap()
         clock = world.resources.clock

@@ -49,8 +49,10 @@ class PlayActions:
         populate(self.world, self.scenario)
         self.apply_overrides()
         from game.break_jobs import prepare_worker
+        from game.scene import preload_projectiles
 
         prepare_worker(self.world)           # the worker has every breakable mesh before the first shot
+        preload_projectiles(self.world, [DEFAULTS.projectile_radius] + [p.radius for p in self.scenario.projectiles])
 
     def destructibles(self) -> list:
         from game.components import Destructible

@@ -269,6 +269,15 @@ class Renderer:
         return self.add_meshes([dict(vertices=vertices, faces=faces, interior=interior, uv=uv,
                                      color=color, casts_shadow=casts_shadow, key=key)])[0]
 
+    def preload_mesh(self, vertices, faces, interior=None, uv=None, *, key) -> None:
+        """Pack a keyed mesh now, so that its first :meth:`add_mesh` with ``key`` reuses the packing
+        (a game's projectile, packed at load: the first shot's frame otherwise paid about 2.5 ms for it).
+        Allocates no slot and draws nothing; a key already packed costs a lookup."""
+        if key is None:
+            raise ValueError("preload_mesh needs a key (the add_mesh key that will reuse it)")
+        if key not in self._packed:
+            self._packed_block([dict(vertices=vertices, faces=faces, interior=interior, uv=uv, key=key)])
+
     def add_meshes(self, meshes, depth_prepass: bool | None = None, visible: bool = True) -> list[int]:
         """Upload many meshes with a single buffer write (one contiguous range); returns their handles.
 
