@@ -67,7 +67,8 @@ from .quat import quat_to_matrix
 from .scene import (NewBody, ParkedBodies, discard_parked, extend_parked, park_bodies, shape_mesh, sim_time,
                     unpark_bodies)
 from .stats import BreakRecord
-from .support import Partition, anchored_boxes, bond_damage, bond_distance, island_plan, merge_members, partition
+from .support import (Partition, anchored_boxes, bond_damage, bond_distance, damage_reach, island_plan, merge_members,
+                      partition)
 
 log = logging.getLogger("game.break_jobs")
 
@@ -416,7 +417,8 @@ def decide_units(world, job: BreakJob, speculative: bool = False) -> bool:
     if not len(pairs):
         damage = None
     elif reason == "contact":
-        damage = bond_damage(plan.bond_lo, plan.bond_hi, point, impulse, d.damage_radius)
+        damage = bond_damage(plan.bond_lo, plan.bond_hi, point, impulse,
+                             damage_reach(impulse, d.damage_radius, d.damage_impulse))
     elif job.script_radius is not None:
         at = np.zeros(3) if point is None else point
         damage = np.where(bond_distance(plan.bond_lo, plan.bond_hi, at) <= job.script_radius, np.inf, 0.0)

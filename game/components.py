@@ -86,8 +86,9 @@ class Destructible:
     radius: float | None = None  # volume method: localised breaking radius
     depth: int = 0             # generation of this object (0 = original)
     support: str = "graph"     # graph: bonded fragments stay one body (game/support.py) | none: every fragment free
-    damage_radius: float = 0.5   # m; an impact damages bonds this far from its point, falling off to 0
+    damage_radius: float = 0.5   # m; an impact up to damage_impulse damages bonds this far from its point, falling off to 0
     bond_strength: float = 100.0  # N s per m^2 of shared face: a bond breaks when its damage exceeds this x area
+    damage_impulse: float = 200.0  # N s: a harder hit damages bonds beyond damage_radius, as (J / this)^(1/3)
     repaired: bool = False     # the mesh is the library's solid of a file not closed as given (game/populate.py):
                                # the surface method checks that its fans tile it (fracture_mesh(repaired=True))
     baked: str | None = None   # a GLB of baked fragments (shatter bake): the break runs no fracture ...

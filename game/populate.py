@@ -68,7 +68,8 @@ def destructible_from(spec: ObjectSpec) -> Destructible | None:
         return None
     return Destructible(seeds=d.seeds, method=d.method, threshold=d.threshold, density=spec.density,
                         rebreak=d.rebreak, max_depth=d.max_depth, min_volume=d.min_volume, radius=d.radius,
-                        support=d.support, damage_radius=d.damage_radius, bond_strength=d.bond_strength)
+                        support=d.support, damage_radius=d.damage_radius, bond_strength=d.bond_strength,
+                        damage_impulse=d.damage_impulse)
 
 
 def spawn_object(world, spec: ObjectSpec) -> int:

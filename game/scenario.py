@@ -35,6 +35,7 @@ class DestructibleSpec:
     support: str = "graph"          # graph | none (game/support.py)
     damage_radius: float = 0.5      # m
     bond_strength: float = 100.0    # N s per m^2 of shared face
+    damage_impulse: float = 200.0   # N s: harder hits reach beyond damage_radius (game/support.py)
     baked: Path | None = None       # a GLB of baked fragments of this object's mesh (shatter bake / fracture)
 
 
@@ -248,7 +249,7 @@ def parse(text: str, source: str = "<scenario>", base_dir: Path | None = None) -
             d = chk.table(o, "destructible", w)
             dw = f"{w}destructible."
             chk.keys(d, ("seeds", "method", "threshold", "rebreak", "max_depth", "min_volume", "radius", "support",
-                         "damage_radius", "bond_strength", "baked"), f"{w}destructible")
+                         "damage_radius", "bond_strength", "damage_impulse", "baked"), f"{w}destructible")
             spec.destructible = DestructibleSpec(
                 seeds=chk.number(d, "seeds", dw, 50, minimum=1, integer=True, maximum=MAX_SEEDS),
                 method=chk.string(d, "method", dw, "surface", METHODS),
@@ -260,6 +261,7 @@ def parse(text: str, source: str = "<scenario>", base_dir: Path | None = None) -
                 support=chk.string(d, "support", dw, "graph", SUPPORT_MODES),
                 damage_radius=chk.number(d, "damage_radius", dw, 0.5, minimum=0.0, exclusive=True),
                 bond_strength=chk.number(d, "bond_strength", dw, 100.0, minimum=0.0),
+                damage_impulse=chk.number(d, "damage_impulse", dw, 200.0, minimum=0.0, exclusive=True),
             )
             if "baked" in d:
                 rel = chk.string(d, "baked", dw, "")

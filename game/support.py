@@ -11,13 +11,18 @@ the result into bodies.
 
 The damage model
     An impact of impulse ``J`` (N s) at point ``p`` gives bond ``b`` (centroid
-    ``c_b``) the damage ``J * (1 - |c_b - p| / R)^2`` within the destructible's
-    ``damage_radius`` ``R``, and none beyond it; ``|c_b - p|`` is the distance to the bond's nearest
+    ``c_b``) the damage ``J * (1 - |c_b - p| / R)^2`` within the reach ``R``, and none beyond it;
+    ``|c_b - p|`` is the distance to the bond's nearest
     point (of its bounding box): a crack starts where the hit is, even on a bond that reaches deep
-    inside (the surface method's fan faces run from the surface to the apex). A bond can take
+    inside (the surface method's fan faces run from the surface to the apex). The reach is the
+    destructible's ``damage_radius`` ``R0`` for a hit up to its ``damage_impulse`` ``J0``, and
+    ``R0 (J / J0)^(1/3)`` for a harder one (:func:`damage_reach`): the hit's damage spread through a
+    volume that grows with it, so a hard enough hit shatters the whole object, where a reach fixed at
+    ``R0`` left everything beyond it bonded however hard the hit (a 60 m/s shot through the middle of
+    the playground's cylinder kept a 43-fragment island standing). A bond can take
     ``bond_strength * area_b`` (N s) in all: damage is subtracted from that
     health and the bond breaks when nothing is left, so repeated hits add up.
-    A harder hit breaks bonds farther out (up to ``R``): the region broken by
+    A harder hit breaks bonds farther out: the region broken by
     ``J`` has radius ``R (1 - sqrt(strength area / J))``. A scripted break
     with no radius breaks every bond.
 
@@ -83,8 +88,18 @@ def bond_distance(lo: np.ndarray, hi: np.ndarray, point) -> np.ndarray:
     return np.linalg.norm(gap, axis=1)
 
 
+def damage_reach(impulse: float, radius: float, reference: float | None) -> float:
+    """How far (m) a hit of ``impulse`` (N s) damages bonds: ``radius`` up to ``reference`` (N s; None: always),
+    ``radius * (impulse / reference) ** (1/3)`` beyond it (see the module docstring)."""
+    r = float(radius)
+    if reference is None or not float(impulse) > float(reference):
+        return r
+    return r * (float(impulse) / float(reference)) ** (1.0 / 3.0)
+
+
 def bond_damage(lo: np.ndarray, hi: np.ndarray, impact, impulse: float, radius: float) -> np.ndarray:
-    """Damage (N s) per bond from one impact (see the module docstring).
+    """Damage (N s) per bond from one impact (see the module docstring); ``radius``: the reach
+    (:func:`damage_reach`).
 
     Parameters
     ----------

@@ -18,7 +18,7 @@ from game.loop import Game
 from game.quat import quat_to_matrix
 from game.scenario import ScenarioError
 from game.scene import make_world, release, spawn_body, spawn_projectile
-from game.support import anchored_boxes, bond_damage, group_mass, partition
+from game.support import anchored_boxes, bond_damage, damage_reach, group_mass, partition
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -30,6 +30,34 @@ def test_damage_falls_off_to_zero_at_the_radius():
     np.testing.assert_allclose(d, [10.0, 2.5, 0.0, 0.0])
     # the distance is to the bond's box: a bond reaching to the impact point takes the whole impulse
     assert bond_damage([[-1.0, 0, 0]], [[1.0, 0, 0]], np.zeros(3), 10.0, 0.5)[0] == 10.0
+
+
+def test_the_reach_grows_with_the_cube_root_of_a_hit_harder_than_damage_impulse():
+    assert damage_reach(50.0, 0.5, 200.0) == damage_reach(200.0, 0.5, 200.0) == 0.5     # up to it: the radius
+    assert damage_reach(1600.0, 0.5, 200.0) == pytest.approx(1.0)                       # 8x as hard: twice as far
+    assert damage_reach(1e6, 0.5, None) == 0.5
+    lo = np.array([[0.75, 0, 0]])                                  # beyond the radius, inside the grown reach
+    assert bond_damage(lo, lo, np.zeros(3), 1600.0, damage_reach(1600.0, 0.5, 200.0))[0] > 0.0
+    assert bond_damage(lo, lo, np.zeros(3), 150.0, damage_reach(150.0, 0.5, 200.0))[0] == 0.0
+
+
+def test_a_bond_takes_its_strength_times_its_area():
+    """Health = bond_strength x shared area: the same damage breaks the smaller bond and not the bigger one;
+    in the game, the bonds an island keeps from a scripted radius break (no damage outside it) have exactly
+    that health."""
+    pairs, centers = np.array([[0, 1], [1, 2]]), np.array([[0.0, 0, 0], [1, 0, 0], [2, 0, 0]])
+    area = np.array([0.01, 0.02])
+    part = partition(3, pairs, 100.0 * area, np.array([1.5, 1.5]), centers)
+    assert part.alive.tolist() == [False, True]                    # 1.5 N s: more than 1.0, less than 2.0
+    for strength in (40.0, 250.0):
+        w = make_world(renderer=None, gravity=False, seed=2, settings={"rest_despawn_s": None})
+        try:
+            _radius_break(w, 2.0, bond_strength=strength)
+            isl = max((isl for _, isl in w.query(Island)), key=lambda i: len(i.volumes))
+            assert len(isl.area) and (isl.area > 0).all()
+            np.testing.assert_allclose(isl.health, strength * isl.area, rtol=1e-12)
+        finally:
+            release(w)
 
 
 def test_partition_groups_what_stays_bonded():
@@ -78,12 +106,13 @@ def _moving(world):
             max(float(np.linalg.norm(v.linear)) for _, rb, v in rows))
 
 
-def _radius_break(w, y: float) -> Game:
+def _radius_break(w, y: float, **destructible) -> Game:
     """A 40-seed volume cube at height ``y`` broken within 0.45 m of its top corner (an island and some
     free pieces); returns the game, the break done."""
     from test_break_jobs import _run_until_broken
 
-    e = spawn_body(w, fracture.cube(), (0, y, 0), destructible=Destructible(seeds=40, method="volume"))
+    e = spawn_body(w, fracture.cube(), (0, y, 0),
+                   destructible=Destructible(seeds=40, method="volume", **destructible))
     w.events.post(BreakRequest(e, impact=np.array([0.5, y + 0.5, 0.5]), radius=0.45))
     g = Game(w)
     _run_until_broken(g, w, e, frames=30)
@@ -192,6 +221,183 @@ def test_a_graze_takes_a_chunk_and_a_hard_hit_more():
     assert hard_broken > soft_broken and hard_bodies > soft_bodies and hard_big < soft_big
 
 
+def _playground_cylinder(w):
+    """The playground's cylinder, with the scenario's own destructible settings."""
+    sc = scenario_mod.load(ROOT / "scenarios" / "playground.toml")
+    spec = next(o for o in sc.objects if o.name == "cylinder")
+    return spawn_body(w, fracture.cylinder(), spec.position, density=spec.density,
+                      destructible=populate.destructible_from(spec))
+
+
+def test_the_playground_cylinder_grazed_stands_as_one_body_and_hit_hard_shatters():
+    """Issue 14: grazed, it loses a chunk and stands, one upright body; hit hard (4 kg at 40 m/s through its
+    middle), its damage reaches beyond damage_radius and it shatters: every fragment free, as without bonds."""
+    out = {}
+    for name, start, speed, mass in (("graze", (0.35, 1.7, 1.5), 20.0, 2.0), ("hard", (0.0, 1.0, 1.5), 40.0, 4.0)):
+        w = make_world(renderer=None, gravity=True, seed=7)
+        try:
+            e = _playground_cylinder(w)
+            w.resources.script.add(0.3, lambda w_: spawn_projectile(w_, start, (0, 0, -speed), 0.12, mass))
+            Game(w).run_for(3.0)
+            assert not w.alive(e)
+            first = w.resources.breaks[0]
+            islands = [(len(isl.volumes), float(quat_to_matrix(w.get(eid, Transform).orientation)[1, 1]))
+                       for eid, isl in w.query(Island)]
+            out[name] = (first, sorted(islands, reverse=True))
+        finally:
+            release(w)
+    graze, islands = out["graze"]
+    assert graze.bodies_created <= 0.25 * graze.fragments
+    assert islands and islands[0][0] >= 0.75 * graze.fragments and islands[0][1] > 0.99    # one body, upright
+    hard, islands = out["hard"]
+    assert hard.bodies_created > 0.75 * hard.fragments and not islands                      # every fragment free
+
+
+def test_a_wider_damage_radius_breaks_more_bonds():
+    out = []
+    for radius in (0.3, 0.6):
+        w = make_world(renderer=None, gravity=False, seed=3)
+        try:
+            e = spawn_body(w, fracture.cube(), (0, 2, 0),
+                           destructible=Destructible(seeds=60, method="volume", damage_radius=radius))
+            w.resources.script.add(0.1, lambda w_: spawn_projectile(w_, (0.1, 2.2, 2.0), (0, 0, -20.0), 0.1, 2.0))
+            Game(w).run_for(0.6)
+            assert not w.alive(e)
+            out.append(w.resources.breaks[0])
+        finally:
+            release(w)
+    assert out[0].fragments == out[1].fragments
+    assert out[1].bonds_broken > out[0].bonds_broken and out[1].bodies_created > out[0].bodies_created
+
+
+def test_a_scripted_break_with_a_radius_breaks_only_the_bonds_within_it():
+    from game.support import bond_distance
+
+    w = make_world(renderer=None, gravity=False, seed=2, settings={"rest_despawn_s": None})
+    try:
+        g = _radius_break(w, 2.0)                           # within 0.45 m of the cube's corner (0.5, 2.5, 0.5)
+        isl = next(isl for _, isl in w.query(Island))
+        # every bond the island kept is beyond the radius (from where the break put it: the corner)
+        eid = next(eid for eid, _ in w.query(Island))
+        tr = w.get(eid, Transform)
+        R = quat_to_matrix(tr.orientation)
+        corner = R.T @ (np.array([0.5, 2.5, 0.5]) - tr.position)         # in the island's body frame
+        assert (bond_distance(isl.lo, isl.hi, corner) > 0.45 - 1e-9).all()
+        rec = w.resources.breaks[-1]
+        assert 0 < rec.bonds_broken and rec.bodies_created < rec.fragments
+    finally:
+        release(w)
+
+
+def test_a_dynamic_destructible_has_no_anchors():
+    """Resting on the ground, a dynamic object's islands are dynamic: only a static object is anchored."""
+    w = make_world(renderer=None, gravity=True, seed=2, settings={"rest_despawn_s": None})
+    try:
+        e = spawn_body(w, fracture.cube(), (0, 0.5, 0), destructible=Destructible(seeds=40, method="volume"))
+        g = Game(w)
+        g.run(30)
+        w.events.post(BreakRequest(e, impact=np.array([0.5, 1.0, 0.5]), radius=0.45))
+        for _ in range(30):
+            g.frame(1 / 60)
+            if not w.alive(e):
+                break
+        islands = [(isl, rb) for _, isl, rb in w.query(Island, RigidBody)]
+        assert islands and all(not isl.static and rb.mass > 0 for isl, rb in islands)
+        assert not any(isl.anchored.any() for isl, _ in islands)
+    finally:
+        release(w)
+
+
+def test_a_hit_on_an_island_splits_it_with_no_new_fracture():
+    """A projectile on an island damages its bonds and splits it: an island break, its members' own pieces."""
+    w = make_world(renderer=None, gravity=False, seed=2, settings={"rest_despawn_s": None})
+    try:
+        g = _radius_break(w, 2.0)
+        eid, isl = max(w.query(Island), key=lambda r: len(r[1].volumes))
+        n = len(isl.volumes)
+        members = {int(k) for k in isl.source}
+        c = np.asarray(w.get(eid, Transform).position, np.float64)
+        before = len(w.resources.breaks)
+        w.resources.script.add(w.resources.clock.time + 0.2,            # after the island's break grace
+                               lambda w_: spawn_projectile(w_, c + (0.0, 0.0, 1.5), (0, 0, -30.0), 0.1, 4.0))
+        for _ in range(60):
+            g.frame(1 / 60)
+            if not w.alive(eid):
+                break
+        assert not w.alive(eid)
+        rec = w.resources.breaks[before]
+        assert rec.island and rec.fragments == n and rec.bonds_broken > 0 and rec.bodies_created > 1
+        kept = {int(f.index) for _, f in w.query(FragmentOf)}
+        assert members <= kept | {int(k) for _, i in w.query(Island) for k in i.source}   # the same fragments
+    finally:
+        release(w)
+
+
+def _assert_collider_is_the_union_of_pieces(w, body_id: int, isl, tr, tol: float = 0.006) -> None:
+    """Rays from 26 directions onto the island's body hit it on the union of its members' convex pieces
+    (within ``tol``: Bullet's margin), and every piece's vertices lie on its collider: nothing added, nothing
+    left out."""
+    from scipy.spatial import ConvexHull
+
+    R, t = quat_to_matrix(tr.orientation), np.asarray(tr.position, np.float64)
+    pieces = [q @ R.T + t for p, c in zip(isl.pieces, isl.centers) for q in ([p] if not isinstance(p, list) else p)
+              for q in [np.asarray(q, np.float64) + c]]
+    eqs = [ConvexHull(q).equations for q in pieces]
+    client = w.resources.physics.client
+    dirs = np.array([(i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1) if (i, j, k) != (0, 0, 0)],
+                    np.float64)
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    centre = np.concatenate(pieces).mean(0)
+    hits = 0
+    for d in dirs:
+        for h in client.rayTestBatch([(centre + 3.0 * d).tolist()], [centre.tolist()]):
+            if h[0] == body_id:
+                hp = np.asarray(h[3])
+                outside = min(float((e[:, :3] @ hp + e[:, 3]).max()) for e in eqs)
+                assert outside < tol                       # the hit point is on (or in) some member's piece
+                hits += 1
+    assert hits >= 20
+    probe = client.createMultiBody(0.0, client.createCollisionShape(client.GEOM_SPHERE, radius=1e-4))
+    try:
+        for q in pieces:
+            for v in q[:: max(1, len(q) // 6)]:
+                client.resetBasePositionAndOrientation(probe, v.tolist(), (0, 0, 0, 1))
+                pts = client.getClosestPoints(body_id, probe, 0.05)
+                assert pts and min(c[8] for c in pts) < tol    # the piece is in the collider
+    finally:
+        client.removeBody(probe)
+
+
+def test_an_island_keeps_the_parents_velocity_at_its_centre_and_its_members_pieces():
+    """A spinning, moving cube split by a radius break: each island moves as the parent did at its centre."""
+    w = make_world(renderer=None, gravity=False, seed=2, settings={"rest_despawn_s": None})
+    try:
+        e = spawn_body(w, fracture.cube(), (0, 2, 0), destructible=Destructible(seeds=40, method="volume"))
+        rb = w.get(e, RigidBody)
+        v, om = np.array([0.3, 0.0, -0.2]), np.array([0.0, 1.5, 0.4])
+        w.resources.physics.set_velocity(rb.body_id, v, om)
+        g = Game(w)
+        g.run(2)
+        w.events.post(BreakRequest(e, impact=np.array([0.5, 2.5, 0.5]), radius=0.45))
+        last = None
+        for _ in range(30):
+            if w.alive(e):
+                last = (np.asarray(w.get(e, Transform).position, np.float64).copy(),
+                        np.asarray(w.get(e, Velocity).linear).copy(), np.asarray(w.get(e, Velocity).angular).copy())
+            g.frame(1 / 60)
+            if not w.alive(e):
+                break
+        assert not w.alive(e) and last is not None
+        com, v0, w0 = last
+        for eid, isl, irb, vel, tr in w.query(Island, RigidBody, Velocity, Transform):
+            expect = v0 + np.cross(w0, np.asarray(tr.position) - com)
+            np.testing.assert_allclose(vel.linear, expect, atol=0.02 * np.linalg.norm(v0 + np.cross(w0, [1, 1, 1])))
+            np.testing.assert_allclose(vel.angular, w0, atol=0.02 * np.linalg.norm(w0))
+            _assert_collider_is_the_union_of_pieces(w, irb.body_id, isl, tr)
+    finally:
+        release(w)
+
+
 def _fragment_centres(world):
     """Original fragment index -> world centre, for free fragments and island members alike."""
     out = {}
@@ -245,6 +451,10 @@ def test_the_wall_loses_a_hole_and_the_rest_stands_then_a_part_falls():
         end = _fragment_centres(w)
         assert cut_loose and all(start[k][1] > 1.0 for k in cut_loose)     # a part of the wall (it spans y 1..2.6)
         assert all(end[k][1] < 1.0 for k in cut_loose)                      # ... that fell to the ground
+        # at the end too, what is beyond damage_radius of both impacts and not the part cut loose stands
+        second = np.array([sc.projectiles[1].position[0], sc.projectiles[1].position[1], 0.125])
+        far_both = [k for k in far if np.linalg.norm(start[k] - second) > d.damage_radius and k not in cut_loose]
+        assert len(far_both) > 20 and max(float(np.linalg.norm(end[k] - start[k])) for k in far_both) < 0.01
         # nothing below the ground, as Table 1 counts it (no centre more than 1 cm under it): a thin piece
         # pinned under a 17x heavier one sinks ~1.5 cm into the ground (Bullet's soft contact), its
         # centre ~0.1 mm under it
@@ -275,6 +485,9 @@ def test_the_same_seed_gives_the_same_islands_in_a_fresh_process(tmp_path):
     ("damage_radius", "0.0", "damage_radius"),
     ("bond_strength", "-5.0", "bond_strength"),
     ("support", '"glue"', "support"),
+    ("damage_impulse", "0.0", "damage_impulse"),
+    ("damage_impulse", "-3.0", "damage_impulse"),
+    ("damage_impulse", '"hard"', "damage_impulse"),
 ])
 def test_bad_support_settings_are_scenario_errors_naming_the_key(key, value, message):
     text = f"""
@@ -284,8 +497,9 @@ shape = "cube"
 [objects.destructible]
 {key} = {value}
 """
-    with pytest.raises(ScenarioError, match=message):
+    with pytest.raises(ScenarioError, match=message) as exc:
         scenario_mod.parse(text)
+    assert "\n" not in str(exc.value)                     # one line
 
 
 def test_support_settings_reach_the_destructible():
@@ -297,6 +511,7 @@ shape = "cube"
 support = "none"
 damage_radius = 0.8
 bond_strength = 40.0
+damage_impulse = 75.0
 [[breaks]]
 time = 1.0
 object = "w"
@@ -304,7 +519,10 @@ radius = 0.3
 point = [0.0, 0.5, 0.5]
 """)
     d = populate.destructible_from(sc.objects[0])
-    assert (d.support, d.damage_radius, d.bond_strength) == ("none", 0.8, 40.0)
+    assert (d.support, d.damage_radius, d.bond_strength, d.damage_impulse) == ("none", 0.8, 40.0, 75.0)
+    plain = populate.destructible_from(scenario_mod.parse('[[objects]]\nname = "w"\n[objects.destructible]\n').objects[0])
+    assert (plain.support, plain.damage_radius, plain.bond_strength, plain.damage_impulse) == (
+        "graph", 0.5, 100.0, 200.0)                        # the defaults: the support graph
     assert (sc.breaks[0].radius, sc.breaks[0].point) == (0.3, (0.0, 0.5, 0.5))
     with pytest.raises(ScenarioError, match="point"):
         scenario_mod.parse('[[objects]]\nname = "w"\n[[breaks]]\nobject = "w"\npoint = [0.0, 0.0, 0.0]\n')
@@ -483,6 +701,35 @@ def test_an_island_draws_only_the_faces_no_member_covers_and_looks_the_same(gl_c
         full = r.read_pixels().astype(int)
         assert (np.abs(culled - full).max(axis=2) > 8).mean() < 1e-3
         assert (culled != r.read_pixels()[0, 0]).any()       # the island is in the picture at all
+    finally:
+        release(w)
+        r.release()
+
+
+def test_an_island_break_draws_in_as_many_batches_as_the_intact_object(gl_ctx):
+    """Rendering does not change with the graph: a drifting cube, then its island and free pieces, in the
+    same draw calls; the island is one mesh that moves with its body."""
+    from game.components import RenderMesh
+    from game.render.camera import Camera
+    from game.render.renderer import Renderer
+
+    r = Renderer(gl_ctx, (320, 240), shadow_size=512)
+    w = make_world(renderer=r, gravity=False, seed=2, settings={"rest_despawn_s": None})
+    try:
+        w.resources.camera = Camera(eye=(2.5, 2.2, 3.0), target=(0.0, 1.0, 0.0), aspect=320 / 240)
+        e = spawn_body(w, fracture.cube(), (0, 1.0, 0), destructible=Destructible(seeds=40, method="volume"))
+        w.resources.physics.set_velocity(w.get(e, RigidBody).body_id, np.array([0.05, 0.0, 0.0]), np.zeros(3))
+        g = Game(w)
+        before = [g.frame(1 / 60).batches for _ in range(10)]
+        w.events.post(BreakRequest(e, impact=np.array([0.5, 1.5, 0.5]), radius=0.45))
+        after = []
+        for _ in range(40):
+            after.append(g.frame(1 / 60).batches)
+        assert not w.alive(e) and list(w.query(Island)) and len(list(w.query(FragmentOf))) > 2
+        assert max(after) <= max(before)          # no more draw calls for 40 pieces than for one (the layers vary)
+        for eid, _isl, rm, tr in w.query(Island, RenderMesh, Transform):
+            pos, quat = r.poses([rm.handle])
+            np.testing.assert_allclose(pos[0], tr.position, atol=1e-3)   # the island's mesh is where its body is
     finally:
         release(w)
         r.release()
