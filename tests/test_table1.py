@@ -61,6 +61,20 @@ def test_the_modes_side_by_side_and_the_summary():
     assert "hitch <= 1.5: 0/1" in summary[1] and summary[1].endswith("all 5 targets: 0/1 rows")
 
 
+def test_the_support_table_sets_each_graph_row_against_the_same_break_without_it():
+    rows = [_row("budgeted", support="graph", fragments=100, bodies_created=12, hitch_ratio=2.0, frame_ms_hitch=10.0),
+            _row("budgeted", support="none", fragments=100, bodies_created=100, hitch_ratio=5.0, frame_ms_hitch=25.0),
+            _row("budgeted", support="graph", seeds=50, fragments=50, bodies_created=5, hitch_ratio=3.0)]
+    lines = report.support_table(rows)
+    cols = [c.strip() for c in lines[0].strip("|").split("|")]
+    assert cols[cols.index("bodies / fragments"):cols.index("hitch vs none") + 2] == [
+        "bodies / fragments", "islands", "bonds broken", "hitch", "hitch vs none", "slowest frame vs none"]
+    cells = lambda line: [c.strip() for c in line.strip("|").split("|")]
+    graph, none, alone = (dict(zip(cols, cells(line))) for line in lines[2:])
+    assert (graph["bodies / fragments"], graph["hitch vs none"], graph["slowest frame vs none"]) == ("0.12", "0.40", "0.40")
+    assert none["hitch vs none"] == "-" and alone["hitch vs none"] == "-"   # no graph / no counterpart in the run
+
+
 @pytest.mark.gl
 def test_one_row_per_mode_writes_every_output(tmp_path):
     assert table1.main(["cube"], [10], ["surface"], size=(160, 90), out=tmp_path) == 0

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from game.bench.metrics import STRETCH, TARGETS, passes, target_results
+from game.bench.metrics import STRETCH, TARGETS, passes, ratio, target_results
 
 #: the thesis's Table 1 (Unity 6, cylinder, "high-performance PC"): seeds -> (batches, tris, verts, shadow casters)
 THESIS_TABLE1 = {10: (53, 6300, 7000, 24), 50: (112, 5200, 7200, 49), 100: (189, 5200, 7400, 84)}
@@ -128,13 +128,31 @@ def modes_table(rows: list[dict]) -> list[str]:
     return table(titles, body)
 
 
+def against_none(row: dict, rows: list[dict], key: str) -> float | None:
+    """``row[key]`` over the same break's with ``support = "none"`` in ``rows`` (same shape, method, seeds,
+    mode and source): what the support graph changes (issue 14: hitch <= 1.2x the graph-less break's);
+    None for a row without the graph or without its counterpart."""
+    if row.get("support", "none") == "none":
+        return None
+    same = ("shape", "method", "seeds", "mode")
+    for r in rows:
+        if (r.get("support", "none") == "none" and all(r[k] == row[k] for k in same)
+                and r.get("source", "runtime") == row.get("source", "runtime")):
+            return ratio(row.get(key), r.get(key))
+    return None
+
+
 def support_table(rows: list[dict]) -> list[str]:
-    """The support graph's bodies and where a shot's momentum went (game.bench.table1.impact_momentum)."""
-    titles = CASE + ["fragments", "bodies", "islands", "bonds broken", "hitch", "near momentum share",
+    """The support graph's bodies, its hitch against the same break without it, and where a shot's momentum
+    went (game.bench.table1.impact_momentum)."""
+    titles = CASE + ["fragments", "bodies", "bodies / fragments", "islands", "bonds broken", "hitch",
+                     "hitch vs none", "slowest frame vs none", "near momentum share",
                      "projectile m/s after", "fastest fragment m/s", "energy ratio"]
     return table(titles, [_case(r) + [
-        str(r["fragments"]), str(r.get("bodies_created", r["fragments"])), str(r.get("islands", 0)),
-        str(r.get("bonds_broken", 0)), fmt(r["hitch_ratio"]), fmt(r.get("near_momentum_share")),
+        str(r["fragments"]), str(r.get("bodies_created", r["fragments"])),
+        fmt(ratio(r.get("bodies_created", r["fragments"]), r["fragments"])), str(r.get("islands", 0)),
+        str(r.get("bonds_broken", 0)), fmt(r["hitch_ratio"]), fmt(against_none(r, rows, "hitch_ratio")),
+        fmt(against_none(r, rows, "frame_ms_hitch")), fmt(r.get("near_momentum_share")),
         fmt(r.get("projectile_speed_after")), fmt(r.get("max_fragment_speed")), fmt(r.get("energy_ratio"), 3)]
         for r in rows])
 
