@@ -2,13 +2,14 @@
 import numpy as np
 import pytest
 
+import fracture
 from game import scenario
 from game.components import Destructible, Projectile, Velocity
 from game.data import scenario_dir
 from game.play.actions import PlayActions
 from game.play.settings import DEFAULTS, PlayConfig
 from game.render.camera import Camera
-from game.scene import make_world, release
+from game.scene import make_world, release, spawn_body
 
 
 @pytest.fixture
@@ -44,6 +45,16 @@ def test_seeds_and_method_override_every_destructible(play):
     acts.toggle_method()
     assert acts.current_method() == "surface"
     assert said == ["next breaks: 100 seeds", "method: volume", "method: surface"]
+
+
+def test_objects_with_their_own_methods_say_per_object_until_m_sets_one(play):
+    acts, world, said = play
+    ds = list(world.store(Destructible).values())
+    ds[0].method = "volume"
+    spawn_body(world, fracture.cube(0.5), (3.0, 0.5, 0.0), destructible=Destructible(method="surface"))
+    assert acts.current_method() == "per-object"
+    acts.toggle_method()                              # M: every object the same method
+    assert acts.current_method() == "surface" and {d.method for d in world.store(Destructible).values()} == {"surface"}
 
 
 def test_reset_spawns_the_scene_again_with_the_overrides(play):

@@ -67,11 +67,11 @@ class PlayActions:
                 d.method = self.method
 
     def current_method(self) -> str:
-        """The method of the next breaks: the override, else the first object's."""
+        """The method of the next breaks: the override, the objects' common method, "per-object" or "-"."""
         if self.method is not None:
             return self.method
-        ds = self.destructibles()
-        return ds[0].method if ds else "surface"
+        vals = sorted({d.method for d in self.destructibles()})
+        return vals[0] if len(vals) == 1 else ("per-object" if vals else "-")
 
     def current_seeds(self):
         """Seeds of the next breaks: the override, the objects' common count, "per-object" or "-"."""
