@@ -89,9 +89,11 @@ class GhostGroup:
     """The fragments of one break that ignore each other (one collision-filter bit)."""
 
     members: set[int]
-    next_check: float      # simulated s: when the members are tested for overlap next
+    next_check: float      # simulated s: when every member is tested at once (a new group; inf after that)
     born: float            # simulated s: when the group was made (the oldest is shared when bits run out)
-    offset: int = 0        # where in the candidate pairs the next check starts (budgeted checks rotate)
+    offset: int = 0        # whose turn it is next (members in entity order; each frame decides a share)
+    partner: dict = field(default_factory=dict)   # member -> the sibling it overlapped when last decided
+    seen: dict = field(default_factory=dict)      # member -> simulated s when a test last found it overlapping
 
 
 @dataclass

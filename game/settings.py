@@ -78,8 +78,8 @@ class DestructionSettings:
     collider_convex_tolerance: float = 0.0
     # ghost filter
     ghost_siblings: bool = True            # siblings of one break ignore each other while their hulls overlap
-    ghost_check_s: float = 0.05            # how often overlapping siblings are re-tested (simulated s)
-    ghost_pairs_per_frame: int = 4000      # getClosestPoints budget per frame for that test
+    ghost_check_s: float = 0.05            # each ghost is re-tested once in this long, a share each frame (s)
+    ghost_pairs_per_frame: int = 32        # collider tests a frame for that, all groups (~15-100 us each)
 
     def __post_init__(self):
         if self.break_mode not in BREAK_MODES:

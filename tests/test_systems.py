@@ -158,6 +158,46 @@ def test_ghosts_do_not_retest_frozen_pairs_and_keep_them_ghosts(world, monkeypat
     assert len(tests) == 1 and world.resources.ghosts.groups[bit].members == set(ents)   # still overlapping
 
 
+def test_ghosts_spread_their_tests_over_the_frames_and_free_a_member_within_one_interval(world, monkeypatch):
+    """A new group is decided whole in its first frame; after that each member once per ghost_check_s, a
+    share every frame (not the whole group every third frame); one collider test that finds a pair
+    overlapping keeps both ghosts; a member that has moved apart is freed within one interval."""
+    from game.physics import Physics
+
+    ph = world.resources.physics
+    cube = fracture.cube(0.5)
+    ents = [spawn_body(world, cube, (0.4 * k, 2.0, 0.0)) for k in range(12)]   # a row, each overlapping the next
+    ids = [world.get(e, RigidBody).body_id for e in ents]
+    bit = world.resources.ghosts.free_bit()
+    group, mask = Physics.ghost_filter(bit)
+    for b in ids:
+        ph.set_filter(b, group, mask)
+    world.resources.ghosts.add(bit, set(ents), world.resources.clock.time)
+    tests = []
+    real = ph.penetrating
+    monkeypatch.setattr(ph, "penetrating", lambda a, b: tests.append((a, b)) or real(a, b))
+    ghosts.run(world, advance(world, 4))
+    first = len(tests)
+    assert world.resources.ghosts.groups[bit].members == set(ents)               # all overlap: all stay
+    assert 6 <= first <= 11                                                      # ~ one test per two members
+    per_frame = []
+    for _ in range(9):                                                           # three intervals of 0.05 s
+        tests.clear()
+        ghosts.run(world, advance(world, 4))
+        per_frame.append(len(tests))
+    share = int(np.ceil(12 * (4 * world.resources.clock.step) / world.resources.settings.destruction.ghost_check_s))
+    # the first interval is covered by the first frame's tests; after it, every frame tests a share
+    assert per_frame[:2] == [0, 0] and all(0 < n <= share for n in per_frame[2:]) and sum(per_frame) < 3 * first
+    # the last cube moves away: freed within one interval (its turn, or its neighbour's test)
+    ph.client.resetBasePositionAndOrientation(ids[-1], (20.0, 2.0, 0.0), (0, 0, 0, 1))
+    for k in range(4):
+        ghosts.run(world, advance(world, 4))
+        if ents[-1] not in world.resources.ghosts.groups[bit].members:
+            break
+    assert ents[-1] not in world.resources.ghosts.groups[bit].members and k <= 3
+    assert world.resources.ghosts.groups[bit].members == set(ents[:-1])
+
+
 def test_cleanup_despawns_resting_fallen_and_old(world):
     st = world.resources.settings.cleanup
     rest = spawn_body(world, fracture.cube(0.3), (0, 0.15, 0))
