@@ -275,14 +275,12 @@ def test_a_scripted_break_with_a_radius_breaks_only_the_bonds_within_it():
 
     w = make_world(renderer=None, gravity=False, seed=2, settings={"rest_despawn_s": None})
     try:
-        g = _radius_break(w, 2.0)                           # within 0.45 m of the cube's corner (0.5, 2.5, 0.5)
-        isl = next(isl for _, isl in w.query(Island))
-        # every bond the island kept is beyond the radius (from where the break put it: the corner)
-        eid = next(eid for eid, _ in w.query(Island))
-        tr = w.get(eid, Transform)
-        R = quat_to_matrix(tr.orientation)
-        corner = R.T @ (np.array([0.5, 2.5, 0.5]) - tr.position)         # in the island's body frame
-        assert (bond_distance(isl.lo, isl.hi, corner) > 0.45 - 1e-9).all()
+        _radius_break(w, 2.0)                               # within 0.45 m of the cube's corner (0.5, 2.5, 0.5)
+        islands = list(w.query(Island, Transform))
+        assert islands
+        for _eid, isl, tr in islands:                       # every bond an island kept is beyond the radius
+            corner = quat_to_matrix(tr.orientation).T @ (np.array([0.5, 2.5, 0.5]) - tr.position)  # body frame
+            assert (bond_distance(isl.lo, isl.hi, corner) > 0.45 - 1e-9).all()
         rec = w.resources.breaks[-1]
         assert 0 < rec.bonds_broken and rec.bodies_created < rec.fragments
     finally:
