@@ -338,8 +338,8 @@ def _assert_collider_is_the_union_of_pieces(w, body_id: int, isl, tr, tol: float
     from scipy.spatial import ConvexHull
 
     R, t = quat_to_matrix(tr.orientation), np.asarray(tr.position, np.float64)
-    pieces = [q @ R.T + t for p, c in zip(isl.pieces, isl.centers) for q in ([p] if not isinstance(p, list) else p)
-              for q in [np.asarray(q, np.float64) + c]]
+    pieces = [(np.asarray(q, np.float64) + c) @ R.T + t                # every member's pieces, in the world
+              for p, c in zip(isl.pieces, isl.centers) for q in (p if isinstance(p, list) else [p])]
     eqs = [ConvexHull(q).equations for q in pieces]
     client = w.resources.physics.client
     dirs = np.array([(i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1) if (i, j, k) != (0, 0, 0)],

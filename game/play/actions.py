@@ -66,19 +66,20 @@ class PlayActions:
             if self.method is not None:
                 d.method = self.method
 
+    def _next(self, override, field: str):
+        """The override, else the objects' common value of ``field``, "per-object" where they differ, "-" without any."""
+        if override is not None:
+            return override
+        vals = {getattr(d, field) for d in self.destructibles()}
+        return next(iter(vals)) if len(vals) == 1 else ("per-object" if vals else "-")
+
     def current_method(self) -> str:
-        """The method of the next breaks: the override, the objects' common method, "per-object" or "-"."""
-        if self.method is not None:
-            return self.method
-        vals = sorted({d.method for d in self.destructibles()})
-        return vals[0] if len(vals) == 1 else ("per-object" if vals else "-")
+        """The method of the next breaks (:meth:`_next`)."""
+        return self._next(self.method, "method")
 
     def current_seeds(self):
-        """Seeds of the next breaks: the override, the objects' common count, "per-object" or "-"."""
-        if self.seeds is not None:
-            return self.seeds
-        vals = sorted({d.seeds for d in self.destructibles()})
-        return vals[0] if len(vals) == 1 else ("per-object" if vals else "-")
+        """Seeds of the next breaks (:meth:`_next`)."""
+        return self._next(self.seeds, "seeds")
 
     # -- actions (called by Controls) ------------------------------------------------------
     def window_size(self) -> tuple[int, int]:

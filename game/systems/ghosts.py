@@ -92,20 +92,26 @@ def run(world, frame) -> None:
             share = min(len(ents), max(1, math.ceil(len(ents) * frame_s / interval - 1e-9)))
             start = grp.offset % len(ents)
             turn = [(start + i) % len(ents) for i in range(share)]
-        frozen = np.array([ph.is_frozen(b) for b in ids])
-        if frozen.all():
+        if len(grp.seen) > len(alive) or len(grp.partner) > len(alive):   # members gone: forget them
+            grp.seen = {e: t for e, t in grp.seen.items() if e in alive}
+            grp.partner = {e: f for e, f in grp.partner.items() if e in alive}
+        # a member a sibling's test found overlapping in this interval is still a ghost: its turn needs no test
+        pending = [k for k in turn if now - grp.seen.get(ents[k], -math.inf) >= interval - 1e-9]
+        frozen = np.array([ph.is_frozen(b) for b in ids]) if pending else None
+        if not pending or frozen.all():         # nothing to test (no box, no pybullet call)
+            grp.offset = (grp.offset + len(turn)) % len(ents)
             continue
         lo, hi = ph.aabbs(ids)
-        ov = boxes_touch(lo[turn], hi[turn], lo, hi)        # this turn's members against every sibling
+        ov = dict(zip(pending, boxes_touch(lo[pending], hi[pending], lo, hi)))   # those members against every sibling
         index = {e: k for k, e in enumerate(ents)}
         tested: dict = {}
         done = 0
-        for row, k in enumerate(turn):
+        for k in turn:
             e = ents[k]
-            if now - grp.seen.get(e, -math.inf) < interval - 1e-9:
-                done += 1                       # a sibling's test found it overlapping this cycle: still a ghost
+            if k not in ov:
+                done += 1                       # seen overlapping this interval: still a ghost
                 continue
-            overlaps, partner, budget = _decide(ph, k, ids, frozen, ov[row], index.get(grp.partner.get(e)), tested,
+            overlaps, partner, budget = _decide(ph, k, ids, frozen, ov[k], index.get(grp.partner.get(e)), tested,
                                                 budget)
             if overlaps is None and budget <= 0:
                 break                           # the budget ran out: this member's turn comes next frame
