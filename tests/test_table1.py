@@ -75,6 +75,26 @@ def test_the_support_table_sets_each_graph_row_against_the_same_break_without_it
     assert none["hitch vs none"] == "-" and alone["hitch vs none"] == "-"   # no graph / no counterpart in the run
 
 
+def test_rows_are_set_against_the_control_of_their_shape():
+    controls = {"cube": {"shape": "cube", "hitch_ratio": 2.0, "fps_ratio_after": 0.8, "settled_ratio": 1.0}}
+    row = _row("budgeted", hitch_ratio=3.0, fps_ratio_after=0.4, settled_ratio=1.5)
+    assert table1.against_control(row, controls) == {"hitch_vs_control": 1.5, "fps_after_vs_control": 0.5,
+                                                     "settled_vs_control": 1.5}
+    assert table1.against_control(_row("budgeted", shape="wall"), controls) == dict.fromkeys(
+        ("hitch_vs_control", "fps_after_vs_control", "settled_vs_control"))      # no control for the wall
+    row.update(table1.against_control(row, controls), awake_bodies_settled=0, latency_from="impact_time",
+               release_all_ms=12.5, work_lead_ms=0.0)
+    cells = [c.strip() for c in report.break_table([row])[2].strip("|").split("|")]
+    assert cells[-1] == "1.50 / 0.50 / 1.50"
+    summary = report.summary_lines([row])
+    assert summary[1] == ("- **budgeted, over the no-break shot** (not the targets' reading): hitch <= 1.5x the "
+                          "shot's: 1/1, FPS after >= 0.8x the shot's: 0/1, settled <= 1.2x the shot's: 0/1")
+    ctl = {**{k: 1.0 for k in table1.CONTROL_KEYS[1:]}, "shape": "cube", "hitch_ratio": 2.0, "hitch_at_ms": 16.7}
+    lines = report.control_table([ctl])
+    assert lines[0].startswith("| shape | ms before | ms after | slowest frame | at ms | hitch |")
+    assert lines[2].startswith("| cube | 1.00 | 1.00 | 1.00 | 16.7 | 2.00 | 1.00 | 1.00 |")
+
+
 @pytest.mark.gl
 def test_one_row_per_mode_writes_every_output(tmp_path):
     assert table1.main(["cube"], [10], ["surface"], size=(160, 90), out=tmp_path) == 0
@@ -104,7 +124,18 @@ def test_one_row_per_mode_writes_every_output(tmp_path):
             assert row[key] > 0, key
         assert row["hitch_ratio"] == pytest.approx(row["frame_ms_hitch"] / row["frame_ms_before"])
         assert 0 <= row["break_latency_ms"] <= row["release_all_ms"]
+    # the control: the same shot at the cube, which does not break; every row's ratios over its ratios
+    controls = json.loads((tmp_path / "controls.json").read_text())
+    assert [tuple(c) for c in controls] == [table1.CONTROL_KEYS] and controls[0]["shape"] == "cube"
+    c = controls[0]
+    assert c["frame_ms_before"] > 0 and c["hitch_ratio"] >= 1.0 and c["settled_ratio"] > 0
+    assert c["hitch_ratio"] == pytest.approx(c["frame_ms_hitch"] / c["frame_ms_before"])
+    for row in rows:
+        assert row["hitch_vs_control"] == pytest.approx(row["hitch_ratio"] / c["hitch_ratio"])
+        assert row["settled_vs_control"] == pytest.approx(row["settled_ratio"] / c["settled_ratio"])
+        assert row["fps_after_vs_control"] == pytest.approx(row["fps_ratio_after"] / c["fps_ratio_after"])
     report_md = (tmp_path / "report.md").read_text()
+    assert "## The same shot, nothing broken (the control)" in report_md
     assert "Table 1" in report_md and "| 100 | 189 |" in report_md     # the thesis's figures beside ours
     assert "## Budgeted against immediate (the thesis)" in report_md and "- **immediate**:" in report_md
     for name in ("frametime.png", "cube_surface_10_before.png", "cube_surface_10_after.png",

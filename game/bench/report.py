@@ -75,11 +75,13 @@ def main_table(rows: list[dict]) -> list[str]:
 
 
 def break_table(rows: list[dict]) -> list[str]:
-    """The frame-rate cost of each break against the targets, one verdict per target."""
+    """The frame-rate cost of each break against the targets, one verdict per target, and the three ratios
+    over the no-break shot's (the control, :func:`control_table`)."""
     order = ("hitch_ratio", "fps_ratio_after", "settled_ratio", "physics_ms_settled", "break_latency_ms")
     titles = CASE + ["hitch", "FPS after", "settled", "physics settled ms", "awake settled", "latency ms (from)",
                      "release all ms", "main-thread break ms", "work lead ms",
-                     "verdicts (hitch / FPS / settled / physics / latency)"]
+                     "verdicts (hitch / FPS / settled / physics / latency)",
+                     "vs the no-break shot (hitch / FPS after / settled)"]
     body = []
     for r in rows:
         t = target_results(r)
@@ -89,8 +91,28 @@ def break_table(rows: list[dict]) -> list[str]:
             fmt(r["hitch_ratio"]), fmt(r["fps_ratio_after"]), fmt(r["settled_ratio"]), fmt(r["physics_ms_settled"]),
             fmt(r["awake_bodies_settled"], 0), f"{fmt(r['break_latency_ms'], 1)} ({r['latency_from'] or '-'})",
             fmt(r["release_all_ms"], 1),
-            fmt(r["main_thread_break_ms"], 1), fmt(r["work_lead_ms"], 1), " / ".join(verdicts)])
+            fmt(r["main_thread_break_ms"], 1), fmt(r["work_lead_ms"], 1), " / ".join(verdicts),
+            " / ".join(fmt(r.get(k)) for k in CONTROL_RATIOS)])
     return table(titles, body)
+
+
+#: a row's ratios over its control's (game.bench.table1.AGAINST_CONTROL), in the order the report shows them
+CONTROL_RATIOS = ("hitch_vs_control", "fps_after_vs_control", "settled_vs_control")
+
+
+def control_table(controls: list[dict]) -> list[str]:
+    """One line per shape: the same shot at the same object, which does not break
+    (game.bench.table1.run_control): its ratios, by the same definitions as a break's, and its split."""
+    titles = ["shape", "ms before", "ms after", "slowest frame", "at ms", "hitch", "FPS after", "settled",
+              "physics settled ms", "physics before / after", "render CPU before / after", "GPU before / after",
+              "slowest frame's physics / render"]
+    return table(titles, [[
+        c["shape"], fmt(c["frame_ms_before"]), fmt(c["frame_ms_after"]), fmt(c["frame_ms_hitch"]),
+        fmt(c["hitch_at_ms"], 1), fmt(c["hitch_ratio"]), fmt(c["fps_ratio_after"]), fmt(c["settled_ratio"]),
+        fmt(c["physics_ms_settled"]), f"{fmt(c['physics_ms_before'])} / {fmt(c['physics_ms_after'])}",
+        f"{fmt(c['render_ms_before'])} / {fmt(c['render_ms_after'])}",
+        f"{fmt(c['gpu_ms_before'])} / {fmt(c['gpu_ms_after'])}",
+        f"{fmt(c['physics_ms_hitch'])} / {fmt(c['render_ms_hitch'])}"] for c in controls])
 
 
 def split_table(rows: list[dict]) -> list[str]:
@@ -172,6 +194,11 @@ def summary_lines(rows: list[dict]) -> list[str]:
             parts.append(part)
         every = sum(1 for t in results if all(v is True for v in t.values()))
         out.append(f"- **{mode}**: {', '.join(parts)}; all {len(TARGETS)} targets: {every}/{len(sub)} rows")
+        if any(r.get(k) is not None for r in sub for k in CONTROL_RATIOS):
+            shot = [f"{TARGET_TITLES[k]} {TARGETS[k][0]} {TARGETS[k][1]:g}x the shot's: "
+                    f"{sum(1 for r in sub if passes(r.get(c), *TARGETS[k]))}/{len(sub)}"
+                    for k, c in zip(("hitch_ratio", "fps_ratio_after", "settled_ratio"), CONTROL_RATIOS)]
+            out.append(f"- **{mode}, over the no-break shot** (not the targets' reading): {', '.join(shot)}")
     return out
 
 
@@ -280,8 +307,8 @@ def _worker_late_text(rows: list[dict]) -> str:
 
 
 def write_report(rows: list[dict], curves: list[dict], out: Path, size, machine: str, impact_time: float,
-                 frame_delta: float) -> None:
-    """Write ``out/report.md`` and ``out/frametime.png``."""
+                 frame_delta: float, controls: list[dict] | None = None) -> None:
+    """Write ``out/report.md`` and ``out/frametime.png`` (``controls``: the no-break shots, one per shape)."""
     out = Path(out)
     impact_frame = int(round(impact_time / frame_delta)) - 1
     plot_frametimes(curves, out / "frametime.png",
@@ -318,6 +345,12 @@ def write_report(rows: list[dict], curves: list[dict], out: Path, size, machine:
         "",
         *summary_lines(rows),
         "",
+        *(["## The same shot, nothing broken (the control)", "",
+           "Per shape, the same scene and projectile at the same object, which cannot break: the frames after "
+           "the impact carry only the shot (the ball's contact and bounce, the object rocking, the shadows they "
+           "move). Its ratios, by the same definitions, are the floor of the break rows' on this machine and "
+           "renderer: a break cannot cost less than the shot that makes it. 'vs the no-break shot' above divides "
+           "a row's ratio by its shape's here.", "", *control_table(controls), ""] if controls else []),
         "## Budgeted against immediate (the thesis)",
         "",
         *modes_table(rows),

@@ -6,9 +6,12 @@ run to t = 4.0 s with fixed 1/60 s frames. Every frame is timed on the CPU
 including ``ctx.finish()`` (so llvmpipe's rasterisation is inside the number,
 as a swap would put it). The frame-rate cost of the break (hitch, FPS after,
 settled frame, latency, the split of the frame: game/bench/metrics.py) is
-computed from the loop's per-frame stats and the break records. Writes
-results.json, report.md, frametime.png (game/bench/report.py) and before/after
-screenshots into the output folder.
+computed from the loop's per-frame stats and the break records. Before the
+rows, one *control* per shape (:func:`run_control`): the same shot at the same
+object, which cannot break; each row's ratios are also given over its
+control's, what the break costs beyond the shot. Writes results.json,
+controls.json, report.md, frametime.png (game/bench/report.py) and
+before/after screenshots into the output folder.
 """
 from __future__ import annotations
 
@@ -40,7 +43,15 @@ KEYS = ("shape", "method", "seeds", "fragments", "batches", "triangles", "vertic
         "fps_after", "fracture_ms", "spawn_ms", "upload_ms", "release_max_speed", "below_ground",
         "mode", *metrics.ROW_KEYS, "support", "bodies_created", "islands", "bonds_broken",
         "near_momentum_share", "projectile_speed_after", "max_fragment_speed", "energy_ratio", "source",
-        "worker_late")
+        "worker_late", *("hitch_vs_control", "fps_after_vs_control", "settled_vs_control"))
+#: a control row's keys (:func:`run_control`: the same shot at the same object, which does not break)
+CONTROL_KEYS = ("shape", "frame_ms_before", "frame_ms_after", "frame_ms_hitch", "hitch_at_ms", "hitch_ratio",
+                "fps_ratio_after", "settled_ratio", "physics_ms_settled", "physics_ms_before", "physics_ms_after",
+                "render_ms_before", "render_ms_after", "gpu_ms_before", "gpu_ms_after", "physics_ms_hitch",
+                "render_ms_hitch")
+#: a break row's key -> (its control's key, the row key of their ratio)
+AGAINST_CONTROL = {"hitch_ratio": "hitch_vs_control", "fps_ratio_after": "fps_after_vs_control",
+                   "settled_ratio": "settled_vs_control"}
 #: where a row's fragments come from: fractured at the impact, or baked beforehand (a GLB, game/populate.py)
 SOURCES = ("runtime", "baked")
 BAKE_SEED = 1
@@ -142,6 +153,99 @@ def placement(mesh, hit_fraction: float) -> tuple[np.ndarray, float, float]:
     return com - shift, surface_z(np.asarray(mesh.vertices) - shift, mesh.faces, 0.0, hit_y), hit_y
 
 
+def _scene(ctx, size, position, seed: int, settings: dict, worker=None):
+    """A Table 1 row's renderer and world (gravity on, the bench camera looking at ``position``)."""
+    from game.render.camera import Camera
+    from game.render.renderer import Renderer
+    from game.scene import make_world
+
+    renderer = Renderer(ctx, size)
+    world = make_world(renderer=renderer, gravity=True, seed=seed, settings=settings)
+    world.resources.camera = Camera(eye=(3.2, 2.2, 3.6), target=(0.0, position[1] * 0.8, 0.0),
+                                    aspect=size[0] / size[1])
+    world.resources.worker = worker
+    return renderer, world
+
+
+def _place(world, shape: str, mesh, position, destructible) -> int:
+    """The row's object resting on the ground (``destructible`` None: it cannot break)."""
+    from game.scene import spawn_body
+
+    return spawn_body(world, mesh, tuple(position), density=500.0, name=shape,
+                      kind=shape if shape != "wall" else "cube", static=shape in STATIC_SHAPES,
+                      destructible=destructible)
+
+
+def _shoot_and_run(ctx, world, renderer, surface: float, hit_y: float, shot_path: Path | None, pbar=None,
+                   recorder=None, overlay=None) -> tuple[list[float], list]:
+    """Script the projectile to reach the object at ``IMPACT_TIME`` and run the row's frames.
+
+    Returns (frame ms, CPU time including ``ctx.finish()``, one per frame; the loop's FrameStats).
+    ``shot_path``: where the before / after screenshots go (``<shot_path>_before.png``; None: none).
+    ``recorder`` / ``overlay``: the row's clip (:func:`run_row`), outside each frame's timing."""
+    from game.loop import Game, freeze_heap
+    from game.scene import preload_projectiles, spawn_projectile
+
+    preload_projectiles(world, [PROJECTILE_RADIUS])    # the projectile's mesh made at load, as a game would
+    launch = IMPACT_TIME - PROJECTILE_LEAD / PROJECTILE_SPEED
+    z0 = surface + 0.1 + PROJECTILE_LEAD
+    world.resources.script.add(
+        launch, lambda w: spawn_projectile(w, (0.0, hit_y, z0), (0.0, 0.0, -PROJECTILE_SPEED), PROJECTILE_RADIUS, 2.0))
+    game = Game(world)
+    freeze_heap()
+    clock = world.resources.clock
+    ms, stats = [], []
+    for _ in range(int(round(END_TIME / FRAME_DELTA))):
+        t0 = time.perf_counter()
+        fs = game.frame(FRAME_DELTA)
+        ctx.finish()
+        ms.append((time.perf_counter() - t0) * 1000.0)
+        stats.append(fs)
+        if shot_path is not None and abs(clock.time - (IMPACT_TIME - 0.05)) < FRAME_DELTA / 2:
+            renderer.screenshot(f"{shot_path}_before.png")
+        if recorder is not None:   # after the timing and the shots: neither sees the clip's work
+            if IMPACT_TIME - CLIP_BEFORE - 1e-9 <= clock.time < IMPACT_TIME + CLIP_AFTER - 1e-9:  # 3 s x 60
+                overlay.draw(renderer.fbo, renderer, world, fs, clock.time, ms[-1])
+                recorder.add(renderer.fbo)
+            else:
+                overlay.note(fs, clock.time, ms[-1])
+        if pbar is not None:
+            pbar.update(1)
+    if shot_path is not None:
+        renderer.screenshot(f"{shot_path}_after.png")
+    return ms, stats
+
+
+def run_control(ctx, shape: str, size, out: Path, shots: bool = False, pbar=None, seed: int = 0) -> dict:
+    """The control of a shape's rows: the same scene and shot, but the object cannot break.
+
+    Nothing is fractured, parked or spawned: the frames after the impact carry only the shot itself (the
+    ball's flight, contact and bounce, the object rocking, the shadows they move). Its ratios are therefore
+    the floor of the break rows' on this machine and renderer: a break cannot cost less than the shot that
+    makes it. Returns a row of :data:`CONTROL_KEYS`, its impact the scripted one (``IMPACT_TIME``)."""
+    from game.scene import release
+
+    mesh = shape_mesh(shape)
+    position, surface, hit_y = placement(mesh, SHAPES[shape])
+    renderer, world = _scene(ctx, size, position, seed, {})
+    try:
+        _place(world, shape, mesh, position, None)
+        ms, stats = _shoot_and_run(ctx, world, renderer, surface, hit_y,
+                                   out / f"{shape}_control" if shots else None, pbar)
+    finally:
+        release(world)
+        renderer.release()
+    m = metrics.row_metrics(stats, [], IMPACT_TIME, np.asarray(ms))
+    return {"shape": shape, **{k: m[k] for k in CONTROL_KEYS[1:]}}
+
+
+def against_control(row: dict, controls: dict) -> dict:
+    """``row``'s :data:`AGAINST_CONTROL` keys: each ratio over its control's (``controls``: shape -> control
+    row), i.e. what the break costs beyond the shot itself; None without a control."""
+    c = controls.get(row["shape"])
+    return {out: None if c is None else metrics.ratio(row.get(k), c.get(k)) for k, out in AGAINST_CONTROL.items()}
+
+
 def run_row(ctx, shape: str, method: str, seeds: int, size, out: Path, shots: bool, pbar=None,
             mode: str = "budgeted", worker=None, video: bool = False, support: str = "none",
             source: str = "runtime", worker_late: str = "defer") -> tuple[dict, dict]:
@@ -153,18 +257,11 @@ def run_row(ctx, shape: str, method: str, seeds: int, size, out: Path, shots: bo
     with the stats overlay (outside the timed part of each frame; the row's ``video`` names the file)."""
     from game.break_jobs import prepare_worker
     from game.components import Destructible, FragmentOf, Transform
-    from game.loop import Game, freeze_heap
-    from game.render.camera import Camera
-    from game.render.renderer import Renderer
-    from game.scene import make_world, preload_projectiles, release, spawn_body, spawn_projectile
+    from game.scene import release
 
     mesh = shape_mesh(shape)
     position, surface, hit_y = placement(mesh, SHAPES[shape])
-    renderer = Renderer(ctx, size)
-    camera = Camera(eye=(3.2, 2.2, 3.6), target=(0.0, position[1] * 0.8, 0.0), aspect=size[0] / size[1])
-    world = make_world(renderer=renderer, gravity=True, seed=seeds, settings=mode_settings(mode, worker_late))
-    world.resources.camera = camera
-    world.resources.worker = worker
+    renderer, world = _scene(ctx, size, position, seeds, mode_settings(mode, worker_late), worker)
     shot = f"{shape}_{method}_{seeds}" + ("" if mode == BREAK_MODES[0] else f"_{mode}") \
         + ("" if support == SUPPORTS[0] else f"_{support}") + ("" if source == SOURCES[0] else f"_{source}")
     recorder = overlay = None
@@ -184,37 +281,10 @@ def run_row(ctx, shape: str, method: str, seeds: int, size, out: Path, shots: bo
             glb = out / f"{shot}.glb"
             write_glb(fracture.fracture_mesh(mesh, seeds, method=method, seed=BAKE_SEED), glb)
             d.baked, d.baked_plan = str(glb), baked_plan_from_file(world, glb, mesh, (1.0, 1.0, 1.0), d)
-        spawn_body(world, mesh, tuple(position), density=500.0, name=shape, kind=shape if shape != "wall" else "cube",
-                   static=shape in STATIC_SHAPES, destructible=d)
+        _place(world, shape, mesh, position, d)
         prepare_worker(world)          # the mesh is sent and prepared at load, as a game would
-        preload_projectiles(world, [PROJECTILE_RADIUS])    # and the projectile's mesh made
-        launch = IMPACT_TIME - PROJECTILE_LEAD / PROJECTILE_SPEED
-        z0 = surface + 0.1 + PROJECTILE_LEAD
-        world.resources.script.add(
-            launch, lambda w: spawn_projectile(w, (0.0, hit_y, z0), (0.0, 0.0, -PROJECTILE_SPEED), PROJECTILE_RADIUS, 2.0))
-        game = Game(world)
-        freeze_heap()
-        clock = world.resources.clock
-        ms, stats = [], []
-        n = int(round(END_TIME / FRAME_DELTA))
-        for i in range(n):
-            t0 = time.perf_counter()
-            fs = game.frame(FRAME_DELTA)
-            ctx.finish()
-            ms.append((time.perf_counter() - t0) * 1000.0)
-            stats.append(fs)
-            if shots and abs(clock.time - (IMPACT_TIME - 0.05)) < FRAME_DELTA / 2:
-                renderer.screenshot(str(out / f"{shot}_before.png"))
-            if recorder is not None:   # after the timing and the shots: neither sees the clip's work
-                if IMPACT_TIME - CLIP_BEFORE - 1e-9 <= clock.time < IMPACT_TIME + CLIP_AFTER - 1e-9:  # 3 s x 60
-                    overlay.draw(renderer.fbo, renderer, world, fs, clock.time, ms[-1])
-                    recorder.add(renderer.fbo)
-                else:
-                    overlay.note(fs, clock.time, ms[-1])
-            if pbar is not None:
-                pbar.update(1)
-        if shots:
-            renderer.screenshot(str(out / f"{shot}_after.png"))
+        ms, stats = _shoot_and_run(ctx, world, renderer, surface, hit_y, out / shot if shots else None, pbar,
+                                   recorder, overlay)
         if recorder is not None:
             recorder.close()
             recorder = None
@@ -258,6 +328,7 @@ def run_row(ctx, shape: str, method: str, seeds: int, size, out: Path, shots: bo
             "bonds_broken": b.bonds_broken if b else 0,
             "source": source,
             "worker_late": worker_late if mode == "budgeted" else None,
+            **dict.fromkeys(AGAINST_CONTROL.values()),     # set by main() against its control row
         }
         curve = {
             "label": f"{shape} {method} {seeds} {mode}" + ("" if support == SUPPORTS[0] else f" {support}")
@@ -397,14 +468,16 @@ def impact_momentum(shape, seeds: int, method: str = "surface", seed: int = 0, s
 
 def main(shapes, seeds, methods, size=RENDER_DEFAULTS.size, out="out/bench", shots: bool = True,
          modes=BREAK_MODES, video: bool = False, supports=SUPPORTS, baked: bool = True,
-         worker_late: str = "defer") -> int:
+         worker_late: str = "defer", control: bool = True) -> int:
     """Run every shape x method x seeds x mode x support row; write results.json, report.md, frametime.png,
     screenshots (``video``: and one clip per row, linked from report.md).
 
     The modes and supports of one case run back to back, so that the machine's drift
     between them is as small as it can be. ``baked``: each case also gets one row whose fragments were
     baked beforehand (budgeted, with the last of ``supports``), beside its runtime rows. ``worker_late``:
-    the budgeted rows' policy for taking a worker plan (:func:`mode_settings`).
+    the budgeted rows' policy for taking a worker plan (:func:`mode_settings`). ``control``: first one
+    :func:`run_control` row per shape (the same shot, nothing broken: written to controls.json and the
+    report), and every row's ratios set against its shape's (:data:`AGAINST_CONTROL`).
     """
     from tqdm import tqdm
 
@@ -434,25 +507,33 @@ def main(shapes, seeds, methods, size=RENDER_DEFAULTS.size, out="out/bench", sho
                 if baked:
                     combos.append((m, s, n, "budgeted", supports[-1], "baked"))
     frames_per_row = int(round(END_TIME / FRAME_DELTA))
-    rows, curves = [], []
+    rows, curves, controls = [], [], {}
     from game.fracture_worker import FractureWorker
 
     backend = HeadlessBackend(size=size)
     worker = FractureWorker()
     try:
-        with tqdm(total=len(combos) * frames_per_row, desc="table1", unit="frame") as pbar:
+        total = (len(combos) + (len(shapes) if control else 0)) * frames_per_row
+        with tqdm(total=total, desc="table1", unit="frame") as pbar:
+            for shape in shapes if control else ():
+                pbar.set_postfix_str(f"{shape}/control")
+                controls[shape] = run_control(backend.ctx, shape, size, out, shots, pbar)
             for method, shape, n, mode, sup, src in combos:
                 pbar.set_postfix_str(f"{shape}/{method}/{n}/{mode}/{sup}/{src}")
                 row, curve = run_row(backend.ctx, shape, method, n, size, out, shots, pbar, mode=mode,
                                      worker=worker if mode == "budgeted" else None, video=video, support=sup,
                                      source=src, worker_late=worker_late)
+                row.update(against_control(row, controls))
                 rows.append({k: row[k] for k in (*KEYS, "video") if k in row})
                 curves.append(curve)
     finally:
         worker.close()
         backend.close()
     (out / "results.json").write_text(json.dumps(rows, indent=1))
-    write_report(rows, curves, out, size, machine_description(), IMPACT_TIME, FRAME_DELTA)
+    if control:
+        (out / "controls.json").write_text(json.dumps(list(controls.values()), indent=1))
+    write_report(rows, curves, out, size, machine_description(), IMPACT_TIME, FRAME_DELTA,
+                 controls=list(controls.values()))
     print_rows(rows)
     print(f"wrote {out}/results.json, report.md, frametime.png")
     return 0

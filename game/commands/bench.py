@@ -44,6 +44,10 @@ def add_arguments(p):
     p.add_argument("--no-baked", action="store_true",
                    help="leave out the baked rows (per case one budgeted row whose fragments were baked into a GLB "
                         "beforehand, as shatter bake writes them, and loaded at spawn: no fracture at the break)")
+    p.add_argument("--no-control", action="store_true",
+                   help="leave out the control rows (per shape the same shot at the same object, which cannot "
+                        "break: the floor of the break rows' ratios on this machine; each row's ratios are also "
+                        "reported over its shape's)")
     p.add_argument("--worker-late", default="defer", choices=["defer", "wait"],
                    help="Table 1, budgeted rows: a worker fracture is taken in the first frame it is done in, "
                         "before or after the frame the cost model gives it (defer, as shatter play; default: no "
@@ -82,7 +86,7 @@ def run(args) -> int:
         return bench_main(shapes=shapes, seeds=seeds, methods=methods, size=size, out=args.out or "out/bench",
                           modes=modes, video=getattr(args, "video", False),
                           supports=["none", "graph"] if args.support == "both" else [args.support],
-                          baked=not args.no_baked, worker_late=args.worker_late)
+                          baked=not args.no_baked, worker_late=args.worker_late, control=not args.no_control)
     except VideoError as exc:        # one line, as `shatter run --video` reports it
         import sys
 
