@@ -92,6 +92,15 @@ class Scenario:
     path: Path | None = None
 
 
+def without_breaking(sc: Scenario) -> Scenario:
+    """``sc`` with nothing that can break: every object's destructible settings and the scripted breaks
+    dropped (the same scene and shots, to set a break's frame cost against: ``shatter play --no-break``)."""
+    import dataclasses
+
+    return dataclasses.replace(sc, objects=[dataclasses.replace(o, destructible=None) for o in sc.objects],
+                               breaks=[])
+
+
 class _Checker:
     def __init__(self, source: str):
         self.source = source

@@ -42,6 +42,44 @@ def test_bad_options_are_error_lines():
             play.config(args)
 
 
+def test_no_break_and_frame_log_reach_the_config():
+    from game.commands import play
+
+    p = argparse.ArgumentParser()
+    play.add_arguments(p)
+    cfg = play.config(p.parse_args(["--no-break", "--frame-log", "out/f.csv"]))
+    assert cfg.no_break and cfg.frame_log == "out/f.csv"
+    cfg = play.config(play.default_args())
+    assert not cfg.no_break and cfg.frame_log is None
+
+
+def _rows(ms, shots=(), breaks=()):
+    """Frame-log rows (game.play.app.FRAME_LOG_COLUMNS) with the given wall ms, shot and break frames."""
+    return [(i, m, 0.0, 0.0, float("nan"), 1, 0, int(i in shots), int(i in breaks)) for i, m in enumerate(ms)]
+
+
+def test_break_cost_sets_the_frames_after_the_last_break_against_those_before_the_first_shot():
+    from game.play.app import AFTER_FRAMES, BEFORE_FRAMES, break_cost, summary_line
+
+    ms = [10.0] * 100 + [50.0] * 20 + [30.0] * 150 + [10.0] * 30          # shot at 100, breaks at 102 and 110
+    cost = break_cost(_rows(ms, shots={100}, breaks={102, 110}))
+    assert cost["ms_before"] == 10.0
+    after = ms[111:111 + AFTER_FRAMES]                                   # the frames after the last break
+    assert cost["ms_after"] == float(np.median(after)) == 30.0 and cost["after_over_before"] == 3.0
+    # nothing broke (--no-break): the window follows the last shot
+    assert break_cost(_rows(ms, shots={100, 105}))["ms_after"] == float(np.median(ms[106:106 + AFTER_FRAMES]))
+    # no shot, a shot too early for the second before it, or too late for the 2 s after it: no figure
+    none = dict.fromkeys(("ms_before", "ms_after", "after_over_before"))
+    assert break_cost(_rows(ms)) == none and break_cost([]) == none
+    assert break_cost(_rows(ms, shots={BEFORE_FRAMES - 1})) == none
+    assert break_cost(_rows(ms, shots={100}, breaks={len(ms) - AFTER_FRAMES})) == none
+    s = {"frames": 300, "seconds": 5.0, "fps": 60.0, "breaks": 2, "fragments": 20, "live_fragments": 20,
+         "projectiles": 1, "seeds": 10, "method": "volume", "broken": ["cylinder"], **cost}
+    assert summary_line(s).endswith(" ms_before=10.0 ms_after=30.0 after_over_before=3.00")
+    assert SUMMARY.search(summary_line(s))
+    assert "ms_before" not in summary_line({**s, **none})
+
+
 def test_default_args_and_scene_frame_the_cylinder():
     from game import scenario
     from game.commands import play
@@ -201,3 +239,30 @@ def test_play_shoots_the_cylinder_and_draws_the_overlay(xvfb_display, tmp_path):
     assert (a[panel] > 200).any()                            # light text on it
     elsewhere = (slice(230, 360), slice(420, 640))
     assert np.abs(a[elsewhere] - c[elsewhere]).mean() < 2.0
+
+
+@pytest.mark.window
+def test_play_without_breaking_logs_every_frame_and_the_shots_cost(xvfb_display, tmp_path):
+    """--no-break: the same shot at the cylinder breaks nothing; --frame-log has a row per frame with the
+    shot in its frame; the summary gives the frames after it over those before it."""
+    import csv
+
+    log = tmp_path / "frames.csv"
+    m, out = _play(xvfb_display, "--size", "640x360", "--no-help", "--frames", "200", "--no-break",
+                   "--fire-at", "65:320,180", "--frame-log", str(log))
+    assert (int(m.group(1)), int(m.group(2))) == (0, 0), m.group(0)
+    assert re.search(r"\bbroken=- ", m.group(0)) and re.search(r"\bprojectiles=1\b", m.group(0)), m.group(0)
+    with log.open() as f:
+        rows = list(csv.DictReader(f))
+    from game.play.app import FRAME_LOG_COLUMNS
+
+    assert tuple(rows[0]) == FRAME_LOG_COLUMNS and [int(r["frame"]) for r in rows] == list(range(200))
+    assert [int(r["frame"]) for r in rows if int(r["shots"])] == [65]
+    assert all(int(r["breaks"]) == 0 for r in rows) and all(float(r["wall_ms"]) > 0 for r in rows)
+    assert int(rows[-1]["bodies"]) >= int(rows[0]["bodies"]) + 1             # the projectile joined the scene
+    ratio = re.search(r"\bms_before=([\d.]+) ms_after=([\d.]+) after_over_before=([\d.]+)", m.group(0))
+    assert ratio, m.group(0)
+    before, after = (float(v) for v in ratio.groups()[:2])
+    ms = [float(r["wall_ms"]) for r in rows]
+    assert before == pytest.approx(float(np.median(ms[5:65])), abs=0.06)
+    assert after == pytest.approx(float(np.median(ms[66:186])), abs=0.06)

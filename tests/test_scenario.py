@@ -76,3 +76,14 @@ def test_pybullet_data_mesh_prefix():
 def test_missing_file():
     with pytest.raises(ScenarioError, match="scenario file not found"):
         scenario.load("no/such/scenario.toml")
+
+
+def test_without_breaking_keeps_the_scene_and_drops_what_breaks():
+    sc = scenario.load(ROOT / "scenarios" / "playground.toml")
+    sc.breaks.append(scenario.BreakSpec(time=1.0, object="cylinder"))
+    bare = scenario.without_breaking(sc)
+    assert [o.name for o in bare.objects] == [o.name for o in sc.objects]
+    assert [(o.shape, o.position, o.scale, o.density) for o in bare.objects] == [
+        (o.shape, o.position, o.scale, o.density) for o in sc.objects]
+    assert all(o.destructible is None for o in bare.objects) and bare.breaks == []
+    assert all(o.destructible is not None for o in sc.objects) and len(sc.breaks) == 1   # the original is kept

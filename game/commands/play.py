@@ -52,6 +52,12 @@ def add_arguments(p):
     p.add_argument("--fire-at", action="append", default=[], metavar="FRAME:X,Y",
                    help="click at window position X,Y (pixels from the top-left) on frame FRAME; repeatable")
     p.add_argument("--no-vsync", action="store_true", help="do not wait for the display's refresh")
+    p.add_argument("--no-break", action="store_true",
+                   help="nothing breaks: the scenario's objects lose their destructible settings and its scripted "
+                        "breaks are dropped (the same scene and shots: what they cost without a break)")
+    p.add_argument("--frame-log", default=None, metavar="PATH",
+                   help="write every frame's wall ms, physics / render CPU / GPU ms, bodies, awake bodies, shots "
+                        "and breaks to PATH (CSV) at exit")
 
 
 def default_args() -> argparse.Namespace:
@@ -113,7 +119,7 @@ def config(args):
         projectile_mass=args.projectile_mass,
         frames=args.frames, screenshot=args.screenshot, screenshots_at=parse_shots(args.screenshot_at),
         fire_at=parse_fire(args.fire_at), overlay=not args.no_overlay, help=not args.no_help,
-        vsync=not args.no_vsync and args.frames is None,
+        vsync=not args.no_vsync and args.frames is None, no_break=args.no_break, frame_log=args.frame_log,
     )
 
 

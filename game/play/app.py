@@ -10,6 +10,11 @@ One frame (``PlayApp.step``):
 4. screenshots due this frame (they include the HUD), the video frame while F9 records (what the
    window shows, into out/play_<time>.mp4 at 60 frames per wall-clock second), then swap and poll events.
 
+Every frame's times and counts are kept (:data:`FRAME_LOG_COLUMNS`; ``--frame-log`` writes them as
+CSV); the summary line gives what the breaks cost (:func:`break_cost`: the median frame of the 2 s
+after the last break over the second before the first shot), and ``--no-break`` plays the same
+scene and shots with nothing breakable, to set that against.
+
 What the player can do lives in game/play/actions.py, what the HUD shows in
 game/play/hud.py, the key table in game/play/controls.py.
 """
@@ -18,6 +23,8 @@ from __future__ import annotations
 import logging
 import sys
 import time
+
+import numpy as np
 
 from .actions import PlayActions
 from .hud import Hud, frame_figures, stats_lines
@@ -40,6 +47,8 @@ class PlayApp:
 
         self.cfg = cfg
         self.sc = scenario_mod.load(cfg.scenario)
+        if cfg.no_break:
+            self.sc = scenario_mod.without_breaking(self.sc)
         self.backend = WindowBackend(size=cfg.size, title=f"shatter play - {self.sc.name}", vsync=cfg.vsync)
         try:
             ctx = self.backend.ctx
@@ -72,6 +81,9 @@ class PlayApp:
         self.last_break = None
         self.broken: list[str] = []        # names of the objects broken, in order (repeats dropped)
         self._broke = False
+        self.frame_rows: list[tuple] = []  # one FRAME_LOG_COLUMNS row per frame, appended as the next starts
+        self._fs = None                    # the last frame's FrameStats ...
+        self._shots = 0                    # ... and the projectiles fired in it
         logging.getLogger("game").addHandler(self.hud.tap)
         self.actions.spawn_scene()
 
@@ -94,10 +106,12 @@ class PlayApp:
                 self.world.despawn(eid)        # removed at this frame's cleanup flush
 
     def step(self, delta: float) -> None:
+        fired = self.actions.projectiles
         for x, y in self.cfg.fire_at.get(self.frame_index, ()):
             self.actions.fire(x, y)
         self._enforce_fragment_cap()
         fs = self.game.frame(0.0 if self.actions.paused else delta)
+        self._fs, self._shots = fs, self.actions.projectiles - fired
         for b in fs.breaks:
             self.breaks += 1
             self.fragments_made += int(b.fragments)
@@ -213,6 +227,7 @@ class PlayApp:
                 prev = now
                 if self.frame_index > 0:
                     self.hud.record(now, wall * 1000.0, last_broke)
+                    self._log_frame(wall * 1000.0)
                 self.controls.update(wall)
                 delta = DEFAULTS.fixed_delta if cfg.frames is not None else wall
                 self.step(delta)
@@ -229,6 +244,10 @@ class PlayApp:
                 self.save_screenshot(cfg.screenshot)
         finally:
             elapsed = glfw.get_time() - t0
+            if self._fs is not None:        # the last frame, to its end
+                self._log_frame((glfw.get_time() - prev) * 1000.0)
+        if cfg.frame_log:
+            write_frame_log(cfg.frame_log, self.frame_rows)
         a = self.actions
         return {
             "frames": self.frame_index, "seconds": elapsed,
@@ -237,7 +256,15 @@ class PlayApp:
             "live_fragments": len(self.world.store(FragmentOf)), "projectiles": a.projectiles,
             "seeds": a.current_seeds(), "method": a.current_method(),
             "broken": [n for n in self.broken if "/" not in n],
+            **break_cost(self.frame_rows),
         }
+
+    def _log_frame(self, wall_ms: float) -> None:
+        """The row of the frame that just ended (``wall_ms``: from its start to the next one's)."""
+        fs = self._fs
+        self.frame_rows.append((self.frame_index - 1, wall_ms, fs.physics_ms, fs.render_ms,
+                                fs.gpu_ms if fs.gpu_ms is not None else float("nan"), fs.bodies, fs.awake_bodies,
+                                self._shots, len(fs.breaks)))
 
     def close(self) -> None:
         from game.scene import release
@@ -256,7 +283,56 @@ class PlayApp:
                 self.backend.close()
 
 
+#: the frame log's columns (``--frame-log``): frame index, wall ms from its start to the next frame's, the
+#: loop's physics / render CPU ms, the GPU ms its timer read (a frame a few frames old; nan: none), bodies,
+#: awake bodies, projectiles fired and breaks completed in the frame
+FRAME_LOG_COLUMNS = ("frame", "wall_ms", "physics_ms", "render_ms", "gpu_ms", "bodies", "awake", "shots", "breaks")
+#: :func:`break_cost`'s windows, in frames: before the first shot, and after the last break
+BEFORE_FRAMES = 60
+AFTER_FRAMES = 120
+
+
+def break_cost(rows) -> dict:
+    """What a session's breaks cost its frames, from its :data:`FRAME_LOG_COLUMNS` rows.
+
+    ``ms_before``: the median wall ms of the ``BEFORE_FRAMES`` frames before the first shot;
+    ``ms_after``: of the ``AFTER_FRAMES`` frames after the frame of the last break (the last shot's
+    where nothing broke: ``--no-break``); ``after_over_before``: their ratio (issue 13's play check:
+    <= 1.25). None where there was no shot, or not enough frames on either side."""
+    none = {"ms_before": None, "ms_after": None, "after_over_before": None}
+    if not rows:
+        return none
+    a = np.asarray([(r[0], r[1], r[7], r[8]) for r in rows], dtype=np.float64)
+    frame, ms, shots, breaks = a.T
+    if not (shots > 0).any():
+        return none
+    first = int(np.argmax(shots > 0))
+    last = int(np.flatnonzero(breaks > 0)[-1]) if (breaks > 0).any() else int(np.flatnonzero(shots > 0)[-1])
+    if first < BEFORE_FRAMES or last + AFTER_FRAMES >= len(ms):
+        return none
+    before = float(np.median(ms[first - BEFORE_FRAMES:first]))
+    after = float(np.median(ms[last + 1:last + 1 + AFTER_FRAMES]))
+    return {"ms_before": before, "ms_after": after, "after_over_before": after / before if before > 0 else None}
+
+
+def write_frame_log(path, rows) -> None:
+    """``rows`` as CSV with :data:`FRAME_LOG_COLUMNS` (the folder is made)."""
+    import csv
+    from pathlib import Path
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="") as f:
+        out = csv.writer(f)
+        out.writerow(FRAME_LOG_COLUMNS)
+        out.writerows([r[0], f"{r[1]:.3f}", f"{r[2]:.3f}", f"{r[3]:.3f}", f"{r[4]:.3f}", *r[5:]] for r in rows)
+
+
 def summary_line(s: dict) -> str:
-    return (f"play: frames={s['frames']} seconds={s['seconds']:.1f} fps={s['fps']:.1f} breaks={s['breaks']} "
+    line = (f"play: frames={s['frames']} seconds={s['seconds']:.1f} fps={s['fps']:.1f} breaks={s['breaks']} "
             f"fragments={s['fragments']} live_fragments={s['live_fragments']} projectiles={s['projectiles']} "
             f"seeds={s['seeds']} method={s['method']} broken={','.join(s['broken'][:12]) or '-'}")
+    if s.get("after_over_before") is not None:
+        line += (f" ms_before={s['ms_before']:.1f} ms_after={s['ms_after']:.1f}"
+                 f" after_over_before={s['after_over_before']:.2f}")
+    return line

@@ -48,6 +48,8 @@ class PlayConfig:
     help: bool = True
     vsync: bool = True
     font_px: int | None = None      # None: from the window height
+    no_break: bool = False          # nothing can break (game.scenario.without_breaking): the shots' own cost
+    frame_log: str | None = None    # CSV of every frame's times and counts, written at exit
 
     def font_px_for(self, height: int) -> int:
         """Overlay text height for a window ``height`` pixels tall."""
