@@ -49,7 +49,7 @@ CONTROL_KEYS = ("shape", "frame_ms_before", "frame_ms_after", "frame_ms_hitch", 
                 "fps_ratio_after", "settled_ratio", "physics_ms_settled", "physics_ms_before", "physics_ms_after",
                 "render_ms_before", "render_ms_after", "gpu_ms_before", "gpu_ms_after", "physics_ms_hitch",
                 "render_ms_hitch")
-#: a break row's key -> (its control's key, the row key of their ratio)
+#: a ratio a break row and its control both have -> the row's key for the row's over the control's
 AGAINST_CONTROL = {"hitch_ratio": "hitch_vs_control", "fps_ratio_after": "fps_after_vs_control",
                    "settled_ratio": "settled_vs_control"}
 #: where a row's fragments come from: fractured at the impact, or baked beforehand (a GLB, game/populate.py)

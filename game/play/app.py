@@ -303,7 +303,7 @@ def break_cost(rows) -> dict:
     if not rows:
         return none
     a = np.asarray([(r[0], r[1], r[7], r[8]) for r in rows], dtype=np.float64)
-    frame, ms, shots, breaks = a.T
+    _frame, ms, shots, breaks = a.T
     if not (shots > 0).any():
         return none
     first = int(np.argmax(shots > 0))
