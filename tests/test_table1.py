@@ -186,3 +186,16 @@ def test_unknown_shape_or_mode_is_a_usage_error(tmp_path):
         table1.main(["cube"], [10], ["surface"], size=(160, 90), out=tmp_path, modes=["lazy"])
     with pytest.raises(UsageError, match="unknown worker_late 'later'; expected one of wait, defer"):
         table1.main(["cube"], [10], ["surface"], size=(160, 90), out=tmp_path, worker_late="later")
+
+
+@pytest.mark.gl
+def test_a_paced_run_sleeps_out_each_frames_sixtieth_of_a_second(gl_ctx, tmp_path, monkeypatch):
+    """--pace: every frame sleeps what is left of its 1/60 s after its timed work (a game locked to a 60 Hz
+    display); unpaced, no frame sleeps. The control row is the cheapest run of the Table 1 scene."""
+    naps = []
+    monkeypatch.setattr(table1.time, "sleep", lambda s: naps.append(s))
+    c = table1.run_control(gl_ctx, "cube", (160, 90), tmp_path, pace=False)
+    assert naps == [] and c["hitch_ratio"] >= 1.0
+    table1.run_control(gl_ctx, "cube", (160, 90), tmp_path, pace=True)
+    n = int(round(table1.END_TIME / table1.FRAME_DELTA))
+    assert len(naps) == n and all(0.0 <= s <= table1.FRAME_DELTA for s in naps)   # one per frame, what is left

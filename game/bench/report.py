@@ -325,6 +325,9 @@ def write_report(rows: list[dict], curves: list[dict], out: Path, size, machine:
         "'settled' = 2-3 s after. mode: 'budgeted' spreads a break's main-thread work over frames; 'immediate' is "
         "the thesis's behaviour, every fragment a body in the impact frame. "
         + _worker_late_text(rows)
+        + (" Frames were paced to 60 Hz (--pace): each slept out the rest of its 1/60 s, outside its timing, as "
+           "a game locked to a 60 Hz display does; the fracture worker ran meanwhile."
+           if any(r.get("paced") for r in rows) else "")
         + (" clip: the row's video, 0.5 s before the impact to 2.5 s after, with the stats overlay; recorded "
            "outside each frame's timing, but ffmpeg encodes it on the same CPU, so time a bench without --video."
            if any(r.get("video") for r in rows) else ""),

@@ -43,7 +43,7 @@ KEYS = ("shape", "method", "seeds", "fragments", "batches", "triangles", "vertic
         "fps_after", "fracture_ms", "spawn_ms", "upload_ms", "release_max_speed", "below_ground",
         "mode", *metrics.ROW_KEYS, "support", "bodies_created", "islands", "bonds_broken",
         "near_momentum_share", "projectile_speed_after", "max_fragment_speed", "energy_ratio", "source",
-        "worker_late", *("hitch_vs_control", "fps_after_vs_control", "settled_vs_control"))
+        "worker_late", "paced", *("hitch_vs_control", "fps_after_vs_control", "settled_vs_control"))
 #: a control row's keys (:func:`run_control`: the same shot at the same object, which does not break)
 CONTROL_KEYS = ("shape", "frame_ms_before", "frame_ms_after", "frame_ms_hitch", "hitch_at_ms", "hitch_ratio",
                 "fps_ratio_after", "settled_ratio", "physics_ms_settled", "physics_ms_before", "physics_ms_after",
@@ -177,12 +177,14 @@ def _place(world, shape: str, mesh, position, destructible) -> int:
 
 
 def _shoot_and_run(ctx, world, renderer, surface: float, hit_y: float, shot_path: Path | None, pbar=None,
-                   recorder=None, overlay=None) -> tuple[list[float], list]:
+                   recorder=None, overlay=None, pace: bool = False) -> tuple[list[float], list]:
     """Script the projectile to reach the object at ``IMPACT_TIME`` and run the row's frames.
 
     Returns (frame ms, CPU time including ``ctx.finish()``, one per frame; the loop's FrameStats).
     ``shot_path``: where the before / after screenshots go (``<shot_path>_before.png``; None: none).
-    ``recorder`` / ``overlay``: the row's clip (:func:`run_row`), outside each frame's timing."""
+    ``recorder`` / ``overlay``: the row's clip (:func:`run_row`), outside each frame's timing.
+    ``pace``: each frame sleeps out the rest of its 1/60 s (outside its timing), as a game locked to a
+    60 Hz display does; else frames run back to back."""
     from game.loop import Game, freeze_heap
     from game.scene import preload_projectiles, spawn_projectile
 
@@ -211,12 +213,15 @@ def _shoot_and_run(ctx, world, renderer, surface: float, hit_y: float, shot_path
                 overlay.note(fs, clock.time, ms[-1])
         if pbar is not None:
             pbar.update(1)
+        if pace:     # what is left of the frame's 1/60 s (shots and clip included); a slow frame owes none
+            time.sleep(max(0.0, t0 + FRAME_DELTA - time.perf_counter()))
     if shot_path is not None:
         renderer.screenshot(f"{shot_path}_after.png")
     return ms, stats
 
 
-def run_control(ctx, shape: str, size, out: Path, shots: bool = False, pbar=None, seed: int = 0) -> dict:
+def run_control(ctx, shape: str, size, out: Path, shots: bool = False, pbar=None, seed: int = 0,
+                pace: bool = False) -> dict:
     """The control of a shape's rows: the same scene and shot, but the object cannot break.
 
     Nothing is fractured, parked or spawned: the frames after the impact carry only the shot itself (the
@@ -231,7 +236,7 @@ def run_control(ctx, shape: str, size, out: Path, shots: bool = False, pbar=None
     try:
         _place(world, shape, mesh, position, None)
         ms, stats = _shoot_and_run(ctx, world, renderer, surface, hit_y,
-                                   out / f"{shape}_control" if shots else None, pbar)
+                                   out / f"{shape}_control" if shots else None, pbar, pace=pace)
     finally:
         release(world)
         renderer.release()
@@ -248,13 +253,15 @@ def against_control(row: dict, controls: dict) -> dict:
 
 def run_row(ctx, shape: str, method: str, seeds: int, size, out: Path, shots: bool, pbar=None,
             mode: str = "budgeted", worker=None, video: bool = False, support: str = "none",
-            source: str = "runtime", worker_late: str = "defer") -> tuple[dict, dict]:
+            source: str = "runtime", worker_late: str = "defer", pace: bool = False) -> tuple[dict, dict]:
     """One Table 1 row; returns (the results.json row, the plot's curve: see game/bench/report.py).
 
     ``worker``: a :class:`game.fracture_worker.FractureWorker` the row's world fractures in (the game's
     default; shared by the rows of one bench so its start-up is paid once), None: on the main thread.
     ``video``: also write ``out/<row>.mp4``, ``CLIP_BEFORE`` s before the impact to ``CLIP_AFTER`` s after,
-    with the stats overlay (outside the timed part of each frame; the row's ``video`` names the file)."""
+    with the stats overlay (outside the timed part of each frame; the row's ``video`` names the file).
+    ``pace``: frames paced to 60 Hz (:func:`_shoot_and_run`): the fracture worker, which runs on the wall
+    clock, then gets the time per frame a 60 Hz game gives it."""
     from game.break_jobs import prepare_worker
     from game.components import Destructible, FragmentOf, Transform
     from game.scene import release
@@ -284,7 +291,7 @@ def run_row(ctx, shape: str, method: str, seeds: int, size, out: Path, shots: bo
         _place(world, shape, mesh, position, d)
         prepare_worker(world)          # the mesh is sent and prepared at load, as a game would
         ms, stats = _shoot_and_run(ctx, world, renderer, surface, hit_y, out / shot if shots else None, pbar,
-                                   recorder, overlay)
+                                   recorder, overlay, pace=pace)
         if recorder is not None:
             recorder.close()
             recorder = None
@@ -328,6 +335,7 @@ def run_row(ctx, shape: str, method: str, seeds: int, size, out: Path, shots: bo
             "bonds_broken": b.bonds_broken if b else 0,
             "source": source,
             "worker_late": worker_late if mode == "budgeted" else None,
+            "paced": bool(pace),
             **dict.fromkeys(AGAINST_CONTROL.values()),     # set by main() against its control row
         }
         curve = {
@@ -468,7 +476,7 @@ def impact_momentum(shape, seeds: int, method: str = "surface", seed: int = 0, s
 
 def main(shapes, seeds, methods, size=RENDER_DEFAULTS.size, out="out/bench", shots: bool = True,
          modes=BREAK_MODES, video: bool = False, supports=SUPPORTS, baked: bool = True,
-         worker_late: str = "defer", control: bool = True) -> int:
+         worker_late: str = "defer", control: bool = True, pace: bool = False) -> int:
     """Run every shape x method x seeds x mode x support row; write results.json, report.md, frametime.png,
     screenshots (``video``: and one clip per row, linked from report.md).
 
@@ -477,7 +485,8 @@ def main(shapes, seeds, methods, size=RENDER_DEFAULTS.size, out="out/bench", sho
     baked beforehand (budgeted, with the last of ``supports``), beside its runtime rows. ``worker_late``:
     the budgeted rows' policy for taking a worker plan (:func:`mode_settings`). ``control``: first one
     :func:`run_control` row per shape (the same shot, nothing broken: written to controls.json and the
-    report), and every row's ratios set against its shape's (:data:`AGAINST_CONTROL`).
+    report), and every row's ratios set against its shape's (:data:`AGAINST_CONTROL`). ``pace``: every
+    row's frames paced to 60 Hz (:func:`_shoot_and_run`).
     """
     from tqdm import tqdm
 
@@ -517,12 +526,12 @@ def main(shapes, seeds, methods, size=RENDER_DEFAULTS.size, out="out/bench", sho
         with tqdm(total=total, desc="table1", unit="frame") as pbar:
             for shape in shapes if control else ():
                 pbar.set_postfix_str(f"{shape}/control")
-                controls[shape] = run_control(backend.ctx, shape, size, out, shots, pbar)
+                controls[shape] = run_control(backend.ctx, shape, size, out, shots, pbar, pace=pace)
             for method, shape, n, mode, sup, src in combos:
                 pbar.set_postfix_str(f"{shape}/{method}/{n}/{mode}/{sup}/{src}")
                 row, curve = run_row(backend.ctx, shape, method, n, size, out, shots, pbar, mode=mode,
                                      worker=worker if mode == "budgeted" else None, video=video, support=sup,
-                                     source=src, worker_late=worker_late)
+                                     source=src, worker_late=worker_late, pace=pace)
                 row.update(against_control(row, controls))
                 rows.append({k: row[k] for k in (*KEYS, "video") if k in row})
                 curves.append(curve)

@@ -48,6 +48,11 @@ def add_arguments(p):
                    help="leave out the control rows (per shape the same shot at the same object, which cannot "
                         "break: the floor of the break rows' ratios on this machine; each row's ratios are also "
                         "reported over its shape's)")
+    p.add_argument("--pace", action="store_true",
+                   help="Table 1: pace the frames to 60 Hz, as a game locked to a 60 Hz display runs (each frame "
+                        "sleeps out the rest of its 1/60 s, outside its timing): the fracture worker, which runs "
+                        "on the wall clock, gets the time per frame such a game gives it; default: frames back "
+                        "to back, as fast as the machine goes")
     p.add_argument("--worker-late", default="defer", choices=["defer", "wait"],
                    help="Table 1, budgeted rows: a worker fracture is taken in the first frame it is done in, "
                         "before or after the frame the cost model gives it (defer, as shatter play; default: no "
@@ -86,7 +91,8 @@ def run(args) -> int:
         return bench_main(shapes=shapes, seeds=seeds, methods=methods, size=size, out=args.out or "out/bench",
                           modes=modes, video=getattr(args, "video", False),
                           supports=["none", "graph"] if args.support == "both" else [args.support],
-                          baked=not args.no_baked, worker_late=args.worker_late, control=not args.no_control)
+                          baked=not args.no_baked, worker_late=args.worker_late, control=not args.no_control,
+                          pace=args.pace)
     except VideoError as exc:        # one line, as `shatter run --video` reports it
         import sys
 
