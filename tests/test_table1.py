@@ -199,3 +199,12 @@ def test_a_paced_run_sleeps_out_each_frames_sixtieth_of_a_second(gl_ctx, tmp_pat
     table1.run_control(gl_ctx, "cube", (160, 90), tmp_path, pace=True)
     n = int(round(table1.END_TIME / table1.FRAME_DELTA))
     assert len(naps) == n and all(0.0 <= s <= table1.FRAME_DELTA for s in naps)   # one per frame, what is left
+
+
+@pytest.mark.parametrize("args", [["--fracture-only", "--pace"], ["--scene", "bodies", "--no-control"]])
+def test_table1_only_flags_are_refused_elsewhere(args, capsys):
+    from game.cli import main
+
+    assert main(["bench", *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0] == f"error: {args[-1]} is for the Table 1 rows; drop --fracture-only / --scene bodies"

@@ -69,8 +69,11 @@ def add_arguments(p):
 
 def run(args) -> int:
     seeds = _int_list(args.seeds, "--seeds")
-    if getattr(args, "video", False) and (args.fracture_only or args.scene != "table1"):
-        raise UsageError("--video records the Table 1 rows; drop --fracture-only / --scene bodies")
+    if args.fracture_only or args.scene != "table1":
+        for flag, on in (("--video", getattr(args, "video", False)), ("--pace", getattr(args, "pace", False)),
+                         ("--no-control", getattr(args, "no_control", False))):
+            if on:
+                raise UsageError(f"{flag} is for the Table 1 rows; drop --fracture-only / --scene bodies")
     methods = list(fracture.METHODS) if args.method == "both" else [args.method]
     if args.fracture_only:
         from game.bench.fracture_bench import main as bench_main
