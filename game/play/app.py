@@ -10,8 +10,8 @@ One frame (``PlayApp.step``):
 4. screenshots due this frame (they include the HUD), the video frame while F9 records (what the
    window shows, into out/play_<time>.mp4 at 60 frames per wall-clock second), then swap and poll events.
 
-Every frame's times and counts are kept (:data:`FRAME_LOG_COLUMNS`; ``--frame-log`` writes them as
-CSV); the summary line gives what the breaks cost (:func:`break_cost`: the median frame of the 2 s
+With ``--frames`` or ``--frame-log``, every frame's times and counts are kept (:data:`FRAME_LOG_COLUMNS`;
+``--frame-log`` writes them as CSV); the summary line then gives what the breaks cost (:func:`break_cost`: the median frame of the 2 s
 after the last break over the second before the first shot), and ``--no-break`` plays the same
 scene and shots with nothing breakable, to set that against.
 
@@ -81,7 +81,10 @@ class PlayApp:
         self.last_break = None
         self.broken: list[str] = []        # names of the objects broken, in order (repeats dropped)
         self._broke = False
-        self.frame_rows: list[tuple] = []  # one FRAME_LOG_COLUMNS row per frame, appended as the next starts
+        # one FRAME_LOG_COLUMNS row per frame, appended as the next starts; kept only where something reads
+        # them (--frame-log, or a --frames run's summary), so an open-ended session does not grow them an hour
+        self.frame_rows: list[tuple] = []
+        self._keep_rows = cfg.frame_log is not None or cfg.frames is not None
         self._fs = None                    # the last frame's FrameStats ...
         self._shots = 0                    # ... and the projectiles fired in it
         logging.getLogger("game").addHandler(self.hud.tap)
@@ -261,6 +264,8 @@ class PlayApp:
 
     def _log_frame(self, wall_ms: float) -> None:
         """The row of the frame that just ended (``wall_ms``: from its start to the next one's)."""
+        if not self._keep_rows:
+            return
         fs = self._fs
         self.frame_rows.append((self.frame_index - 1, wall_ms, fs.physics_ms, fs.render_ms,
                                 fs.gpu_ms if fs.gpu_ms is not None else float("nan"), fs.bodies, fs.awake_bodies,
@@ -302,8 +307,7 @@ def break_cost(rows) -> dict:
     none = {"ms_before": None, "ms_after": None, "after_over_before": None}
     if not rows:
         return none
-    a = np.asarray([(r[0], r[1], r[7], r[8]) for r in rows], dtype=np.float64)
-    _frame, ms, shots, breaks = a.T
+    ms, shots, breaks = np.asarray([(r[1], r[7], r[8]) for r in rows], dtype=np.float64).T
     if not (shots > 0).any():
         return none
     first = int(np.argmax(shots > 0))
